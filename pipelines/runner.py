@@ -1,0 +1,781 @@
+"""Generic cached stage runner: tasks, content-hash cache, executors, atomic writes.
+
+The model (after MNE-BIDS-Pipeline): the pipeline is a DAG of *tasks*; each task
+is one stage applied to one unit (a session, a recording, the study). A task
+declares
+
+* ``inputs``  — the raw files it reads (keyed by their bytes),
+* ``config``  — the configuration values it uses (only those; a change to any
+  other key does not touch it),
+* ``code``    — the code version of the modules it runs,
+* ``deps``    — upstream tasks (keyed by their own keys, Make-style),
+
+and its *cache key* is the SHA-256 of all four. A task's result is a dict
+``{relative path: bytes}`` (small tables as parquet/CSV/JSON bytes), stored
+under ``DERIV/cache/<stage>/<unit>/`` with a ``manifest.json`` written last
+(temp file + ``os.replace``), so an interrupted run leaves either a complete
+entry or none and the next run resumes where it stopped.
+
+Task functions are top-level (picklable) functions ``func(spec, upstream)``:
+``spec`` is a small picklable dict (paths, config values), ``upstream`` maps a
+dependency's task id to its result (dict of bytes) and status. Workers never
+write into DERIV: they return bytes and the main process writes them, so the
+outputs are byte-identical whichever executor ran the task (serial, local
+process pool, Dask distributed).
+
+A task that raises is *failed*: the error is recorded (and cached under the
+same key, so an unchanged re-run does not retry it unless ``retry_failed``);
+downstream tasks that *require* it fail with an explanatory error, those that
+only *collect* it (the study database) go on without it. Executor-level
+failures (a killed worker, an interrupt) are never cached.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import logging
+import os
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger("juggle.pipeline")
+
+CACHE_DIRNAME = "cache"
+MANIFEST = "manifest.json"
+HASH_INDEX = "file_hashes.json"
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same directory + ``os.replace``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def canonical_json(obj: Any) -> str:
+    """Deterministic JSON (sorted keys, no whitespace) used inside cache keys."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
+
+
+def _json_default(o):
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, (set, frozenset)):
+        return sorted(o)
+    if hasattr(o, "item"):  # numpy scalar
+        return o.item()
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable in a cache key: {type(o).__name__}")
+
+
+def sha256_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def sha256_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while True:
+            b = fh.read(chunk)
+            if not b:
+                break
+            h.update(b)
+    return h.hexdigest()
+
+
+class FileHasher:
+    """Content hashes of input files, memoised on (size, mtime_ns, inode).
+
+    The key is always the SHA-256 of the bytes; the memo (``DERIV/cache/file_hashes.json``)
+    only avoids re-reading a file whose size, modification time and inode are
+    unchanged since it was last hashed. ``rehash=True`` ignores the memo.
+    """
+
+    def __init__(self, index_path: Path | None, rehash: bool = False):
+        self.index_path = index_path
+        self.memo: dict[str, list] = {}
+        if index_path is not None and index_path.exists() and not rehash:
+            try:
+                self.memo = json.loads(index_path.read_text())
+            except (OSError, ValueError):
+                self.memo = {}
+        self.dirty = False
+
+    def __call__(self, path: str | os.PathLike) -> str:
+        p = os.fspath(Path(path).resolve())
+        st = os.stat(p)
+        sig = [st.st_size, st.st_mtime_ns, st.st_ino]
+        hit = self.memo.get(p)
+        if hit is not None and hit[:3] == sig:
+            return hit[3]
+        digest = sha256_file(p)
+        self.memo[p] = sig + [digest]
+        self.dirty = True
+        return digest
+
+    def save(self):
+        if self.index_path is not None and self.dirty:
+            atomic_write_text(self.index_path, json.dumps(self.memo, sort_keys=True))
+            self.dirty = False
+
+
+_CODE_VERSION_MEMO: dict[str, str] = {}
+
+
+def code_version(modules: Iterable[str]) -> str:
+    """Code version of a set of modules/packages: package ``__version__`` + SHA-256 of their sources.
+
+    A package name covers every ``.py`` file below it. Editing any of them
+    changes the version, hence the cache key of every task that declares it.
+    """
+    modules = sorted(set(modules))
+    memo_key = ",".join(modules)
+    if memo_key in _CODE_VERSION_MEMO:
+        return _CODE_VERSION_MEMO[memo_key]
+    h = hashlib.sha256()
+    for name in modules:
+        h.update(name.encode())
+        try:
+            mod = importlib.import_module(name)
+        except ImportError:
+            h.update(b"<missing>")
+            continue
+        h.update(str(getattr(mod, "__version__", "")).encode())
+        files: list[Path] = []
+        if getattr(mod, "__path__", None):  # a package
+            for d in mod.__path__:
+                files += sorted(Path(d).rglob("*.py"))
+        elif getattr(mod, "__file__", None):
+            files.append(Path(mod.__file__))
+        for f in files:
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    v = h.hexdigest()[:16]
+    _CODE_VERSION_MEMO[memo_key] = v
+    return v
+
+
+# --------------------------------------------------------------------------- tasks
+
+
+@dataclass
+class Task:
+    """One stage applied to one unit.
+
+    Parameters
+    ----------
+    stage : str
+        Stage name (``table_transform``, ``recording`` …), a directory under the cache.
+    unit : str
+        Unit name (session ``sub-01_ses-1``, a recording stem, ``study``).
+    func : callable
+        Top-level function ``func(spec, upstream) -> dict[str, bytes]`` (or
+        ``(dict, summary)``); must be importable by workers.
+    spec : dict
+        Small picklable arguments (paths as strings, config values).
+    inputs : list of paths
+        Raw files whose bytes key the task.
+    config : dict
+        The configuration values the task uses (dotted key → value).
+    code : list of str
+        Modules/packages whose source versions the task.
+    deps : list of str
+        Upstream task ids; ``required`` ones must have succeeded.
+    remote : bool
+        Heavy per-recording work: sent to the executor. Otherwise run in the
+        main process (study-level stages).
+    publish : bool
+        Copy the result's files into DERIV (relative paths) after success.
+    """
+
+    stage: str
+    unit: str
+    func: Callable
+    spec: dict = field(default_factory=dict)
+    inputs: list = field(default_factory=list)
+    config: dict = field(default_factory=dict)
+    code: list = field(default_factory=list)
+    deps: list = field(default_factory=list)
+    required: list | None = None  # None = all deps required
+    remote: bool = False
+    publish: bool = False
+    label: str = ""
+
+    @property
+    def id(self) -> str:
+        return f"{self.stage}/{self.unit}"
+
+    def required_deps(self) -> list[str]:
+        return list(self.deps) if self.required is None else list(self.required)
+
+
+@dataclass
+class TaskState:
+    """What the runner knows about one task in this run."""
+
+    task: Task
+    key: str = ""
+    components: dict = field(default_factory=dict)
+    status: str = "pending"  # pending | cached | ok | failed
+    reason: str = ""
+    error: str = ""
+    summary: dict = field(default_factory=dict)
+    elapsed_s: float = 0.0
+    result: dict | None = None  # loaded lazily
+
+
+def _short(x, n=60):
+    s = str(x)
+    return s if len(s) <= n else s[: n - 1] + "…"
+
+
+def _diff_reason(old: dict | None, new: dict, status: str | None) -> str:
+    """Human-readable reason why a task must be (re)computed."""
+    if old is None:
+        return "not computed yet"
+    reasons = []
+    if old.get("code") != new["code"]:
+        reasons.append("code changed")
+    oc, nc = old.get("config", {}), new["config"]
+    for k in sorted(set(oc) | set(nc)):
+        if oc.get(k, "<unset>") != nc.get(k, "<unset>"):
+            reasons.append(f"config {k}: {_short(oc.get(k, '<unset>'))} → {_short(nc.get(k, '<unset>'))}")
+    oi, ni = old.get("inputs", {}), new["inputs"]
+    changed = [k for k in sorted(set(oi) | set(ni)) if oi.get(k) != ni.get(k)]
+    if changed:
+        names = ", ".join(Path(c).name for c in changed[:3])
+        more = f" (+{len(changed) - 3} more)" if len(changed) > 3 else ""
+        reasons.append(f"input changed: {names}{more}")
+    od, nd = old.get("deps", {}), new["deps"]
+    dchanged = [k for k in sorted(set(od) | set(nd)) if od.get(k) != nd.get(k)]
+    if dchanged:
+        more = f" (+{len(dchanged) - 1} more)" if len(dchanged) > 1 else ""
+        reasons.append(f"upstream changed: {dchanged[0]}{more}")
+    if not reasons and old.get("spec") != new.get("spec"):
+        reasons.append("arguments changed")
+    if not reasons and status == "failed":
+        reasons.append("retrying a failed task")
+    return "; ".join(reasons) or "cache entry incomplete"
+
+
+# --------------------------------------------------------------------------- execution wrappers
+
+
+def execute_task(func: Callable, spec: dict, upstream: dict) -> dict:
+    """Run one task function and capture its outcome (the unit sent to executors).
+
+    Returns ``{"status": "ok", "result": {path: bytes}, "summary": {...}, "elapsed_s": t}``
+    or ``{"status": "failed", "error": "Type: message", "traceback": "..."}``.
+    Never raises for an error inside ``func`` (a failure is data).
+    """
+    t0 = time.perf_counter()
+    try:
+        out = func(spec, upstream)
+        summary: dict = {}
+        if isinstance(out, tuple):
+            out, summary = out
+        if not isinstance(out, dict) or not all(isinstance(v, bytes) for v in out.values()):
+            raise TypeError(f"task function {func.__qualname__} must return dict[str, bytes]")
+        return {"status": "ok", "result": out, "summary": summary,
+                "elapsed_s": time.perf_counter() - t0}
+    except Exception as exc:  # noqa: BLE001 — recorded, never silent
+        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(), "elapsed_s": time.perf_counter() - t0}
+
+
+# --------------------------------------------------------------------------- executors
+
+
+class SerialExecutor:
+    """Run tasks one after the other in this process (``--jobs 1``)."""
+
+    name = "serial"
+
+    def __init__(self):
+        self.n_workers = 1
+
+    def run(self, items: Iterable[tuple[str, Callable, dict, dict]]) -> Iterator[tuple[str, dict]]:
+        for tid, func, spec, upstream in items:
+            yield tid, execute_task(func, spec, upstream)
+
+    def close(self):
+        pass
+
+
+class LocalProcessExecutor:
+    """A pool of local worker processes (``--jobs N``); at most ``2·N`` tasks in flight."""
+
+    name = "local"
+
+    def __init__(self, jobs: int | None = None):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.n_workers = max(1, int(jobs or os.cpu_count() or 1))
+        ctx = mp.get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
+        self.pool = ProcessPoolExecutor(max_workers=self.n_workers, mp_context=ctx)
+
+    def run(self, items):
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        items = iter(items)
+        window = 2 * self.n_workers
+        inflight: dict = {}
+        exhausted = False
+        while True:
+            while not exhausted and len(inflight) < window:
+                try:
+                    tid, func, spec, upstream = next(items)
+                except StopIteration:
+                    exhausted = True
+                    break
+                inflight[self.pool.submit(execute_task, func, spec, upstream)] = tid
+            if not inflight:
+                return
+            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+            for fut in done:
+                tid = inflight.pop(fut)
+                try:
+                    yield tid, fut.result()
+                except Exception as exc:  # worker crashed: not cached
+                    yield tid, {"status": "crashed", "error": f"worker crashed: {type(exc).__name__}: {exc}"}
+
+    def close(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor:
+    """Send tasks to an existing Dask distributed cluster (``--scheduler ADDRESS``).
+
+    ``address`` may also be a ``distributed.Client`` or a ``LocalCluster``.
+    The workers must be able to import ``juggle_analysis``/``pipelines`` and
+    read STUDY at the same path (shared file system). At most ``2·workers``
+    tasks are in flight, so memory stays bounded.
+    """
+
+    name = "dask"
+
+    def __init__(self, address):
+        from distributed import Client
+
+        self._own = True
+        if isinstance(address, Client):
+            self.client, self._own = address, False
+        else:
+            self.client = Client(address)
+        info = self.client.scheduler_info()
+        workers = info.get("workers", {})
+        self.n_workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()) or len(workers) or 1)
+
+    def run(self, items):
+        from distributed import as_completed
+
+        items = iter(items)
+        window = 2 * self.n_workers
+        ac = as_completed()
+        ids: dict = {}
+
+        def submit_one():
+            try:
+                tid, func, spec, upstream = next(items)
+            except StopIteration:
+                return False
+            fut = self.client.submit(execute_task, func, spec, upstream, pure=False, key=f"juggle-{tid}-{time.time_ns()}")
+            ids[fut.key] = tid
+            ac.add(fut)
+            return True
+
+        n = 0
+        while n < window and submit_one():
+            n += 1
+        for fut in ac:
+            tid = ids.pop(fut.key)
+            try:
+                res = fut.result()
+            except Exception as exc:  # KilledWorker etc.: not cached
+                res = {"status": "crashed", "error": f"dask worker failed: {type(exc).__name__}: {exc}"}
+            fut.release()
+            yield tid, res
+            submit_one()
+
+    def close(self):
+        if self._own:
+            self.client.close()
+
+
+def make_executor(jobs: int | None = None, scheduler=None):
+    """``scheduler`` (address/Client) → Dask; ``jobs == 1`` → serial; else a local process pool."""
+    if scheduler is not None:
+        return DaskExecutor(scheduler)
+    if jobs == 1:
+        return SerialExecutor()
+    return LocalProcessExecutor(jobs)
+
+
+# --------------------------------------------------------------------------- the runner
+
+
+class Runner:
+    """Plan and run a task graph with caching under ``deriv/cache``.
+
+    Parameters
+    ----------
+    tasks : list of Task
+        In any order; dependencies must be in the list.
+    deriv : path
+        The derivatives directory (created).
+    protect : list of paths
+        Directories that must never be written to (STUDY); any attempt is a bug
+        and raises.
+    """
+
+    def __init__(self, tasks: list[Task], deriv: str | os.PathLike, protect: Iterable = (),
+                 retry_failed: bool = False, rehash: bool = False, progress: bool = True):
+        self.deriv = Path(deriv).resolve()
+        self.cache = self.deriv / CACHE_DIRNAME
+        self.protect = [Path(p).resolve() for p in protect]
+        for p in self.protect:
+            if self.deriv == p or p in self.deriv.parents:
+                raise ValueError(f"the output directory {self.deriv} is inside the study {p}; "
+                                 "STUDY is read-only: choose --out outside it")
+        self.retry_failed = retry_failed
+        self.progress = progress
+        self.hasher = FileHasher(self.cache / HASH_INDEX, rehash=rehash)
+        self.states: dict[str, TaskState] = {}
+        for t in tasks:
+            if t.id in self.states:
+                raise ValueError(f"duplicate task {t.id}")
+            self.states[t.id] = TaskState(t)
+        for s in self.states.values():
+            for d in s.task.deps:
+                if d not in self.states:
+                    raise ValueError(f"task {s.task.id} depends on unknown task {d}")
+        self.order = self._toposort()
+
+    # ---------------------------------------------------------------- graph
+    def _toposort(self) -> list[str]:
+        order, mark = [], {}
+
+        def visit(tid, stack=()):
+            m = mark.get(tid)
+            if m == 2:
+                return
+            if m == 1:
+                raise ValueError(f"dependency cycle through {tid}")
+            mark[tid] = 1
+            for d in self.states[tid].task.deps:
+                visit(d)
+            mark[tid] = 2
+            order.append(tid)
+
+        for tid in self.states:
+            visit(tid)
+        return order
+
+    def _entry_dir(self, task: Task) -> Path:
+        return self.cache / task.stage / task.unit
+
+    def _read_manifest(self, task: Task) -> dict | None:
+        p = self._entry_dir(task) / MANIFEST
+        try:
+            return json.loads(p.read_text())
+        except (OSError, ValueError):
+            return None
+
+    # ---------------------------------------------------------------- planning
+    def plan(self) -> list[TaskState]:
+        """Compute every task's key and decide cached vs to-compute (with the reason)."""
+        will_run: set[str] = set()
+        for tid in self.order:
+            st = self.states[tid]
+            t = st.task
+            inputs = {}
+            for p in t.inputs:
+                p = Path(p)
+                try:
+                    inputs[str(p)] = self.hasher(p)
+                except FileNotFoundError:
+                    inputs[str(p)] = "<missing>"
+            comps = {
+                "stage": t.stage, "unit": t.unit,
+                "code": code_version(t.code) if t.code else "",
+                "config": {k: t.config[k] for k in sorted(t.config)},
+                "inputs": inputs,
+                "deps": {d: self.states[d].key for d in t.deps},
+                "spec": _spec_fingerprint(t.spec),
+            }
+            st.components = comps
+            st.key = sha256_bytes(canonical_json(comps).encode())
+            old = self._read_manifest(t)
+            ok_files = old is not None and old.get("key") == st.key and self._entry_complete(t, old)
+            if ok_files and old.get("status") == "failed" and self.retry_failed:
+                ok_files = False
+            upstream_runs = [d for d in t.deps if d in will_run]
+            if ok_files and upstream_runs:
+                ok_files = False
+            if ok_files:
+                st.status = "cached"
+                st.reason = "up to date" + (" (failed before)" if old.get("status") == "failed" else "")
+                st.error = old.get("error", "")
+                st.summary = old.get("summary", {})
+                st.elapsed_s = old.get("elapsed_s", 0.0)
+                st.cached_status = old.get("status")
+            else:
+                st.status = "pending"
+                if old is not None and old.get("key") == st.key and upstream_runs:
+                    st.reason = f"upstream to be recomputed: {upstream_runs[0]}" + (
+                        f" (+{len(upstream_runs) - 1} more)" if len(upstream_runs) > 1 else "")
+                else:
+                    st.reason = _diff_reason(old, comps, old.get("status") if old else None)
+                will_run.add(tid)
+        self.hasher.save()
+        return [self.states[t] for t in self.order]
+
+    def _entry_complete(self, task: Task, manifest: dict) -> bool:
+        d = self._entry_dir(task)
+        for rel, digest in manifest.get("files", {}).items():
+            if not (d / "files" / rel).is_file():
+                return False
+        return True
+
+    # ---------------------------------------------------------------- results
+    def load_result(self, tid: str) -> dict:
+        st = self.states[tid]
+        if st.result is not None:
+            return st.result
+        m = self._read_manifest(st.task) or {}
+        d = self._entry_dir(st.task) / "files"
+        st.result = {rel: (d / rel).read_bytes() for rel in m.get("files", {})}
+        return st.result
+
+    def _final_status(self, st: TaskState) -> str:
+        if st.status == "cached":
+            return getattr(st, "cached_status", "ok")
+        return st.status
+
+    def _upstream(self, st: TaskState) -> tuple[dict, str | None]:
+        """Upstream payload for a task, or the error if a required dep failed."""
+        up = {}
+        for d in st.task.deps:
+            ds = self.states[d]
+            status = self._final_status(ds)
+            if status == "ok":
+                up[d] = {"status": "ok", "result": self.load_result(d), "summary": ds.summary}
+            else:
+                if d in st.task.required_deps():
+                    return {}, f"upstream {d} failed: {ds.error}"
+                up[d] = {"status": "failed", "error": ds.error, "summary": ds.summary}
+        return up, None
+
+    def _store(self, st: TaskState, outcome: dict):
+        """Write a finished task's files then its manifest (atomically, manifest last)."""
+        t = st.task
+        self._check_not_protected(self._entry_dir(t))
+        d = self._entry_dir(t)
+        files = {}
+        if outcome["status"] == "ok":
+            for rel, data in sorted(outcome["result"].items()):
+                _check_rel(rel)
+                atomic_write_bytes(d / "files" / rel, data)
+                files[rel] = sha256_bytes(data)
+        manifest = {
+            "key": st.key, "status": outcome["status"], "task": t.id,
+            "error": outcome.get("error", ""), "summary": outcome.get("summary", {}),
+            "elapsed_s": round(float(outcome.get("elapsed_s", 0.0)), 4), "files": files,
+            **{k: st.components[k] for k in ("code", "config", "inputs", "deps", "spec")},
+        }
+        atomic_write_text(d / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True, default=_json_default))
+        st.status = outcome["status"]
+        st.error = outcome.get("error", "")
+        st.summary = outcome.get("summary", {})
+        st.elapsed_s = float(outcome.get("elapsed_s", 0.0))
+        st.result = outcome.get("result") if st.status == "ok" else None
+
+    def _check_not_protected(self, path: Path):
+        path = Path(path).resolve()
+        for p in self.protect:
+            if path == p or p in path.parents:
+                raise RuntimeError(f"refusing to write {path}: inside the read-only study {p}")
+
+    def publish(self, st: TaskState):
+        """Copy a published task's files into DERIV when absent or different."""
+        if not st.task.publish or self._final_status(st) != "ok":
+            return
+        for rel, data in sorted(self.load_result(st.task.id).items()):
+            target = self.deriv / rel
+            self._check_not_protected(target)
+            if target.is_file() and target.stat().st_size == len(data) and target.read_bytes() == data:
+                continue
+            atomic_write_bytes(target, data)
+
+    # ---------------------------------------------------------------- run
+    def run(self, executor=None, on_event: Callable | None = None) -> dict:
+        """Plan, then run everything not cached. Returns a summary dict.
+
+        Remote tasks (``task.remote``) go to ``executor`` (default serial) in
+        dependency waves; the others run here, in dependency order.
+        """
+        self.plan()
+        executor = executor or SerialExecutor()
+        t0 = time.perf_counter()
+        bars = _Progress(self, enabled=self.progress)
+        try:
+            pending = [tid for tid in self.order if self.states[tid].status == "pending"]
+            done: set[str] = {tid for tid in self.order if self.states[tid].status == "cached"}
+            while pending:
+                # tasks whose deps are all settled
+                ready = [tid for tid in pending if all(d in done for d in self.states[tid].task.deps)]
+                if not ready:
+                    raise RuntimeError(f"scheduling deadlock; pending {pending[:5]}")
+                remote = [tid for tid in ready if self.states[tid].task.remote]
+                local = [tid for tid in ready if not self.states[tid].task.remote]
+                if remote:
+                    self._run_remote(remote, executor, bars, on_event)
+                    done.update(remote)
+                    pending = [p for p in pending if p not in set(remote)]
+                    continue
+                tid = local[0]
+                st = self.states[tid]
+                bars.stage(st.task.stage)
+                up, err = self._upstream(st)
+                if err:
+                    outcome = {"status": "failed", "error": err}
+                else:
+                    log.info("run %s (%s)", tid, st.reason)
+                    outcome = execute_task(st.task.func, st.task.spec, up)
+                self._finish(st, outcome, bars, on_event)
+                done.add(tid)
+                pending.remove(tid)
+            for tid in self.order:
+                self.publish(self.states[tid])
+        finally:
+            bars.close()
+            if executor is not None:
+                pass
+        return self.summary(time.perf_counter() - t0)
+
+    def _run_remote(self, tids, executor, bars, on_event):
+        def items():
+            for tid in tids:
+                st = self.states[tid]
+                up, err = self._upstream(st)
+                if err:
+                    self._finish(st, {"status": "failed", "error": err}, bars, on_event)
+                    continue
+                log.info("submit %s (%s)", tid, st.reason)
+                bars.stage(st.task.stage)
+                yield tid, st.task.func, st.task.spec, up
+
+        for tid, outcome in executor.run(items()):
+            self._finish(self.states[tid], outcome, bars, on_event)
+
+    def _finish(self, st: TaskState, outcome: dict, bars, on_event):
+        if outcome["status"] == "crashed":  # not cached: the next run retries
+            st.status, st.error = "failed", outcome["error"]
+            st.crashed = True
+        else:
+            self._store(st, outcome)
+        if st.status == "failed":
+            log.error("FAILED %s: %s", st.task.id, st.error)
+            tb = outcome.get("traceback")
+            if tb:
+                log.debug("%s", tb)
+        else:
+            log.info("done %s in %.2f s", st.task.id, st.elapsed_s)
+        bars.update(st)
+        if on_event:
+            on_event(st)
+
+    def summary(self, wall_s: float = 0.0) -> dict:
+        by = {}
+        for st in self.states.values():
+            key = (st.task.stage, "cached" if st.status == "cached" else "computed")
+            by[key] = by.get(key, 0) + 1
+        failed = [st for st in self.states.values() if self._final_status(st) == "failed"]
+        computed = [st for st in self.states.values() if st.status != "cached"]
+        return {"wall_s": wall_s, "n_tasks": len(self.states), "n_computed": len(computed),
+                "n_cached": len(self.states) - len(computed), "failed": failed, "by_stage": by}
+
+
+def _spec_fingerprint(spec: dict) -> str:
+    try:
+        return sha256_bytes(canonical_json(spec).encode())[:16]
+    except TypeError:
+        return "<opaque>"
+
+
+def _check_rel(rel: str):
+    p = Path(rel)
+    if p.is_absolute() or ".." in p.parts:
+        raise ValueError(f"task output path {rel!r} must be relative, inside DERIV")
+
+
+class _Progress:
+    """tqdm bars on stderr: per stage, done / failed / left, current stage."""
+
+    def __init__(self, runner: Runner, enabled: bool = True):
+        self.enabled = enabled
+        self.bar = None
+        if not enabled:
+            return
+        from tqdm.auto import tqdm
+
+        todo = [s for s in runner.states.values() if s.status == "pending"]
+        self.total = len(todo)
+        self.failed = 0
+        self.done = 0
+        self.bar = tqdm(total=self.total, file=sys.stderr, unit="task", dynamic_ncols=True,
+                        desc="juggle run", disable=self.total == 0, leave=True)
+        self.cur = ""
+
+    def stage(self, name):
+        if self.bar is not None and name != self.cur:
+            self.cur = name
+            self._post()
+
+    def _post(self):
+        self.bar.set_postfix_str(f"stage={self.cur} done={self.done} failed={self.failed} "
+                                 f"left={self.total - self.done - self.failed}", refresh=False)
+
+    def update(self, st):
+        if self.bar is None:
+            return
+        if st.status == "failed":
+            self.failed += 1
+        else:
+            self.done += 1
+        self.cur = st.task.stage
+        self._post()
+        self.bar.update(1)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
