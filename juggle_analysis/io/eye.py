@@ -1,0 +1,111 @@
+"""Eye-tracker pupil files ``*_eye.tsv`` and metronome ``*_events.tsv`` (SPEC §3)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .data import EyeData, EyeSide
+from .errors import RecordingFormatError
+
+EYE_COLUMNS = ["frame", "time_s", "left_x", "left_y", "left_valid", "right_x", "right_y", "right_valid"]
+EVENT_COLUMNS = ["onset_s", "type"]
+EVENT_TYPES = {"beep"}
+
+
+def _read_table(path: Path, columns: list[str], dtypes: dict) -> pd.DataFrame:
+    if not path.is_file():
+        raise RecordingFormatError(path, "no such file")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            header = fh.readline().rstrip("\r\n").split("\t")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordingFormatError(path, f"cannot read file ({exc})") from None
+    if header != columns:
+        raise RecordingFormatError(path, f"columns are {header}, expected {columns}")
+    try:
+        df = pd.read_csv(path, sep="\t", dtype=dtypes, keep_default_na=False, na_values=[""], engine="c")
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise RecordingFormatError(path, f"malformed rows ({str(exc).splitlines()[0]})") from None
+    # pandas fills short rows with NaN: detect ragged rows from the raw text.
+    with open(path, encoding="utf-8") as fh:
+        counts = np.array([ln.rstrip("\r\n").count("\t") for ln in fh if ln.strip()], dtype=np.int64)
+    bad = np.flatnonzero(counts != len(columns) - 1)
+    if bad.size:
+        raise RecordingFormatError(path, f"line {int(bad[0]) + 1}: ragged row with {int(counts[bad[0]]) + 1} cells, "
+                                         f"expected {len(columns)}")
+    return df
+
+
+def read_eye(path: str | os.PathLike, rate_hz: float | None = None) -> EyeData:
+    """Read ``*_eye.tsv``: pupil centres (pixels), NaN where ``*_valid`` is 0.
+
+    ``rate_hz`` (the sidecar's ``eye_rate_hz``), when given, is checked against
+    the sample times (within 1 %).
+    """
+    path = Path(path)
+    num = {c: np.float64 for c in EYE_COLUMNS}
+    df = _read_table(path, EYE_COLUMNS, num)
+    for col in ("frame", "time_s", "left_valid", "right_valid"):
+        if df[col].isna().any():
+            i = int(np.flatnonzero(df[col].isna().to_numpy())[0])
+            raise RecordingFormatError(path, f"line {i + 2}: empty {col}")
+    frame = df["frame"].to_numpy()
+    if not np.array_equal(frame, np.arange(len(df))):
+        raise RecordingFormatError(path, "the frame column must count 0, 1, 2, … without gaps")
+    t = df["time_s"].to_numpy()
+    if len(t) > 1 and not (np.diff(t) > 0).all():
+        i = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        raise RecordingFormatError(path, f"line {i + 3}: time_s does not increase")
+    sides = {}
+    for side in ("left", "right"):
+        valid = df[f"{side}_valid"].to_numpy()
+        if not np.isin(valid, (0, 1)).all():
+            raise RecordingFormatError(path, f"{side}_valid must be 0 or 1")
+        x, y = df[f"{side}_x"].to_numpy(), df[f"{side}_y"].to_numpy()
+        missing = (np.isnan(x) | np.isnan(y)) & (valid == 1)
+        if missing.any():
+            i = int(np.flatnonzero(missing)[0])
+            raise RecordingFormatError(path, f"line {i + 2}: {side} eye is valid but has no pupil position")
+        sides[side] = EyeSide(x=x.copy(), y=y.copy(), valid=valid == 1)
+    if rate_hz is not None and len(t) > 1:
+        measured = (len(t) - 1) / (t[-1] - t[0])
+        if abs(measured - rate_hz) > 0.01 * rate_hz:
+            raise RecordingFormatError(path, f"sample times give {measured:.3f} Hz but the sidecar says {rate_hz:g} Hz")
+    return EyeData(time_s=t, left=sides["left"], right=sides["right"], frame=frame.astype(np.int64))
+
+
+def write_eye(path: str | os.PathLike, data: EyeData) -> None:
+    """Write ``*_eye.tsv`` (pixels with 4 decimals; x, y empty where invalid)."""
+    cols = {"frame": data.frame, "time_s": data.time_s}
+    for side in ("left", "right"):
+        s = data.eye(side)
+        cols[f"{side}_x"] = np.where(s.valid, s.x, np.nan)
+        cols[f"{side}_y"] = np.where(s.valid, s.y, np.nan)
+        cols[f"{side}_valid"] = s.valid.astype(np.int64)
+    df = pd.DataFrame(cols)
+    df["time_s"] = df["time_s"].map("{:.6f}".format)
+    df.to_csv(path, sep="\t", index=False, float_format="%.4f", na_rep="", lineterminator="\n")
+
+
+def read_events(path: str | os.PathLike) -> pd.DataFrame:
+    """Read ``*_events.tsv`` (``onset_s`` on the Optotrak clock, ``type``)."""
+    path = Path(path)
+    df = _read_table(path, EVENT_COLUMNS, {"onset_s": np.float64, "type": str})
+    if df["onset_s"].isna().any():
+        raise RecordingFormatError(path, "empty onset_s")
+    unknown = sorted(set(df["type"].astype(str)) - EVENT_TYPES)
+    if unknown:
+        raise RecordingFormatError(path, f"unknown event type(s) {unknown}; known: {sorted(EVENT_TYPES)}")
+    if len(df) > 1 and not (np.diff(df["onset_s"].to_numpy()) >= 0).all():
+        raise RecordingFormatError(path, "onset_s is not sorted")
+    return df.astype({"type": str})
+
+
+def write_events(path: str | os.PathLike, events: pd.DataFrame) -> None:
+    """Write ``*_events.tsv``."""
+    df = pd.DataFrame({"onset_s": events["onset_s"].map("{:.6f}".format), "type": events["type"].astype(str)})
+    df.to_csv(path, sep="\t", index=False, lineterminator="\n")
