@@ -1,0 +1,217 @@
+"""The ``juggle`` command line (SPEC §7): ``run``, ``validate``, ``demo``, plus ``synth`` and ``report``.
+
+``synth`` (``synthetic.cli.synth``) and ``report`` (``reports.cli.report``) are
+imported lazily, so that ``juggle --help`` works without them and a missing
+one says clearly that it is not available yet.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+import click
+
+LAZY = {
+    "synth": ("synthetic.cli", "synth", "writes a synthetic study (SPEC §7)"),
+    "report": ("reports.cli", "report", "regenerates tables, figures and report.html from DERIV"),
+}
+
+
+def _version() -> str:
+    from juggle_analysis import __version__
+
+    return __version__
+
+
+def _unavailable(name: str, module: str, attr: str, why: str, help_: str) -> click.Command:
+    @click.command(name=name, help=f"{help_} [NOT AVAILABLE YET: {module}.{attr} has not landed]",
+                   context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
+                                     "help_option_names": []})
+    @click.pass_context
+    def cmd(ctx):
+        click.echo(f"juggle {name}: not available yet — {module}.{attr} could not be imported ({why}).", err=True)
+        ctx.exit(2)
+
+    return cmd
+
+
+class JuggleGroup(click.Group):
+    """A click group that resolves ``synth`` and ``report`` on first use."""
+
+    def list_commands(self, ctx):
+        return sorted(set(super().list_commands(ctx)) | set(LAZY))
+
+    def get_command(self, ctx, name):
+        if name in LAZY:
+            module, attr, help_ = LAZY[name]
+            import importlib
+
+            try:
+                mod = importlib.import_module(module)
+                cmd = getattr(mod, attr)
+            except ImportError as exc:
+                if exc.name is not None and not module.startswith(exc.name) and exc.name not in module:
+                    raise  # a real missing dependency inside the module: do not hide it
+                return _unavailable(name, module, attr, str(exc), help_)
+            except AttributeError as exc:
+                return _unavailable(name, module, attr, str(exc), help_)
+            return cmd
+        return super().get_command(ctx, name)
+
+
+def _print_version(ctx, param, value):
+    if value and not ctx.resilient_parsing:
+        click.echo(f"juggle {_version()}")
+        ctx.exit(0)
+
+
+@click.group(cls=JuggleGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--version", is_flag=True, expose_value=False, is_eager=True, callback=_print_version,
+              help="Show the version (juggle_analysis.__version__) and exit.")
+def main():
+    """juggle-analysis: bimanual impact juggling (Ronsse thesis, Chapter 8 + Appendix C).
+
+    \b
+    Typical use:
+      juggle synth STUDY --subjects 3 --sessions 1 --block-s 30
+      juggle run STUDY --out DERIV --jobs 4
+      juggle validate STUDY DERIV
+      juggle demo --out /tmp/juggle-demo
+    """
+
+
+def default_deriv(study: Path) -> Path:
+    """Default output folder: ``<STUDY>-derivatives`` beside the study (STUDY itself is read-only)."""
+    study = Path(study).resolve()
+    return study.parent / f"{study.name}-derivatives"
+
+
+def _setup_logging(deriv: Path, name: str, verbose: bool) -> Path:
+    deriv.mkdir(parents=True, exist_ok=True)
+    logfile = deriv / name
+    root = logging.getLogger("juggle")
+    root.setLevel(logging.DEBUG)
+    for h in list(root.handlers):
+        root.removeHandler(h)
+        h.close()
+    fh = logging.FileHandler(logfile, mode="a", encoding="utf-8")
+    fh.setLevel(logging.DEBUG)
+    fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    root.addHandler(fh)
+    if verbose:
+        sh = logging.StreamHandler(sys.stderr)
+        sh.setLevel(logging.INFO)
+        sh.setFormatter(logging.Formatter("%(levelname)s: %(message)s"))
+        root.addHandler(sh)
+    root.propagate = False
+    return logfile
+
+
+@main.command()
+@click.argument("study", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--out", "deriv", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Derivatives folder (default: STUDY-derivatives beside the study; never inside STUDY).")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="TOML file of analysis settings on top of pipelines/chapter8.toml (see --show-config).")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
+              help="Parallel local worker processes for the per-session/per-recording work (default: CPU cores).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Send the per-recording work to this Dask distributed scheduler (e.g. tcp://host:8786).")
+@click.option("--dry-run", is_flag=True, help="List what would be computed and why, compute nothing.")
+@click.option("--retry-failed", is_flag=True, help="Recompute failed tasks even when their inputs are unchanged.")
+@click.option("--rehash", is_flag=True, help="Re-read every input file for its checksum (ignore the size/mtime memo).")
+@click.option("--no-progress", is_flag=True, help="No progress bars.")
+@click.option("--show-config", is_flag=True, help="Print every configuration key with its documentation and value, then exit.")
+@click.option("-v", "--verbose", is_flag=True, help="Also log to the terminal.")
+def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehash, no_progress, show_config, verbose):
+    """Run the whole analysis of STUDY into DERIV (cached; SPEC §6)."""
+    from . import config as C
+    from .stages import build_pipeline, run_pipeline
+
+    try:
+        cfg = C.load_config(config_file)
+    except C.ConfigError as exc:
+        raise click.ClickException(str(exc)) from None
+    if show_config:
+        for sec, keys in C.SCHEMA.items():
+            click.echo(f"[{sec}]")
+            for k, spec in keys.items():
+                click.echo(f"  {k} = {cfg.values[f'{sec}.{k}']!r}\n      {spec.doc}")
+        return
+    deriv = (deriv or default_deriv(study)).resolve()
+    study = study.resolve()
+    if deriv == study or study in deriv.parents:
+        raise click.ClickException(f"--out {deriv} is inside the study {study}: STUDY is read-only")
+    logfile = _setup_logging(deriv, "juggle_run.log", verbose)
+    log = logging.getLogger("juggle.cli")
+    log.info("juggle %s run %s --out %s (config %s, jobs %s, scheduler %s)", _version(), study, deriv,
+             cfg.source, jobs, scheduler)
+    try:
+        pipe = build_pipeline(study, deriv, cfg)
+    except Exception as exc:  # a study that cannot be indexed at all
+        log.exception("cannot build the pipeline")
+        raise click.ClickException(f"{exc}") from None
+    if dry_run:
+        runner = pipe.runner(retry_failed=retry_failed, rehash=rehash, progress=False)
+        plan = runner.plan()
+        todo = [st for st in plan if st.status != "cached"]
+        click.echo(f"{len(todo)} of {len(plan)} tasks would be computed:")
+        for st in todo:
+            click.echo(f"  {st.task.id:60s} {st.reason}")
+        if not todo:
+            click.echo("  (nothing: everything is up to date)")
+        return
+    t0 = time.perf_counter()
+    summary = run_pipeline(pipe, jobs=jobs, scheduler=scheduler, retry_failed=retry_failed, rehash=rehash,
+                           progress=not no_progress)
+    wall = time.perf_counter() - t0
+    click.echo(pipe.format_summary(summary, wall, logfile))
+    if summary["failed"]:
+        sys.exit(1)
+
+
+@main.command()
+@click.argument("study", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.argument("deriv", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option("--out", "out_csv", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Where to write the table (default DERIV/validation.csv).")
+def validate(study, deriv, out_csv):
+    """Compare DERIV with STUDY/truth/; print and write validation.csv; exit 0 only when all pass."""
+    from .validate import format_table, validate_derivatives
+
+    try:
+        table = validate_derivatives(study, deriv, out_csv=out_csv)
+    except (FileNotFoundError, ValueError) as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo(format_table(table))
+    n_fail = int((~table["pass"]).sum())
+    click.echo(f"\nvalidation: {len(table) - n_fail} of {len(table)} checks pass → "
+               f"{'PASS' if n_fail == 0 else 'FAIL'} (written to {out_csv or Path(deriv) / 'validation.csv'})")
+    sys.exit(0 if n_fail == 0 else 1)
+
+
+@main.command()
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Folder for the demo (default: ./juggle-demo). Holds study/ and derivatives/.")
+@click.option("--subjects", type=click.IntRange(min=1), default=3, show_default=True)
+@click.option("--sessions", type=click.IntRange(min=1), default=1, show_default=True)
+@click.option("--block-s", type=click.FloatRange(min=5), default=30.0, show_default=True,
+              help="Length of each block half (s); the thesis used 120.")
+@click.option("--seed", type=int, default=1, show_default=True)
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None)
+@click.option("--no-progress", is_flag=True)
+def demo(out_dir, subjects, sessions, block_s, seed, jobs, no_progress):
+    """Small synthetic study → run → report → validate, on the embedded defaults."""
+    from .demo import run_demo
+
+    code = run_demo(out_dir or Path("juggle-demo"), subjects=subjects, sessions=sessions, block_s=block_s,
+                    seed=seed, jobs=jobs, progress=not no_progress)
+    sys.exit(code)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
