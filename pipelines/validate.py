@@ -1,0 +1,258 @@
+"""``juggle validate STUDY DERIV``: compare the derivatives with ``STUDY/truth/`` (synthetic studies).
+
+Every check is one row of :data:`TOLERANCES` (metric, comparison, tolerance,
+source issue). The table printed and written to ``DERIV/validation.csv`` has
+the columns ``metric, unit, tolerance, observed, n, pass, source, note``.
+
+Matching (a documented choice): per juggling recording, a detected impact and
+a true impact are paired when each is the other's nearest neighbour in time
+and they are less than ``MATCH_WINDOW_S`` apart. The "truth steady-state
+impacts" are the rows of ``truth/<stem>_cycles.tsv`` with ``steady_state``.
+
+* recall = matched steady-state truth impacts / all steady-state truth impacts;
+* precision = detections matched to a steady-state truth impact / (those +
+  unmatched detections lying inside a steady-state stretch, i.e. between two
+  successive steady-state truth impacts);
+* timing, arm attribution and the per-impact / per-cycle errors are over the
+  matched steady-state impacts (per-cycle metrics over those the pipeline
+  also selected); errors are absolute, or relative to |truth| where the
+  tolerance is a percentage; the statistic is the 95th percentile (p95) unless
+  the metric name says otherwise;
+* selection: kept = steady-state truth cycles the pipeline selected (an
+  undetected one counts as not kept); non-steady = selected cycles that are not
+  steady-state in truth (or match no true impact).
+"""
+
+from __future__ import annotations
+
+import json
+import operator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+MATCH_WINDOW_S = 0.020  # pairing window for detected ↔ true impacts (s); ≪ the shortest flight (0.4 s)
+
+
+@dataclass(frozen=True)
+class Tol:
+    metric: str
+    op: str  # "<=" or ">="
+    tolerance: float
+    unit: str
+    source: str
+    note: str = ""
+
+
+_ISSUE5 = "issue 5 (per-recording analysis)"
+_ISSUE4 = "issue 4 (gaze)"
+
+#: The tolerances, in one place, with their source.
+TOLERANCES: list[Tol] = [
+    Tol("impacts.recall", ">=", 99.0, "%", _ISSUE5, "steady-state truth impacts detected"),
+    Tol("impacts.precision", ">=", 99.0, "%", _ISSUE5, "detections in steady-state stretches that are true impacts"),
+    Tol("impacts.timing_median_ms", "<=", 1.0, "ms", _ISSUE5, "median |t_detected − t_true|"),
+    Tol("impacts.timing_p99_ms", "<=", 3.0, "ms", _ISSUE5, "99th percentile |t_detected − t_true|"),
+    Tol("impacts.arm_attribution", ">=", 100.0, "%", _ISSUE5, "matched impacts attributed to the right arm"),
+    Tol("impact.theta_p95_deg", "<=", 0.3, "°", _ISSUE5, "|θ| at impact"),
+    Tol("impact.r_p95_mm", "<=", 5.0, "mm", _ISSUE5, "radial distance at impact"),
+    Tol("impact.flight_time_p95_ms", "<=", 2.0, "ms", _ISSUE5, "flight time t_k − t_{k−1}"),
+    Tol("impact.arm_speed_p95_pct", "<=", 3.0, "%", _ISSUE5, "arm speed at impact, relative"),
+    Tol("cycle.energy_p95_pct", "<=", 1.0, "%", _ISSUE5, "mid-flight energy, relative"),
+    Tol("cycle.sync_index_p95", "<=", 0.05, "", _ISSUE5, "synchronisation index, absolute"),
+    Tol("cycle.activity_p95_pp", "<=", 5.0, "pp", _ISSUE5, "activity period, percentage points"),
+    Tol("cycle.sq_velocity_p95_pct", "<=", 5.0, "%", _ISSUE5, "mean squared arm velocity, relative"),
+    Tol("selection.kept_steady_pct", ">=", 95.0, "%", _ISSUE5, "steady-state truth cycles selected"),
+    Tol("selection.selected_nonsteady_pct", "<=", 1.0, "%", _ISSUE5, "selected cycles not steady-state in truth"),
+    Tol("calibration.A_gain_max_rel_pct", "<=", 3.0, "%", _ISSUE4,
+        "max over subject × session × calibration × eye of ‖A_fit − A_true‖_F / ‖A_true‖_F on the 2×2 gain block"),
+]
+
+_OPS = {"<=": operator.le, ">=": operator.ge}
+
+# cycle columns: (metric, derived/truth column, kind, scale)
+_PER_IMPACT = [
+    ("impact.theta_p95_deg", "theta_impact_deg", "abs", 1.0),
+    ("impact.r_p95_mm", "r_impact_m", "abs", 1000.0),
+    ("impact.flight_time_p95_ms", "flight_time_s", "abs", 1000.0),
+    ("impact.arm_speed_p95_pct", "arm_velocity_impact_dps", "rel", 100.0),
+]
+_PER_CYCLE = [
+    ("cycle.energy_p95_pct", "energy_midflight_m2s2", "rel", 100.0),
+    ("cycle.sync_index_p95", "sync_index", "abs", 1.0),
+    ("cycle.activity_p95_pp", "activity_period_pct", "abs", 1.0),
+    ("cycle.sq_velocity_p95_pct", "arm_sq_velocity_dps2", "rel", 100.0),
+]
+
+
+def match_times(detected: np.ndarray, truth: np.ndarray, window: float = MATCH_WINDOW_S) -> list[tuple[int, int]]:
+    """Mutual-nearest-neighbour pairs (i_detected, j_truth) closer than ``window`` (s)."""
+    detected = np.asarray(detected, float)
+    truth = np.asarray(truth, float)
+    if detected.size == 0 or truth.size == 0:
+        return []
+    od, ot = np.argsort(detected, kind="stable"), np.argsort(truth, kind="stable")
+    d, t = detected[od], truth[ot]
+
+    def nearest(a, b):
+        k = np.clip(np.searchsorted(b, a), 1, len(b) - 1) if len(b) > 1 else np.zeros(len(a), int)
+        if len(b) > 1:
+            left = k - 1
+            k = np.where(np.abs(a - b[left]) <= np.abs(a - b[k]), left, k)
+        return k
+
+    nd = nearest(d, t)  # for each detection, nearest truth
+    nt = nearest(t, d)
+    pairs = []
+    for i, j in enumerate(nd):
+        if nt[j] == i and abs(d[i] - t[j]) < window:
+            pairs.append((int(od[i]), int(ot[j])))
+    return pairs
+
+
+def _stem(subject, session, run) -> str:
+    return f"sub-{subject}_ses-{session}_task-juggle_run-{int(run):02d}"
+
+
+def _p(x, q):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return (float(np.percentile(x, q)), int(x.size)) if x.size else (float("nan"), 0)
+
+
+def _read_truth_cycles(truth: Path, stem: str) -> pd.DataFrame | None:
+    p = truth / f"{stem}_cycles.tsv"
+    if not p.is_file():
+        return None
+    df = pd.read_csv(p, sep="\t")
+    if df["steady_state"].dtype != bool:
+        df["steady_state"] = df["steady_state"].astype(str).str.lower().isin(["true", "1"])
+    return df
+
+
+def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
+    """Observed values (metric → (value, n)) for the impact, cycle and selection checks."""
+    truth = Path(study) / "truth"
+    cyc = pd.read_parquet(Path(deriv) / "cycles.parquet")
+    cyc["subject"] = cyc["subject"].astype(str)
+    cyc["session"] = cyc["session"].astype(str)
+    stems = sorted(p.name[: -len("_cycles.tsv")] for p in truth.glob("*task-juggle*_cycles.tsv"))
+    if not stems:
+        raise FileNotFoundError(f"{truth}: no truth/<stem>_cycles.tsv files (is this a synthetic study?)")
+    dt, arm_ok, ss_total, ss_matched, fp = [], [], 0, 0, 0
+    errs: dict[str, list] = {m: [] for m, *_ in _PER_IMPACT + _PER_CYCLE}
+    kept, sel_total, sel_nonsteady = 0, 0, 0
+    missing_recordings = []
+    groups = {(_stem(s, se, r)): g for (s, se, r), g in cyc.groupby(["subject", "session", "run"], sort=True)}
+    for stem in stems:
+        tc = _read_truth_cycles(truth, stem)
+        g = groups.get(stem)
+        steady = tc["steady_state"].to_numpy(bool)
+        ss_total += int(steady.sum())
+        if g is None:
+            missing_recordings.append(stem)
+            continue
+        g = g.sort_values("impact_time_s").reset_index(drop=True)
+        t_true = tc["impact_time_s"].to_numpy(float)
+        t_det = g["impact_time_s"].to_numpy(float)
+        pairs = match_times(t_det, t_true)
+        det_to_true = dict(pairs)
+        # steady stretches: between successive steady-state truth impacts
+        order = np.argsort(t_true)
+        ts, ss = t_true[order], steady[order]
+        stretches = [(ts[i], ts[i + 1]) for i in range(len(ts) - 1) if ss[i] and ss[i + 1]]
+        for i, j in pairs:
+            if steady[j]:
+                ss_matched += 1
+                dt.append(abs(t_det[i] - t_true[j]) * 1000.0)
+                arm_ok.append(str(g.at[i, "arm"]) == str(tc.at[j, "arm"]))
+                for m, col, kind, scale in _PER_IMPACT:
+                    a, b = float(g.at[i, col]), float(tc.at[j, col])
+                    errs[m].append(abs(a - b) * scale if kind == "abs" else abs(a - b) / abs(b) * scale if b else np.nan)
+                if bool(g.at[i, "selected"]):
+                    for m, col, kind, scale in _PER_CYCLE:
+                        a, b = float(g.at[i, col]), float(tc.at[j, col])
+                        errs[m].append(abs(a - b) * scale if kind == "abs" else abs(a - b) / abs(b) * scale if b else np.nan)
+                    kept += 1
+        for i in range(len(t_det)):
+            if i not in det_to_true and any(lo < t_det[i] < hi for lo, hi in stretches):
+                fp += 1
+        sel = g["selected"].to_numpy(bool)
+        sel_total += int(sel.sum())
+        for i in np.flatnonzero(sel):
+            j = det_to_true.get(int(i))
+            if j is None or not steady[j]:
+                sel_nonsteady += 1
+    obs: dict[str, tuple] = {}
+    obs["impacts.recall"] = (100.0 * ss_matched / ss_total if ss_total else float("nan"), ss_total)
+    obs["impacts.precision"] = (100.0 * ss_matched / (ss_matched + fp) if ss_matched + fp else float("nan"), ss_matched + fp)
+    dt_arr = np.asarray(dt)
+    obs["impacts.timing_median_ms"] = (float(np.median(dt_arr)) if dt_arr.size else float("nan"), dt_arr.size)
+    obs["impacts.timing_p99_ms"] = _p(dt_arr, 99)
+    obs["impacts.arm_attribution"] = (100.0 * float(np.mean(arm_ok)) if arm_ok else float("nan"), len(arm_ok))
+    for m in errs:
+        obs[m] = _p(errs[m], 95)
+    obs["selection.kept_steady_pct"] = (100.0 * kept / ss_total if ss_total else float("nan"), ss_total)
+    obs["selection.selected_nonsteady_pct"] = (100.0 * sel_nonsteady / sel_total if sel_total else float("nan"), sel_total)
+    notes = {}
+    if missing_recordings:
+        notes["impacts.recall"] = f"{len(missing_recordings)} recording(s) with no derived cycles: {missing_recordings[:3]}"
+    return obs, notes
+
+
+def compare_calibration(study: Path, deriv: Path) -> tuple[dict, dict]:
+    """Calibration gains A (C.17) against ``truth/subjects.json``."""
+    subj = json.loads((Path(study) / "truth" / "subjects.json").read_text())
+    cal_path = Path(deriv) / "calibration.csv"
+    if not cal_path.is_file():
+        return {"calibration.A_gain_max_rel_pct": (float("nan"), 0)}, {
+            "calibration.A_gain_max_rel_pct": "DERIV/calibration.csv missing"}
+    cal = pd.read_csv(cal_path, dtype={"subject": str, "session": str})
+    rel = []
+    for _, row in cal.iterrows():
+        a_true = np.asarray(subj[f"sub-{row['subject']}"]["eyes"][row["eye"]]["A"], float)
+        a_fit = np.array([[row["a11"], row["a12"], row["a13"]], [row["a21"], row["a22"], row["a23"]]], float)
+        g_t, g_f = a_true[:, :2], a_fit[:, :2]
+        rel.append(100.0 * np.linalg.norm(g_f - g_t) / np.linalg.norm(g_t))
+    rel = np.asarray(rel)
+    return {"calibration.A_gain_max_rel_pct": (float(np.max(rel)) if rel.size else float("nan"), rel.size)}, {}
+
+
+def validate_derivatives(study: str | Path, deriv: str | Path, out_csv: str | Path | None = None) -> pd.DataFrame:
+    """Run every check; write ``validation.csv`` (atomically) and return the table."""
+    from .runner import atomic_write_text
+
+    study, deriv = Path(study), Path(deriv)
+    if not (study / "truth").is_dir():
+        raise FileNotFoundError(f"{study}: no truth/ folder — validation needs a synthetic study")
+    for f in ("cycles.parquet",):
+        if not (deriv / f).is_file():
+            raise FileNotFoundError(f"{deriv}: no {f} — run `juggle run` first")
+    obs, notes = compare_impacts_and_cycles(study, deriv)
+    o2, n2 = compare_calibration(study, deriv)
+    obs.update(o2)
+    notes.update(n2)
+    rows = []
+    for t in TOLERANCES:
+        val, n = obs.get(t.metric, (float("nan"), 0))
+        ok = bool(np.isfinite(val) and _OPS[t.op](val, t.tolerance))
+        note = notes.get(t.metric, t.note) if n else (notes.get(t.metric) or "no data to compare")
+        rows.append({"metric": t.metric, "unit": t.unit, "tolerance": f"{t.op} {t.tolerance:g}",
+                     "observed": val, "n": n, "pass": ok, "source": t.source, "note": note})
+    table = pd.DataFrame(rows)
+    out = Path(out_csv) if out_csv else deriv / "validation.csv"
+    atomic_write_text(out, table.to_csv(index=False))
+    return table
+
+
+def format_table(table: pd.DataFrame) -> str:
+    """A fixed-width terminal table: metric, tolerance, observed, n, PASS/FAIL."""
+    w = max(len(m) for m in table["metric"]) + 2
+    lines = [f"{'metric':{w}s}{'tolerance':>14s}{'observed':>12s}{'n':>8s}  result", "-" * (w + 42)]
+    for _, r in table.iterrows():
+        tol = f"{r['tolerance']} {r['unit']}".strip()
+        obs = "n/a" if not np.isfinite(r["observed"]) else f"{r['observed']:.4g}"
+        lines.append(f"{r['metric']:{w}s}{tol:>14s}{obs:>12s}{int(r['n']):>8d}  {'pass' if r['pass'] else 'FAIL'}")
+    return "\n".join(lines)
