@@ -109,7 +109,7 @@ def read_ndi_tsv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, float]
         raise RecordingFormatError(path, f"not a text file ({exc.reason} at byte {exc.start})") from None
     except OSError as exc:
         raise RecordingFormatError(path, f"cannot read file: {exc.strerror or exc}") from None
-    head, _, body = _split_lines(text, 5)
+    head, body = _split_lines(text, 5)
     n_frames, rate, scale, _ = _read_preamble(path, head)
     if len(head) < 5:
         raise RecordingFormatError(path, "truncated NDI export: no column header")
@@ -145,7 +145,8 @@ def read_ndi_tsv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, float]
     return labels, xyz, rate
 
 
-def _split_lines(text: str, n: int) -> tuple[list[str], None, str]:
+def _split_lines(text: str, n: int) -> tuple[list[str], str]:
+    """The first ``n`` lines and the rest of the text."""
     head = []
     rest = text
     for _ in range(n):
@@ -156,7 +157,7 @@ def _split_lines(text: str, n: int) -> tuple[list[str], None, str]:
         if not sep:
             rest = ""
             break
-    return head, None, rest
+    return head, rest
 
 
 def write_ndi_tsv(path: str | os.PathLike, labels: list[str], xyz_m: np.ndarray, rate_hz: float) -> None:
@@ -168,7 +169,7 @@ def write_ndi_tsv(path: str | os.PathLike, labels: list[str], xyz_m: np.ndarray,
     rate_txt = f"{rate_hz:g}"
     cols = ["Frame"] + [f"{lab} {a}" for lab in labels for a in "xyz"]
     header = f"Number of frames: {n}\nFrequency: {rate_txt}\nUnits: mm\n\n" + delim.join(cols) + "\n"
-    mm = xyz_m.reshape(n, -1) * 1e3
+    mm = xyz_m.reshape(n, 3 * len(labels)) * 1e3
     df = pd.DataFrame(mm)
     df.insert(0, "Frame", np.arange(1, n + 1))
     df["_trail"] = ""
