@@ -87,8 +87,9 @@ def read_n3d(path: str | os.PathLike) -> tuple[np.ndarray, float]:
     head = read_n3d_header(path)
     n = head["frames"] * head["items"] * 3
     raw = np.fromfile(path, dtype="<f4", count=n, offset=HEADER_SIZE)
-    xyz = np.multiply(raw, 1e-3, dtype=np.float64).reshape(head["frames"], head["items"], 3)
     low = np.flatnonzero(raw < MISSING_THRESHOLD)
+    xyz = raw.astype(np.float64).reshape(head["frames"], head["items"], 3)
+    xyz *= 1e-3
     if low.size:  # a missing coordinate makes the whole marker sample missing
         xyz.reshape(-1, 3)[low // 3] = np.nan
     return xyz, head["rate_hz"]
