@@ -170,7 +170,7 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
                            progress=not no_progress)
     wall = time.perf_counter() - t0
     click.echo(pipe.format_summary(summary, wall, logfile))
-    if summary["failed"]:
+    if summary["failed"] or summary.get("problems"):
         sys.exit(1)
 
 

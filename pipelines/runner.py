@@ -710,6 +710,7 @@ class Runner:
                 log.debug("%s", tb)
         else:
             log.info("done %s in %.2f s", st.task.id, st.elapsed_s)
+            self.publish(st)  # downstream stages (the report) read the published files
         bars.update(st)
         if on_event:
             on_event(st)
