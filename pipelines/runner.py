@@ -213,7 +213,8 @@ class Task:
         Heavy per-recording work: sent to the executor. Otherwise run in the
         main process (study-level stages).
     publish : bool
-        Copy the result's files into DERIV (relative paths) after success.
+        Copy the result's files into DERIV (relative paths) after success;
+        names starting with ``_`` stay in the cache only.
     """
 
     stage: str
@@ -630,6 +631,8 @@ class Runner:
         if not st.task.publish or self._final_status(st) != "ok":
             return
         for rel, data in sorted(self.load_result(st.task.id).items()):
+            if rel.startswith("_"):
+                continue  # internal to the cache (e.g. pickled tables), never published
             target = self.deriv / rel
             self._check_not_protected(target)
             if target.is_file() and target.stat().st_size == len(data) and target.read_bytes() == data:

@@ -232,17 +232,43 @@ def task_stats(spec: dict, upstream: dict):
         raise RuntimeError("no recording was analysed successfully: nothing to run statistics on")
     cycles = _read_parquet(db["cycles.parquet"])
     tables = run_all(cycles, stats_config(spec["config"]))
-    return {f"stats/{name}.csv": _csv(df) for name, df in sorted(tables.items())}
+    files = {f"stats/{name}.csv": _csv(df) for name, df in sorted(tables.items())}
+    files["_stats.pkl"] = pickle.dumps(dict(sorted(tables.items())), protocol=5)  # exact tables for the report
+    return files
+
+
+class _PrecomputedStats:
+    """``juggle_analysis.stats`` with ``run_all_stats`` answered from the stats stage's tables.
+
+    ``reports.build_report`` calls ``run_all_stats`` itself; the pipeline has
+    already computed (and cached) them in the ``stats`` stage, so the report
+    reuses them instead of recomputing. Every other attribute is the real module's.
+    """
+
+    def __init__(self, module, tables: dict):
+        self._module = module
+        self._tables = tables
+
+    def run_all_stats(self, cycles, config=None):
+        return dict(self._tables)
+
+    def __getattr__(self, name):
+        return getattr(self._module, name)
 
 
 def task_report(spec: dict, upstream: dict):
-    """Tables, figures and report.html (reports.build_report) from the published derivatives."""
+    """Tables, figures and report.html (``reports.build_report``) from the published derivatives."""
     build_report = _need("reports", "build_report", "the report")
+    stats_up = upstream.get("stats/study", {})
+    stats_module = None
+    if stats_up.get("status") == "ok":
+        stats_module = _PrecomputedStats(importlib.import_module("juggle_analysis.stats"),
+                                         pickle.loads(stats_up["result"]["_stats.pkl"]))
     with tempfile.TemporaryDirectory(prefix="juggle-report-") as tmp:
-        build_report(spec["deriv"], out_dir=tmp)
+        build_report(spec["deriv"], out_dir=tmp, config=stats_config(spec["config"]), stats_module=stats_module)
         files = {}
         for p in sorted(Path(tmp).rglob("*")):
-            if p.is_file():
+            if p.is_file() and not p.relative_to(tmp).parts[0] == "stats":  # stats/ is the stats stage's
                 files[p.relative_to(tmp).as_posix()] = p.read_bytes()
     return files
 
