@@ -37,6 +37,8 @@ class Key:
     min: float | None = None
     max: float | None = None
     min_exclusive: bool = False
+    items: type | None = None          # element type of a list
+    item_choices: tuple | None = None  # allowed elements of a list
 
 
 # The schema. Defaults live in chapter8.toml (one source of truth for values);
@@ -74,11 +76,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "robust_scale_deg": Key(float, "scale (°) of the robust loss", min=0, min_exclusive=True),
         "eye_centres": Key(dict, "per-subject overrides of the eye-centre constants, e.g. {\"01\" = {eye_back_m = 0.095}}: keys eye_back_m, eye_lateral_m (m), C.18/C.19"),
     },
-    "stats": {
-        "normalisation": Key(str, "grouping for Δx% = (x − x̄)/x̄·100 in the energy loop (SPEC §5)", choices=("subject_tempo_vision", "subject_tempo", "tempo_vision")),
-        "sync_synchronised": Key(float, "a subject × tempo is synchronised when its mean sync index ≥ this (Table 8.2)", min=-1, max=1),
-        "sync_decoupled": Key(float, "… decoupled when ≤ this", min=-1, max=1),
+    "stats": {  # passed to juggle_analysis.stats.run_all_stats (its DEFAULT_CONFIG keys)
         "alpha": Key(float, "significance level of the tests", min=0, min_exclusive=True, max=1),
+        "ci_level": Key(float, "confidence level of the condition means' intervals (95 %)", min=0, min_exclusive=True, max=0.999999),
+        "normalise_by": Key(list, "grouping for Δx% = (x − x̄)/x̄·100 in the energy loop (SPEC §5): x̄ per these columns",
+                            items=str, item_choices=("subject", "tempo_ms", "vision")),
+        "sync_threshold": Key(float, "Table 8.2: a subject × tempo is synchronised when its mean sync index ≥ this", min=-1, max=1),
+        "decoupled_threshold": Key(float, "… decoupled when ≤ this (else intermediate)", min=-1, max=1),
+        "tukey_variables": Key(list, "cycle variables given Tukey HSD post hoc tests on the pooled cycles", items=str),
+        "mixed_model_variables": Key(list, "cycle variables given a mixed model with a subject random effect", items=str),
+        "lilliefors_pvalmethod": Key(str, "p-value method of the Lilliefors normality test (statsmodels)", choices=("table", "approx")),
+        "min_n": Key(int, "minimum cycles per group for a test to be run", min=2),
     },
     "examples": {
         "excerpt_s": Key(float, "length (s) of the Fig. 8.2 excerpts", min=0, min_exclusive=True),
@@ -132,6 +140,13 @@ def _check_value(src: str, dotted: str, spec: Key, v: Any):
         raise ConfigError(f"{src}: {dotted} = {v!r} must be {'>' if spec.min_exclusive else '≥'} {spec.min}")
     if spec.max is not None and v > spec.max:
         raise ConfigError(f"{src}: {dotted} = {v!r} must be ≤ {spec.max}")
+    if spec.items is not None:
+        for x in v:
+            if isinstance(x, bool) or not isinstance(x, spec.items):
+                raise ConfigError(f"{src}: {dotted} must be a list of {spec.items.__name__}, got element {x!r}")
+            if spec.item_choices is not None and x not in spec.item_choices:
+                raise ConfigError(f"{src}: {dotted} element {x!r} is not one of {list(spec.item_choices)}")
+        v = list(v)
     if dotted == "gaze.eye_centres":
         for subj, d in v.items():
             if not isinstance(d, dict):
@@ -190,9 +205,9 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
         if sec not in SCHEMA or key not in SCHEMA[sec]:
             raise ConfigError(f"override: unknown key {k}{_suggest(k, [f'{s}.{kk}' for s in SCHEMA for kk in SCHEMA[s]])}")
         base[k] = _check_value("override", k, SCHEMA[sec][key], v)
-    if base["stats.sync_decoupled"] >= base["stats.sync_synchronised"]:
-        raise ConfigError(f"{src}: stats.sync_decoupled ({base['stats.sync_decoupled']}) must be below "
-                          f"stats.sync_synchronised ({base['stats.sync_synchronised']})")
+    if base["stats.decoupled_threshold"] >= base["stats.sync_threshold"]:
+        raise ConfigError(f"{src}: stats.decoupled_threshold ({base['stats.decoupled_threshold']}) must be below "
+                          f"stats.sync_threshold ({base['stats.sync_threshold']})")
     return PipelineConfig(values=dict(sorted(base.items())), source=src)
 
 

@@ -85,7 +85,8 @@ def test_config_defaults_documented_and_validated(tmp_path):
                         ("[filter]\narm_cutoff_hz = -1.0\n", r"filter\.arm_cutoff_hz = -1\.0 must be >"),
                         ("[gaze]\ncalibration_assignment = 'closest'\n", r"not one of"),
                         ("[gaze]\neye_centres = { \"01\" = { eye_bak_m = 0.1 } }\n", r"eye_centres\.01\.eye_bak_m"),
-                        ("[stats]\nsync_decoupled = 0.8\n", r"sync_decoupled .* must be below"),
+                        ("[stats]\ndecoupled_threshold = 0.8\n", r"decoupled_threshold .* must be below"),
+                        ("[stats]\nnormalise_by = ['subject', 'tempo']\n", r"'tempo' is not one of"),
                         ("[filter\n", r"not valid TOML")):
         bad.write_text(body)
         with pytest.raises(ConfigError, match=match):
