@@ -1,0 +1,192 @@
+"""Tidy result tables and the configuration of the study-level statistics.
+
+Every statistical result is a row of a tidy table with at least the columns
+:data:`TIDY_COLUMNS` (``docs/design.md``, "Derivatives"): one row per effect
+or comparison.  ``level`` says on what the test was run:
+
+* ``pooled_cycles`` -- every selected cycle is one observation (what the
+  thesis ran in Statistica, §8.2.3; it ignores that cycles are nested in
+  subjects, so its p-values are anti-conservative);
+* ``subject_means`` -- one value per subject and condition (the cell mean of
+  the subject's cycles), the repeated-measures analysis;
+* ``mixed_model`` -- cycle-level data with a subject random intercept.
+
+Unused string cells are ``""``, unused numeric cells NaN.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+import pandas as pd
+
+TIDY_COLUMNS = [
+    "test", "level", "variable", "condition", "effect",
+    "statistic", "statistic_name", "df1", "df2", "p",
+    "effect_size", "effect_size_name", "n",
+]
+_STR_COLS = {"test", "level", "variable", "condition", "effect", "statistic_name", "effect_size_name"}
+_NUM_COLS = [c for c in TIDY_COLUMNS if c not in _STR_COLS]
+
+LEVELS = ("pooled_cycles", "subject_means", "mixed_model")
+
+#: variables analysed by default (cycle-table columns, SPEC §4.7)
+DEFAULT_VARIABLES = [
+    "flight_time_s", "theta_impact_deg", "r_impact_m", "sync_index", "activity_period_pct",
+    "arm_sq_velocity_dps2", "arm_velocity_impact_dps", "arm_acceleration_impact_dps2",
+    "energy_midflight_m2s2", "gaze_error_lt5_frac", "pursuit_gain_mid",
+]
+
+DEFAULT_CONFIG: dict[str, Any] = {
+    # cycle-table column names of the design
+    "subject": "subject",
+    "tempo": "tempo_ms",
+    "vision": "vision",
+    "vision_levels": ["with", "without"],     # order: reference first
+    "variables": DEFAULT_VARIABLES,
+    # variables tested with the parametric factorial / RM ANOVAs (the others are
+    # tested non-parametrically only).  None = every variable.
+    "anova_variables": None,
+    # Tukey HSD on the pooled cycles (each p needs a studentised-range integral, ~20 ms):
+    # the thesis's normal variables (Table 8.1, Figs 8.6, 8.7)
+    "tukey_variables": ["flight_time_s", "theta_impact_deg", "arm_sq_velocity_dps2",
+                        "arm_acceleration_impact_dps2"],
+    "mixed_model_variables": [
+        "flight_time_s", "theta_impact_deg", "sync_index", "activity_period_pct",
+        "arm_sq_velocity_dps2", "arm_acceleration_impact_dps2",
+    ],
+    "alpha": 0.05,
+    "ci_level": 0.95,
+    # energy loop (SPEC §5, Fig. 8.5)
+    "normalise_by": ["subject", "tempo_ms", "vision"],
+    "energy_variable": "energy_midflight_m2s2",
+    "velocity_variable": "arm_velocity_impact_dps",
+    # behaviour modes (Table 8.2)
+    "mode_variable": "sync_index",
+    "mode_vision": "with",
+    "sync_threshold": 0.7,        # mean sync index >= this: synchronised
+    "decoupled_threshold": 0.3,   # mean sync index <= this: decoupled
+    # Lilliefors p-value method of statsmodels ("table": bounded to [0.001, 0.2]; "approx")
+    "lilliefors_pvalmethod": "table",
+    # minimum cycles per group for a test to be run
+    "min_n": 3,
+}
+
+
+def make_config(config: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """DEFAULT_CONFIG updated by ``config``; unknown keys raise ValueError."""
+    cfg = copy.deepcopy(DEFAULT_CONFIG)
+    if config:
+        unknown = set(config) - set(cfg)
+        if unknown:
+            raise ValueError(f"unknown stats config key(s): {sorted(unknown)}; known: {sorted(cfg)}")
+        cfg.update(copy.deepcopy(dict(config)))
+    if not 0 < cfg["ci_level"] < 1:
+        raise ValueError(f"ci_level must be in (0, 1), got {cfg['ci_level']}")
+    if not cfg["decoupled_threshold"] < cfg["sync_threshold"]:
+        raise ValueError("decoupled_threshold must be below sync_threshold")
+    if len(cfg["vision_levels"]) != 2:
+        raise ValueError("vision_levels must hold exactly two levels (with, without)")
+    return cfg
+
+
+def row(**kw: Any) -> dict[str, Any]:
+    """One tidy row: the TIDY_COLUMNS filled with "" / NaN, then ``kw`` (extra keys kept)."""
+    out: dict[str, Any] = {c: ("" if c in _STR_COLS else np.nan) for c in TIDY_COLUMNS}
+    out.update(kw)
+    return out
+
+
+def frame(rows: Iterable[Mapping[str, Any]], extra: list[str] | None = None) -> pd.DataFrame:
+    """Tidy DataFrame from rows; TIDY_COLUMNS first, then extra columns in first-seen order."""
+    rows = list(rows)
+    cols = list(TIDY_COLUMNS)
+    for r in rows:
+        for k in r:
+            if k not in cols:
+                cols.append(k)
+    for k in extra or []:
+        if k not in cols:
+            cols.append(k)
+    df = pd.DataFrame(rows, columns=cols)
+    for c in _NUM_COLS:
+        df[c] = pd.to_numeric(df[c], errors="coerce").astype(float)
+    for c in _STR_COLS:
+        df[c] = df[c].fillna("").astype(str)
+    return df
+
+
+def condition_label(**levels: Any) -> str:
+    """``condition`` cell, e.g. ``"tempo_ms=400, vision=with"`` (None values skipped)."""
+    return ", ".join(f"{k}={v}" for k, v in levels.items() if v is not None)
+
+
+# ----------------------------------------------------------------------------- words
+
+_STAT_SYMBOL = {
+    "F": "F", "H": "H", "chi2": "χ²", "Q": "χ²", "t": "t", "W": "W", "D": "D",
+    "slope": "b", "r": "r", "z": "z", "T": "t", "ratio": "F",
+}
+_ES_SYMBOL = {
+    "np2": "η²p", "partial_eta2": "η²p", "eta2": "η²", "ng2": "η²G", "kendall_w": "W",
+    "epsilon2": "ε²", "hedges_g": "g", "cohen_d": "d", "r": "r", "r2": "R²",
+    "variance_ratio": "F-ratio", "rank_biserial": "r_rb",
+}
+
+
+def format_p(p: float) -> str:
+    """APA-style p: "p < 0.001", else "p = 0.012"."""
+    if p is None or not np.isfinite(p):
+        return "p = n/a"
+    if p < 0.001:
+        return "p < 0.001"
+    return f"p = {p:.3f}"
+
+
+def _num(x: float) -> str:
+    if x is None or not np.isfinite(x):
+        return "n/a"
+    if x == 0:
+        return "0"
+    mag = abs(x)
+    if mag >= 1000 or mag < 0.01:
+        return f"{x:.3g}"
+    if mag >= 100:
+        return f"{x:.1f}"
+    return f"{x:.3g}" if mag < 1 else f"{x:.2f}"
+
+
+def _df(x: float) -> str:
+    if x is None or not np.isfinite(x):
+        return ""
+    return str(int(round(x))) if abs(x - round(x)) < 1e-9 else f"{x:.1f}"
+
+
+def describe(r: Mapping[str, Any] | pd.Series) -> str:
+    """A tidy result row in words, e.g. ``"tempo_ms: F(3, 24) = 12.3, p < 0.001, η²p = 0.61"``.
+
+    The label is the ``effect`` (or the ``condition`` when there is no effect);
+    the statistic symbol comes from ``statistic_name``; degrees of freedom are
+    shown when present.
+    """
+    get = (lambda k: r.get(k, None)) if isinstance(r, Mapping) else (lambda k: r[k] if k in r.index else None)
+    label = get("effect") or get("condition") or get("variable") or get("test") or ""
+    sname = get("statistic_name") or ""
+    sym = _STAT_SYMBOL.get(sname, sname or "stat")
+    df1, df2 = get("df1"), get("df2")
+    dfs = [d for d in (df1, df2) if d is not None and isinstance(d, (int, float)) and np.isfinite(d)]
+    dft = f"({', '.join(_df(d) for d in dfs)})" if dfs else ""
+    parts = [f"{sym}{dft} = {_num(float(get('statistic')))}" if get("statistic") is not None else sym]
+    p = get("p")
+    if p is not None and isinstance(p, (int, float)) and not math.isnan(p):
+        parts.append(format_p(float(p)))
+    es, esn = get("effect_size"), get("effect_size_name")
+    if es is not None and isinstance(es, (int, float)) and np.isfinite(es) and esn:
+        parts.append(f"{_ES_SYMBOL.get(esn, esn)} = {_num(float(es))}")
+    n = get("n")
+    if n is not None and isinstance(n, (int, float)) and np.isfinite(n):
+        parts.append(f"n = {int(n)}")
+    return f"{label}: " + ", ".join(parts) if label else ", ".join(parts)
