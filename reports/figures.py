@@ -1,0 +1,444 @@
+"""The figures of thesis §8.3 and Appendix C.3 from the derivatives (SPEC §6).
+
+Every ``fig_*`` function takes tidy tables and returns a matplotlib Figure
+(Agg backend, no pyplot global state). ``save_figure`` writes PNG and SVG
+deterministically (fixed ``svg.hashsalt``, no dates in the metadata), so
+identical inputs give identical files.
+
+Conventions (thesis): with vision black, without vision gray; error bars are
+the mean ± 95 % confidence interval of the mean (Student t, pooled selected
+cycles, as in the thesis's Statistica plots); angles in degrees, angular
+velocities in °/s.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+import matplotlib
+from scipy import stats as sps
+
+VISION_STYLE = {
+    "with": dict(color="black", label="with vision", marker="o"),
+    "without": dict(color="0.55", label="without vision", marker="s"),
+}
+RC = {
+    "svg.hashsalt": "juggle-report",
+    "svg.fonttype": "path",
+    "font.size": 9,
+    "axes.titlesize": 9,
+    "axes.labelsize": 9,
+    "legend.fontsize": 8,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "figure.dpi": 100,
+}
+PNG_DPI = 150
+
+
+def _styled(fn):
+    """Run a figure builder under the report's rcParams (sizes apply at artist creation)."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*a, **k):
+        with matplotlib.rc_context(RC):
+            return fn(*a, **k)
+
+    return wrapper
+
+
+class FigureUnavailable(Exception):
+    """The data a figure needs is absent; the message says what is missing."""
+
+
+def _new(figsize) -> Figure:
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig: Figure, out_dir, stem: str) -> dict[str, Path]:
+    """Write ``<stem>.png`` (150 dpi) and ``<stem>.svg``; return their paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"png": out / f"{stem}.png", "svg": out / f"{stem}.svg"}
+    with matplotlib.rc_context(RC):
+        fig.savefig(paths["png"], dpi=PNG_DPI, metadata={"Software": None})
+        fig.savefig(paths["svg"], metadata={"Date": None, "Creator": None})
+    return paths
+
+
+def mean_ci(x, level: float = 0.95) -> tuple[float, float, int]:
+    """Mean and half-width of its ``level`` Student-t confidence interval, and n (NaNs dropped)."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    n = x.size
+    if n == 0:
+        return np.nan, np.nan, 0
+    m = float(x.mean())
+    if n < 2:
+        return m, np.nan, n
+    half = float(sps.t.ppf(0.5 + level / 2, n - 1) * x.std(ddof=1) / np.sqrt(n))
+    return m, half, n
+
+
+def condition_summary(cycles: pd.DataFrame, variable: str) -> pd.DataFrame:
+    """Mean ± 95 % CI of ``variable`` per tempo × vision (selected cycles)."""
+    rows = []
+    for (tempo, vision), g in cycles.groupby(["tempo_ms", "vision"], sort=True):
+        m, h, n = mean_ci(g[variable])
+        rows.append({"tempo_ms": int(tempo), "vision": str(vision), "mean": m, "ci95": h, "n": n})
+    return pd.DataFrame(rows, columns=["tempo_ms", "vision", "mean", "ci95", "n"])
+
+
+def selected_cycles(cycles: pd.DataFrame) -> pd.DataFrame:
+    """The steady-state cycles (``selected`` true)."""
+    return cycles[cycles["selected"].astype(bool)]
+
+
+def _tempi(cycles) -> list[int]:
+    return sorted(int(t) for t in pd.unique(cycles["tempo_ms"]))
+
+
+def _require(df, cols, what):
+    missing = [c for c in cols if c not in df.columns]
+    if missing:
+        raise FigureUnavailable(f"{what}: missing columns {missing}")
+    if len(df) == 0:
+        raise FigureUnavailable(f"{what}: no selected cycles")
+
+
+# --------------------------------------------------------------------------- Fig. 8.2
+
+
+def _velocity_peaks(t, v, impacts_t, window_s):
+    """Time and value of max |v| within ±window_s/2 of each impact (Fig. 8.2 black dots)."""
+    out_t, out_v = [], []
+    for ti in impacts_t:
+        m = (t >= ti - window_s / 2) & (t <= ti + window_s / 2)
+        if not m.any():
+            continue
+        idx = np.flatnonzero(m)
+        j = idx[np.nanargmax(np.abs(v[idx]))]
+        out_t.append(t[j])
+        out_v.append(v[j])
+    return np.asarray(out_t), np.asarray(out_v)
+
+
+def _impacts_for(example: pd.DataFrame, impacts: pd.DataFrame | None):
+    """Impacts (time_s, arm) of the example's recording within its time span, or None."""
+    if impacts is None or not {"subject", "session", "run"} <= set(example.columns):
+        return None
+    tcol = "time_s" if "time_s" in impacts.columns else "impact_time_s" if "impact_time_s" in impacts.columns else None
+    if tcol is None:
+        return None
+    key = example.iloc[0]
+    m = (
+        (impacts["subject"].astype(str) == str(key["subject"]))
+        & (impacts["session"].astype(str) == str(key["session"]))
+        & (impacts["run"].astype(int) == int(key["run"]))
+    )
+    t0, t1 = example["time_s"].min(), example["time_s"].max()
+    sub = impacts[m]
+    sub = sub[(sub[tcol] >= t0) & (sub[tcol] <= t1)]
+    arm = sub["arm"].astype(str).to_numpy() if "arm" in sub.columns else np.array(["?"] * len(sub))
+    return sub[tcol].to_numpy(dtype=float), arm
+
+
+@_styled
+def fig_8_2(slow: pd.DataFrame | None, fast: pd.DataFrame | None, impacts: pd.DataFrame | None) -> tuple[Figure, list[str]]:
+    """Typical slow (left) and fast (right) block: angles (top), arm velocities (bottom).
+
+    Returns the figure and notes (e.g. which parts were unavailable).
+    """
+    notes = []
+    cols = ["time_s", "arm_left_deg", "arm_right_deg", "puck_theta_deg", "arm_left_dps", "arm_right_dps"]
+    panels = []
+    for name, ex in (("slow", slow), ("fast", fast)):
+        if ex is None:
+            notes.append(f"examples/fig_8_2_{name}.parquet is absent: {name}-tempo panel not drawn")
+            continue
+        _require(ex, cols, f"examples/fig_8_2_{name}.parquet")
+        panels.append((name, ex.sort_values("time_s")))
+    if not panels:
+        raise FigureUnavailable("examples/fig_8_2_slow.parquet and fig_8_2_fast.parquet are both absent")
+    fig = _new((7.2, 5.0))
+    axes = fig.subplots(2, len(panels), sharex="col", squeeze=False)
+    for j, (name, ex) in enumerate(panels):
+        t = ex["time_s"].to_numpy(float)
+        t_rel = t - t[0]
+        ax, axv = axes[0, j], axes[1, j]
+        title = f"{'slow' if name == 'slow' else 'fast'} tempo"
+        if "tempo_ms" in ex.columns:
+            title += f" (Δt* = {int(ex['tempo_ms'].iloc[0])} ms)"
+        imp = _impacts_for(ex, impacts)
+        if imp is not None and len(imp[0]) > 1:
+            title += f", Δt ≈ {1000 * np.median(np.diff(imp[0])):.0f} ms"
+        ax.set_title(title)
+        for side, color in (("right", "tab:red"), ("left", "tab:blue")):
+            y = ex[f"arm_{side}_deg"].to_numpy(float)
+            ax.plot(t_rel, y, color=color, lw=0.9, label=f"{side} arm")
+            rest_col = f"rest_{side}"
+            if rest_col in ex.columns:
+                yr = np.where(ex[rest_col].to_numpy(bool), y, np.nan)
+                ax.plot(t_rel, yr, color=color, lw=3.0, alpha=0.8, solid_capstyle="butt")
+        ax.plot(t_rel, ex["puck_theta_deg"].to_numpy(float), color="black", lw=0.9, label="puck θ")
+        if "gaze_table_theta_deg" in ex.columns:
+            ax.plot(t_rel, ex["gaze_table_theta_deg"].to_numpy(float), color="0.6", lw=0.9, label="gaze on table θ")
+        for side, color in (("right", "tab:red"), ("left", "tab:blue")):
+            axv.plot(t_rel, ex[f"arm_{side}_dps"].to_numpy(float), color=color, lw=0.9, label=f"{side} arm")
+        if imp is None:
+            notes.append(f"{name} example: impact times unavailable (no matching rows in impacts.parquet)")
+        else:
+            ti, arms = imp
+            for x in ti - t[0]:
+                ax.axvline(x, color="0.3", lw=0.5, ls=":")
+                axv.axvline(x, color="0.3", lw=0.5, ls=":")
+            win = float(np.median(np.diff(ti))) if len(ti) > 1 else 0.5
+            for side in ("left", "right"):
+                sel = ti[arms == side]
+                pt, pv = _velocity_peaks(t, ex[f"arm_{side}_dps"].to_numpy(float), sel, win)
+                axv.plot(pt - t[0], pv, "o", color="black", ms=3, zorder=5,
+                         label="velocity peak" if side == "left" else None)
+        ax.set_ylabel("angle [deg]")
+        axv.set_ylabel("arm velocity [deg/s]")
+        axv.set_xlabel("time [s]")
+    handles, labels = {}, {}
+    for a in axes.ravel():
+        for h, lab in zip(*a.get_legend_handles_labels()):
+            if lab not in labels:
+                labels[lab] = h
+    if any("rest" in c for c in panels[0][1].columns):
+        from matplotlib.lines import Line2D
+
+        labels["arm at rest (thick)"] = Line2D([], [], color="0.4", lw=3.0)
+    if not any(n.endswith("impact times unavailable (no matching rows in impacts.parquet)") for n in notes):
+        from matplotlib.lines import Line2D
+
+        labels["impact"] = Line2D([], [], color="0.3", lw=0.5, ls=":")
+    fig.legend(list(labels.values()), list(labels.keys()), loc="outside lower center", ncols=4, frameon=False)
+    return fig, notes
+
+
+# --------------------------------------------------------------------------- Fig. 8.3
+
+
+@_styled
+def fig_8_3(cycles: pd.DataFrame) -> Figure:
+    """Sync-index histograms per tempo, with-vision selected cycles only."""
+    _require(cycles, ["tempo_ms", "vision", "sync_index"], "Fig. 8.3")
+    cv = cycles[cycles["vision"].astype(str) == "with"]
+    if len(cv) == 0:
+        raise FigureUnavailable("Fig. 8.3: no selected cycles with vision")
+    tempi = _tempi(cv)
+    fig = _new((7.2, 2.3))
+    axes = fig.subplots(1, len(tempi), sharey=True, squeeze=False)[0]
+    bins = np.linspace(-1, 1, 41)
+    for ax, tempo in zip(axes, tempi):
+        x = cv.loc[cv["tempo_ms"] == tempo, "sync_index"].to_numpy(float)
+        x = x[np.isfinite(x)]
+        w = np.full(x.size, 100.0 / max(x.size, 1))
+        ax.hist(x, bins=bins, weights=w, color="0.3", edgecolor="white", linewidth=0.3)
+        ax.set_title(f"Δt* = {tempo} ms (n = {x.size})")
+        ax.set_xlabel("sync index cos φ̂ [–]")
+        ax.set_xlim(-1, 1)
+    axes[0].set_ylabel("cycles [%]")
+    return fig
+
+
+# --------------------------------------------------------------------------- Fig. 8.4, 8.6, 8.7
+
+
+def _ci_plot(ax, cycles, variable, ylabel):
+    summ = condition_summary(cycles, variable)
+    tempi = _tempi(cycles)
+    for k, vision in enumerate(("with", "without")):
+        s = summ[summ["vision"] == vision].set_index("tempo_ms").reindex(tempi)
+        st = VISION_STYLE[vision]
+        off = (-8 if vision == "with" else 8)
+        ax.errorbar(np.asarray(tempi) + off, s["mean"], yerr=s["ci95"], color=st["color"], marker=st["marker"],
+                    ms=4, lw=1.0, capsize=3, label=st["label"])
+    ax.set_xticks(tempi)
+    ax.set_xlabel("tempo Δt* [ms]")
+    ax.set_ylabel(ylabel)
+    return summ
+
+
+@_styled
+def fig_8_4(cycles: pd.DataFrame) -> Figure:
+    """Sync index (top) and activity period (bottom) vs tempo by vision, mean ± 95 % CI."""
+    _require(cycles, ["tempo_ms", "vision", "sync_index", "activity_period_pct"], "Fig. 8.4")
+    fig = _new((3.8, 4.6))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    _ci_plot(a1, cycles, "sync_index", "sync index cos φ̂ [–]")
+    _ci_plot(a2, cycles, "activity_period_pct", "activity period [% of cycle]")
+    a1.set_xlabel("")
+    a1.legend(frameon=False, loc="best")
+    a1.set_title("mean ± 95 % CI")
+    return fig
+
+
+@_styled
+def fig_8_6(cycles: pd.DataFrame) -> Figure:
+    """Mean squared velocity of the impacting arm over a cycle, mean ± 95 % CI."""
+    _require(cycles, ["tempo_ms", "vision", "arm_sq_velocity_dps2"], "Fig. 8.6")
+    fig = _new((3.8, 2.8))
+    ax = fig.subplots()
+    _ci_plot(ax, cycles, "arm_sq_velocity_dps2", "mean squared arm velocity [(deg/s)²]")
+    ax.legend(frameon=False, loc="best")
+    ax.set_title("mean ± 95 % CI")
+    return fig
+
+
+@_styled
+def fig_8_7(cycles: pd.DataFrame) -> Figure:
+    """Arm acceleration at impact, mean ± 95 % CI (negative = decelerating)."""
+    _require(cycles, ["tempo_ms", "vision", "arm_acceleration_impact_dps2"], "Fig. 8.7")
+    fig = _new((3.8, 2.8))
+    ax = fig.subplots()
+    _ci_plot(ax, cycles, "arm_acceleration_impact_dps2", "arm acceleration at impact [deg/s²]")
+    ax.axhline(0, color="0.7", lw=0.6, zorder=0)
+    ax.legend(frameon=False, loc="best")
+    ax.set_title("mean ± 95 % CI")
+    return fig
+
+
+# --------------------------------------------------------------------------- Fig. 8.5
+
+
+def energy_loop_deltas(cycles: pd.DataFrame, by=("subject", "tempo_ms", "vision")) -> pd.DataFrame:
+    """Δx % = (x − x̄)/x̄·100 of mid-flight energy and impact arm velocity, x̄ per ``by`` (SPEC §5)."""
+    _require(cycles, list(by) + ["energy_midflight_m2s2", "arm_velocity_impact_dps"], "energy loop")
+    d = cycles[list(dict.fromkeys([*by, "tempo_ms", "vision"])) + ["energy_midflight_m2s2", "arm_velocity_impact_dps"]]
+    d = d.dropna()
+    g = d.groupby(list(by), sort=False)
+    out = pd.DataFrame({"tempo_ms": d["tempo_ms"].astype(int), "vision": d["vision"].astype(str)})
+    for col, name in (("energy_midflight_m2s2", "dE_pct"), ("arm_velocity_impact_dps", "dv_pct")):
+        m = g[col].transform("mean")
+        out[name] = (d[col] - m) / m * 100.0
+    return out
+
+
+def fit_line(x, y) -> dict:
+    """OLS slope, intercept, r, p and n of y on x."""
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 3:
+        return dict(slope=np.nan, intercept=np.nan, r=np.nan, p=np.nan, n=int(ok.sum()))
+    res = sps.linregress(x[ok], y[ok])
+    return dict(slope=res.slope, intercept=res.intercept, r=res.rvalue, p=res.pvalue, n=int(ok.sum()))
+
+
+@_styled
+def fig_8_5(cycles: pd.DataFrame, max_points: int = 4000) -> tuple[Figure, pd.DataFrame]:
+    """Energy loop: Δ arm velocity at impact k vs Δ energy at mid-flight k−1→k, per tempo (columns) × vision (rows).
+
+    Returns the figure and the fitted lines (tempo_ms, vision, slope, intercept, r, p, n).
+    At most ``max_points`` points are drawn per panel (a fixed, seeded subsample);
+    the fit always uses every cycle.
+    """
+    d = energy_loop_deltas(cycles)
+    if len(d) == 0:
+        raise FigureUnavailable("Fig. 8.5: no cycles with energy and arm velocity")
+    tempi = _tempi(d)
+    fig = _new((7.2, 3.9))
+    axes = fig.subplots(2, len(tempi), sharex=True, sharey=True, squeeze=False)
+    fits = []
+    rng = np.random.default_rng(0)
+    lim = np.nanpercentile(np.abs(np.r_[d["dE_pct"], d["dv_pct"]]), 99.5)
+    for i, vision in enumerate(("with", "without")):
+        for j, tempo in enumerate(tempi):
+            ax = axes[i, j]
+            g = d[(d["vision"] == vision) & (d["tempo_ms"] == tempo)]
+            f = fit_line(g["dE_pct"], g["dv_pct"])
+            fits.append({"tempo_ms": tempo, "vision": vision, **f})
+            x, y = g["dE_pct"].to_numpy(), g["dv_pct"].to_numpy()
+            if x.size > max_points:
+                k = rng.choice(x.size, max_points, replace=False)
+                x, y = x[k], y[k]
+            ax.scatter(x, y, s=2, color=VISION_STYLE[vision]["color"], alpha=0.35, linewidths=0, rasterized=True)
+            if np.isfinite(f["slope"]):
+                xx = np.array([-lim, lim])
+                ax.plot(xx, f["intercept"] + f["slope"] * xx, color="tab:red" if vision == "with" else "tab:orange", lw=1.2)
+            ax.set_title(f"{tempo} ms, {vision}: slope {f['slope']:.2f}, r = {f['r']:.2f}", fontsize=7.5)
+            ax.axhline(0, color="0.8", lw=0.5, zorder=0)
+            ax.axvline(0, color="0.8", lw=0.5, zorder=0)
+            if i == 1:
+                ax.set_xlabel("Δ energy mid-flight [%]")
+            if j == 0:
+                ax.set_ylabel("Δ arm velocity at impact [%]")
+    axes[0, 0].set_xlim(-lim, lim)
+    axes[0, 0].set_ylim(-lim, lim)
+    return fig, pd.DataFrame(fits)
+
+
+# --------------------------------------------------------------------------- Fig. C.4, C.5
+
+
+def _hv_to_deg(h, v):
+    """(sinθ·cosφ, −sinφ) → (θ, φ) in degrees (thesis C.17)."""
+    phi = np.arcsin(np.clip(-np.asarray(v, float), -1, 1))
+    theta = np.arcsin(np.clip(np.asarray(h, float) / np.cos(phi), -1, 1))
+    return np.degrees(theta), np.degrees(phi)
+
+
+@_styled
+def fig_c_4(fit: pd.DataFrame, rate_hz: float = 200.0) -> Figure:
+    """Calibration fit: target (dashed red) vs calibrated eye-in-head angle (solid blue), error (green).
+
+    Samples not used in the fit are drawn as gaps. The x axis is ``time_s`` when
+    the file has it, else sample index / ``rate_hz``.
+    """
+    _require(fit, ["eye", "target_h", "target_v", "fitted_h", "fitted_v"], "examples/fig_c_4.parquet")
+    eyes = [e for e in ("left", "right") if (fit["eye"].astype(str) == e).any()]
+    fig = _new((7.2, 4.0))
+    axes = fig.subplots(2, len(eyes), sharex=True, squeeze=False)
+    for j, eye in enumerate(eyes):
+        g = fit[fit["eye"].astype(str) == eye]
+        t = g["time_s"].to_numpy(float) if "time_s" in g.columns else np.arange(len(g)) / rate_hz
+        used = g["used"].to_numpy(bool) if "used" in g.columns else np.ones(len(g), bool)
+        th_t, ph_t = _hv_to_deg(g["target_h"], g["target_v"])
+        th_f, ph_f = _hv_to_deg(g["fitted_h"], g["fitted_v"])
+        for i, (tar, fitv, name) in enumerate(((th_t, th_f, "θ"), (ph_t, ph_f, "φ"))):
+            ax = axes[i, j]
+            tar = np.where(used, tar, np.nan)
+            fitv = np.where(used, fitv, np.nan)
+            ax.plot(t, fitv, color="tab:blue", lw=0.9, label="eye after calibration")
+            ax.plot(t, tar, color="tab:red", lw=0.9, ls="--", label="target")
+            ax.plot(t, tar - fitv, color="tab:green", lw=0.9, label="error")
+            err = tar - fitv
+            ax.set_title(f"{eye} eye, {name}: error {np.nanmean(err):.2f} ± {np.nanstd(err, ddof=1):.2f} deg")
+            ax.set_ylabel(f"{name}_tar [deg]")
+            if i == 1:
+                ax.set_xlabel("time [s]")
+    axes[0, 0].legend(frameon=False, loc="upper right", ncols=3)
+    return fig
+
+
+@_styled
+def fig_c_5(head: pd.DataFrame) -> Figure:
+    """Head Fick angles θ_h (blue solid), φ_h (red dash-dot), ψ_h (green dashed) of the three patterns."""
+    _require(head, ["pattern", "time_s", "theta_h_deg", "phi_h_deg", "psi_h_deg"], "examples/fig_c_5.parquet")
+    pats = sorted(int(p) for p in pd.unique(head["pattern"]))
+    fig = _new((6.0, 1.9 * len(pats) + 0.4))
+    axes = fig.subplots(len(pats), 1, sharex=False, squeeze=False)[:, 0]
+    for ax, p in zip(axes, pats):
+        g = head[head["pattern"].astype(int) == p].sort_values("time_s")
+        t = g["time_s"].to_numpy(float)
+        t = t - t[0]
+        ax.plot(t, g["theta_h_deg"], color="tab:blue", lw=1.0, ls="-", label="θ_h")
+        ax.plot(t, g["phi_h_deg"], color="tab:red", lw=1.0, ls="-.", label="φ_h")
+        ax.plot(t, g["psi_h_deg"], color="tab:green", lw=1.0, ls="--", label="ψ_h")
+        ax.set_title(f"pattern {p}")
+        ax.set_ylabel("head angle [deg]")
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(frameon=False, loc="upper right", ncols=3)
+    return fig
