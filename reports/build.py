@@ -14,8 +14,6 @@ Identical inputs give identical files (no timestamps anywhere).
 from __future__ import annotations
 
 import logging
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +22,10 @@ import pandas as pd
 from juggle_analysis.io.errors import RecordingFormatError
 
 from . import figures as F
+from ._files import atomic_write as _atomic_write, write_csv as _write_csv
 from .compare import comparison
-from .html import FigureItem, ReportContent, TableItem, TestItem, render_report
+from .html import FigureItem, ReportContent, TestItem, render_report
+from .tables import write_tables
 
 log = logging.getLogger(__name__)
 
@@ -39,14 +39,6 @@ OPTIONAL = {
     "ex_c4": "examples/fig_c_4.parquet",
     "ex_c5": "examples/fig_c_5.parquet",
 }
-
-TABLES = [
-    ("table_8_1", "Table 8.1 — mean flight time Δt and |θ| at impact per tempo × vision", "cycles"),
-    ("table_8_2", "Table 8.2 — number of subjects per behaviour mode (synchronised / intermediate / decoupled) × tempo, with vision", "cycles"),
-    ("table_8_3", "Table 8.3 — puck energy at mid-flight [m²/s²], mean ± SD per tempo × vision, F-ratio var(without)/var(with)", "cycles"),
-    ("table_c_1", "Table C.1 — calibration residuals (mean, SD) per subject, eye and calibration [deg]", "calibration"),
-    ("table_c_2", "Table C.2 — gaze validation errors per standing position × head pattern [deg]", "validation"),
-]
 
 CAPTIONS = {
     "fig_8_2": ("Figure 8.2 — typical slow and fast block",
@@ -134,23 +126,6 @@ def load_deriv(deriv_dir) -> tuple[pd.DataFrame, dict, list]:
     return cycles, opt, status
 
 
-def _atomic_write(path: Path, text: str):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _write_csv(df: pd.DataFrame, path: Path):
-    _atomic_write(path, df.to_csv(index=False, lineterminator="\n"))
-
-
 def _qc(cycles: pd.DataFrame):
     sel = cycles["selected"].astype(bool)
     g = cycles.assign(_sel=sel).groupby(["tempo_ms", "vision"], sort=True)
@@ -209,23 +184,7 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
         tests.append(TestItem(name=name, title=TEST_TITLES.get(name, name), sentences=sentences, file=rel))
 
     # ------------------------------------------------------------- tables
-    tables: list[TableItem] = []
-    sources = {"cycles": cycles, "calibration": opt["calibration"], "validation": opt["validation"]}
-    source_files = {"calibration": "calibration.csv", "validation": "gaze_validation.csv"}
-    for name, title, src in TABLES:
-        data = sources[src]
-        if data is None:
-            tables.append(TableItem(name, title, None, f"{source_files[src]} is absent or unreadable: no {title.split(' —')[0]}."))
-            continue
-        try:
-            df = getattr(st, name)(data)
-        except Exception as exc:  # noqa: BLE001
-            log.exception("%s failed", name)
-            tables.append(TableItem(name, title, None, f"{title.split(' —')[0]} could not be computed: {type(exc).__name__}: {exc}"))
-            continue
-        _write_csv(df, out / "tables" / f"{name}.csv")
-        _atomic_write(out / "tables" / f"{name}.md", st.to_markdown(df).rstrip("\n") + "\n")
-        tables.append(TableItem(name, title, df, None, [f"tables/{name}.csv", f"tables/{name}.md"]))
+    tables = write_tables(st, out, cycles, opt["calibration"], opt["validation"])
 
     # ------------------------------------------------------------- figures
     figs: list[FigureItem] = []

@@ -71,7 +71,10 @@ def save_figure(fig: Figure, out_dir, stem: str) -> dict[str, Path]:
     paths = {"png": out / f"{stem}.png", "svg": out / f"{stem}.svg"}
     with matplotlib.rc_context(RC):
         fig.savefig(paths["png"], dpi=PNG_DPI, metadata={"Software": None})
+        engine = fig.get_layout_engine()
+        fig.set_layout_engine("none")  # keep the layout of the PNG: same geometry, half the time
         fig.savefig(paths["svg"], metadata={"Date": None, "Creator": None})
+        fig.set_layout_engine(engine)
     return paths
 
 

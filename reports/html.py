@@ -77,7 +77,7 @@ figure{margin:1em 0 2em}figure img{max-width:100%;height:auto;border:1px solid #
 figcaption{font-size:.9em;color:#333;margin-top:.3em}
 nav ul{columns:2}code{font-size:.9em}
 .ok{color:#176117}.bad{color:#a01010;font-weight:bold}
-ul.tests li{margin:.15em 0}
+ul.tests li{margin:.15em 0}.tw{overflow-x:auto;max-width:100%}
 """
 
 
@@ -114,7 +114,7 @@ def fmt(x, digits: int = 3) -> str:
 def df_html(df: pd.DataFrame, classes: str = "", row_class=None, text_cols=None) -> str:
     """A DataFrame as an escaped HTML table (index dropped)."""
     text_cols = set(text_cols or [c for c in df.columns if df[c].dtype == object or str(df[c].dtype) in ("str", "string")])
-    out = [f'<table class="{esc(classes)}"><thead><tr>']
+    out = [f'<div class="tw"><table class="{esc(classes)}"><thead><tr>']
     out += [f'<th class="{"t" if c in text_cols else ""}">{esc(c)}</th>' for c in df.columns]
     out.append("</tr></thead><tbody>")
     for i, row in enumerate(df.itertuples(index=False)):
@@ -124,7 +124,7 @@ def df_html(df: pd.DataFrame, classes: str = "", row_class=None, text_cols=None)
             cls = ' class="t"' if c in text_cols else ""
             out.append(f"<td{cls}>{esc(fmt(v))}</td>")
         out.append("</tr>")
-    out.append("</tbody></table>")
+    out.append("</tbody></table></div>")
     return "".join(out)
 
 

@@ -1,0 +1,52 @@
+"""Tables 8.1, 8.2, 8.3, C.1, C.2 as CSV and Markdown (SPEC §6), computed by ``juggle_analysis.stats``."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import pandas as pd
+
+from ._files import atomic_write as _atomic_write, write_csv as _write_csv
+from .html import TableItem
+
+log = logging.getLogger(__name__)
+
+TABLES = [
+    ("table_8_1", "Table 8.1 — mean flight time Δt and |θ| at impact per tempo × vision", "cycles"),
+    ("table_8_2", "Table 8.2 — number of subjects per behaviour mode (synchronised / intermediate / decoupled) "
+                  "× tempo, with vision", "cycles"),
+    ("table_8_3", "Table 8.3 — puck energy at mid-flight [m²/s²], mean ± SD per tempo × vision, "
+                  "F-ratio var(without)/var(with)", "cycles"),
+    ("table_c_1", "Table C.1 — calibration residuals (mean, SD) per subject, eye and calibration [deg]", "calibration"),
+    ("table_c_2", "Table C.2 — gaze validation errors per standing position × head pattern [deg]", "validation"),
+]
+SOURCE_FILES = {"cycles": "cycles.parquet", "calibration": "calibration.csv", "validation": "gaze_validation.csv"}
+
+
+def write_tables(stats_module, out_dir, cycles: pd.DataFrame, calibration: pd.DataFrame | None,
+                 validation: pd.DataFrame | None) -> list[TableItem]:
+    """Compute each table with ``stats_module.table_*``, write ``tables/<name>.csv`` and ``.md``.
+
+    A table whose input is absent, or whose computation fails, comes back with
+    ``df=None`` and the reason (shown in the report in its place).
+    """
+    out = Path(out_dir)
+    sources = {"cycles": cycles, "calibration": calibration, "validation": validation}
+    items = []
+    for name, title, src in TABLES:
+        short = title.split(" —")[0]
+        data = sources[src]
+        if data is None:
+            items.append(TableItem(name, title, None, f"{SOURCE_FILES[src]} is absent or unreadable: no {short}."))
+            continue
+        try:
+            df = getattr(stats_module, name)(data)
+        except Exception as exc:  # noqa: BLE001 - shown in the page
+            log.exception("%s failed", name)
+            items.append(TableItem(name, title, None, f"{short} could not be computed: {type(exc).__name__}: {exc}"))
+            continue
+        _write_csv(df, out / "tables" / f"{name}.csv")
+        _atomic_write(out / "tables" / f"{name}.md", stats_module.to_markdown(df).rstrip("\n") + "\n")
+        items.append(TableItem(name, title, df, None, [f"tables/{name}.csv", f"tables/{name}.md"]))
+    return items
