@@ -1,0 +1,486 @@
+"""Impact detection (§8.2.2, SPEC §4.6): sub-sample impact times from parabolic
+flight fits, arm attribution, per-impact kinematics and abnormal-event labels.
+
+Method
+------
+1. *Candidates.* Between impacts the puck (table frame, unfiltered) follows a
+   parabola with the known in-plane acceleration (0, −g_eff). The
+   gravity-corrected position q = p + (0, ½ g_eff τ²) is then a straight line,
+   and an impact is a kink of q. For every gap between samples i and i+1 the
+   velocity of q is estimated by least squares over the ``window`` samples on
+   each side (missing samples get zero weight); the jump |Δv| divided by its
+   standard error (noise σ estimated robustly from second differences) is the
+   kink statistic. Local maxima with |Δv| ≥ ``min_dv_m_s`` and statistic ≥
+   ``z_threshold`` are candidate impacts.
+2. *Flights.* Candidates and long tracking gaps (> ``lost_gap_samples``) cut
+   the samples into flights. Each flight gets (a) a fit with the known
+   gravity (position, velocity; used for the impact times and the energy) and
+   (b) a free quadratic fit (its fitted acceleration is checked against g_eff).
+   All fits are vectorised over flights (``np.bincount`` moment sums in a local
+   time origin).
+3. *Impact times.* Two neighbouring known-g parabolas differ by a linear
+   function of time; the impact time is where that difference is smallest
+   (least squares intersection; exact for noise-free data). If it falls
+   outside its sample gap, the cut is moved by one sample and the fits are
+   redone once. Flights too short to fit give a coarse time (the gap centre)
+   and the label ``short_flight``.
+4. *Attribution.* At the impact time the puck centre should be one puck radius
+   from the line of one arm (arm angles from the filtered tip markers,
+   interpolated): the arm with the smallest contact gap wins if that gap is
+   within ``contact_tol_m`` and the contact point lies on the arm; otherwise
+   the event is not an arm impact (``kind='frame'``).
+5. *Labels* (column ``abnormal``, ';'-separated, empty when normal):
+   ``frame_contact`` (velocity jump away from the arms: table frame), ``relaunch``
+   (a non-arm event after the puck was lost: hand throw), ``same_arm`` (the
+   previous event was an impact on the same arm), ``drop`` (after this event
+   the puck leaves the wedge or tracking is lost), ``bad_acceleration`` (the
+   flight ending here has a fitted acceleration far from (0, −g_eff)),
+   ``bad_fit`` (its residuals are far above the noise: e.g. an impact hidden in
+   a gap), ``short_flight``, ``unattributed`` (arm angles missing).
+
+Signs (SPEC §2, §4.7): ``arm_speed_dps`` is the angular speed of the impacting
+arm towards the puck (left arm: −μ̇, right arm: +μ̇), positive when pushing;
+``arm_speed_rate_dps2`` is its time derivative (negative = decelerating).
+The coefficient of restitution is estimated from the normal relative
+velocities before and after the impact (Newton's law, eq. 5.2), using the
+arm's velocity at the contact point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.signal import find_peaks
+
+from .frames import Apparatus, arm_direction, arm_normal, polar
+
+__all__ = ["ImpactConfig", "ArmKinematics", "ImpactResult", "detect_impacts", "noise_sigma"]
+
+
+@dataclass(frozen=True)
+class ImpactConfig:
+    """Impact-detection parameters (documented defaults; not from the thesis, which gives none)."""
+
+    window_samples: int = 8          # LS window each side of a candidate gap
+    min_dv_m_s: float = 0.05         # smallest velocity jump taken as an event (m/s)
+    z_threshold: float = 8.0         # jump / its standard error
+    min_fit_samples: int = 4         # fewer samples in a flight: coarse timing
+    lost_gap_samples: int = 20       # NaN run longer than this: puck lost (flight broken)
+    contact_tol_m: float = 0.02      # |puck-to-arm distance − puck radius| for attribution (m)
+    accel_tol_frac: float = 0.25     # |fitted a − (0, −g_eff)| > frac·g_eff ...
+    accel_z: float = 5.0             # ... and > accel_z standard errors: bad_acceleration
+    fit_rms_factor: float = 5.0      # known-g residual RMS > factor·σ: bad_fit
+    wedge_margin_m: float = 0.03     # puck this far outside the wedge: drop
+    noise_floor_m: float = 1e-5      # lower bound on the estimated marker noise σ (m)
+
+
+@dataclass
+class ArmKinematics:
+    """Arm angles on the puck's time base (rad, rad/s, rad/s²), filtered (SPEC §4.5)."""
+
+    mu_left: np.ndarray
+    mu_right: np.ndarray
+    dmu_left: np.ndarray
+    dmu_right: np.ndarray
+    ddmu_left: np.ndarray
+    ddmu_right: np.ndarray
+
+
+@dataclass
+class ImpactResult:
+    """``events``: one row per detected event (arm impacts and abnormal events).
+    ``flights``: one row per flight (between cuts), with its fits; event j lies
+    between flights ``flight_before`` and ``flight_before + 1``."""
+
+    events: pd.DataFrame
+    flights: pd.DataFrame
+    sigma_m: float
+
+    def flight_position(self, flight: np.ndarray, t: np.ndarray, g_eff: float):
+        """Known-g parabola of ``flight`` (indices) at times ``t``: positions (n,2), velocities (n,2)."""
+        f = self.flights.iloc[np.asarray(flight, dtype=int)]
+        tau = np.asarray(t, dtype=float) - f["t_ref"].to_numpy()
+        x = f["px"].to_numpy() + f["vx"].to_numpy() * tau
+        y = f["py"].to_numpy() + f["vy"].to_numpy() * tau - 0.5 * g_eff * tau**2
+        vx = f["vx"].to_numpy() + 0 * tau
+        vy = f["vy"].to_numpy() - g_eff * tau
+        return np.stack([x, y], -1), np.stack([vx, vy], -1)
+
+
+def noise_sigma(xy: np.ndarray, floor: float = 1e-5) -> float:
+    """Robust per-coordinate marker noise σ (m) from second differences (MAD; σ_d2 = √6 σ)."""
+    d2 = xy[2:] - 2 * xy[1:-1] + xy[:-2]
+    d2 = d2[np.isfinite(d2)]
+    if d2.size == 0:
+        return float(floor)
+    return float(max(1.4826 * np.median(np.abs(d2)) / np.sqrt(6.0), floor))
+
+
+def _window_slopes(q: np.ndarray, w: np.ndarray, n: int, dt: float):
+    """Weighted LS slope (per coordinate) and D = Σw(τ−τ̄)² for every window of n samples."""
+    tau = (np.arange(n) - 0.5 * (n - 1)) * dt
+    W = sliding_window_view(w, n)                      # (M, n)
+    Q = sliding_window_view(q, n, axis=0)              # (M, 2, n)
+    S0 = W.sum(1)
+    S1 = W @ tau
+    S2 = W @ (tau**2)
+    Sq = np.einsum("mn,mcn->mc", W, Q)
+    S1q = np.einsum("mn,mcn->mc", W * tau, Q)
+    D = S2 - np.divide(S1**2, S0, out=np.zeros_like(S1), where=S0 > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slope = (S1q - (S1 / S0)[:, None] * Sq) / D[:, None]
+    bad = (S0 < 3) | (D <= 0)
+    slope[bad] = np.nan
+    return slope, np.where(bad, np.nan, D)
+
+
+def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
+    """Known-g and free-acceleration LS fits of every flight (vectorised)."""
+    use = fid >= 0
+    f = fid[use]
+    tt = t[use]
+    p = xy[use]
+    cnt = np.bincount(f, minlength=nflight).astype(float)
+    tsum = np.bincount(f, weights=tt, minlength=nflight)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tref = np.where(cnt > 0, tsum / cnt, np.nan)
+    tau = tt - tref[f]
+    qy = p[:, 1] + 0.5 * g_eff * tau**2
+
+    def S(wts):
+        return np.bincount(f, weights=wts, minlength=nflight)
+
+    S1, S2, S3, S4 = S(tau), S(tau**2), S(tau**3), S(tau**4)
+    out = {}
+    with np.errstate(invalid="ignore", divide="ignore"):
+        den = cnt * S2 - S1**2
+        rss = np.zeros(nflight)
+        for name, q in (("x", p[:, 0]), ("y", qy)):
+            Sq, S1q, Sqq = S(q), S(tau * q), S(q * q)
+            v = (cnt * S1q - S1 * Sq) / den
+            a = (Sq - v * S1) / cnt
+            out["p" + name] = a
+            out["v" + name] = v
+            rss += Sqq - a * Sq - v * S1q
+        out["rms_m"] = np.sqrt(np.maximum(rss, 0) / np.maximum(2 * cnt - 4, 1))
+        # free quadratic: coefficients c0 + c1 τ + c2 τ², acceleration 2 c2
+        M = np.stack([np.stack([cnt, S1, S2], -1), np.stack([S1, S2, S3], -1), np.stack([S2, S3, S4], -1)], -2)
+        ok = (cnt >= 5) & (np.abs(np.linalg.det(M)) > 1e-300)
+        acc = np.full((nflight, 2), np.nan)
+        se = np.full(nflight, np.nan)
+        if ok.any():
+            Mi = np.linalg.inv(M[ok])
+            for c, q in enumerate((p[:, 0], p[:, 1])):
+                b = np.stack([S(q), S(tau * q), S(tau**2 * q)], -1)[ok]
+                coef = np.einsum("fij,fj->fi", Mi, b)
+                acc[ok, c] = 2 * coef[:, 2]
+            se[ok] = 2 * sigma * np.sqrt(Mi[:, 2, 2])
+    out["ax_fit"] = acc[:, 0]
+    out["ay_fit"] = acc[:, 1]
+    out["acc_se"] = se
+    out["n_samples"] = cnt.astype(int)
+    out["t_ref"] = tref
+    return out
+
+
+def _cuts_to_fid(N, ok, cut_after, lost_runs):
+    """Flight id per sample: increments after each cut sample and at the end of each lost run."""
+    inc = np.zeros(N + 1, dtype=np.int64)
+    np.add.at(inc, np.asarray(cut_after, dtype=np.int64) + 1, 1)
+    for s, e in lost_runs:
+        inc[e] += 1
+    fid = np.cumsum(inc[:N])
+    fid = np.where(ok, fid, -1)
+    return fid
+
+
+def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, apparatus: Apparatus,
+                   config: ImpactConfig = ImpactConfig()) -> ImpactResult:
+    """Detect and characterise puck events (module docstring).
+
+    t : (N,) uniform sample times (s); puck_xy : (N, 2) table-frame puck centre (m), NaN missing;
+    arms : arm kinematics on the same samples. Returns an ``ImpactResult``.
+    """
+    t = np.asarray(t, dtype=float)
+    xy = np.asarray(puck_xy, dtype=float)[:, :2]
+    N = t.shape[0]
+    if xy.shape != (N, 2):
+        raise ValueError(f"puck_xy must be ({N}, 2), got {xy.shape}")
+    cfg = config
+    g = apparatus.g_eff
+    R = apparatus.puck_radius_m
+    L = apparatus.arm_length_m
+    piv = {"left": apparatus.pivot_left_xy, "right": apparatus.pivot_right_xy}
+    dt = float(np.median(np.diff(t))) if N > 1 else 1.0
+    ok = np.all(np.isfinite(xy), axis=1)
+    n = int(cfg.window_samples)
+    if ok.sum() < 2 * n + 2:
+        raise ValueError(f"the puck is visible in only {int(ok.sum())} samples: no flights to analyse")
+
+    tl = t - t[0]
+    q = xy.copy()
+    q[:, 1] = q[:, 1] + 0.5 * g * tl**2
+    q0 = np.where(ok[:, None], q, 0.0)
+    sigma = noise_sigma(xy, cfg.noise_floor_m)
+
+    # 1. candidates: for gap i (between i and i+1): left window starts i-n+1, right window starts i+1
+    slope, D = _window_slopes(q0, ok.astype(float), n, dt)
+    M = slope.shape[0]
+    stat = np.zeros(N - 1)
+    dv = np.zeros(N - 1)
+    gi = np.arange(n - 1, N - n)  # gaps with both windows inside
+    if gi.size:
+        dvv = slope[gi + 1] - slope[gi - n + 1]
+        se = sigma * np.sqrt(1.0 / D[gi + 1] + 1.0 / D[gi - n + 1])
+        mag = np.linalg.norm(dvv, axis=1)
+        z = mag / (se * np.sqrt(2.0))
+        good = np.isfinite(z) & ok[gi] & ok[gi + 1]
+        stat[gi[good]] = z[good]
+        dv[gi[good]] = mag[good]
+    score = np.where(dv >= cfg.min_dv_m_s, stat, 0.0)
+    peaks, _ = find_peaks(np.concatenate([[0.0], score, [0.0]]), height=cfg.z_threshold, distance=n)
+    cuts = peaks - 1
+    del M
+
+    # tracking losses
+    nan_s, nan_e = _runs(~ok)
+    lost = [(s, e) for s, e in zip(nan_s, nan_e) if (e - s) > cfg.lost_gap_samples]
+
+    # 2-3. flights and sub-sample times, with one refinement pass
+    for it in range(2):
+        fid = _cuts_to_fid(N, ok, cuts, lost)
+        nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
+        # flight ids on each side of each cut
+        fb = _flight_at_or_before(fid, cuts)
+        fa = _flight_at_or_after(fid, cuts + 1)
+        fits = _fit_flights(t, xy, fid, nfl, g, sigma)
+        tstar, coarse = _intersections(t, cuts, fb, fa, fits, g, cfg, dt)
+        if it == 1:
+            break
+        move = np.zeros(cuts.size, dtype=int)
+        move[tstar < t[cuts] - 0.05 * dt] = -1
+        move[tstar > t[np.minimum(cuts + 1, N - 1)] + 0.05 * dt] = 1
+        move[coarse] = 0
+        if not move.any():
+            break
+        new = cuts + move
+        keep = np.concatenate([[True], np.diff(new) > 1]) & (new >= 0) & (new < N - 1)
+        cuts = np.unique(new[keep])
+
+    ne = cuts.size
+    fits_df = pd.DataFrame(fits)
+    fits_df.index.name = "flight"
+    # flight extents and outside-wedge flags
+    valid_s = fid >= 0
+    fidv = fid[valid_s]
+    tv = t[valid_s]
+    t_first = np.full(nfl, np.inf)
+    t_last = np.full(nfl, -np.inf)
+    if nfl:
+        np.minimum.at(t_first, fidv, tv)
+        np.maximum.at(t_last, fidv, tv)
+    fits_df["t_first_s"] = t_first
+    fits_df["t_last_s"] = t_last
+
+    # positions at impact: mean of the two parabolas (or samples when coarse)
+    p_b, v_b = _eval(fits, fb, tstar, g)
+    p_a, v_a = _eval(fits, fa, tstar, g)
+    pos = 0.5 * (p_b + p_a)
+    cl = np.clip(cuts, 0, N - 2)
+    lin = xy[cl] + (xy[cl + 1] - xy[cl]) * 0.5
+    pos = np.where(coarse[:, None] | ~np.isfinite(pos), lin, pos)
+    theta, r = polar(pos)
+
+    # arm kinematics at impact (linear interpolation on the sample grid)
+    def at(x):
+        return np.interp(tstar, t, x) if ne else np.zeros(0)
+
+    kin = {}
+    for side in ("left", "right"):
+        kin[side] = (at(getattr(arms, f"mu_{side}")), at(getattr(arms, f"dmu_{side}")),
+                     at(getattr(arms, f"ddmu_{side}")))
+    gaps = {}
+    along = {}
+    for side, sgn in (("left", 1.0), ("right", -1.0)):
+        mu = kin[side][0]
+        rel = pos - piv[side]
+        gaps[side] = sgn * np.einsum("ij,ij->i", rel, arm_normal(mu)) - R
+        along[side] = np.einsum("ij,ij->i", rel, arm_direction(mu))
+    on_l = (along["left"] > -R) & (along["left"] < L + R)
+    on_r = (along["right"] > -R) & (along["right"] < L + R)
+    score_l = np.where(np.isfinite(gaps["left"]) & on_l, np.abs(gaps["left"]), np.inf)
+    score_r = np.where(np.isfinite(gaps["right"]) & on_r, np.abs(gaps["right"]), np.inf)
+    is_left = score_l <= score_r
+    best = np.where(is_left, score_l, score_r)
+    unattributed = ~np.isfinite(gaps["left"]) & ~np.isfinite(gaps["right"])
+    is_arm = np.isfinite(best) & (best <= cfg.contact_tol_m)
+    arm = np.where(is_arm, np.where(is_left, "left", "right"), "")
+    mu = np.where(is_left, kin["left"][0], kin["right"][0])
+    dmu = np.where(is_left, kin["left"][1], kin["right"][1])
+    ddmu = np.where(is_left, kin["left"][2], kin["right"][2])
+    towards = np.where(is_left, -1.0, 1.0)          # left arm pushes with μ decreasing
+    speed = towards * dmu
+    speed_rate = towards * ddmu
+
+    # restitution: normal (into the wedge) relative velocities
+    n_in = np.where(is_left[:, None], arm_normal(kin["left"][0]), -arm_normal(kin["right"][0]))
+    pv = np.where(is_left[:, None], piv["left"], piv["right"])
+    c = pos - R * n_in
+    w = dmu[:, None] * np.stack([-(c[:, 1] - pv[:, 1]), c[:, 0] - pv[:, 0]], -1)
+    vin = np.einsum("ij,ij->i", v_b - w, n_in)
+    vout = np.einsum("ij,ij->i", v_a - w, n_in)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rest = np.where(is_arm & (vin < 0), -vout / vin, np.nan)
+
+    # flight quality
+    acc_dev = np.hypot(fits["ax_fit"], fits["ay_fit"] + g)
+    bad_acc = (acc_dev > cfg.accel_tol_frac * g) & (acc_dev > cfg.accel_z * fits["acc_se"])
+    bad_fit = fits["rms_m"] > cfg.fit_rms_factor * sigma
+    outside = _outside_wedge(xy, fid, nfl, arms, apparatus, cfg)
+
+    labels = [[] for _ in range(ne)]
+    lost_state = False
+    prev_arm = ""
+    # flights that follow a tracking loss (their first sample ends a lost run)
+    lost_after = {int(fid[e]) for s, e in lost if e < N and fid[e] >= 0}
+    lost_before = {int(fid[s - 1]) for s, e in lost if s > 0 and fid[s - 1] >= 0}
+    for j in range(ne):
+        f_before, f_after = int(fb[j]), int(fa[j])
+        if f_before in lost_after or (f_before >= 0 and outside[f_before]):
+            lost_state = True
+        if not is_arm[j]:
+            if unattributed[j]:
+                labels[j].append("unattributed")
+            labels[j].append("relaunch" if lost_state else "frame_contact")
+            prev_arm = ""
+        else:
+            lost_state = False
+            if prev_arm == arm[j]:
+                labels[j].append("same_arm")
+            prev_arm = arm[j]
+        if coarse[j]:
+            labels[j].append("short_flight")
+        if f_before >= 0:
+            if bad_acc[f_before]:
+                labels[j].append("bad_acceleration")
+            if bad_fit[f_before]:
+                labels[j].append("bad_fit")
+        # drop: the flight after this event leaves the wedge or ends in a tracking loss
+        ends_lost = f_after in lost_before
+        if f_after >= 0 and (outside[f_after] or ends_lost):
+            labels[j].append("drop")
+
+    tprev = np.concatenate([[np.nan], tstar[:-1]])
+    ev = pd.DataFrame({
+        "event_index": np.arange(ne),
+        "time_s": tstar,
+        "kind": np.where(is_arm, "arm", "frame"),
+        "arm": arm,
+        "theta_deg": np.rad2deg(theta),
+        "r_m": r,
+        "x_m": pos[:, 0],
+        "y_m": pos[:, 1],
+        "arm_angle_deg": np.rad2deg(mu),
+        "arm_angular_velocity_dps": np.rad2deg(dmu),
+        "arm_speed_dps": np.rad2deg(speed),
+        "arm_speed_rate_dps2": np.rad2deg(speed_rate),
+        "restitution": rest,
+        "contact_gap_m": np.where(is_left, gaps["left"], gaps["right"]),
+        "dv_m_s": np.linalg.norm(v_a - v_b, axis=1),
+        "vx_in_m_s": v_b[:, 0], "vy_in_m_s": v_b[:, 1],
+        "vx_out_m_s": v_a[:, 0], "vy_out_m_s": v_a[:, 1],
+        "flight_before_s": tstar - tprev,
+        "flight_before": fb,
+        "timing": np.where(coarse, "coarse", "fit"),
+        "abnormal": [";".join(lab) for lab in labels],
+    })
+    fits_df["acc_dev_m_s2"] = acc_dev
+    fits_df["outside_wedge"] = outside
+    return ImpactResult(ev, fits_df, sigma)
+
+
+def _runs(mask):
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+
+
+def _flight_at_or_before(fid, idx):
+    """Flight id of the last valid sample at or before each index (−1 if none)."""
+    f = fid.copy()
+    valid = f >= 0
+    pos = np.where(valid, np.arange(f.size), -1)
+    last = np.maximum.accumulate(pos)
+    idx = np.asarray(idx, dtype=int)
+    li = last[np.clip(idx, 0, f.size - 1)]
+    return np.where(li >= 0, f[np.maximum(li, 0)], -1)
+
+
+def _flight_at_or_after(fid, idx):
+    f = fid
+    n = f.size
+    pos = np.where(f >= 0, np.arange(n), n)
+    nxt = np.minimum.accumulate(pos[::-1])[::-1]
+    idx = np.asarray(idx, dtype=int)
+    ni = nxt[np.clip(idx, 0, n - 1)]
+    return np.where(ni < n, f[np.minimum(ni, n - 1)], -1)
+
+
+def _eval(fits, fl, tq, g):
+    fl = np.asarray(fl, dtype=int)
+    okf = fl >= 0
+    flc = np.where(okf, fl, 0)
+    tau = tq - fits["t_ref"][flc]
+    x = fits["px"][flc] + fits["vx"][flc] * tau
+    y = fits["py"][flc] + fits["vy"][flc] * tau - 0.5 * g * tau**2
+    vx = fits["vx"][flc] + 0.0 * tau
+    vy = fits["vy"][flc] - g * tau
+    p = np.stack([x, y], -1)
+    v = np.stack([vx, vy], -1)
+    p[~okf] = np.nan
+    v[~okf] = np.nan
+    return p, v
+
+
+def _intersections(t, cuts, fb, fa, fits, g, cfg, dt):
+    """Least-squares intersection of neighbouring known-g parabolas (exactly linear difference)."""
+    N = t.size
+    c = np.clip(cuts, 0, N - 2)
+    t1, t2 = t[c], t[c + 1]
+    enough = (fb >= 0) & (fa >= 0)
+    nb = np.where(fb >= 0, fits["n_samples"][np.maximum(fb, 0)], 0)
+    na = np.where(fa >= 0, fits["n_samples"][np.maximum(fa, 0)], 0)
+    enough &= (nb >= cfg.min_fit_samples) & (na >= cfg.min_fit_samples)
+    pb1, _ = _eval(fits, fb, t1, g)
+    pa1, _ = _eval(fits, fa, t1, g)
+    pb2, _ = _eval(fits, fb, t2, g)
+    pa2, _ = _eval(fits, fa, t2, g)
+    D1 = pa1 - pb1
+    beta = ((pa2 - pb2) - D1) / (t2 - t1)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ts = t1 - np.einsum("ij,ij->i", D1, beta) / np.einsum("ij,ij->i", beta, beta)
+    coarse = ~enough | ~np.isfinite(ts)
+    # an intersection far outside its gap is not trusted
+    far = (ts < t1 - 1.5 * dt) | (ts > t2 + 1.5 * dt)
+    coarse |= far
+    ts = np.where(coarse, 0.5 * (t1 + t2), ts)
+    return ts, coarse
+
+
+def _outside_wedge(xy, fid, nfl, arms, app, cfg):
+    """Per flight: does any sample lie outside the wedge (beyond an arm, past the tips, below the pivots)?"""
+    R, L, m = app.puck_radius_m, app.arm_length_m, cfg.wedge_margin_m
+    out = np.zeros(xy.shape[0], dtype=bool)
+    with np.errstate(invalid="ignore"):
+        dl = np.einsum("ij,ij->i", xy - app.pivot_left_xy, arm_normal(arms.mu_left))
+        dr = -np.einsum("ij,ij->i", xy - app.pivot_right_xy, arm_normal(arms.mu_right))
+        r = np.hypot(xy[:, 0], xy[:, 1])
+        out = (dl < -m) | (dr < -m) | (r > L + R + m) | (xy[:, 1] < -R - m)
+    res = np.zeros(nfl, dtype=bool)
+    sel = (fid >= 0) & out
+    if sel.any():
+        res[np.unique(fid[sel])] = True
+    return res

@@ -1,0 +1,138 @@
+"""Signal conditioning (§8.2.2, SPEC §4.3): zero-phase low-pass filtering that is
+NaN-aware, and central-difference derivatives.
+
+The thesis filtered head/eye signals at 48 Hz and the arm markers at 10 Hz with
+"a zero-phased digital filter (autoregressive, forward and backward)". Here:
+a Butterworth low-pass of order ``order`` in second-order sections, run forward
+and backward (``scipy.signal.sosfiltfilt``); the effective order doubles and the
+cut-off is the −6 dB point (−3 dB of each pass).
+
+Missing data (NaN): gaps of at most ``max_gap_samples`` consecutive samples are
+bridged by linear interpolation before filtering and set back to NaN after;
+longer gaps split the signal into segments that are filtered separately (no
+filter ever runs across a long gap). Segments too short for the filter's
+default padding use a shorter padding; segments shorter than
+``min_segment_samples`` are set to NaN (not left unfiltered).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy import signal as _sig
+
+__all__ = ["butter_sos", "lowpass_zero_phase", "central_difference", "second_difference", "nan_runs"]
+
+
+@lru_cache(maxsize=64)
+def _butter_sos_cached(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
+    return _sig.butter(order, cutoff_hz, btype="low", fs=rate_hz, output="sos")
+
+
+def butter_sos(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
+    """Butterworth low-pass in second-order sections; ValueError if the cut-off is not below Nyquist."""
+    if not (cutoff_hz > 0):
+        raise ValueError(f"cut-off must be positive, got {cutoff_hz} Hz")
+    if cutoff_hz >= 0.5 * rate_hz:
+        raise ValueError(
+            f"cut-off {cutoff_hz} Hz is not below the Nyquist frequency {0.5 * rate_hz} Hz "
+            f"of a {rate_hz} Hz signal; configure a lower cut-off"
+        )
+    if int(order) < 1:
+        raise ValueError(f"filter order must be >= 1, got {order}")
+    return _butter_sos_cached(int(order), float(cutoff_hz), float(rate_hz))
+
+
+def nan_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and stop (exclusive) indices of the runs of True in a 1-D boolean mask."""
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+
+
+def _filter_column(x: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) -> np.ndarray:
+    """Filter one 1-D column with NaN handling (see module docstring)."""
+    nan = ~np.isfinite(x)
+    out = np.full_like(x, np.nan)
+    if nan.all():
+        return out
+    starts, stops = nan_runs(nan)
+    y = x.copy()
+    long_gap = np.zeros(x.shape[0], dtype=bool)
+    idx = np.arange(x.shape[0])
+    good = ~nan
+    for s, e in zip(starts, stops):
+        interior = s > 0 and e < x.shape[0]
+        if interior and (e - s) <= max_gap:
+            y[s:e] = np.interp(idx[s:e], idx[good], x[good])
+        else:
+            long_gap[s:e] = True
+    seg_s, seg_e = nan_runs(~long_gap)
+    padlen_default = 3 * (2 * sos.shape[0] + 1)
+    for s, e in zip(seg_s, seg_e):
+        n = e - s
+        if n < min_seg:
+            continue
+        out[s:e] = _sig.sosfiltfilt(sos, y[s:e], padlen=min(padlen_default, n - 1))
+    out[nan] = np.nan
+    return out
+
+
+def lowpass_zero_phase(x: np.ndarray, rate_hz: float, cutoff_hz: float | None, order: int = 4,
+                       max_gap_samples: int = 10, min_segment_samples: int = 8) -> np.ndarray:
+    """Zero-phase low-pass along axis 0 (time), NaN-aware (module docstring).
+
+    x : (N,) or (N, ...) array. ``cutoff_hz=None`` returns a copy unfiltered.
+    Columns without NaN are filtered in one vectorised call.
+    """
+    x = np.asarray(x, dtype=float)
+    if cutoff_hz is None:
+        return x.copy()
+    sos = butter_sos(order, cutoff_hz, rate_hz)
+    shape = x.shape
+    X = x.reshape(shape[0], -1)
+    out = np.empty_like(X)
+    finite = np.isfinite(X)
+    full = finite.all(axis=0)
+    padlen_default = 3 * (2 * sos.shape[0] + 1)
+    if full.any():
+        if shape[0] >= min_segment_samples:
+            out[:, full] = _sig.sosfiltfilt(sos, X[:, full], axis=0, padlen=min(padlen_default, shape[0] - 1))
+        else:
+            out[:, full] = np.nan
+    for j in np.flatnonzero(~full):
+        out[:, j] = _filter_column(X[:, j], sos, int(max_gap_samples), int(min_segment_samples))
+    return out.reshape(shape)
+
+
+def central_difference(x: np.ndarray, dt: float) -> np.ndarray:
+    """First derivative along axis 0 by central differences (x[i+1] − x[i−1]) / 2dt.
+
+    One-sided differences at the two ends; NaN propagates to neighbours.
+    """
+    x = np.asarray(x, dtype=float)
+    d = np.empty_like(x)
+    if x.shape[0] < 2:
+        d[...] = np.nan
+        return d
+    d[1:-1] = (x[2:] - x[:-2]) / (2.0 * dt)
+    d[0] = (x[1] - x[0]) / dt
+    d[-1] = (x[-1] - x[-2]) / dt
+    return d
+
+
+def second_difference(x: np.ndarray, dt: float) -> np.ndarray:
+    """Second derivative along axis 0 by the central difference (x[i+1] − 2x[i] + x[i−1]) / dt².
+
+    The end values repeat their neighbours'; NaN propagates.
+    """
+    x = np.asarray(x, dtype=float)
+    d = np.empty_like(x)
+    if x.shape[0] < 3:
+        d[...] = np.nan
+        return d
+    d[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / (dt * dt)
+    d[0] = d[1]
+    d[-1] = d[-2]
+    return d
