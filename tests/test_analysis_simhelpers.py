@@ -5,7 +5,7 @@ puck centre is one radius from an arm line, Newton's impact law in the arm's
 normal direction with the arm's contact-point velocity, tangential velocity
 kept. The "subject" picks each impact's arm angle (near the period-one value)
 and the arm speed at impact so that the next flight lasts the target time; the
-arm trajectories are quintic Hermite curves through those impact states
+arm trajectories are C3 degree-7 Hermite curves through those impact states
 (intermittent: strokes from rest; sustained: both arms rock together).
 Markers are sampled at ``fs`` with Gaussian noise. Truth is exact.
 """
@@ -19,23 +19,36 @@ from scipy.optimize import brentq
 from juggle_analysis.frames import Apparatus
 
 
-def quintic_hermite(kt, kp, kv, ka, t):
-    """Piecewise quintic through knots (time, position, velocity, acceleration); returns p, v, a at t."""
-    kt, kp, kv, ka = map(np.asarray, (kt, kp, kv, ka))
+def _septic_matrix():
+    M = np.zeros((8, 8))
+    for d in range(4):                       # derivatives at s = 0
+        M[d, d] = np.prod(np.arange(1, d + 1)) if d else 1.0
+    for d in range(4):                       # derivatives at s = 1
+        for i in range(d, 8):
+            M[4 + d, i] = np.prod(np.arange(i - d + 1, i + 1)) if d else 1.0
+    return np.linalg.inv(M)
+
+
+_MINV = _septic_matrix()
+
+
+def hermite7(kt, kp, kv, ka, kj, t):
+    """Piecewise degree-7 (C3) Hermite through knots (time, position, velocity, acceleration, jerk).
+
+    Returns position, velocity and acceleration at t (exact derivatives of the polynomial)."""
+    kt, kp, kv, ka, kj = map(lambda x: np.asarray(x, dtype=float), (kt, kp, kv, ka, kj))
     t = np.asarray(t, dtype=float)
     i = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, kt.size - 2)
     h = kt[i + 1] - kt[i]
+    b = np.stack([kp[i], kv[i] * h, ka[i] * h**2, kj[i] * h**3,
+                  kp[i + 1], kv[i + 1] * h, ka[i + 1] * h**2, kj[i + 1] * h**3], -1)
+    c = b @ _MINV.T
     s = (t - kt[i]) / h
-    p0, p1, v0, v1, a0, a1 = kp[i], kp[i + 1], kv[i] * h, kv[i + 1] * h, ka[i] * h * h, ka[i + 1] * h * h
-    # coefficients of p(s) = c0 + c1 s + ... + c5 s^5
-    c0, c1, c2 = p0, v0, a0 / 2
-    c3 = 10 * (p1 - p0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
-    c4 = -15 * (p1 - p0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
-    c5 = 6 * (p1 - p0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
-    p = c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))))
-    dp = c1 + s * (2 * c2 + s * (3 * c3 + s * (4 * c4 + s * 5 * c5)))
-    ddp = 2 * c2 + s * (6 * c3 + s * (12 * c4 + s * 20 * c5))
-    return p, dp / h, ddp / (h * h)
+    pw = s[:, None] ** np.arange(8)
+    p = np.sum(c * pw, -1)
+    dp = np.sum(c[:, 1:] * np.arange(1, 8) * pw[:, :7], -1)
+    ddp = np.sum(c[:, 2:] * (np.arange(2, 8) * np.arange(1, 7)) * pw[:, :6], -1)
+    return p, dp / h, ddp / h**2
 
 
 def _normal(mu):
@@ -66,61 +79,62 @@ def period_one(app: Apparatus, tempo_s: float, r_star: float):
 
 def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_star=0.58, seed=0,
              fs=200.0, noise_m=1e-4, e_sd=0.02, angle_sd_deg=0.5, tempo_sd=0.02, accel_dps2=-400.0,
-             lead_s=0.25, tail_s=0.3, frame_hit_at=None, bad_gravity_at=None):
+             lead_s=0.25, tail_s=0.3, bad_gravity_at=None):
     """Simulate one block. Returns dict(t, puck (N,3), tips {'left','right'} (N,3), truth impacts, truth cycles,
-    arm functions). ``frame_hit_at``: flight index where the puck bounces off a vertical wall mid-flight
-    (non-arm event); ``bad_gravity_at``: flight index flown with half gravity (abnormal flight)."""
+    arm functions). ``bad_gravity_at``: flight index flown with half gravity (abnormal flight)."""
     rng = np.random.default_rng(seed)
     g = app.g_eff
     R = app.puck_radius_m
     piv = {"left": app.pivot_left_xy, "right": app.pivot_right_xy}
     sgn = {"left": 1.0, "right": -1.0}
-    th, mu_l0 = period_one(app, tempo_s, r_star)
-    mu_nom = {"left": mu_l0, "right": -period_one(Apparatus(**{**app.__dict__, "pivot_x_m": (-app.pivot_x_m[1], -app.pivot_x_m[0])}), tempo_s, r_star)[1]}
+    th, _ = period_one(app, tempo_s, r_star)
     X, Y = r_star * np.sin(th), r_star * np.cos(th)
     vx, vy = 2 * X / tempo_s, 0.5 * g * tempo_s
-    # state just before the first (left) impact, the puck coming in on the period-one path
-    t0 = lead_s
-    P = np.array([-X, Y])
-    v_in = np.array([-vx, -vy])
-    events = []   # (time, kind, arm, P, v_in, v_out, mu, dmu, ddmu, e, g_flight)
-    flights = []  # (t_start, P_start, v_start, g)
-    flights.append((t0 - tempo_s, P - v_in * tempo_s - 0.5 * g * tempo_s**2 * np.array([0, 1.0]) * 0 , None, g))
-    # exact start point: integrate backwards the known-g parabola
-    Pstart = P - v_in * tempo_s - 0.5 * g * tempo_s**2 * np.array([0.0, 1.0])
-    vstart = v_in + g * tempo_s * np.array([0.0, 1.0])
-    flights[0] = (t0 - tempo_s, Pstart, vstart, g)
+    ey = np.array([0.0, 1.0])
+    events = []
+    # the flight before the first (left) impact: the period-one path, exactly
+    P0 = np.array([X, Y])
+    v0 = np.array([-vx, vy])
+    flights = [(lead_s - tempo_s, P0, v0, g)]
     arm = "left"
-    mu = mu_nom["left"]
-    # recompute the first contact exactly on the nominal line
-    tau = _cross_time(Pstart, vstart, g, piv[arm], mu, sgn[arm], R)
-    t = t0 - tempo_s + tau
-    P = Pstart + vstart * tau - 0.5 * g * tau**2 * np.array([0, 1.0])
-    v_in = vstart - g * tau * np.array([0, 1.0])
-    for k in range(n_impacts):
+    T_prev = tempo_s
+
+    def target(side):
+        rr = r_star * (1 + 0.01 * angle_sd_deg * rng.standard_normal())
+        tt = th + np.deg2rad(angle_sd_deg) * rng.standard_normal()
+        x = -rr * np.sin(tt) if side == "left" else rr * np.sin(tt)
+        return np.array([x, rr * np.cos(tt)])
+
+    for k in range(n_impacts + 1):
         other = "right" if arm == "left" else "left"
+        T_next = tempo_s * (1 + tempo_sd * rng.standard_normal())
+        P_next = target(other)
+        g_next = g * (0.5 if bad_gravity_at == k else 1.0)
+        tf, Pf, vf, gf = flights[-1]
+
+        def geom(tau):
+            P = Pf + vf * tau - 0.5 * gf * tau**2 * ey
+            vin = vf - gf * tau * ey
+            vout = (P_next - P + 0.5 * g_next * T_next**2 * ey) / T_next
+            dv = vout - vin
+            n_in = dv / np.linalg.norm(dv)
+            return (P - piv[arm]) @ n_in - R, P, vin, vout, n_in
+
+        grid = np.linspace(0.4 * T_prev, 1.6 * T_prev, 121)
+        vals = np.array([geom(x)[0] for x in grid])
+        ch = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
+        if ch.size == 0:
+            raise RuntimeError(f"impact {k}: no contact found")
+        c0 = ch[np.argmin(np.abs(grid[ch] - T_prev))]
+        tau = brentq(lambda x: geom(x)[0], grid[c0], grid[c0 + 1], xtol=1e-14)
+        _, P, v_in, v_out, n_in = geom(tau)
+        t = tf + tau
+        if k == n_impacts:
+            break
+        mu = np.arctan2(sgn[arm] * n_in[1], sgn[arm] * n_in[0])
         e = app.restitution + e_sd * rng.standard_normal()
-        n_in = sgn[arm] * _normal(mu)
         vn_in = v_in @ n_in
-        vt = v_in - vn_in * n_in
-        T = tempo_s * (1 + tempo_sd * rng.standard_normal())
-        r_target = r_star * (1 + 0.01 * angle_sd_deg * rng.standard_normal())
-        gk = g * (0.5 if bad_gravity_at == k else 1.0)
-        ey = np.array([0.0, 1.0])
-
-        mu_next = mu_nom[other] + np.deg2rad(angle_sd_deg) * rng.standard_normal()
-
-        def r_cross(vn):
-            vv = vt + vn * n_in
-            tau_ = _cross_time(P, vv, gk, piv[other], mu_next, sgn[other], R)
-            if not np.isfinite(tau_):
-                return 10.0
-            return np.linalg.norm(P + vv * tau_ - 0.5 * gk * tau_**2 * ey) - r_target
-
-        if r_cross(0.3) * r_cross(5.0) > 0:
-            raise RuntimeError(f"impact {k}: cannot reach r={r_target:.3f}; P={P}, v_in={v_in} {[r_cross(x) for x in (0.05, 0.5, 1, 2, 5)]}")
-        vn_out = brentq(r_cross, 0.3, 5.0)
-        v_out = vt + vn_out * n_in
+        vn_out = v_out @ n_in
         w_n = (vn_out + e * vn_in) / (1 + e)
         c = P - R * n_in
         s_along = np.linalg.norm(c - piv[arm])
@@ -130,28 +144,10 @@ def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_s
         ddmu = -sgn[arm] * rate
         events.append(dict(time_s=t, kind="arm", arm=arm, P=P.copy(), v_in=v_in.copy(), v_out=v_out.copy(),
                            mu=mu, dmu=dmu, ddmu=ddmu, e=e, speed=speed, rate=rate))
-        flights.append((t, P.copy(), v_out.copy(), gk))
-        tau = _cross_time(P, v_out, gk, piv[other], mu_next, sgn[other], R)
-        if frame_hit_at == k:
-            # bounce off a vertical wall at the apex x: elastic in x, mid-flight
-            tw = 0.5 * tau
-            Pw = P + v_out * tw - 0.5 * gk * tw**2 * np.array([0, 1.0])
-            vw_in = v_out - gk * tw * np.array([0, 1.0])
-            vw_out = np.array([-0.6 * vw_in[0], vw_in[1]])
-            events.append(dict(time_s=t + tw, kind="frame", arm="", P=Pw, v_in=vw_in, v_out=vw_out, mu=np.nan,
-                               dmu=np.nan, ddmu=np.nan, e=np.nan, speed=np.nan, rate=np.nan))
-            flights.append((t + tw, Pw.copy(), vw_out.copy(), gk))
-            # the puck now returns to the same arm side; it goes on to the arm it came from
-            other = arm
-            mu_next = mu_nom[other]
-            tau2 = _cross_time(Pw, vw_out, gk, piv[other], mu_next, sgn[other], R)
-            t, P0, v0, tau = t + tw, Pw, vw_out, tau2
-        else:
-            P0, v0 = P, v_out
-        P = P0 + v0 * tau - 0.5 * gk * tau**2 * np.array([0, 1.0])
-        v_in = v0 - gk * tau * np.array([0, 1.0])
-        t = t + tau
-        arm, mu = other, mu_next
+        flights.append((t, P.copy(), v_out.copy(), g_next))
+        arm, T_prev = other, T_next
+    mu_nom = {"left": float(np.median([ev_["mu"] for ev_ in events if ev_["arm"] == "left"])),
+              "right": float(np.median([ev_["mu"] for ev_ in events if ev_["arm"] == "right"]))}
     t_end = events[-1]["time_s"] + tail_s
     ev = pd.DataFrame(events)
 
@@ -169,25 +165,28 @@ def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_s
         fp = np.concatenate([[fp[1], fp[0]], fp, [fp[-2], fp[-1]]])
         kv = np.concatenate([[kv[1], kv[0]], kv, [kv[-2], kv[-1]]])
         ka = np.concatenate([[ka[1], ka[0]], ka, [ka[-2], ka[-1]]])
+        kj = -(np.pi / tempo_s) ** 2 * kv      # jerk of the local sinusoid: smooth (C3) rocking
         for side in ("left", "right"):
             arms[side] = (lambda tt, side=side: tuple(np.asarray(x) + (base[side] if i == 0 else 0.0)
-                                                   for i, x in enumerate(quintic_hermite(kt, fp, kv, ka, tt))))
+                                                   for i, x in enumerate(hermite7(kt, fp, kv, ka, kj, tt))))
     else:
         for side in ("left", "right"):
             a = arm_ev[arm_ev.arm == side]
             rest = mu_nom[side] + sgn[side] * np.deg2rad(6.0)     # open position, away from the puck
-            kt, kp, kv, ka = [-10.0], [rest], [0.0], [0.0]
+            kt, kp, kv, ka, kj = [-10.0], [rest], [0.0], [0.0], [0.0]
+            stroke = 0.32 * 2 * tempo_s
             for tk, mk, dk, ak in zip(a.time_s, a.mu, a.dmu, a.ddmu):
-                kt += [tk - 0.32 * 2 * tempo_s, tk, tk + 0.3 * 2 * tempo_s]
+                kt += [tk - stroke, tk, tk + stroke]
                 kp += [rest, mk, rest]
                 kv += [0.0, dk, 0.0]
                 ka += [0.0, ak, 0.0]
+                kj += [0.0, -(np.pi / stroke) ** 2 * dk, 0.0]   # velocity peak at impact
             kt.append(t_end + 10)
             kp.append(rest)
             kv.append(0.0)
             ka.append(0.0)
-            kt, kp, kv, ka = map(np.array, (kt, kp, kv, ka))
-            arms[side] = (lambda tt, kt=kt, kp=kp, kv=kv, ka=ka: quintic_hermite(kt, kp, kv, ka, tt))
+            kj.append(0.0)
+            arms[side] = (lambda tt, kt=kt, kp=kp, kv=kv, ka=ka, kj=kj: hermite7(kt, kp, kv, ka, kj, tt))
 
     # sampling
     ts = np.arange(0.0, t_end, 1.0 / fs)
@@ -265,3 +264,69 @@ def test_simulation_is_consistent():
     ft = np.diff(tr.time_s)
     assert np.all(np.abs(ft - 0.6) < 0.1)
     assert np.all(np.abs(np.abs(tr.theta_deg) - np.rad2deg(sim["theta_star"])) < 5)
+
+
+class FakeRecording:
+    """Minimal stand-in for ``juggle_analysis.io.Recording``."""
+
+    def __init__(self, markers, eye, sidecar):
+        self._m, self._e, self.sidecar = markers, eye, sidecar
+        self.stem = f"sub-{sidecar['subject']}_ses-{sidecar['session']}_task-juggle_run-{sidecar['run']:02d}"
+
+    def load_markers(self):
+        return self._m
+
+    def load_eye(self):
+        return self._e
+
+    def load_events(self):
+        return None
+
+
+def random_lab_transform(seed=0):
+    """A rigid table→lab transform (rotation from scipy, ~3 m away) and its TableTransform (lab→table)."""
+    from scipy.spatial.transform import Rotation
+    from juggle_analysis.frames import TableTransform
+    rot = Rotation.from_euler("xyz", [100, -20, 35], degrees=True) if seed == 0 else Rotation.random(random_state=seed)
+    Rm = rot.as_matrix()          # table → lab: p_lab = Rm p_table + o
+    o = np.array([0.4, -0.3, 2.8])
+    return Rm, o, TableTransform(Rm.T, o)
+
+
+def make_recording(sim, app, tempo_ms, vision=True, seed=0, eye=True, eye_closed_open_frac=0.05, run=1):
+    """Lab-frame MarkerData (+ EyeData) of a simulation, and the matching SessionContext."""
+    from juggle_analysis.io.data import EyeData, EyeSide, MarkerData
+    from juggle_analysis.recording import SessionContext
+    Rm, o, tr = random_lab_transform(seed)
+    n = sim["t"].size
+    rng = np.random.default_rng(seed + 100)
+    head = np.array([[0.0, -0.45, 0.55], [0.07, -0.42, 0.6], [-0.07, -0.42, 0.6]])
+    cols = {"puck": sim["puck"], "arm_left_tip": sim["tips"]["left"], "arm_right_tip": sim["tips"]["right"]}
+    for lab, p in zip(["head_a", "head_b", "head_c"], head):
+        cols[lab] = p + 0.01 * np.sin(2 * np.pi * 0.5 * sim["t"])[:, None] + 1e-4 * rng.standard_normal((n, 3))
+    labels = list(cols)
+    xyz_t = np.stack([cols[k] for k in labels], 1)
+    xyz_lab = xyz_t @ Rm.T + o
+    md = MarkerData(labels, 200.0, xyz_lab)
+    ed = None
+    if eye:
+        if vision:
+            valid = np.ones(n, bool)
+        else:
+            valid = rng.random(n) < eye_closed_open_frac
+        ed = EyeData(sim["t"] + 0.0, EyeSide(np.where(valid, 300.0, np.nan), np.where(valid, 200.0, np.nan), valid),
+                     EyeSide(np.where(valid, 310.0, np.nan), np.where(valid, 205.0, np.nan), valid.copy()))
+    sidecar = {"subject": "01", "session": "1", "task": "juggle", "run": run, "tempo_ms": tempo_ms,
+               "vision": vision, "optotrak_rate_hz": 200.0, "eye_rate_hz": 200.0, "eye_offset_s": 0.0}
+    ctx = SessionContext(transform=tr, apparatus=app)
+    return FakeRecording(md, ed, sidecar), ctx
+
+
+def match_events(detected_t, truth_t):
+    """Index of the nearest detected time for each truth time, and the distances (s)."""
+    detected_t = np.asarray(detected_t)
+    j = np.clip(np.searchsorted(detected_t, truth_t), 1, max(detected_t.size - 1, 1))
+    jm = j - 1
+    choose = np.abs(detected_t[jm] - truth_t) <= np.abs(detected_t[np.minimum(j, detected_t.size - 1)] - truth_t)
+    idx = np.where(choose, jm, np.minimum(j, detected_t.size - 1))
+    return idx, np.abs(detected_t[idx] - truth_t)

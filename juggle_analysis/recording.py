@@ -1,0 +1,332 @@
+"""Per-recording analysis entry point (§8.2.2, SPEC §4.2–4.8).
+
+``analyze_recording(recording, session_context, config) -> (impacts, cycles)``
+
+* ``recording``: a ``juggle_analysis.io`` ``Recording`` (``.sidecar``,
+  ``.load_markers()``, ``.load_eye()``), or any object with those members.
+* ``session_context``: ``SessionContext`` — the session's lab→table transform,
+  the apparatus (study.json ``apparatus``), marker roles (study.json
+  ``markers``), and optionally the gaze calibration and anthropometry.
+* ``config``: ``AnalysisConfig`` — filter cut-offs, impact detection,
+  activity thresholds and selection rules, the thesis's values by default;
+  ``AnalysisConfig.from_dict`` reads the pipeline configuration's mapping.
+
+Stages: markers → table frame (SPEC §2) → filtering (head 48 Hz, arms 10 Hz,
+puck unfiltered; eye pupils 48 Hz) → arm angles and their derivatives →
+impacts (``juggle_analysis.impacts``) → cycle table (``cycles``) → gaze
+metrics (``juggle_analysis.gaze`` when a calibration is given) → selection.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+
+import numpy as np
+import pandas as pd
+
+from .cycles import CYCLE_COLUMNS, build_cycle_table
+from .frames import Apparatus, TableTransform, arm_angle, polar, table_transform_from_markers
+from .impacts import ArmKinematics, ImpactConfig, detect_impacts
+from .metrics import activity_mask
+from .selection import SelectionConfig, select_cycles
+from .signals import central_difference, lowpass_zero_phase, second_difference
+
+__all__ = [
+    "FilterConfig", "MetricsConfig", "AnalysisConfig", "SessionContext", "PreparedRecording",
+    "NoPuckError", "prepare_recording", "analyze_prepared", "analyze_recording", "recording_timeseries",
+    "DEFAULT_MARKERS",
+]
+
+DEFAULT_MARKERS = {
+    "head": ["head_a", "head_b", "head_c"],
+    "arm_left_tip": "arm_left_tip",
+    "arm_right_tip": "arm_right_tip",
+    "puck": "puck",
+    "target": "target",
+    "table": ["table_pivot_left", "table_pivot_right", "table_top"],
+}
+
+
+class NoPuckError(ValueError):
+    """The recording has no puck marker (or it is never visible): impacts cannot be detected."""
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Zero-phase Butterworth low-pass (§8.2.2): cut-offs in Hz (None = unfiltered)."""
+
+    head_cutoff_hz: float | None = 48.0      # §8.2.2
+    eye_cutoff_hz: float | None = 48.0       # §8.2.2
+    arm_cutoff_hz: float | None = 10.0       # §8.2.2
+    puck_cutoff_hz: float | None = None      # §8.2.2: the puck is not filtered
+    other_cutoff_hz: float | None = None     # markers with no role (e.g. target, unknown labels)
+    order: int = 4                           # per pass; forward–backward doubles it
+    max_gap_s: float = 0.05                  # gaps up to this long are bridged before filtering
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """Activity criterion (§8.2.2): the arm moves when |v| > 5 °/s OR |a| > 20 °/s²."""
+
+    rest_velocity_dps: float = 5.0
+    rest_acceleration_dps2: float = 20.0
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    """Everything configurable in the per-recording analysis (thesis defaults)."""
+
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    impacts: ImpactConfig = field(default_factory=ImpactConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "AnalysisConfig":
+        """Build from a nested mapping ``{"filter": {...}, "impacts": {...}, "metrics": {...},
+        "selection": {...}}``; unknown keys raise ValueError."""
+        d = dict(d or {})
+        kw = {}
+        for f in fields(cls):
+            sub = d.pop(f.name, None)
+            default = f.default_factory()
+            if sub is None:
+                kw[f.name] = default
+                continue
+            names = {g.name for g in fields(default)}
+            unknown = set(sub) - names
+            if unknown:
+                raise ValueError(f"unknown {f.name} configuration keys {sorted(unknown)}; known: {sorted(names)}")
+            kw[f.name] = replace(default, **sub)
+        if d:
+            raise ValueError(f"unknown analysis configuration sections {sorted(d)}")
+        return cls(**kw)
+
+    def to_dict(self) -> dict:
+        return {f.name: {g.name: getattr(getattr(self, f.name), g.name) for g in fields(getattr(self, f.name))}
+                for f in fields(self)}
+
+
+@dataclass
+class SessionContext:
+    """What a session provides to the analysis of each of its recordings.
+
+    transform : lab → table ``TableTransform`` (from the session's table recording);
+    apparatus : ``Apparatus`` (study.json ``apparatus``); markers : marker roles
+    (study.json ``markers``); calibration : the session's gaze calibration for
+    this recording (passed unchanged to ``juggle_analysis.gaze``) or None;
+    anthropometry : study.json ``anthropometry`` (+ per-subject overrides).
+    """
+
+    transform: TableTransform
+    apparatus: Apparatus = field(default_factory=Apparatus)
+    markers: dict = field(default_factory=lambda: dict(DEFAULT_MARKERS))
+    calibration: object | None = None
+    anthropometry: dict | None = None
+
+    @classmethod
+    def from_table_recording(cls, table_markers, study_meta: dict | None = None, calibration=None,
+                             anthropometry: dict | None = None) -> "SessionContext":
+        """Context from a session's table recording (``MarkerData``) and study.json (``Study.meta``)."""
+        meta = study_meta or {}
+        markers = {**DEFAULT_MARKERS, **(meta.get("markers") or {})}
+        tr = table_transform_from_markers(table_markers, tuple(markers["table"]))
+        return cls(transform=tr, apparatus=Apparatus.from_dict(meta.get("apparatus")), markers=markers,
+                   calibration=calibration, anthropometry=anthropometry or meta.get("anthropometry"))
+
+
+@dataclass
+class PreparedRecording:
+    """Table-frame, filtered signals of one recording on the Optotrak time base.
+
+    ``markers``: label → (N, 3) table-frame positions (m), filtered per role;
+    ``puck_xy``: (N, 2) unfiltered puck or None; ``mu``/``dmu``/``ddmu``: arm
+    angle (rad) and its central-difference derivatives, per side, or None;
+    ``eye``: None or dict with ``t`` (Optotrak clock), ``left_xy``, ``right_xy``
+    (filtered pixels, on the eye samples), ``valid_left``, ``valid_right``.
+    """
+
+    t: np.ndarray
+    rate_hz: float
+    markers: dict
+    puck_xy: np.ndarray | None
+    mu: dict | None
+    dmu: dict | None
+    ddmu: dict | None
+    eye: dict | None
+    sidecar: dict
+
+
+def _role_cutoffs(markers: dict, cfg: FilterConfig) -> dict:
+    roles = {}
+    for lab in markers.get("head", []):
+        roles[lab] = cfg.head_cutoff_hz
+    for key in ("arm_left_tip", "arm_right_tip"):
+        if markers.get(key):
+            roles[markers[key]] = cfg.arm_cutoff_hz
+    if markers.get("puck"):
+        roles[markers["puck"]] = cfg.puck_cutoff_hz
+    return roles
+
+
+def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionContext,
+                      config: AnalysisConfig | None = None) -> PreparedRecording:
+    """Frames and filtering (SPEC §4.2–4.3, 4.5) of one recording's arrays.
+
+    marker_data : ``MarkerData`` (lab frame, m); eye_data : ``EyeData`` or None; sidecar : dict.
+    """
+    cfg = config or AnalysisConfig()
+    fc = cfg.filter
+    rate = float(marker_data.rate_hz)
+    dt = 1.0 / rate
+    t = marker_data.time_s
+    max_gap = int(round(fc.max_gap_s * rate))
+    xyz = context.transform.apply(marker_data.xyz)   # (N, M, 3) table frame
+    roles = _role_cutoffs(context.markers, fc)
+    # group markers by cut-off so that each group is one vectorised filter call
+    groups: dict = {}
+    for j, lab in enumerate(marker_data.labels):
+        groups.setdefault(roles.get(lab, fc.other_cutoff_hz), []).append(j)
+    filt = np.empty_like(xyz)
+    for cut, idx in groups.items():
+        filt[:, idx, :] = lowpass_zero_phase(xyz[:, idx, :], rate, cut, fc.order, max_gap)
+    markers = {lab: filt[:, j, :] for j, lab in enumerate(marker_data.labels)}
+    m = context.markers
+    puck = markers.get(m.get("puck")) if m.get("puck") else None
+    puck_xy = None if puck is None else puck[:, :2]
+    mu = dmu = ddmu = None
+    if m.get("arm_left_tip") in markers and m.get("arm_right_tip") in markers:
+        app = context.apparatus
+        mu, dmu, ddmu = {}, {}, {}
+        for side, piv in (("left", app.pivot_left_xy), ("right", app.pivot_right_xy)):
+            a = arm_angle(markers[m[f"arm_{side}_tip"]][:, :2], piv)
+            mu[side] = a
+            dmu[side] = central_difference(a, dt)
+            ddmu[side] = second_difference(a, dt)
+    eye = None
+    if eye_data is not None:
+        off = float(sidecar.get("eye_offset_s", 0.0) or 0.0)
+        te = eye_data.time_s - off
+        erate = 1.0 / np.median(np.diff(te)) if te.size > 1 else rate
+        egap = int(round(fc.max_gap_s * erate))
+        lxy = np.stack([eye_data.left.x, eye_data.left.y], -1)
+        rxy = np.stack([eye_data.right.x, eye_data.right.y], -1)
+        both = lowpass_zero_phase(np.concatenate([lxy, rxy], 1), erate, fc.eye_cutoff_hz, fc.order, egap)
+        eye = {"t": te, "left_xy": both[:, :2], "right_xy": both[:, 2:],
+               "valid_left": eye_data.left.valid.copy(), "valid_right": eye_data.right.valid.copy()}
+    return PreparedRecording(t, rate, markers, puck_xy, mu, dmu, ddmu, eye, dict(sidecar))
+
+
+def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times: np.ndarray):
+    """Gaze columns per event via ``juggle_analysis.gaze`` (None when no calibration, no eye
+    data, or the gaze package is not available). Kept isolated so the wiring is in one place."""
+    if context.calibration is None or prep.eye is None:
+        return None
+    try:
+        from . import gaze  # noqa: F401  (written on the gaze branch)
+        compute_gaze = gaze.compute_gaze
+        flight_gaze_metrics = gaze.flight_gaze_metrics
+    except (ImportError, AttributeError):
+        return None
+    hm = context.markers["head"]
+    e = prep.eye
+    # pupils onto the Optotrak samples
+    def on_t(x):
+        return np.interp(prep.t, e["t"], x, left=np.nan, right=np.nan)
+    pl = np.stack([on_t(e["left_xy"][:, 0]), on_t(e["left_xy"][:, 1])], -1)
+    pr = np.stack([on_t(e["right_xy"][:, 0]), on_t(e["right_xy"][:, 1])], -1)
+    vl = np.interp(prep.t, e["t"], e["valid_left"].astype(float)) > 0.5
+    vr = np.interp(prep.t, e["t"], e["valid_right"].astype(float)) > 0.5
+    gdf = compute_gaze(prep.markers[hm[0]], prep.markers[hm[1]], prep.markers[hm[2]], pl, pr, vl, vr,
+                       context.calibration, context.apparatus.tilt_deg, context.anthropometry)
+    puck = prep.markers[context.markers["puck"]]
+    return flight_gaze_metrics(prep.t, gdf, puck, event_times)
+
+
+def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: AnalysisConfig | None = None,
+                     gaze: bool = True):
+    """Impacts, cycle table and selection from a ``PreparedRecording``. Returns (impacts, cycles)."""
+    cfg = config or AnalysisConfig()
+    sc = prep.sidecar
+    puck_label = context.markers.get("puck")
+    if prep.puck_xy is None:
+        raise NoPuckError(f"recording has no puck marker {puck_label!r}: impacts cannot be detected "
+                          f"(markers: {sorted(prep.markers)})")
+    if prep.mu is None:
+        raise ValueError("recording lacks the arm tip markers "
+                         f"{context.markers.get('arm_left_tip')!r}/{context.markers.get('arm_right_tip')!r}")
+    if not np.isfinite(prep.puck_xy).all(axis=1).any():
+        raise NoPuckError(f"the puck marker {puck_label!r} is never visible: impacts cannot be detected")
+    app = context.apparatus
+    kin = ArmKinematics(prep.mu["left"], prep.mu["right"], prep.dmu["left"], prep.dmu["right"],
+                        prep.ddmu["left"], prep.ddmu["right"])
+    try:
+        res = detect_impacts(prep.t, prep.puck_xy, kin, app, cfg.impacts)
+    except ValueError as exc:
+        raise NoPuckError(str(exc)) from exc
+    meta = {"subject": sc.get("subject"), "session": sc.get("session"), "run": sc.get("run"),
+            "tempo_ms": sc.get("tempo_ms"), "vision": bool(sc.get("vision", True))}
+    eye = None if prep.eye is None else (prep.eye["t"], prep.eye["valid_left"], prep.eye["valid_right"])
+    gm = _gaze_metrics(prep, context, res.events["time_s"].to_numpy()) if gaze else None
+    v = {s: np.rad2deg(prep.dmu[s]) for s in ("left", "right")}
+    a = {s: np.rad2deg(prep.ddmu[s]) for s in ("left", "right")}
+    cyc = build_cycle_table(res, prep.t, v, a, app.g_eff, meta, eye=eye, gaze_metrics=gm,
+                            rest_velocity_dps=cfg.metrics.rest_velocity_dps,
+                            rest_acceleration_dps2=cfg.metrics.rest_acceleration_dps2)
+    tempo = sc.get("tempo_ms")
+    if tempo is None:
+        raise ValueError("juggling sidecar has no tempo_ms")
+    cyc = select_cycles(cyc, float(tempo), meta["vision"], cfg.selection)
+    extra = [c for c in cyc.columns if c not in CYCLE_COLUMNS]
+    cyc = cyc[CYCLE_COLUMNS + extra]
+    imp = res.events.copy()
+    imp.insert(0, "run", meta["run"])
+    imp.insert(0, "session", meta["session"])
+    imp.insert(0, "subject", meta["subject"])
+    return imp, cyc
+
+
+def analyze_recording(recording, session_context: SessionContext, config: AnalysisConfig | None = None,
+                      gaze: bool = True):
+    """Analyse one juggling recording → (impacts DataFrame, cycles DataFrame) (module docstring).
+
+    Raises ``NoPuckError`` (a ValueError) when the recording has no usable puck marker.
+    """
+    markers = recording.load_markers()
+    eye = recording.load_eye()
+    prep = prepare_recording(markers, eye, recording.sidecar, session_context, config)
+    return analyze_prepared(prep, session_context, config, gaze=gaze)
+
+
+def recording_timeseries(recording, session_context: SessionContext, config: AnalysisConfig | None = None,
+                         t0: float = 0.0, duration_s: float = 10.0, prepared: PreparedRecording | None = None,
+                         gaze_table_theta_deg: np.ndarray | None = None) -> pd.DataFrame:
+    """Fig. 8.2 excerpt (docs/design.md ``examples/fig_8_2_*.parquet``) from t0 for duration_s.
+
+    Columns: time_s, arm_left_deg, arm_right_deg, puck_theta_deg, gaze_table_theta_deg (θ of the
+    gaze–table intersection; NaN unless given, e.g. from the gaze stage), arm_left_dps,
+    arm_right_dps, rest_left, rest_right (True when the arm is at rest by the activity criterion).
+    """
+    cfg = config or AnalysisConfig()
+    if prepared is None:
+        prepared = prepare_recording(recording.load_markers(), recording.load_eye(), recording.sidecar,
+                                     session_context, cfg)
+    p = prepared
+    if p.mu is None:
+        raise ValueError("recording lacks the arm tip markers")
+    sel = (p.t >= t0) & (p.t < t0 + duration_s)
+    th = polar(p.puck_xy)[0] if p.puck_xy is not None else np.full(p.t.size, np.nan)
+    gz = np.full(p.t.size, np.nan) if gaze_table_theta_deg is None else np.asarray(gaze_table_theta_deg, float)
+    out = {"time_s": p.t[sel]}
+    for s in ("left", "right"):
+        out[f"arm_{s}_deg"] = np.rad2deg(p.mu[s][sel])
+    out["puck_theta_deg"] = np.rad2deg(th[sel])
+    out["gaze_table_theta_deg"] = gz[sel]
+    for s in ("left", "right"):
+        out[f"arm_{s}_dps"] = np.rad2deg(p.dmu[s][sel])
+    mc = cfg.metrics
+    for s in ("left", "right"):
+        act = activity_mask(np.rad2deg(p.dmu[s]), np.rad2deg(p.ddmu[s]), mc.rest_velocity_dps,
+                            mc.rest_acceleration_dps2)
+        out[f"rest_{s}"] = (act == 0.0)[sel]
+    return pd.DataFrame(out)
