@@ -14,7 +14,9 @@ Automatic sample exclusion (the thesis did it by hand):
      preliminary fit);
   4. saccades: the fixation error (fitted eye-in-head direction minus target
      direction) changes faster than ``saccade_velocity_dps`` (Savitzky–Golay
-     derivative), dilated by ``saccade_margin_s``;
+     derivative), dilated by ``saccade_margin_s``; two saccades less than
+     ``saccade_pair_s`` apart (a square-wave jerk: away from the target and
+     back) also exclude the off-target fixation between them;
   5. whatever outliers remain are down-weighted to zero by the Tukey-biweight
      M-estimator (statsmodels RLM, MAD scale).
 Steps 3–5 are iterated twice from an initial Huber fit.
@@ -103,6 +105,19 @@ def _dilate(mask: np.ndarray, k: int) -> np.ndarray:
     return c > 0
 
 
+def _fill_short_gaps(mask: np.ndarray, max_gap: int) -> np.ndarray:
+    """Also mark the samples between two marked runs that are at most ``max_gap`` apart."""
+    if max_gap <= 0 or not mask.any():
+        return mask
+    m = mask.copy()
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)     # runs [start, end)
+    for e, s2 in zip(ends[:-1], starts[1:]):
+        if s2 - e <= max_gap:
+            m[e:s2] = True
+    return m
+
+
 def _sg_derivative(x: np.ndarray, rate_hz: float, window: int) -> np.ndarray:
     """Savitzky–Golay first derivative (per second) of a signal with NaNs (NaN-propagating)."""
     from scipy.signal import savgol_coeffs
@@ -123,8 +138,8 @@ def _robust_fit(X, y, norm):
 
 def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_left, valid_right,
                     rate_hz, tilt_deg, hold_s, anthropometry, eye_centre_override=None, *,
-                    blink_margin_s=0.05, saccade_velocity_dps=20.0, saccade_margin_s=0.02,
-                    max_eccentricity_deg=40.0, derivative_window_s=0.03, time_s=None):
+                    blink_margin_s=0.05, saccade_velocity_dps=15.0, saccade_margin_s=0.02,
+                    max_eccentricity_deg=40.0, derivative_window_s=0.045, saccade_pair_s=0.5, time_s=None):
     """Fit the gains A of both eyes from one calibration recording (C.14–C.17, C.B).
 
     Parameters
@@ -194,6 +209,7 @@ def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_lef
             ev = np.where(base, err_v, np.nan)
             vel = np.rad2deg(np.hypot(_sg_derivative(eh, rate_hz, win), _sg_derivative(ev, rate_hz, win)))
             sacc = _dilate(~(vel <= saccade_velocity_dps) & base, k_sacc)
+            sacc = _fill_short_gaps(sacc, int(round(saccade_pair_s * rate_hz)))
             sel = base & ~sacc & (ecc <= max_eccentricity_deg)
             if sel.sum() < 10:
                 raise ValueError(f"{eye} eye: only {int(sel.sum())} calibration samples left "
