@@ -19,7 +19,7 @@ Automatic sample exclusion (the thesis did it by hand):
      back) also exclude the off-target fixation between them;
   5. whatever outliers remain are down-weighted to zero by the Tukey-biweight
      M-estimator (statsmodels RLM, MAD scale).
-Steps 3–5 are iterated twice from an initial Huber fit.
+Steps 3–5 are iterated twice from an initial ordinary least-squares fit.
 
 Which calibration serves which juggling block (:func:`calibration_for_time`):
 by default the gains A and the hold matrix M are interpolated linearly in
@@ -130,9 +130,10 @@ def _sg_derivative(x: np.ndarray, rate_hz: float, window: int) -> np.ndarray:
     return d
 
 
-def _robust_fit(X, y, norm):
+def _robust_fit(X, y, norm, start=None):
+    """Tukey-biweight (or other norm) M-estimate with statsmodels' RLM; (params, weights)."""
     import statsmodels.api as sm
-    res = sm.RLM(y, X, M=norm).fit(maxiter=50, tol=1e-8)
+    res = sm.RLM(y, X, M=norm).fit(maxiter=50, tol=1e-7, conv="coefs", start_params=start)
     return res.params, res.weights
 
 
@@ -195,8 +196,8 @@ def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_lef
             raise ValueError(f"{eye} eye: only {int(base.sum())} usable calibration samples")
         X = np.column_stack([xy[:, 0], xy[:, 1], np.ones(n)])
         sel = base.copy()
-        ph, _ = _robust_fit(X[sel], h_t[sel], sm.robust.norms.HuberT())
-        pv, _ = _robust_fit(X[sel], v_t[sel], sm.robust.norms.HuberT())
+        ph = np.linalg.lstsq(X[sel], h_t[sel], rcond=None)[0]       # preliminary: OLS
+        pv = np.linalg.lstsq(X[sel], v_t[sel], rcond=None)[0]
         wh = wv = None
         for _ in range(2):
             A = np.vstack([ph, pv])
@@ -214,8 +215,11 @@ def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_lef
             if sel.sum() < 10:
                 raise ValueError(f"{eye} eye: only {int(sel.sum())} calibration samples left "
                                  "after blink/saccade exclusion")
-            ph, wh = _robust_fit(X[sel], h_t[sel], sm.robust.norms.TukeyBiweight())
-            pv, wv = _robust_fit(X[sel], v_t[sel], sm.robust.norms.TukeyBiweight())
+            start = None if wh is None else (ph, pv)
+            ph, wh = _robust_fit(X[sel], h_t[sel], sm.robust.norms.TukeyBiweight(),
+                                 None if start is None else start[0])
+            pv, wv = _robust_fit(X[sel], v_t[sel], sm.robust.norms.TukeyBiweight(),
+                                 None if start is None else start[1])
         A = np.vstack([ph, pv])
         used = np.zeros(n, bool)
         idx = np.flatnonzero(sel)
