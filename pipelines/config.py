@@ -44,37 +44,56 @@ class Key:
 # The schema. Defaults live in chapter8.toml (one source of truth for values);
 # the test suite checks that every schema key is in the default file and vice versa.
 SCHEMA: dict[str, dict[str, Key]] = {
+    # [filter], [impacts], [metrics], [selection] are juggle_analysis.recording.AnalysisConfig
+    # (AnalysisConfig.from_dict), key for key.
     "filter": {
-        "head_eye_cutoff_hz": Key(float, "low-pass cut-off for head markers and eye signals (Hz), §8.2.2", min=0, min_exclusive=True),
-        "arm_cutoff_hz": Key(float, "low-pass cut-off for the arm markers (Hz), §8.2.2; the puck is never filtered", min=0, min_exclusive=True),
-        "order": Key(int, "Butterworth order of each pass (forward-backward doubles it), second-order sections", min=1, max=8),
-        "max_gap_s": Key(float, "gaps up to this length (s) are bridged (cubic) before filtering and put back as NaN after", min=0),
+        "head_cutoff_hz": Key(float, "low-pass cut-off for the helmet markers (Hz), §8.2.2", min=0, min_exclusive=True),
+        "eye_cutoff_hz": Key(float, "low-pass cut-off for the pupil signals (Hz), §8.2.2", min=0, min_exclusive=True),
+        "arm_cutoff_hz": Key(float, "low-pass cut-off for the arm-tip markers (Hz), §8.2.2", min=0, min_exclusive=True),
+        "puck_cutoff_hz": Key(float, "low-pass cut-off for the puck (Hz); 0 = not filtered (§8.2.2: the puck is not filtered)", min=0),
+        "other_cutoff_hz": Key(float, "cut-off for markers with no role (target, unknown labels); 0 = not filtered", min=0),
+        "order": Key(int, "Butterworth order per pass (forward–backward doubles it), second-order sections", min=1, max=8),
+        "max_gap_s": Key(float, "gaps up to this long (s) are bridged before filtering and put back as NaN after", min=0),
     },
     "impacts": {
-        "fit_window_s": Key(float, "length (s) of puck data fitted by a parabola on each side of a candidate impact", min=0, min_exclusive=True),
-        "min_flight_s": Key(float, "shortest flight (s) accepted between two detected impacts", min=0),
-        "velocity_jump_mps": Key(float, "puck velocity discontinuity (m/s) that marks an impact candidate", min=0, min_exclusive=True),
+        "window_samples": Key(int, "least-squares flight-fit window each side of a candidate (samples)", min=2),
+        "min_dv_m_s": Key(float, "smallest puck velocity jump taken as an event (m/s)", min=0, min_exclusive=True),
+        "z_threshold": Key(float, "velocity jump / its standard error needed for an event", min=0, min_exclusive=True),
+        "min_fit_samples": Key(int, "fewer samples than this in a flight: coarse timing", min=2),
+        "lost_gap_samples": Key(int, "a puck gap longer than this (samples) breaks the flight (puck lost)", min=1),
+        "contact_tol_m": Key(float, "|puck-to-arm distance − puck radius| for arm attribution (m)", min=0, min_exclusive=True),
+        "accel_tol_frac": Key(float, "bad_acceleration when |fitted a − (0, −g_eff)| > this × g_eff …", min=0, min_exclusive=True),
+        "accel_z": Key(float, "… and > this many standard errors", min=0),
+        "fit_rms_factor": Key(float, "bad_fit when the known-g residual RMS > this × the marker noise σ", min=1),
+        "wedge_margin_m": Key(float, "puck this far outside the wedge (m): dropped", min=0),
+        "noise_floor_m": Key(float, "lower bound on the estimated marker noise σ (m)", min=0, min_exclusive=True),
     },
-    "cycles": {
-        "activity_velocity_dps": Key(float, "arm active when |v| exceeds this (°/s), SPEC §4.7", min=0),
-        "activity_acceleration_dps2": Key(float, "… or when |a| exceeds this (°/s²), SPEC §4.7", min=0),
-        "gaze_error_deg": Key(float, "threshold (°) of the gaze–puck angle for gaze_error_lt5_frac", min=0, min_exclusive=True),
-        "pursuit_window_frac": Key(float, "fraction of the flight, centred, for pursuit_gain_mid (1/5 in §8.2.2)", min=0, min_exclusive=True, max=1),
+    "metrics": {
+        "rest_velocity_dps": Key(float, "the arm is active when |v| > this (°/s) … (§8.2.2, SPEC §4.7)", min=0),
+        "rest_acceleration_dps2": Key(float, "… or when |a| > this (°/s²)", min=0),
     },
     "selection": {
-        "min_run": Key(int, "runs of successive normal impacts shorter than this are dropped (4 in §8.2.2)", min=1),
-        "drop_first": Key(int, "impacts dropped at the start of each run (2)", min=0),
-        "drop_last": Key(int, "impacts dropped at the end of each run (1)", min=0),
-        "eyes_closed_min_frac": Key(float, "without vision, keep flights with the eyes closed for more than this fraction (0.8)", min=0, max=1),
-        "flight_time_tolerance_frac": Key(float, "abnormal when |flight time − Δt*| > this × Δt*", min=0, min_exclusive=True),
-        "gravity_tolerance_frac": Key(float, "abnormal when the fitted flight acceleration differs from g_eff by more than this fraction", min=0, min_exclusive=True),
+        "min_run": Key(int, "runs of successive normal impacts shorter than this are dropped (4, §8.2.2)", min=1),
+        "drop_first": Key(int, "impacts dropped at the start of each run (2, §8.2.2)", min=0),
+        "drop_last": Key(int, "impacts dropped at the end of each run (1, §8.2.2)", min=0),
+        "eyes_closed_min_frac": Key(float, "without vision, keep flights with the eyes closed for more than this fraction (0.8, §8.2.2)", min=0, max=1),
+        "flight_time_tol_frac": Key(float, "abnormal flight when |Δt − Δt*| > this × Δt* (not in the thesis)", min=0, min_exclusive=True),
+        "require_eye_data_without_vision": Key(bool, "without vision, a recording without eye data cannot show closed eyes: its cycles are excluded"),
     },
+    # [gaze]: the session's calibration (juggle_analysis.gaze.fit_calibration keywords) and its use
     "gaze": {
-        "calibration_assignment": Key(str, "which calibration serves a juggling block: 'nearest' in time, or 'interpolate' the gains between the two around it", choices=("nearest", "interpolate")),
-        "saccade_velocity_dps": Key(float, "calibration samples with eye velocity above this (°/s) are excluded (saccades)", min=0, min_exclusive=True),
-        "robust_loss": Key(str, "loss of the calibration least-squares fit (scipy.optimize.least_squares)", choices=("linear", "soft_l1", "huber", "cauchy")),
-        "robust_scale_deg": Key(float, "scale (°) of the robust loss", min=0, min_exclusive=True),
-        "eye_centres": Key(dict, "per-subject overrides of the eye-centre constants, e.g. {\"01\" = {eye_back_m = 0.095}}: keys eye_back_m, eye_lateral_m (m), C.18/C.19"),
+        "calibration_assignment": Key(str, "which calibration serves a juggling block: 'nearest' in time, or 'interpolate' "
+                                      "A and M between the two around it (gaze.calibration_for_time)",
+                                      choices=("nearest", "interpolate")),
+        "blink_margin_s": Key(float, "calibration samples this close to a blink are excluded (s)", min=0),
+        "saccade_velocity_dps": Key(float, "calibration samples whose fixation-error velocity exceeds this (°/s) are excluded (saccades)", min=0, min_exclusive=True),
+        "saccade_margin_s": Key(float, "margin around an excluded saccade (s)", min=0),
+        "saccade_pair_s": Key(float, "longest saccade–return pair (square-wave jerk) excluded as one event (s)", min=0),
+        "max_eccentricity_deg": Key(float, "calibration samples with eye-in-head eccentricity above this are excluded (°)", min=0, min_exclusive=True),
+        "derivative_window_s": Key(float, "Savitzky–Golay window for the fixation-error velocity (s)", min=0, min_exclusive=True),
+        "eye_centres": Key(dict, "per-subject eye centres, e.g. {\"01\" = {left = [x, y, z], right = [x, y, z]}} "
+                           "(m, corrected head frame, from the helmet centroid; geometry.eye_centres) or "
+                           "{\"01\" = {eye_back_m = 0.095, eye_lateral_m = 0.012}} (C.18/C.19 constants)"),
     },
     "stats": {  # passed to juggle_analysis.stats.run_all_stats (its DEFAULT_CONFIG keys)
         "alpha": Key(float, "significance level of the tests", min=0, min_exclusive=True, max=1),
@@ -89,11 +108,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "min_n": Key(int, "minimum cycles per group for a test to be run", min=2),
     },
     "examples": {
+        "start_s": Key(float, "start (s) of the Fig. 8.2 excerpts within their block (clipped so the excerpt fits)", min=0),
         "excerpt_s": Key(float, "length (s) of the Fig. 8.2 excerpts", min=0, min_exclusive=True),
     },
 }
 
-EYE_CENTRE_KEYS = {"eye_back_m", "eye_lateral_m"}
+EYE_CENTRE_KEYS = {"eye_back_m", "eye_lateral_m", "left", "right"}
 
 
 @dataclass(frozen=True)
@@ -148,6 +168,7 @@ def _check_value(src: str, dotted: str, spec: Key, v: Any):
                 raise ConfigError(f"{src}: {dotted} element {x!r} is not one of {list(spec.item_choices)}")
         v = list(v)
     if dotted == "gaze.eye_centres":
+        out = {}
         for subj, d in v.items():
             if not isinstance(d, dict):
                 raise ConfigError(f"{src}: gaze.eye_centres.{subj} must be a table")
@@ -155,9 +176,19 @@ def _check_value(src: str, dotted: str, spec: Key, v: Any):
                 if kk not in EYE_CENTRE_KEYS:
                     raise ConfigError(f"{src}: unknown key gaze.eye_centres.{subj}.{kk}{_suggest(kk, EYE_CENTRE_KEYS)}; "
                                       f"valid: {sorted(EYE_CENTRE_KEYS)}")
-                if isinstance(vv, bool) or not isinstance(vv, (int, float)):
+                if kk in ("left", "right"):
+                    if not (isinstance(vv, list) and len(vv) == 3 and all(
+                            isinstance(x, (int, float)) and not isinstance(x, bool) for x in vv)):
+                        raise ConfigError(f"{src}: gaze.eye_centres.{subj}.{kk} must be [x, y, z] in metres")
+                elif isinstance(vv, bool) or not isinstance(vv, (int, float)):
                     raise ConfigError(f"{src}: gaze.eye_centres.{subj}.{kk} must be a number (m)")
-        v = {str(s): {kk: float(vv) for kk, vv in d.items()} for s, d in v.items()}
+            if ("left" in d) != ("right" in d):
+                raise ConfigError(f"{src}: gaze.eye_centres.{subj} needs both left and right centres")
+            if "left" in d and ({"eye_back_m", "eye_lateral_m"} & set(d)):
+                raise ConfigError(f"{src}: gaze.eye_centres.{subj}: give either left/right centres or the "
+                                  "eye_back_m/eye_lateral_m constants, not both")
+            out[str(subj)] = {kk: ([float(x) for x in vv] if isinstance(vv, list) else float(vv)) for kk, vv in d.items()}
+        v = dict(sorted(out.items()))
     return v
 
 

@@ -1,20 +1,34 @@
 """The Chapter 8 pipeline: stage definitions and their wiring to the analysis.
 
 Stages (declared inputs → outputs; the configuration keys each uses are in
-:data:`STAGE_KEYS`):
+:data:`STAGE_KEYS`, the code each depends on in :data:`STAGE_CODE`):
 
-per session   ``session/<sub>_<ses>``      table recording + calibration/validation recordings + study.json
-                                            → the session context (lab→table transform, calibrations),
-                                              calibration.csv rows, gaze_validation.csv rows, Fig. C.4/C.5 data
-per recording ``recording/<stem>``         one juggling recording's files + study.json + its session
-                                            → impacts.parquet, cycles.parquet (load → table frame → filtering
-                                              → gaze → impacts → cycles → selection, juggle_analysis.recording)
-per study     ``database/study``           every recording and session → cycles.parquet, impacts.parquet,
-                                              recordings.csv, calibration.csv, gaze_validation.csv
-              ``examples/study``           database + the chosen recordings → examples/fig_8_2_*.parquet,
-                                              examples/fig_c_4.parquet, examples/fig_c_5.parquet
-              ``stats/study``              database → stats/*.csv (juggle_analysis.stats.run_all_stats)
-              ``report/study``             everything → tables/, figures/, report.html (reports.build_report)
+per session     ``session/<sub>_<ses>``   the table recording + study.json → the session context
+                                           (lab→table transform, apparatus, marker roles)
+                ``calibration/<stem>``     one gaze-calibration recording + its session → the gains A and
+                                           hold matrix M (gaze.fit_calibration), calibration.csv rows,
+                                           its Table C.2 row (A/P1 cell, or the "end" check), Fig. C.4/C.5 data
+                ``validation/<stem>``      one validation recording + the session's calibrations → its
+                                           Table C.2 row (gaze.validate_gaze), Fig. C.5 head angles
+per recording   ``recording/<stem>``       one juggling recording + its session + calibrations →
+                                           impacts.parquet, cycles.parquet (juggle_analysis.recording:
+                                           load → table frame → filtering → gaze → impacts → cycles → selection)
+per study       ``database/study``         everything above → cycles.parquet, impacts.parquet, recordings.csv,
+                                           calibration.csv, gaze_validation.csv
+                ``examples/study``         two juggling recordings → examples/fig_8_2_{slow,fast}.parquet,
+                                           examples/fig_c_4.parquet, examples/fig_c_5.parquet
+                ``stats/study``            the database → stats/*.csv (juggle_analysis.stats.run_all_stats)
+                ``report/study``           the published derivatives → tables/, figures/, report.html
+                                           (reports.build_report, reusing the stats stage's tables)
+
+Documented choices: a juggling block is served by the calibration given by
+``gaze.calibration_assignment`` (session clock = seconds since the session's
+first ``start_time``; a block's time is its start + half its length); a
+validation recording by the calibration nearest in time (they are recorded
+right after the beginning calibration). A failed calibration recording is
+listed in recordings.csv and the session goes on with the others; a juggling
+block whose session has no successful calibration gets NaN gaze columns (the
+analysis's behaviour without a calibration), never made-up gains.
 
 Where a piece of the analysis has not landed yet, its stage fails with a
 :class:`StageUnavailable` error that says which function is missing; the
@@ -25,13 +39,14 @@ from __future__ import annotations
 
 import importlib
 import io
-import json
 import os
 import pickle
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from datetime import datetime
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from .config import PipelineConfig
@@ -39,22 +54,27 @@ from .runner import Runner, Task, make_executor
 
 #: configuration keys used by each stage (dotted names, ``section.*`` = the whole section)
 STAGE_KEYS = {
-    "session": ["filter.*", "gaze.*"],
-    "recording": ["filter.*", "impacts.*", "cycles.*", "selection.*", "gaze.*"],
+    "session": [],
+    "calibration": ["filter.*", "gaze.*"],
+    "validation": ["filter.*", "gaze.*"],
+    "recording": ["filter.*", "impacts.*", "metrics.*", "selection.*", "gaze.*"],
     "database": [],
-    "examples": ["filter.*", "examples.*"],
+    "examples": ["filter.*", "metrics.*", "gaze.*", "examples.*"],
     "stats": ["stats.*"],
     "report": ["stats.*"],
 }
 #: code each stage depends on (packages/modules whose source versions the cache)
 STAGE_CODE = {
     "session": ["juggle_analysis", "pipelines.stages"],
+    "calibration": ["juggle_analysis", "pipelines.stages"],
+    "validation": ["juggle_analysis", "pipelines.stages"],
     "recording": ["juggle_analysis", "pipelines.stages"],
     "database": ["pipelines.stages"],
     "examples": ["juggle_analysis", "pipelines.stages"],
     "stats": ["juggle_analysis", "pipelines.stages"],
     "report": ["juggle_analysis", "reports", "pipelines.stages"],
 }
+STAGE_ORDER = ["session", "calibration", "validation", "recording", "database", "examples", "stats", "report"]
 
 
 class StageUnavailable(RuntimeError):
@@ -115,43 +135,178 @@ def _csv(df: pd.DataFrame) -> bytes:
 # ----------------------------------------------------------------------------- task functions (top level)
 
 
-def task_session(spec: dict, upstream: dict):
-    """Per session: lab→table transform (table recording) and the gaze calibrations.
+def _analysis():
+    return importlib.import_module("juggle_analysis.recording") if _need(
+        "juggle_analysis.recording", "analyze_recording", "the per-recording analysis") else None
 
-    Returns ``context.pkl`` (the analysis's SessionContext, pickled: internal to
-    the cache), ``calibration.csv``, ``gaze_validation.csv`` rows and the
-    Fig. C.4 / C.5 data of this session.
-    """
+
+def _gaze():
+    _need("juggle_analysis.gaze", "fit_calibration", "the gaze calibration")
+    return importlib.import_module("juggle_analysis.gaze")
+
+
+def task_session(spec: dict, upstream: dict):
+    """Per session: the SessionContext (lab→table transform from the table recording, apparatus, markers)."""
     from juggle_analysis.io import RecordingFormatError
 
     if spec["n_tables"] != 1:
-        raise RecordingFormatError(spec["session_dir"], f"expected one table recording (task-table) in the session, "
-                                   f"found {spec['n_tables']}")
+        raise RecordingFormatError(spec["session_dir"], f"expected one table recording (task-table) in the "
+                                   f"session, found {spec['n_tables']}")
     table = rebuild_recording(spec["table"])
-    calibs = [rebuild_recording(s) for s in spec["calibrations"]]
-    build = _need("juggle_analysis.recording", "build_session_context",
-                  "the per-session context (table transform + gaze calibration)")
-    out = build(table, calibs, spec["study_meta"], analysis_config(spec["config"]))
-    ctx, tables = out if isinstance(out, tuple) else (out, {})
-    files = {"context.pkl": pickle.dumps(ctx, protocol=5)}
-    for name, df in (tables or {}).items():
-        files[f"{name}.parquet"] = _parquet(df)
-    return files, {"n_calibrations": len(calibs)}
+    ctx_cls = _need("juggle_analysis.recording", "SessionContext", "the session context (table transform)")
+    ctx = ctx_cls.from_table_recording(table.load_markers(), spec["study_meta"])
+    t = ctx.transform
+    return {"context.pkl": pickle.dumps(ctx, protocol=5)}, {
+        "origin_mm": [round(float(x) * 1000, 3) for x in np.asarray(getattr(t, "origin", [np.nan] * 3)).ravel()[:3]]}
+
+
+def _context(upstream: dict, sid: str):
+    return pickle.loads(upstream[sid]["result"]["context.pkl"])
+
+
+def _anthropometry(ctx, subject: str, gaze_cfg: dict):
+    """Study anthropometry with the per-subject overrides (C.18/C.19 constants or explicit centres)."""
+    anth = dict(ctx.anthropometry or {})
+    ov = (gaze_cfg.get("gaze.eye_centres") or {}).get(str(subject), {})
+    for k in ("eye_back_m", "eye_lateral_m"):
+        if k in ov:
+            anth[k] = ov[k]
+    centres = {"left": tuple(ov["left"]), "right": tuple(ov["right"])} if "left" in ov else None
+    return anth, centres
+
+
+def _gaze_kwargs(values: dict) -> dict:
+    keys = ("blink_margin_s", "saccade_velocity_dps", "saccade_margin_s", "saccade_pair_s",
+            "max_eccentricity_deg", "derivative_window_s")
+    return {k: values[f"gaze.{k}"] for k in keys if f"gaze.{k}" in values}
+
+
+def _pupils_on_markers(prep):
+    """Pupil pixels and validity onto the Optotrak samples (as juggle_analysis.recording does for gaze)."""
+    e = prep.eye
+
+    def on_t(x):
+        return np.interp(prep.t, e["t"], x, left=np.nan, right=np.nan)
+
+    pl = np.stack([on_t(e["left_xy"][:, 0]), on_t(e["left_xy"][:, 1])], -1)
+    pr = np.stack([on_t(e["right_xy"][:, 0]), on_t(e["right_xy"][:, 1])], -1)
+    vl = np.interp(prep.t, e["t"], e["valid_left"].astype(float), left=0, right=0) > 0.5
+    vr = np.interp(prep.t, e["t"], e["valid_right"].astype(float), left=0, right=0) > 0.5
+    return pl, pr, vl, vr
+
+
+def _prepare_gaze_recording(rec, ctx, values):
+    """Load a calib recording → table frame, filtered (prepare_recording); head markers, target, pupils."""
+    ra = _analysis()
+    markers, eye, _ = rec.load_all()
+    if eye is None:
+        from juggle_analysis.io import RecordingFormatError
+
+        raise RecordingFormatError(rec.paths.get("optotrak"), "calibration recording without eye data")
+    prep = ra.prepare_recording(markers, eye, rec.sidecar, ctx, analysis_config(values))
+    hm = ctx.markers["head"]
+    tgt_label = rec.sidecar.get("target_marker", "target")
+    if tgt_label not in prep.markers:
+        from juggle_analysis.io import RecordingFormatError
+
+        raise RecordingFormatError(rec.paths.get("optotrak"), f"no target marker {tgt_label!r}")
+    return prep, [prep.markers[h] for h in hm], prep.markers[tgt_label]
+
+
+def task_calibration(spec: dict, upstream: dict):
+    """One calibration recording → CalibrationResult (C.14–C.17, C.B), calibration.csv rows, Fig. C.4 data."""
+    rec = rebuild_recording(spec["recording"])
+    g = _gaze()
+    ctx = _context(upstream, spec["session_task"])
+    values = spec["config"]
+    prep, (ta, tb, tc), target = _prepare_gaze_recording(rec, ctx, values)
+    anth, centres = _anthropometry(ctx, rec.subject, values)
+    pl, pr, vl, vr = _pupils_on_markers(prep)
+    t_mid = spec["session_time_s"] + 0.5 * prep.t.size / prep.rate_hz
+    cal = g.fit_calibration(ta, tb, tc, target, pl, pr, vl, vr, prep.rate_hz, ctx.apparatus.tilt_deg,
+                            float(rec.sidecar.get("primary_hold_s", 0.0)), anth, centres, time_s=t_mid,
+                            **_gaze_kwargs(values))
+    rows = g.calibration_rows(cal, subject=rec.subject, session=rec.session, run=rec.run)
+    c4 = []
+    for eye, ec in cal.eyes.items():
+        c4.append(pd.DataFrame({"eye": eye, "x_px": (pl if eye == "left" else pr)[:, 0],
+                                "y_px": (pl if eye == "left" else pr)[:, 1], "target_h": ec.target_h,
+                                "target_v": ec.target_v, "fitted_h": ec.fitted_h, "fitted_v": ec.fitted_v,
+                                "used": np.asarray(ec.used, bool)}))
+    files = {"calibration.pkl": pickle.dumps(cal, protocol=5), "calibration_rows.parquet": _parquet(rows),
+             "fig_c_4.parquet": _parquet(pd.concat(c4, ignore_index=True))}
+    # its own Table C.2 row: the A/P1 cell for the beginning calibration (evaluated with itself)
+    if spec.get("check"):
+        gdf = g.compute_gaze(ta, tb, tc, pl, pr, vl, vr, cal, ctx.apparatus.tilt_deg, anth)
+        row = g.validate_gaze(gdf, target, ctx.apparatus.tilt_deg, prep.rate_hz, subject=rec.subject,
+                              session=rec.session, run=rec.run, position=rec.sidecar["position"],
+                              pattern=rec.sidecar["pattern"], check=spec["check"])
+        files["validation_row.parquet"] = _parquet(row)
+        files["head_angles.parquet"] = _parquet(_head_angles(gdf, prep, rec))
+    return files, {"n_used": {e: int(c.n_used) for e, c in cal.eyes.items()}}
+
+
+def _head_angles(gdf, prep, rec) -> pd.DataFrame:
+    return pd.DataFrame({"pattern": int(rec.sidecar["pattern"]), "time_s": prep.t,
+                         "theta_h_deg": gdf["head_theta_deg"].to_numpy(), "phi_h_deg": gdf["head_phi_deg"].to_numpy(),
+                         "psi_h_deg": gdf["head_psi_deg"].to_numpy()})
+
+
+def _session_calibrations(upstream: dict, ids: list[str]) -> list:
+    return [pickle.loads(upstream[c]["result"]["calibration.pkl"]) for c in ids
+            if c in upstream and upstream[c]["status"] == "ok"]
+
+
+def task_validation(spec: dict, upstream: dict):
+    """One validation recording (C.2.3) → its Table C.2 row with the session's calibration nearest in time.
+
+    ``spec["evaluate_with"]`` names the calibration task to use instead (the
+    end-of-session calibration checked with the beginning one: ``check = "end"``).
+    """
+    rec = rebuild_recording(spec["recording"])
+    g = _gaze()
+    ctx = _context(upstream, spec["session_task"])
+    values = spec["config"]
+    cals = _session_calibrations(upstream, spec["calibration_tasks"])
+    if not cals:
+        raise RuntimeError("no successful calibration in this session: the validation cannot be computed")
+    prep, (ta, tb, tc), target = _prepare_gaze_recording(rec, ctx, values)
+    anth, _ = _anthropometry(ctx, rec.subject, values)
+    pl, pr, vl, vr = _pupils_on_markers(prep)
+    t_mid = spec["session_time_s"] + 0.5 * prep.t.size / prep.rate_hz
+    cal = g.calibration_for_time(cals, t_mid, method="nearest")
+    gdf = g.compute_gaze(ta, tb, tc, pl, pr, vl, vr, cal, ctx.apparatus.tilt_deg, anth)
+    row = g.validate_gaze(gdf, target, ctx.apparatus.tilt_deg, prep.rate_hz, subject=rec.subject,
+                          session=rec.session, run=rec.run, position=rec.sidecar["position"],
+                          pattern=rec.sidecar["pattern"], check=spec["check"])
+    return {"validation_row.parquet": _parquet(row), "head_angles.parquet": _parquet(_head_angles(gdf, prep, rec))}
+
+
+def _recording_context(spec, upstream):
+    """The session context of a juggling block with its calibration (``gaze.calibration_assignment``)."""
+    ctx = _context(upstream, spec["session_task"])
+    values = spec["config"]
+    cals = _session_calibrations(upstream, spec["calibration_tasks"])
+    anth, _ = _anthropometry(ctx, spec["recording"]["subject"], values)
+    cal = None
+    if cals:
+        g = _gaze()
+        cal = g.calibration_for_time(cals, spec["session_time_s"], method=values["gaze.calibration_assignment"])
+    return replace(ctx, calibration=cal, anthropometry=anth), len(cals)
 
 
 def task_recording(spec: dict, upstream: dict):
     """Per juggling recording: ``analyze_recording`` → impacts.parquet, cycles.parquet."""
     rec = rebuild_recording(spec["recording"])  # a file the index rejected reports its own error first
-    analyze = _need("juggle_analysis.recording", "analyze_recording", "the per-recording analysis")
-    sess = upstream[spec["session_task"]]["result"]
-    ctx = pickle.loads(sess["context.pkl"])
-    impacts, cycles = analyze(rec, ctx, analysis_config(spec["config"]))
+    ra = _analysis()
+    ctx, n_cal = _recording_context(spec, upstream)
+    impacts, cycles = ra.analyze_recording(rec, ctx, analysis_config(spec["config"]))
     keys = {"subject": rec.subject, "session": rec.session, "run": rec.run}
     impacts = _with_keys(impacts, keys)
     cycles = _with_keys(cycles, keys)
     n_sel = int(cycles["selected"].sum()) if "selected" in cycles else 0
     return ({"impacts.parquet": _parquet(impacts), "cycles.parquet": _parquet(cycles)},
-            {"n_impacts": len(impacts), "n_cycles": len(cycles), "n_selected": n_sel})
+            {"n_impacts": len(impacts), "n_cycles": len(cycles), "n_selected": n_sel, "n_calibrations": n_cal})
 
 
 def _with_keys(df: pd.DataFrame, keys: dict) -> pd.DataFrame:
@@ -162,39 +317,42 @@ def _with_keys(df: pd.DataFrame, keys: dict) -> pd.DataFrame:
     return df
 
 
+REC_COLUMNS = ["subject", "session", "run", "task", "stem", "status", "error", "n_impacts", "n_cycles", "n_selected"]
+
+
 def task_database(spec: dict, upstream: dict):
-    """Per study: concatenate the per-recording tables; recordings.csv with every status."""
+    """Per study: concatenate the per-recording tables; recordings.csv with every recording's status."""
     cyc, imp, rows, cal, val = [], [], [], [], []
     for tid in sorted(upstream):
         u = upstream[tid]
         stage, unit = tid.split("/", 1)
-        if stage == "recording":
-            meta = spec["recordings"][unit]
-            row = {"subject": meta["subject"], "session": meta["session"], "run": meta["run"], "task": meta["task"],
-                   "stem": unit, "status": u["status"], "error": u.get("error", ""),
-                   "n_impacts": 0, "n_cycles": 0, "n_selected": 0}
-            if u["status"] == "ok":
+        meta = spec["units"][tid]
+        row = {**{k: meta.get(k, "") for k in ("subject", "session", "run", "task")}, "stem": unit,
+               "status": u["status"], "error": u.get("error", ""), "n_impacts": 0, "n_cycles": 0, "n_selected": 0}
+        if u["status"] == "ok":
+            r = u["result"]
+            if stage == "recording":
                 row.update({k: u["summary"].get(k, 0) for k in ("n_impacts", "n_cycles", "n_selected")})
-                cyc.append(_read_parquet(u["result"]["cycles.parquet"]))
-                imp.append(_read_parquet(u["result"]["impacts.parquet"]))
-            rows.append(row)
-        elif stage == "session":
-            if u["status"] == "ok":
-                r = u["result"]
-                if "calibration.parquet" in r:
-                    cal.append(_read_parquet(r["calibration.parquet"]))
-                if "gaze_validation.parquet" in r:
-                    val.append(_read_parquet(r["gaze_validation.parquet"]))
-            else:  # the session's recordings fail with "upstream failed"; list the session's own error too
-                meta = spec["sessions"][unit]
-                rows.append({"subject": meta["subject"], "session": meta["session"], "run": 0, "task": "session",
-                             "stem": unit, "status": "failed", "error": u.get("error", ""),
-                             "n_impacts": 0, "n_cycles": 0, "n_selected": 0})
+                cyc.append(_read_parquet(r["cycles.parquet"]))
+                imp.append(_read_parquet(r["impacts.parquet"]))
+            if "calibration_rows.parquet" in r:
+                cal.append(_read_parquet(r["calibration_rows.parquet"]))
+            if "validation_row.parquet" in r:
+                val.append(_read_parquet(r["validation_row.parquet"]))
+            if stage == "session":
+                continue  # a session that worked is not a recording row (its table recording is listed below)
+        rows.append(row)
     for p in spec["problems"]:
         rows.append({"subject": "", "session": "", "run": 0, "task": "", "stem": p["file"], "status": "failed",
                      "error": p["error"], "n_impacts": 0, "n_cycles": 0, "n_selected": 0})
-    rec = pd.DataFrame(rows, columns=["subject", "session", "run", "task", "stem", "status", "error",
-                                      "n_impacts", "n_cycles", "n_selected"])
+    for t in spec.get("tables", []):  # table recordings: their status is the session's
+        u = upstream.get(t["session_task"], {})
+        rows.append({"subject": t["subject"], "session": t["session"], "run": t["run"], "task": "table",
+                     "stem": t["stem"], "status": u.get("status", "failed"), "error": u.get("error", ""),
+                     "n_impacts": 0, "n_cycles": 0, "n_selected": 0})
+    rec = pd.DataFrame(rows, columns=REC_COLUMNS)
+    rec = rec[~((rec["task"] == "session") & (rec["status"] == "ok"))]
+    rec = rec.sort_values(["subject", "session", "task", "stem"], kind="stable").reset_index(drop=True)
     files = {"recordings.csv": _csv(rec)}
     if cyc:
         files["cycles.parquet"] = _parquet(pd.concat(cyc, ignore_index=True))
@@ -208,19 +366,38 @@ def task_database(spec: dict, upstream: dict):
 
 def task_examples(spec: dict, upstream: dict):
     """Fig. 8.2 excerpts (slowest and fastest tempo, with vision) and the Fig. C.4/C.5 data."""
-    timeseries = _need("juggle_analysis.recording", "recording_timeseries", "the Fig. 8.2 excerpt")
+    ra = _analysis()
     files = {}
+    values = spec["config"]
     for name, rspec in spec["fig_8_2"].items():
         rec = rebuild_recording(rspec["recording"])
-        ctx = pickle.loads(upstream[rspec["session_task"]]["result"]["context.pkl"])
-        df = timeseries(rec, ctx, analysis_config(spec["config"]), duration_s=spec["config"]["examples.excerpt_s"])
+        ctx, _ = _recording_context({**rspec, "config": values}, upstream)
+        acfg = analysis_config(values)
+        prep = ra.prepare_recording(rec.load_markers(), rec.load_eye(), rec.sidecar, ctx, acfg)
+        gaze_theta = None
+        if ctx.calibration is not None and prep.eye is not None:
+            g = _gaze()
+            hm = ctx.markers["head"]
+            pl, pr, vl, vr = _pupils_on_markers(prep)
+            gdf = g.compute_gaze(*(prep.markers[h] for h in hm), pl, pr, vl, vr, ctx.calibration,
+                                 ctx.apparatus.tilt_deg, ctx.anthropometry)
+            gaze_theta = gdf["gaze_table_theta_deg"].to_numpy()
+        dur = float(values["examples.excerpt_s"])
+        t0 = min(float(values["examples.start_s"]), max(0.0, prep.t[-1] - dur)) if prep.t.size else 0.0
+        df = ra.recording_timeseries(rec, ctx, acfg, t0=t0, duration_s=dur, prepared=prep,
+                                     gaze_table_theta_deg=gaze_theta)
         files[f"examples/fig_8_2_{name}.parquet"] = _parquet(_with_keys(df, {
             "subject": rec.subject, "session": rec.session, "run": rec.run}))
-    if spec.get("fig_c_session"):
-        r = upstream[spec["fig_c_session"]]["result"]
-        for key in ("fig_c_4", "fig_c_5"):
-            if f"{key}.parquet" in r:
-                files[f"examples/{key}.parquet"] = r[f"{key}.parquet"]
+    c4 = spec.get("fig_c_4")
+    if c4 and upstream.get(c4, {}).get("status") == "ok":
+        files["examples/fig_c_4.parquet"] = upstream[c4]["result"]["fig_c_4.parquet"]
+    parts = []
+    for tid in spec.get("fig_c_5", []):
+        u = upstream.get(tid, {})
+        if u.get("status") == "ok" and "head_angles.parquet" in u["result"]:
+            parts.append(_read_parquet(u["result"]["head_angles.parquet"]))
+    if parts:
+        files["examples/fig_c_5.parquet"] = _parquet(pd.concat(parts, ignore_index=True))
     return files
 
 
@@ -276,12 +453,24 @@ def task_report(spec: dict, upstream: dict):
 # ----------------------------------------------------------------------------- config adapters
 
 
+ANALYSIS_SECTIONS = ("filter", "impacts", "metrics", "selection")
+_NONE_WHEN_ZERO = {"filter.puck_cutoff_hz", "filter.other_cutoff_hz"}  # TOML has no null: 0 = not filtered
+
+
 def analysis_config(values: dict):
-    """The analysis's ``AnalysisConfig`` from the pipeline keys (``section.key`` → value)."""
+    """The analysis's ``AnalysisConfig`` from the pipeline keys (``section.key`` → value).
+
+    Sections [filter], [impacts], [metrics], [selection] map key for key onto
+    ``AnalysisConfig.from_dict``; sections a stage does not use keep the
+    analysis defaults (and do not enter that stage's cache key).
+    """
     cls = _need("juggle_analysis.recording", "AnalysisConfig", "the analysis configuration")
-    if hasattr(cls, "from_pipeline"):
-        return cls.from_pipeline(values)
-    return cls(**{k.replace(".", "_"): v for k, v in values.items() if not k.startswith("examples.")})
+    nested: dict = {}
+    for k, v in values.items():
+        sec, key = k.split(".", 1)
+        if sec in ANALYSIS_SECTIONS:
+            nested.setdefault(sec, {})[key] = None if (k in _NONE_WHEN_ZERO and v == 0) else v
+    return cls.from_dict(nested)
 
 
 def stats_config(values: dict):
@@ -305,7 +494,7 @@ class Pipeline:
     def format_summary(self, summary: dict, wall_s: float, logfile: Path | None = None) -> str:
         st = summary["by_stage"]
         stages = []
-        for s in ("session", "recording", "database", "examples", "stats", "report"):
+        for s in STAGE_ORDER:
             c, n = st.get((s, "computed"), 0), st.get((s, "cached"), 0)
             if c or n:
                 stages.append(f"  {s:10s} {c:5d} computed {n:5d} cached")
@@ -336,8 +525,23 @@ def _session_unit(subject, session) -> str:
     return f"sub-{subject}_ses-{session}"
 
 
+def _start(rec) -> datetime | None:
+    try:
+        return datetime.fromisoformat(rec.sidecar["start_time"])
+    except (TypeError, KeyError, ValueError):
+        return None
+
+
+def _purpose(rec) -> str:
+    """calibration | validation for a calib recording (sidecar ``purpose``; else A/P1 = calibration)."""
+    p = (rec.sidecar or {}).get("purpose")
+    if p in ("calibration", "validation"):
+        return p
+    return "calibration" if (rec.acq, rec.pattern) in (("A", 1), (None, None)) else "validation"
+
+
 def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, config: PipelineConfig) -> Pipeline:
-    """Index STUDY and build the task graph (nothing is read beyond the index and sidecars)."""
+    """Index STUDY and build the task graph (nothing is read beyond the index and the sidecars)."""
     from juggle_analysis.io import scan_study
 
     root = Path(study_root).resolve()
@@ -347,58 +551,108 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
     in_recordings = {id(e) for r in study.recordings for e in r.errors}
     problems = [{"file": str(getattr(e, "path", "") or ""), "error": str(e)} for e in study.problems
                 if id(e) not in in_recordings]
-    tasks: list[Task] = []
-    rec_units, sess_units = {}, {}
-    session_ids = {}
     cfg_for = {s: config.subset(k) for s, k in STAGE_KEYS.items()}
+    block_s = float(study.meta["design"]["block_s"])
+    tasks: list[Task] = []
+    units: dict[str, dict] = {}
+    tables_meta = []
     fig_candidates = []
+    first_session = None
+
+    def files_of(r):
+        return [p for p in r.paths.values() if p is not None]
+
     for subject, session in study.sessions():
         recs = study.find(subject=subject, session=session)
         tables = [r for r in recs if r.task == "table"]
-        calibs = [r for r in recs if r.task == "calib"]
         unit = _session_unit(subject, session)
         sid = f"session/{unit}"
-        session_ids[(subject, session)] = sid
-        sess_units[unit] = {"subject": subject, "session": session}
-        inputs = [meta_path] + [p for r in tables + calibs for p in r.paths.values() if p is not None]
+        starts = [t for t in (_start(r) for r in recs if r.ok) if t is not None]
+        t0 = min(starts) if starts else None
+
+        def tsess(r, _t0=t0):
+            t = _start(r)
+            return 0.0 if (t is None or _t0 is None) else (t - _t0).total_seconds()
+
+        units[sid] = {"subject": subject, "session": session, "run": 0, "task": "session"}
         tasks.append(Task(
             "session", unit, task_session, remote=True,
-            spec={"table": recording_spec(tables[0]) if len(tables) == 1 else None,
-                  "calibrations": [recording_spec(r) for r in calibs], "study_meta": study.meta,
-                  "config": cfg_for["session"], "n_tables": len(tables),
-                  "session_dir": str(root / f"sub-{subject}" / f"ses-{session}")},
-            inputs=inputs, config=cfg_for["session"], code=STAGE_CODE["session"]))
+            spec={"table": recording_spec(tables[0]) if len(tables) == 1 else None, "study_meta": study.meta,
+                  "n_tables": len(tables), "session_dir": str(root / f"sub-{subject}" / f"ses-{session}")},
+            inputs=[meta_path] + [p for r in tables for p in files_of(r)], config=cfg_for["session"],
+            code=STAGE_CODE["session"]))
+        for r in tables:
+            tables_meta.append({"subject": subject, "session": session, "run": r.run, "stem": r.stem, "session_task": sid})
+        calibs = sorted([r for r in recs if r.task == "calib" and (not r.ok or _purpose(r) == "calibration")],
+                        key=lambda r: (tsess(r), r.run))
+        valids = [r for r in recs if r.task == "calib" and r.ok and _purpose(r) == "validation"]
+        cal_ids = [f"calibration/{r.stem}" for r in calibs]
+        for i, r in enumerate(calibs):
+            tid = cal_ids[i]
+            units[tid] = {"subject": r.subject, "session": r.session, "run": r.run, "task": "calib"}
+            tasks.append(Task(
+                "calibration", r.stem, task_calibration, remote=True,
+                spec={"recording": recording_spec(r), "session_task": sid, "config": cfg_for["calibration"],
+                      "session_time_s": tsess(r), "check": "validation" if i == 0 else None},
+                inputs=[meta_path] + files_of(r), config=cfg_for["calibration"], code=STAGE_CODE["calibration"],
+                deps=[sid] if r.ok else []))
+        val_ids = []
+        for r in valids:
+            tid = f"validation/{r.stem}"
+            val_ids.append(tid)
+            units[tid] = {"subject": r.subject, "session": r.session, "run": r.run, "task": "calib"}
+            tasks.append(Task(
+                "validation", r.stem, task_validation, remote=True,
+                spec={"recording": recording_spec(r), "session_task": sid, "config": cfg_for["validation"],
+                      "session_time_s": tsess(r), "calibration_tasks": cal_ids, "check": "validation"},
+                inputs=[meta_path] + files_of(r), config=cfg_for["validation"], code=STAGE_CODE["validation"],
+                deps=[sid] + cal_ids, required=[sid]))
+        if len(calibs) > 1 and calibs[-1].ok:  # Table C.2 "end" row: the last calibration with the first one
+            r = calibs[-1]
+            tid = f"validation/{r.stem}_end"
+            units[tid] = {"subject": r.subject, "session": r.session, "run": r.run, "task": "calib"}
+            tasks.append(Task(
+                "validation", f"{r.stem}_end", task_validation, remote=True,
+                spec={"recording": recording_spec(r), "session_task": sid, "config": cfg_for["validation"],
+                      "session_time_s": tsess(r), "calibration_tasks": cal_ids[:1], "check": "end"},
+                inputs=[meta_path] + files_of(r), config=cfg_for["validation"], code=STAGE_CODE["validation"],
+                deps=[sid, cal_ids[0]], required=[sid, cal_ids[0]]))
+        if first_session is None:
+            a_valid = {int(r.pattern): f"validation/{r.stem}" for r in valids if r.acq == "A" and r.pattern in (2, 3)}
+            first_session = {"fig_c_4": cal_ids[0] if cal_ids else None,
+                             "fig_c_5": ([cal_ids[0]] if cal_ids else []) + [a_valid[k] for k in sorted(a_valid)]}
         for r in recs:
             if r.task != "juggle":
                 continue
-            rec_units[r.stem] = {"subject": r.subject, "session": r.session, "run": r.run, "task": r.task}
+            tid = f"recording/{r.stem}"
+            units[tid] = {"subject": r.subject, "session": r.session, "run": r.run, "task": r.task}
+            rspec = {"recording": recording_spec(r), "session_task": sid, "calibration_tasks": cal_ids,
+                     "session_time_s": tsess(r) + 0.5 * block_s}
             tasks.append(Task(
-                "recording", r.stem, task_recording, remote=True,
-                spec={"recording": recording_spec(r), "session_task": sid, "config": cfg_for["recording"]},
-                inputs=[meta_path] + [p for p in r.paths.values() if p is not None],
-                config=cfg_for["recording"], code=STAGE_CODE["recording"],
-                deps=[sid] if r.ok else []))  # a bad file reports its own error, not its session's
+                "recording", r.stem, task_recording, remote=True, spec={**rspec, "config": cfg_for["recording"]},
+                inputs=[meta_path] + files_of(r), config=cfg_for["recording"], code=STAGE_CODE["recording"],
+                # a file the index rejected reports its own error, not its session's
+                deps=([sid] + cal_ids) if r.ok else [], required=[sid] if r.ok else []))
             if r.ok and r.sidecar and r.sidecar.get("vision"):
-                fig_candidates.append(r)
-    rec_ids = [f"recording/{s}" for s in rec_units]
-    sess_ids = [f"session/{u}" for u in sess_units]
+                fig_candidates.append((r, rspec))
     tasks.append(Task("database", "study", task_database, publish=True,
-                      spec={"recordings": rec_units, "sessions": sess_units, "problems": problems},
-                      deps=sess_ids + rec_ids, required=[], code=STAGE_CODE["database"]))
+                      spec={"units": {t.id: units[t.id] for t in tasks}, "problems": problems, "tables": tables_meta},
+                      deps=[t.id for t in tasks], required=[], code=STAGE_CODE["database"]))
     # Fig. 8.2: the first with-vision block at the slowest and at the fastest tempo (documented choice)
     fig = {}
     if fig_candidates:
-        tempi = sorted({float(r.sidecar["tempo_ms"]) for r in fig_candidates})
+        tempi = sorted({float(r.sidecar["tempo_ms"]) for r, _ in fig_candidates})
         for name, tempo in (("slow", tempi[-1]), ("fast", tempi[0])):
-            r = next(x for x in fig_candidates if float(x.sidecar["tempo_ms"]) == tempo)
-            fig[name] = {"recording": recording_spec(r), "session_task": session_ids[(r.subject, r.session)]}
-    fig_inputs = [p for f in fig.values() for p in f["recording"]["paths"].values() if p is not None]
-    fig_c_session = sess_ids[0] if sess_ids else None
-    ex_cfg = cfg_for["examples"]
+            fig[name] = next(sp for r, sp in fig_candidates if float(r.sidecar["tempo_ms"]) == tempo)
+    ex_deps = {d for sp in fig.values() for d in [sp["session_task"]] + sp["calibration_tasks"]}
+    fc = first_session or {"fig_c_4": None, "fig_c_5": []}
+    ex_deps |= ({fc["fig_c_4"]} if fc["fig_c_4"] else set()) | set(fc["fig_c_5"])
+    ex_inputs = [meta_path] + [Path(p) for sp in fig.values() for p in sp["recording"]["paths"].values() if p]
     tasks.append(Task("examples", "study", task_examples, publish=True,
-                      spec={"fig_8_2": fig, "fig_c_session": fig_c_session, "config": ex_cfg},
-                      inputs=[meta_path] + fig_inputs, config=ex_cfg, code=STAGE_CODE["examples"],
-                      deps=sorted({f["session_task"] for f in fig.values()} | ({fig_c_session} if fig_c_session else set()))))
+                      spec={"fig_8_2": fig, "fig_c_4": fc["fig_c_4"], "fig_c_5": fc["fig_c_5"],
+                            "config": cfg_for["examples"]},
+                      inputs=ex_inputs, config=cfg_for["examples"], code=STAGE_CODE["examples"],
+                      deps=sorted(ex_deps), required=sorted({sp["session_task"] for sp in fig.values()})))
     tasks.append(Task("stats", "study", task_stats, publish=True, spec={"config": cfg_for["stats"]},
                       config=cfg_for["stats"], code=STAGE_CODE["stats"], deps=["database/study"]))
     tasks.append(Task("report", "study", task_report, publish=True,

@@ -76,7 +76,7 @@ def test_config_defaults_documented_and_validated(tmp_path):
         for k in SCHEMA[s]:
             line = next(ln for ln in text.splitlines() if ln.startswith(f"{k} ="))
             assert "#" in line, k
-    assert cfg["filter.arm_cutoff_hz"] == 10.0 and cfg["filter.head_eye_cutoff_hz"] == 48.0
+    assert cfg["filter.arm_cutoff_hz"] == 10.0 and cfg["filter.head_cutoff_hz"] == 48.0
     assert cfg["selection.min_run"] == 4 and cfg["selection.eyes_closed_min_frac"] == 0.8
     bad = tmp_path / "bad.toml"
     for body, match in (("[filter]\narm_cutof_hz = 8.0\n", r"filter\.arm_cutof_hz.*did you mean 'arm_cutoff_hz'"),
@@ -94,6 +94,30 @@ def test_config_defaults_documented_and_validated(tmp_path):
     good = tmp_path / "good.toml"
     good.write_text("[filter]\narm_cutoff_hz = 8\n")
     assert load_config(good)["filter.arm_cutoff_hz"] == 8.0
+
+
+def test_config_matches_the_analysis_and_gaze_parameters():
+    """Every [filter]/[impacts]/[metrics]/[selection] key is an AnalysisConfig field with the same
+    default; every [gaze] fit keyword is a fit_calibration keyword with the same default."""
+    import dataclasses
+    import inspect
+
+    from pipelines.stages import _gaze_kwargs, analysis_config
+
+    ra = pytest.importorskip("juggle_analysis.recording")
+    cfg = load_config()
+    ours = analysis_config(cfg.values)
+    theirs = ra.AnalysisConfig()
+    assert ours == theirs  # chapter8.toml carries exactly the analysis defaults
+    for sec in ("filter", "impacts", "metrics", "selection"):
+        names = {f.name for f in dataclasses.fields(getattr(theirs, sec))}
+        assert set(cfg.section(sec)) == names, sec
+    changed = analysis_config({**cfg.values, "filter.arm_cutoff_hz": 8.0, "selection.min_run": 5})
+    assert changed.filter.arm_cutoff_hz == 8.0 and changed.selection.min_run == 5
+    gaze = pytest.importorskip("juggle_analysis.gaze")
+    sig = inspect.signature(gaze.fit_calibration).parameters
+    for k, v in _gaze_kwargs(cfg.values).items():
+        assert k in sig and sig[k].default == v, k
 
 
 def test_cli_help_version_and_lazy_subcommands():

@@ -82,15 +82,19 @@ def test_database_stage_lists_failures_and_concatenates():
                           "summary": {"n_impacts": 2, "n_cycles": 2, "n_selected": 1}},
           "recording/b": {"status": "failed", "error": "RecordingFormatError: x.n3d: truncated", "summary": {}},
           "session/s": {"status": "ok", "result": {}, "summary": {}}}
-    spec = {"recordings": {"a": {"subject": "01", "session": "1", "run": 1, "task": "juggle"},
-                           "b": {"subject": "01", "session": "1", "run": 2, "task": "juggle"}},
-            "sessions": {"s": {"subject": "01", "session": "1"}},
-            "problems": [{"file": "junk.txt", "error": "junk.txt: file name does not parse"}]}
+    spec = {"units": {"recording/a": {"subject": "01", "session": "1", "run": 1, "task": "juggle"},
+                      "recording/b": {"subject": "01", "session": "1", "run": 2, "task": "juggle"},
+                      "session/s": {"subject": "01", "session": "1", "run": 0, "task": "session"}},
+            "problems": [{"file": "junk.txt", "error": "junk.txt: file name does not parse"}],
+            "tables": [{"subject": "01", "session": "1", "run": 1, "stem": "t", "session_task": "session/s"}]}
     files, summ = S.task_database(spec, up)
     import io
 
     rec = pd.read_csv(io.BytesIO(files["recordings.csv"]), dtype={"subject": str, "session": str})
-    assert list(rec["status"]) == ["ok", "failed", "failed"]
-    assert "truncated" in rec.loc[1, "error"] and rec.loc[0, "n_selected"] == 1
+    rec = rec.set_index("stem")
+    assert rec.loc["a", "status"] == "ok" and rec.loc["a", "n_selected"] == 1
+    assert rec.loc["b", "status"] == "failed" and "truncated" in rec.loc["b", "error"]
+    assert rec.loc["junk.txt", "status"] == "failed" and rec.loc["t", "status"] == "ok"
+    assert "s" not in rec.index  # a session that worked is not a row
     assert len(pd.read_parquet(io.BytesIO(files["cycles.parquet"]))) == 2
-    assert summ == {"n_ok": 1, "n_failed": 2}
+    assert summ == {"n_ok": 2, "n_failed": 2}
