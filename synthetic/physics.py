@@ -1,0 +1,327 @@
+"""Exact, event-driven physics of the Wiper juggler (thesis §5.2, §6.2).
+
+Frames and signs follow SPEC §2: table frame, metres, seconds; in-plane
+gravity (0, -g_eff); an arm angle mu is measured from +y, counter-clockwise
+positive, so the left arm sits at positive angles. The arm direction is
+u(mu) = (-sin mu, cos mu). The unit normal pointing *into* the wedge is
+n_L = (cos mu, sin mu) for the left arm and n_R = -(cos mu, sin mu) for the
+right arm. A rigid rotation mu_dot about the pivot moves the point at
+distance s along the arm with normal velocity s_n = -s*mu_dot (left) and
++s*mu_dot (right): the arm pushes the puck (s_n > 0) when the left arm turns
+clockwise (mu_dot < 0) and the right arm counter-clockwise.
+
+Flight (eq. 5.1): a parabola under g_eff. Impact (eq. 5.2): Newton's law in
+the arm's normal direction relative to the arm's local velocity at the
+contact point, tangential velocity kept (a rotation about the pivot has no
+tangential component at a point of the arm). Contact times are found by
+root finding (Brent, xtol 1e-12 s) on the analytic parabola against the
+moving arm; candidate brackets come from a vectorised scan of the gap
+function. Table-frame walls and the fall-out line are quadratic events
+solved in closed form.
+
+The arm trajectories are supplied by the caller as objects with
+``eval(t) -> (mu, mu_dot, mu_ddot)`` for a scalar t and
+``eval_array(t) -> (mu, mu_dot, mu_ddot)`` for an array.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+SIDES = ("left", "right")
+#: +1 for left, -1 for right: n = NSIGN * (cos mu, sin mu)
+NSIGN = {"left": 1.0, "right": -1.0}
+#: speed of the arm towards the puck = PUSH * mu_dot (positive when pushing)
+PUSH = {"left": -1.0, "right": 1.0}
+
+
+@dataclass(frozen=True)
+class Apparatus:
+    """Apparatus constants (SPEC §1), SI units.
+
+    ``frame_half_width_m`` and ``frame_top_m`` place the table frame's walls
+    (puck-edge contact with them is an abnormal event); ``fall_y_m`` is the
+    height of the puck centre below which it has fallen out through the
+    bottom of the wedge (between the pivots).
+    """
+
+    tilt_deg: float = 12.5
+    g_m_s2: float = 9.81
+    restitution: float = 0.48
+    puck_diameter_m: float = 0.072
+    arm_length_m: float = 1.0
+    pivot_x_m: tuple = (-0.05, 0.05)
+    optotrak_rate_hz: float = 200.0
+    eye_rate_hz: float = 200.0
+    frame_half_width_m: float = 0.95
+    frame_top_m: float = 1.15
+    fall_y_m: float = -0.06
+    frame_restitution: float = 0.6
+
+    @property
+    def g_eff(self) -> float:
+        """In-plane gravity g*sin(tilt) (m/s^2), §5.2."""
+        return self.g_m_s2 * math.sin(math.radians(self.tilt_deg))
+
+    @property
+    def radius(self) -> float:
+        return 0.5 * self.puck_diameter_m
+
+    def pivot(self, side: str) -> np.ndarray:
+        x = self.pivot_x_m[0] if side == "left" else self.pivot_x_m[1]
+        return np.array([float(x), 0.0])
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Apparatus":
+        kw = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
+        if "pivot_x_m" in kw:
+            kw["pivot_x_m"] = tuple(float(v) for v in kw["pivot_x_m"])
+        app = cls(**kw)
+        if not (0 < app.tilt_deg < 90):
+            raise ValueError(f"tilt_deg must be in (0, 90), got {app.tilt_deg}")
+        if not (0 <= app.restitution <= 1):
+            raise ValueError(f"restitution must be in [0, 1], got {app.restitution}")
+        if app.puck_diameter_m <= 0 or app.arm_length_m <= 0:
+            raise ValueError("puck_diameter_m and arm_length_m must be positive")
+        if len(app.pivot_x_m) != 2 or not app.pivot_x_m[0] < app.pivot_x_m[1]:
+            raise ValueError(f"pivot_x_m must be [left, right] with left < right, got {app.pivot_x_m}")
+        return app
+
+
+# ---------------------------------------------------------------- kernels
+def flight(p0, v0, tau, g):
+    """Ballistic flight (eq. 5.1): position and velocity after ``tau`` s.
+
+    Works on scalars or arrays of ``tau``; gravity is (0, -g)."""
+    tau = np.asarray(tau, dtype=float)
+    p0 = np.asarray(p0, float)
+    v0 = np.asarray(v0, float)
+    x = p0[0] + v0[0] * tau
+    y = p0[1] + v0[1] * tau - 0.5 * g * tau**2
+    vx = np.broadcast_to(v0[0], tau.shape).astype(float)
+    vy = v0[1] - g * tau
+    return np.stack([x, y], -1), np.stack([vx, vy], -1)
+
+
+def newton_impact(v_minus, normal, surface_velocity, e):
+    """Newton's impact law (eq. 5.2; eq. 3.3 in 1-D).
+
+    ``v_n+ - s_n = -e (v_n- - s_n)`` along the unit ``normal``; the
+    tangential component is kept (``v_t+ - s_t = v_t- - s_t``). Works in
+    any dimension (1-D: normal = [1])."""
+    v_minus = np.asarray(v_minus, float)
+    n = np.asarray(normal, float)
+    s = np.asarray(surface_velocity, float)
+    vn = float(v_minus @ n)
+    sn = float(s @ n)
+    vn_plus = sn - e * (vn - sn)
+    return v_minus + (vn_plus - vn) * n
+
+
+def arm_frame(mu: float, side: str):
+    """(u, n) of an arm at angle mu: direction along the arm and the unit
+    normal pointing into the wedge."""
+    c, s = math.cos(mu), math.sin(mu)
+    k = NSIGN[side]
+    return np.array([-s, c]), np.array([k * c, k * s])
+
+
+def arm_point_velocity(point, pivot, mu_dot):
+    """Velocity of a point of the rigid arm rotating at mu_dot about pivot
+    (z x (point - pivot) * mu_dot)."""
+    d = np.asarray(point, float) - pivot
+    return mu_dot * np.array([-d[1], d[0]])
+
+
+def polar_angle(x, y):
+    """SPEC §2 angle theta = atan2(-x, y) (rad)."""
+    return np.arctan2(-np.asarray(x), np.asarray(y))
+
+
+# ---------------------------------------------------------------- events
+@dataclass
+class Event:
+    """Outcome of one flight: the first event after the flight started.
+
+    kind: 'impact' (arm contact), 'frame' (table wall), 'lost' (fall-out,
+    past the arm tips, or no event before t_max: stall), with ``reason``.
+    For impacts: side, the pre/post velocities, contact point, arm state,
+    restitution used. ``p``/``v_minus`` are the puck centre and velocity just
+    before the event."""
+
+    kind: str
+    t: float
+    p: np.ndarray
+    v_minus: np.ndarray
+    v_plus: np.ndarray | None = None
+    side: str | None = None
+    reason: str = ""
+    mu: float = float("nan")
+    mu_dot: float = float("nan")
+    mu_ddot: float = float("nan")
+    s_contact: float = float("nan")
+    restitution: float = float("nan")
+    extra: dict = field(default_factory=dict)
+
+
+def _quadratic_first_root(a, b, c, tmin):
+    """Smallest root t > tmin of a t^2 + b t + c = 0 (inf if none)."""
+    roots = []
+    if abs(a) < 1e-300:
+        if b != 0:
+            roots = [-c / b]
+    else:
+        disc = b * b - 4 * a * c
+        if disc >= 0:
+            sq = math.sqrt(disc)
+            q = -0.5 * (b + math.copysign(sq, b))
+            roots = [q / a] + ([c / q] if q != 0 else [])
+    roots = [r for r in roots if r > tmin]
+    return min(roots) if roots else math.inf
+
+
+class Wiper:
+    """Event-driven simulator of the puck between two moving arms.
+
+    ``scan_dt`` is the step of the vectorised bracketing scan of the gap
+    functions (s); contacts are then refined by Brent's method to 1e-12 s.
+    """
+
+    def __init__(self, app: Apparatus, scan_dt: float = 2e-3):
+        self.app = app
+        self.g = app.g_eff
+        self.rho = app.radius
+        self.L = app.arm_length_m
+        self.piv = {s: app.pivot(s) for s in SIDES}
+        self.scan_dt = float(scan_dt)
+
+    # gap between the puck edge and the arm line (m), vectorised in t
+    def gap_array(self, side, arm, t, t0, p0, v0):
+        tau = t - t0
+        x = p0[0] + v0[0] * tau - self.piv[side][0]
+        y = p0[1] + v0[1] * tau - 0.5 * self.g * tau * tau
+        mu = arm.eval_array(t)[0]
+        k = NSIGN[side]
+        return k * (x * np.cos(mu) + y * np.sin(mu)) - self.rho
+
+    def gap(self, side, arm, t, t0, p0, v0):
+        tau = t - t0
+        x = p0[0] + v0[0] * tau - self.piv[side][0]
+        y = p0[1] + v0[1] * tau - 0.5 * self.g * tau * tau
+        mu = arm.eval(t)[0]
+        return NSIGN[side] * (x * math.cos(mu) + y * math.sin(mu)) - self.rho
+
+    def next_event(self, t0, p0, v0, arms: dict, t_max: float, e_draw=None) -> Event:
+        """First event after t0 of the puck launched at (p0, v0).
+
+        ``arms`` maps 'left'/'right' to arm trajectories; ``e_draw`` is a
+        callable returning the restitution of an arm impact (default: the
+        apparatus mean). Returns an :class:`Event` (``v_plus`` set for
+        impacts and frame contacts)."""
+        p0 = np.asarray(p0, float)
+        v0 = np.asarray(v0, float)
+        g, rho = self.g, self.rho
+        app = self.app
+        # closed-form events: walls and fall-out line (quadratics in tau)
+        t_top = _quadratic_first_root(-0.5 * g, v0[1], p0[1] + rho - app.frame_top_m, 1e-9)
+        t_fall = _quadratic_first_root(-0.5 * g, v0[1], p0[1] - app.fall_y_m, 1e-9)
+        t_wl = _quadratic_first_root(0.0, v0[0], p0[0] - rho + app.frame_half_width_m, 1e-9)
+        t_wr = _quadratic_first_root(0.0, v0[0], p0[0] + rho - app.frame_half_width_m, 1e-9)
+        t_closed = min(t_top, t_fall, t_wl, t_wr)
+        horizon = min(t_max, t0 + t_closed) if math.isfinite(t_closed) else t_max
+        # vectorised scan of both gaps
+        n = max(int(math.ceil((horizon - t0) / self.scan_dt)), 1) + 1
+        ts = np.linspace(t0, horizon, n)
+        best = None
+        for side in SIDES:
+            d = self.gap_array(side, arms[side], ts, t0, p0, v0)
+            # skip the touching start (just after an impact on this arm)
+            ok = d[1:] <= 0.0
+            prev_pos = d[:-1] > 0.0
+            idx = np.nonzero(ok & prev_pos)[0]
+            if idx.size == 0:
+                continue
+            i = idx[0]
+            a, b = ts[i], ts[i + 1]
+            f = lambda t, side=side: self.gap(side, arms[side], t, t0, p0, v0)
+            tc = brentq(f, a, b, xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=200)
+            if best is None or tc < best[0]:
+                best = (tc, side)
+        if best is not None:
+            tc, side = best
+            (p,), (v,) = flight(p0, v0, np.array([tc - t0]), g)
+            mu, mud, mudd = arms[side].eval(tc)
+            u, nrm = arm_frame(mu, side)
+            s = float((p - self.piv[side]) @ u)
+            if s < 0.0 or s > self.L:
+                return Event("lost", tc, p, v, side=side, reason="past_tip" if s > self.L else "fell_out",
+                             mu=mu, mu_dot=mud, mu_ddot=mudd, s_contact=s)
+            contact = p - rho * nrm
+            sv = arm_point_velocity(contact, self.piv[side], mud)
+            e = float(e_draw()) if e_draw is not None else app.restitution
+            vp = newton_impact(v, nrm, sv, e)
+            return Event("impact", tc, p, v, vp, side=side, mu=mu, mu_dot=mud, mu_ddot=mudd,
+                         s_contact=s, restitution=e)
+        if math.isfinite(t_closed) and t0 + t_closed <= t_max:
+            tc = t0 + t_closed
+            (p,), (v,) = flight(p0, v0, np.array([t_closed]), g)
+            if t_closed == t_fall:
+                return Event("lost", tc, p, v, reason="fell_out")
+            nrm = np.array([0.0, -1.0]) if t_closed == t_top else (
+                np.array([1.0, 0.0]) if t_closed == t_wl else np.array([-1.0, 0.0]))
+            vp = newton_impact(v, nrm, np.zeros(2), app.frame_restitution)
+            return Event("frame", tc, p, v, vp, reason="frame")
+        (p,), (v,) = flight(p0, v0, np.array([t_max - t0]), g)
+        return Event("lost", t_max, p, v, reason="stall")
+
+
+class FixedArm:
+    """An arm held at a constant angle (rad)."""
+
+    def __init__(self, mu: float):
+        self.mu = float(mu)
+
+    def eval(self, t):
+        return self.mu, 0.0, 0.0
+
+    def eval_array(self, t):
+        t = np.asarray(t, float)
+        return np.full(t.shape, self.mu), np.zeros(t.shape), np.zeros(t.shape)
+
+
+class FunctionArm:
+    """An arm following mu(t) = f(t) with analytic derivatives
+    (``f(t) -> (mu, mu_dot, mu_ddot)`` that accepts scalars and arrays)."""
+
+    def __init__(self, f):
+        self.f = f
+
+    def eval(self, t):
+        m, d, dd = self.f(float(t))
+        return float(m), float(d), float(dd)
+
+    def eval_array(self, t):
+        return self.f(np.asarray(t, float))
+
+
+def period_one_state(app: Apparatus, theta_arm: float, r_contact: float):
+    """Period-one orbit between two fixed arms at +/-theta_arm with the puck
+    touching the left arm at distance ``r_contact`` (m) along it.
+
+    Returns (p, v_plus, dt): the puck centre at the left impact, the
+    post-impact velocity (e = 1: incoming velocity reversed) and the flight
+    time. For a point puck and pivots at the origin this is eq. 6.10–6.12
+    with dt = 2 sqrt(r sin(theta) tan(theta) / g_eff)."""
+    u, n = arm_frame(theta_arm, "left")
+    p = app.pivot("left") + r_contact * u + app.radius * n
+    # symmetric parabola to the mirror point (-x, y) with velocity along n at both ends
+    a = -p[0]  # half horizontal span (p[0] < 0)
+    # incoming velocity at the left arm is -|v| n; outgoing +|v| n = (2a/T, gT/2)
+    # => tan(theta) = g T^2 / (4 a)
+    T = math.sqrt(4 * a * math.tan(theta_arm) / app.g_eff)
+    v = np.array([2 * a / T, app.g_eff * T / 2])
+    return p, v, T

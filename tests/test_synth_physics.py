@@ -1,0 +1,161 @@
+"""Physics of the synthetic generator against analytic results (thesis §3.2, §5.2, §6.3)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from synthetic.bouncing_ball import BouncingBall, period_one, stability_bounds
+from synthetic.physics import (Apparatus, FixedArm, FunctionArm, Wiper, arm_frame,
+                               newton_impact, period_one_state)
+
+
+def _apex_of_centre_wedge(app, theta):
+    """Intersection of the two lines followed by the puck centre (offset by the
+    radius from each arm): the apex of the equivalent point-mass wedge."""
+    u, n = arm_frame(theta, "left")
+    # left offset line: P_L + s u + rho n ; x = 0 on the symmetry axis
+    s = -(app.pivot("left")[0] + app.radius * n[0]) / u[0]
+    return app.pivot("left") + s * u + app.radius * n
+
+
+@pytest.mark.parametrize("theta_deg,r", [(21.6, 0.58), (35.0, 0.5), (50.0, 0.58), (60.0, 0.4)])
+@pytest.mark.parametrize("geometry", ["point", "default"])
+def test_period_one_fixed_arms_elastic(theta_deg, r, geometry):
+    if geometry == "point":
+        app = Apparatus(restitution=1.0, puck_diameter_m=1e-9, pivot_x_m=(0.0, 0.0))
+    else:
+        app = Apparatus(restitution=1.0)
+    th = math.radians(theta_deg)
+    sim = Wiper(app)
+    arms = {"left": FixedArm(th), "right": FixedArm(-th)}
+    p0, v0, _ = period_one_state(app, th, r)
+    # radial distance of the puck centre from the apex of its own wedge
+    apex = _apex_of_centre_wedge(app, th)
+    r_eff = float(np.linalg.norm(p0 - apex))
+    dt_analytic = 2 * math.sqrt(r_eff * math.sin(th) * math.tan(th) / app.g_eff)
+    ev1 = sim.next_event(0.0, p0, v0, arms, t_max=5.0)
+    assert ev1.kind == "impact" and ev1.side == "right"
+    assert ev1.t == pytest.approx(dt_analytic, abs=1e-9)
+    np.testing.assert_allclose(ev1.p, [-p0[0], p0[1]], atol=1e-9)
+    ev2 = sim.next_event(ev1.t, ev1.p, ev1.v_plus, arms, t_max=ev1.t + 5.0)
+    assert ev2.kind == "impact" and ev2.side == "left"
+    assert ev2.t == pytest.approx(2 * dt_analytic, abs=1e-9)
+    np.testing.assert_allclose(ev2.p, p0, atol=1e-9)
+    np.testing.assert_allclose(ev2.v_plus, v0, atol=1e-8)
+
+
+def test_impact_with_moving_arm_obeys_newton_law():
+    app = Apparatus(restitution=0.48)
+    sim = Wiper(app)
+    w0, mu0, acc = -0.8, math.radians(30.0), 3.0  # rad/s, rad, rad/s^2: left arm pushing
+    arm = FunctionArm(lambda t: (mu0 + w0 * t + 0.5 * acc * t * t, w0 + acc * t, acc + 0 * t))
+    arms = {"left": arm, "right": FixedArm(-1.2)}
+    p0 = np.array([0.05, 0.55])
+    v0 = np.array([-1.0, 0.3])
+    ev = sim.next_event(0.0, p0, v0, arms, t_max=2.0, e_draw=lambda: 0.55)
+    assert ev.kind == "impact" and ev.side == "left"
+    tc = ev.t
+    # contact time: the puck edge touches the arm line (gap zero to < 1 µs of motion)
+    mu = mu0 + w0 * tc + 0.5 * acc * tc**2
+    u, n = arm_frame(mu, "left")
+    assert abs((ev.p - app.pivot("left")) @ n - app.radius) < 1e-12
+    # the gap was positive before: it is the first contact
+    ts = np.linspace(0, tc - 1e-6, 2000)
+    gaps = sim.gap_array("left", arm, ts, 0.0, p0, v0)
+    assert np.all(gaps > 0)
+    # eq. 5.2, written independently: arm velocity at the contact point
+    c = ev.p - app.radius * n
+    d = c - app.pivot("left")
+    s_vel = (w0 + acc * tc) * np.array([-d[1], d[0]])
+    vn_m, vn_p = ev.v_minus @ n, ev.v_plus @ n
+    sn = s_vel @ n
+    assert vn_p - sn == pytest.approx(-0.55 * (vn_m - sn), rel=1e-12)
+    t_dir = np.array([-n[1], n[0]])
+    assert ev.v_plus @ t_dir == pytest.approx(ev.v_minus @ t_dir, abs=1e-12)
+    assert ev.restitution == 0.55
+    assert ev.mu_dot == pytest.approx(w0 + acc * tc)
+
+
+def test_newton_impact_kernel_1d_matches_eq_3_3():
+    vp = newton_impact(np.array([-2.0]), np.array([1.0]), np.array([0.5]), 0.48)
+    assert vp[0] == pytest.approx(0.5 - 0.48 * (-2.0 - 0.5))
+
+
+def test_puck_lost_past_tip_and_frame_contact():
+    app = Apparatus()
+    sim = Wiper(app)
+    arms = {"left": FixedArm(math.radians(40)), "right": FixedArm(math.radians(-40))}
+    # shot steeply upwards: meets the top wall of the frame
+    ev = sim.next_event(0.0, [0.0, 0.3], [0.0, 3.0], arms, t_max=5.0)
+    assert ev.kind == "frame" and ev.v_plus[1] < 0
+    # falls straight down between the pivots
+    ev = sim.next_event(0.0, [0.0, 0.3], [0.0, 0.0], arms, t_max=5.0)
+    assert ev.kind == "lost" and ev.reason == "fell_out"
+    # aimed above the left arm's tip
+    ev = sim.next_event(0.0, [0.0, 0.9], [-2.0, 0.5], arms, t_max=5.0)
+    assert ev.kind == "lost" and ev.reason == "past_tip"
+
+
+def _spectral_radius_of_map(bb, phi, s, v, eps=1e-7):
+    """Jacobian of the simulated Poincaré map at the fixed point (state: phase
+    of impact, post-impact velocity), by central differences."""
+    w = bb.w
+    def F(x):
+        t0 = x[0] / w
+        b0 = bb.A * math.sin(w * t0)
+        t1, s1, v1 = bb.step(t0, b0, x[1])
+        return np.array([w * t1 - 2 * math.pi, v1])
+    x0 = np.array([phi, v])
+    np.testing.assert_allclose(F(x0), x0, atol=1e-8)  # it is a fixed point of the simulation
+    J = np.zeros((2, 2))
+    for j in range(2):
+        dx = np.zeros(2)
+        dx[j] = eps
+        J[:, j] = (F(x0 + dx) - F(x0 - dx)) / (2 * eps)
+    return max(abs(np.linalg.eigvals(J)))
+
+
+@pytest.mark.parametrize("e", [0.48, 0.7])
+def test_bouncing_ball_period_one_stability_bounds(e):
+    g, w = 9.81, 2 * math.pi * 2.0
+    lo, hi = stability_bounds(e, g)
+    for factor in (1.02, 1.2, 1.5):           # inside, above the lower bound
+        A = factor * lo / w**2
+        if A * w * w >= hi:
+            continue
+        bb = BouncingBall(A, w, e, g)
+        phi, s, v = period_one(A, w, e, g)
+        assert _spectral_radius_of_map(bb, phi, s, v) < 1
+    for factor in (0.98, 0.9, 0.8):           # inside, below the upper bound
+        A = factor * hi / w**2
+        bb = BouncingBall(A, w, e, g)
+        phi, s, v = period_one(A, w, e, g)
+        assert _spectral_radius_of_map(bb, phi, s, v) < 1
+    for factor in (1.02, 1.1, 1.3):           # above the upper bound: unstable
+        A = factor * hi / w**2
+        bb = BouncingBall(A, w, e, g)
+        phi, s, v = period_one(A, w, e, g)
+        assert _spectral_radius_of_map(bb, phi, s, v) > 1
+    for factor in (0.98, 0.9, 0.7):           # below the lower bound: no period-one orbit
+        A = factor * lo / w**2
+        with pytest.raises(ValueError):
+            period_one(A, w, e, g)
+        bb = BouncingBall(A, w, e, g)
+        # launched with the period-one velocity at the best phase (racket at full speed),
+        # the bounce does not keep the racket period
+        out = bb.simulate(0.0, 0.0, math.pi * g / w, 60)
+        dts = np.diff(np.r_[0.0, out[:, 0]]) if len(out) else np.array([0.0])
+        assert len(out) < 60 or np.max(np.abs(dts[-20:] - 2 * math.pi / w)) > 1e-3
+
+
+def test_bouncing_ball_converges_inside_bounds():
+    g, w, e = 9.81, 2 * math.pi * 2.0, 0.48
+    lo, hi = stability_bounds(e, g)
+    A = 0.5 * (lo + hi) / w**2
+    bb = BouncingBall(A, w, e, g)
+    phi, s, v = period_one(A, w, e, g)
+    out = bb.simulate(phi / w, s, v * 1.03, 150)
+    assert len(out) == 150
+    assert abs(out[-1, 2] - v) < 1e-6
+    assert np.allclose(np.diff(out[-10:, 0]), 2 * math.pi / w, atol=1e-7)
