@@ -1,0 +1,496 @@
+"""The juggling subject's controller and the simulation of one recording.
+
+Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
+
+* **Steady state per tempo** (:func:`steady_state`): the preferred radial
+  impact distance r* of the puck centre and the tempo dt* fix the period-one
+  orbit between the arms — the symmetric parabola whose velocity is normal
+  to the arm at both ends (V_r = 0, §6.3.1), with the puck touching the arm:
+  aperture theta*, arm angle mu*, impact speed |v*|. The arm's local normal
+  speed at impact is (1 - e)/(1 + e) |v*| (eq. 6.9), giving the angular
+  speed mu_dot* at the contact distance.
+* **Each impact k**, the subject plans the next impact on the other arm from
+  its estimate of the puck during flight k (noise larger with the eyes
+  closed): the predicted contact time (timing noise), the arm angle at impact
+  (aiming: the normal that would send the puck to the steady impact point of
+  the opposite arm in dt_des, partial gain ``aim_gain``), and the arm speed
+  from the **energy loop** mu_dot = mu_dot* (1 + G (E_hat - E_ref)/E_ref)
+  (1 + motor noise), G < 0 (``gain_vision``/``gain_novision``). The
+  metronome loop shifts E_ref by the phase error of the predicted impact to
+  the nearest beep (dt ~ sqrt(E), eq. 6.12).
+* **Intermittent mode** (discrete generator): one minimum-jerk stroke whose
+  bell-shaped velocity peaks at the predicted impact with the planned speed,
+  then a pause and a return to the ready position, then rest.
+* **Sustained mode** (CPG): both arms follow sinusoids at w = pi/dt* with
+  the same-sign angular velocities (sync +1); the impact is placed a phase
+  phi* after the velocity peak, phi* such that the impact acceleration
+  equals ``accel_factor`` * gamma_stat (eq. 4.20, the middle of the stable
+  range eq. 3.19) in the local normal coordinate S = s/sin(theta) (§7.3.2);
+  amplitude and phase are re-planned each half-cycle (the modulation of
+  eq. 7.8) and joined by smooth blends.
+* **Mode choice**: weight w on the sustained plan (subject.sustained_weight);
+  in the transition band the arm follows w*sustained + (1-w)*intermittent.
+* **Lapses** (rate per impact): mistimed stroke (large timing error), weak or
+  missed stroke, frozen arm; drops (the puck falls out, leaves past the tips,
+  or stalls) are followed by a pause and a relaunch throw from the left arm.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .physics import NSIGN, PUSH, Apparatus, Wiper, arm_frame, newton_impact
+from .subject import SubjectParams
+from .trajectories import MixedArm, SineChain, StrokeChain
+
+MJ_PEAK = 1.875  # peak / mean velocity of a minimum-jerk step
+
+
+@dataclass
+class SteadyState:
+    """Period-one steady state of one tempo (SI units, radians)."""
+
+    tempo_s: float
+    theta_c: float        # |polar angle| of the puck centre at impact
+    r_c: float            # radial distance of the puck centre at impact
+    mu: float             # |arm angle| at impact
+    s_contact: float      # contact distance along the arm
+    speed: float          # |v| of the puck at impact
+    arm_speed: float      # local normal arm speed at impact (eq. 6.9)
+    mu_dot: float         # |angular speed| of the arm at impact
+    energy: float         # g_eff*y + v^2/2 per unit mass
+    e: float
+    g: float              # g_eff
+
+    def point(self, side: str) -> np.ndarray:
+        """Puck centre at a steady impact on ``side``."""
+        s = 1.0 if side == "left" else -1.0
+        return np.array([-s * self.r_c * math.sin(self.theta_c), self.r_c * math.cos(self.theta_c)])
+
+    def arm_angle(self, side: str) -> float:
+        return self.mu if side == "left" else -self.mu
+
+    def out_velocity(self, side: str) -> np.ndarray:
+        """Post-impact velocity leaving ``side`` on the orbit."""
+        a = self.r_c * math.sin(self.theta_c)
+        s = 1.0 if side == "left" else -1.0
+        return np.array([s * 2 * a / self.tempo_s, self.g * self.tempo_s / 2])
+
+
+def steady_state(app: Apparatus, r_star: float, tempo_s: float, e: float | None = None) -> SteadyState:
+    """Period-one orbit with the puck centre at distance r_star from the
+    origin at impact and flight time tempo_s (see module doc)."""
+    g = app.g_eff
+    e = app.restitution if e is None else e
+    PL = app.pivot("left")
+    T = tempo_s
+
+    def arm_mu(th):
+        a = r_star * math.sin(th)
+        return math.atan(g * T * T / (4 * a))
+
+    def f(th):
+        Q = np.array([-r_star * math.sin(th), r_star * math.cos(th)])
+        mu = arm_mu(th)
+        u, n = arm_frame(mu, "left")
+        return float((Q - PL) @ n) - app.radius
+
+    th = brentq(f, math.radians(0.5), math.radians(89.0), xtol=1e-13)
+    mu = arm_mu(th)
+    Q = np.array([-r_star * math.sin(th), r_star * math.cos(th)])
+    u, n = arm_frame(mu, "left")
+    s = float((Q - PL) @ u)
+    a = r_star * math.sin(th)
+    speed = math.hypot(2 * a / T, g * T / 2)
+    arm_speed = (1 - e) / (1 + e) * speed
+    ss = SteadyState(T, th, r_star, mu, s, speed, arm_speed, arm_speed / s,
+                     g * Q[1] + 0.5 * speed * speed, e, g)
+    return ss
+
+
+# --------------------------------------------------------------- recording
+@dataclass
+class Segment:
+    """Puck motion t in [t0, t1): parabola from (p0, v0) at t0."""
+
+    t0: float
+    t1: float
+    p0: np.ndarray
+    v0: np.ndarray
+
+
+@dataclass
+class RecordingSim:
+    duration_s: float
+    tempo_ms: float
+    vision: bool
+    weight: float
+    mode: str
+    segments: list
+    impacts: list            # dicts, one per arm impact
+    events: list             # dicts, every event (impact, frame, lost, launch)
+    arms: dict
+    beeps: np.ndarray
+    eyes_open: list          # (t0, t1) intervals with the eyes open
+    steady: SteadyState
+    app: Apparatus
+    extra: dict = field(default_factory=dict)
+
+
+def _intervals(rng, duration, rate, dur_lo, dur_hi):
+    """Poisson-process intervals (t0, t1) of random length in [dur_lo, dur_hi]."""
+    out, t = [], 0.0
+    if rate <= 0:
+        return out
+    while True:
+        t += rng.exponential(1.0 / rate)
+        if t >= duration:
+            return out
+        d = rng.uniform(dur_lo, dur_hi)
+        out.append((t, min(t + d, duration)))
+        t += d
+
+
+def _complement(intervals, duration):
+    out, t = [], 0.0
+    for a, b in intervals:
+        if a > t:
+            out.append((t, a))
+        t = max(t, b)
+    if t < duration:
+        out.append((t, duration))
+    return out
+
+
+def _open_fraction(intervals, a, b):
+    tot = 0.0
+    for x, y in intervals:
+        lo, hi = max(x, a), min(y, b)
+        if hi > lo:
+            tot += hi - lo
+    return tot / max(b - a, 1e-9)
+
+
+def mode_label(w: float) -> str:
+    return "sustained" if w >= 0.75 else ("intermittent" if w <= 0.25 else "intermediate")
+
+
+class Controller:
+    """The subject's planner for one recording (see module doc)."""
+
+    def __init__(self, app: Apparatus, subj: SubjectParams, ss: SteadyState, vision: bool,
+                 weight: float, beeps: np.ndarray, eyes_open: list, rng: np.random.Generator):
+        self.app, self.subj, self.ss, self.vision = app, subj, ss, vision
+        self.w = weight
+        self.beeps = beeps
+        self.eyes_open = eyes_open
+        self.rng = rng
+        self.g = app.g_eff
+        self.T = ss.tempo_s
+        self.omega = math.pi / self.T
+        e = ss.e
+        # sustained impact phase after the velocity peak (eq. 4.20 in S = s/sin(theta))
+        gamma = subj.accel_factor * (1 + e * e) / (1 + e) ** 2 * self.g   # |S''| m/s^2
+        mudd = gamma * math.sin(ss.mu) / ss.s_contact                      # |mu''| rad/s^2
+        self.phi = math.atan2(mudd, self.omega * ss.mu_dot)
+        self.amp_star = ss.mu_dot / (self.omega * math.cos(self.phi))
+        self.D = subj.stroke_duration_s
+        self.delta_star = ss.mu_dot * self.D / MJ_PEAK
+        self.ready = {s: ss.arm_angle(s) - PUSH[s] * self.delta_star / 2 for s in ("left", "right")}
+        self.chain = {s: StrokeChain(self.ready[s]) for s in ("left", "right")}
+        self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
+        self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
+        self.S_db = self._deadbeat_sensitivity()
+
+    def _deadbeat_sensitivity(self, d=0.02):
+        """Relative sensitivity (dV/V*)/(dE/E*) of the deadbeat arm speed to
+        the puck energy on the steady orbit (central difference)."""
+        ss = self.ss
+        p = ss.point("left")
+        v = ss.out_velocity("left")
+        K = 0.5 * float(v @ v)
+        out = []
+        for sgn in (1, -1):
+            vv = v * math.sqrt((K + sgn * d * ss.energy) / K)
+            plan = self._aim(p, vv, "right", self.T)
+            out.append(plan[1])
+        return (out[0] - out[1]) / ss.mu_dot / (2 * d)
+
+    # ------------------------------------------------------------ helpers
+    def _contact_fixed(self, p, v, mu, side):
+        """First contact time (tau > 0) of the parabola with a fixed arm."""
+        k = NSIGN[side]
+        P = self.app.pivot(side)
+        c, s = math.cos(mu), math.sin(mu)
+        A = -0.5 * self.g * k * s
+        B = k * (v[0] * c + v[1] * s)
+        C = k * ((p[0] - P[0]) * c + (p[1] - P[1]) * s) - self.app.radius
+        disc = B * B - 4 * A * C
+        if disc < 0 or A == 0:
+            return None
+        sq = math.sqrt(disc)
+        r = sorted([(-B - sq) / (2 * A), (-B + sq) / (2 * A)])
+        r = [x for x in r if x > 1e-4]
+        return r[0] if r else None
+
+    def _aim(self, p, v, side, t_des):
+        """Deadbeat plan: the arm angle whose normal turns the incoming
+        velocity into the one that reaches the opposite steady impact point in
+        t_des, and the arm angular speed that gives it (eq. 5.2 with the
+        subject's e), iterated on the contact point. Returns
+        (mu, mu_dot_push, tau) or None."""
+        other = "right" if side == "left" else "left"
+        q = self.ss.point(other)
+        mu = self.ss.arm_angle(side)
+        e = self.ss.e
+        for _ in range(4):
+            tau = self._contact_fixed(p, v, mu, side)
+            if tau is None:
+                return None
+            pc = p + v * tau - np.array([0.0, 0.5 * self.g * tau * tau])
+            vm = v - np.array([0.0, self.g * tau])
+            vp = (q - pc) / t_des + np.array([0.0, 0.5 * self.g * t_des])
+            dv = vp - vm
+            n = dv / np.linalg.norm(dv)
+            mu = math.atan2(n[1], n[0]) if side == "left" else math.atan2(-n[1], -n[0])
+        u, n = arm_frame(mu, side)
+        s_c = float((pc - self.app.pivot(side)) @ u)
+        sn = (float(vp @ n) + e * float(vm @ n)) / (1 + e)
+        return mu, sn / max(s_c, 0.05), tau
+
+    def _aim_through(self, p, v, side, V, mu_start):
+        """Arm angle at which an impact at angular speed V (pushing) sends the
+        puck through the opposite steady impact point (secant iterations on
+        the miss distance; eq. 5.2 with the subject's e)."""
+        q = self.ss.point("right" if side == "left" else "left")
+        e, g = self.ss.e, self.g
+        P = self.app.pivot(side)
+
+        def miss(mu):
+            tau = self._contact_fixed(p, v, mu, side)
+            if tau is None:
+                return None
+            pc = p + v * tau - np.array([0.0, 0.5 * g * tau * tau])
+            vm = v - np.array([0.0, g * tau])
+            u, n = arm_frame(mu, side)
+            s_c = float((pc - P) @ u)
+            vp = newton_impact(vm, n, (V * s_c) * n, e)
+            d = q - pc
+            if abs(vp[0]) < 1e-6 or d[0] * vp[0] <= 0:
+                return None
+            tq = d[0] / vp[0]
+            return vp[1] * tq - 0.5 * g * tq * tq - d[1]
+
+        m0, m1 = mu_start, mu_start + 0.01
+        f0, f1 = miss(m0), miss(m1)
+        for _ in range(6):
+            if f0 is None or f1 is None or f1 == f0:
+                return None
+            m2 = m1 - f1 * (m1 - m0) / (f1 - f0)
+            if abs(m2 - m1) < 1e-6:
+                return m2
+            m0, f0, m1, f1 = m1, f1, m2, miss(m2)
+        return m1 if f1 is not None else None
+
+    def _phase_error(self, t):
+        if self.beeps.size == 0:
+            return 0.0
+        i = np.searchsorted(self.beeps, t)
+        cands = self.beeps[max(i - 1, 0):i + 1]
+        d = t - cands
+        return float(d[np.argmin(np.abs(d))])
+
+    # ------------------------------------------------------------ planning
+    def plan(self, t_now, p, v, side, hit_side):
+        """Plan the next impact of ``side`` after an event at t_now leaving the
+        puck at (p, v). Returns a dict describing the plan (for the truth)."""
+        subj, ss, rng = self.subj, self.ss, self.rng
+        other = "right" if side == "left" else "left"
+        eyes = _open_fraction(self.eyes_open, t_now, t_now + 0.5 * self.T) > 0.5
+        vis = eyes  # the estimate is good when the eyes were open during the flight
+        en_sd = subj.energy_noise_vision if vis else subj.energy_noise_novision
+        t_sd = subj.timing_noise_vision_s if vis else subj.timing_noise_novision_s
+        # noisy estimate of the puck state: relative energy error on the kinetic part
+        E = self.g * p[1] + 0.5 * float(v @ v)
+        E_hat = E * (1 + en_sd * rng.standard_normal())
+        # metronome loop: the flight after the coming impact is aimed at a beep
+        mu_s = ss.arm_angle(side)
+        tau0 = self._contact_fixed(p, v, mu_s, side) or self.T
+        ph = self._phase_error(t_now + tau0 + self.T)
+        t_des = self.T * (1 - subj.metronome_gain * ph / self.T)
+        # where and when: deadbeat aim at the opposite steady impact point
+        # from the tracked puck (partial gain, noise)
+        plan = self._aim(p, v, side, t_des)
+        mu_d, V_d, tau_d = (mu_s, ss.mu_dot, self.T) if plan is None else plan
+        mu_imp = mu_s + subj.aim_gain * (mu_d - mu_s)
+        mu_imp += math.radians(subj.aim_noise_deg) * rng.standard_normal()
+        lim = math.radians(8.0)
+        mu_imp = min(max(mu_imp, mu_s - lim), mu_s + lim)
+        tau = self._contact_fixed(p, v, mu_imp, side) or tau_d
+        t_u = t_now + tau + t_sd * rng.standard_normal()
+        # how fast: energy loop. The deadbeat speed computed for the
+        # *estimated* energy (dV/dE linearised from eq. 5.2) is applied with
+        # the fraction kappa (the subject's loop gain, lower without vision),
+        # around the steady speed (eq. 7.9)
+        kappa = subj.gain_vision if self.vision else subj.gain_novision
+        u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
+        V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
+        V = ss.mu_dot + kappa * (V_d - ss.mu_dot)
+        V *= 1 + subj.motor_noise * rng.standard_normal()
+        lapse = ""
+        rate = subj.lapse_rate_vision if self.vision else subj.lapse_rate_novision
+        if rng.uniform() < rate:
+            lapse = str(rng.choice(["mistimed", "weak", "frozen"], p=[0.45, 0.35, 0.2]))
+            if lapse == "mistimed":
+                t_u += rng.choice([-1, 1]) * rng.uniform(0.05, 0.12)
+            elif lapse == "weak":
+                V *= rng.uniform(0.1, 0.5)
+        V = min(max(V, 0.02 * ss.mu_dot), 3.0 * ss.mu_dot)
+        t_u = max(t_u, t_now + 0.03)
+        if lapse != "frozen":
+            if self.w < 1.0:
+                self._plan_stroke(side, t_now, t_u, mu_imp, V)
+            if self.w > 0.0:
+                self._plan_sine(side, other, t_now, t_u, mu_imp, V)
+        return {"t_pred": t_u, "mu_plan": mu_imp, "v_plan": V, "lapse": lapse,
+                "energy_est": E_hat, "t_des": t_des}
+
+    def _plan_stroke(self, side, t_now, t_u, mu_imp, V):
+        ch = self.chain[side]
+        D = self.D
+        x_f = ch.final_position()
+        t_last = ch.t[-1] if ch.t else -math.inf
+        d = PUSH[side] * V * D / MJ_PEAK
+        x0 = mu_imp - d / 2
+        ts = t_u - D / 2
+        if abs(x_f - x0) > math.radians(0.3):
+            # one movement from the current rest position if its duration is plausible
+            d1 = 2 * (mu_imp - x_f)
+            D1 = MJ_PEAK * abs(d1) / max(V, 1e-6)
+            if PUSH[side] * d1 > 0 and 0.6 * D <= D1 <= 1.6 * D and t_u - D1 / 2 >= max(t_now, t_last):
+                D, d, ts = D1, d1, t_u - D1 / 2
+            else:
+                tp_end = ts - 0.02
+                Dp = min(0.25, tp_end - max(t_now + 0.02, t_last))
+                if Dp >= 0.08:
+                    ch.add_step(tp_end - Dp, Dp, x0 - x_f)
+                else:
+                    d1 = 2 * (mu_imp - x_f)
+                    if PUSH[side] * d1 <= 0:
+                        d1 = PUSH[side] * math.radians(0.5)
+                    D = min(max(MJ_PEAK * abs(d1) / max(V, 1e-6), 0.08), 1.5)
+                    d = d1
+                    ts = max(t_u - D / 2, t_now, t_last)
+        ts = max(ts, t_last)
+        ch.add_step(ts, D, d)
+        # return to the ready position, avoiding the other arm's stroke if there is time
+        tr = ts + D + self.subj.return_pause_s
+        avail = (t_u + self.T - self.D / 2 - 0.03) - tr
+        Dr = self.subj.return_duration_s
+        if avail >= 0.15:
+            Dr = min(Dr, avail)
+        ready = self.ready[side] + math.radians(0.3) * self.rng.standard_normal()
+        ch.add_step(tr, Dr, ready - ch.final_position())
+
+    def _plan_sine(self, side, other, t_now, t_u, mu_imp, V):
+        w, phi = self.omega, self.phi
+        a = V / (w * math.cos(phi))
+        t_from = t_now + 0.02
+        width = max(0.7 * (t_u - t_from), 0.02)
+        c = mu_imp - PUSH[side] * a * math.sin(phi)
+        self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi)
+        c_o = self.ss.arm_angle(other) - PUSH[other] * a * math.sin(phi)
+        self.sine[other].add_plan(t_from, width, c_o, PUSH[other] * a, w, t_u + self.T, phi)
+
+    def rest(self, t_now):
+        """Bring both arms to rest at their ready positions (after a drop)."""
+        for s in ("left", "right"):
+            if self.w < 1.0:
+                ch = self.chain[s]
+                t0 = max(t_now + 0.1, ch.end_time(), ch.t[-1] if ch.t else -math.inf)
+                ch.add_step(t0, 0.5, self.ready[s] - ch.final_position())
+            if self.w > 0.0:
+                self.sine[s].add_plan(t_now + 0.05, 0.6, self.ready[s], 0.0, self.omega, 0.0, 0.0)
+
+
+def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vision: bool,
+                       duration_s: float, rng: np.random.Generator, restitution_sd: float = 0.04,
+                       beep_start_s: float | None = None) -> RecordingSim:
+    """Simulate one recording (one half-block) of ``duration_s`` seconds."""
+    T = tempo_ms / 1000.0
+    ss = steady_state(app, subj.r_star_m, T)
+    w = subj.sustained_weight(tempo_ms, vision)
+    if beep_start_s is None:
+        beep_start_s = rng.uniform(0.2, 0.2 + T)
+    beeps = np.arange(beep_start_s, duration_s, T)
+    if vision:
+        closed = _intervals(rng, duration_s, subj.blink_rate_hz, 0.08, 0.2)
+        eyes_open = _complement(closed, duration_s)
+    else:
+        eyes_open = _intervals(rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s,
+                               1.5 * subj.peek_duration_s)
+    ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng)
+    sim = Wiper(app)
+    e_mean = app.restitution
+
+    def e_draw():
+        return float(np.clip(e_mean + restitution_sd * rng.standard_normal(), 0.05, 0.95))
+
+    segments, impacts, events = [], [], []
+    t = rng.uniform(0.5, 1.5)
+    segments.append(Segment(0.0, t, None, None))
+    pending_launch = True
+    n_fast = 0
+    while t < duration_s:
+        if pending_launch:
+            p = ss.point("left") + rng.normal(0, 0.01, 2)
+            v = ss.out_velocity("left")
+            ang = math.radians(rng.normal(0, 3.0))
+            c, s_ = math.cos(ang), math.sin(ang)
+            v = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]]) * (1 + rng.normal(0, 0.08))
+            events.append({"t": t, "kind": "launch", "side": "left"})
+            ctl.plan(t, p, v, "right", "left")
+            pending_launch = False
+            last_side = "left"
+        t_max = min(t + 3.0 * T + 0.5, duration_s)
+        ev = sim.next_event(t, p, v, ctl.arms, t_max, e_draw)
+        segments.append(Segment(t, ev.t, p, v))
+        if ev.kind == "lost" and ev.reason == "stall" and ev.t >= duration_s:
+            break
+        if ev.kind == "impact":
+            n_fast = n_fast + 1 if ev.t - t < 0.01 else 0
+            rec = {"t": ev.t, "kind": "impact", "side": ev.side, "p": ev.p, "v_minus": ev.v_minus,
+                   "v_plus": ev.v_plus, "mu": ev.mu, "mu_dot": ev.mu_dot, "mu_ddot": ev.mu_ddot,
+                   "s": ev.s_contact, "e": ev.restitution, "same_arm": ev.side == last_side}
+            impacts.append(rec)
+            events.append(rec)
+            last_side = ev.side
+            t, p, v = ev.t, ev.p, ev.v_plus
+            if n_fast >= 4:
+                ev.kind, ev.reason = "lost", "stall"
+            else:
+                nxt = "left" if v[0] < 0 else "right"
+                info = ctl.plan(t, p, v, nxt, ev.side)
+                rec.update(info)
+                continue
+        if ev.kind == "frame":
+            events.append({"t": ev.t, "kind": "frame", "p": ev.p})
+            t, p, v = ev.t, ev.p, ev.v_plus
+            nxt = "left" if v[0] < 0 else "right"
+            ctl.plan(t, p, v, nxt, None)
+            continue
+        # lost: the puck slides on for a moment, then is picked up (hidden)
+        events.append({"t": ev.t, "kind": "lost", "reason": ev.reason})
+        t_l = ev.t
+        segments.append(Segment(t_l, min(t_l + 0.25, duration_s), ev.p, ev.v_minus))
+        ctl.rest(t_l)
+        t = t_l + subj.relaunch_pause_s * rng.uniform(0.6, 1.5)
+        hidden = (t_l + 0.25, t)
+        segments.append(Segment(hidden[0], hidden[1], None, None))
+        pending_launch = True
+    return RecordingSim(duration_s, tempo_ms, vision, w, mode_label(w), segments, impacts, events,
+                        ctl.arms, beeps, eyes_open, ss, app)

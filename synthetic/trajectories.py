@@ -1,0 +1,243 @@
+"""Smooth arm-angle trajectories built by the controller, cycle by cycle.
+
+Two primitive families (thesis §9.3, Fig. 9.2):
+
+* :class:`StrokeChain` — the *discrete movement generator*: a superposition
+  of minimum-jerk steps (Flash & Hogan), each starting and ending at rest, so
+  any sum is C2-smooth. A stroke towards the puck is a step centred on the
+  planned impact time (its bell-shaped velocity peaks at impact, so the
+  acceleration at impact is ~0); the return to the ready position is another
+  step.
+* :class:`SineChain` — the *central pattern generator*: sinusoids
+  mu(t) = c + a*sin(w (t - t_ref) + phi), one per half-cycle plan, joined by
+  quintic smooth-step blends (C2).
+
+Both evaluate a scalar time with ``eval(t)`` and an array with
+``eval_array(t)``, returning (mu, mu_dot, mu_ddot) in rad, rad/s, rad/s^2.
+:class:`MixedArm` is the weighted mixture used in the transition band.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+MAX_STEP_S = 2.0  # longest minimum-jerk step (s)
+
+
+def _mj(tau):
+    """Minimum-jerk normalised position, velocity, acceleration (per unit
+    displacement and unit duration) for tau in [0, 1]."""
+    t2 = tau * tau
+    t3 = t2 * tau
+    pos = t3 * (10 - 15 * tau + 6 * t2)
+    vel = 30 * t2 * (1 - tau) ** 2
+    acc = 60 * tau * (1 - tau) * (1 - 2 * tau)
+    return pos, vel, acc
+
+
+class StrokeChain:
+    """mu(t) = x0 + sum_j d_j * mj((t - t_j) / D_j); steps appended in order of
+    start time, each no longer than MAX_STEP_S."""
+
+    def __init__(self, x0: float):
+        self.x0 = float(x0)
+        self.t = []
+        self.D = []
+        self.d = []
+        self.cum = [0.0]  # cum[j] = sum of d_0..d_{j-1}
+
+    def add_step(self, t0: float, D: float, delta: float):
+        if not (0 < D <= MAX_STEP_S):
+            raise ValueError(f"step duration {D} outside (0, {MAX_STEP_S}]")
+        if self.t and t0 < self.t[-1]:
+            raise ValueError("steps must be appended in order of start time")
+        self.t.append(float(t0))
+        self.D.append(float(D))
+        self.d.append(float(delta))
+        self.cum.append(self.cum[-1] + float(delta))
+
+    def final_position(self) -> float:
+        return self.x0 + self.cum[-1]
+
+    def end_time(self) -> float:
+        return max((a + b for a, b in zip(self.t, self.D)), default=-math.inf)
+
+    def eval(self, t: float):
+        hi = bisect.bisect_right(self.t, t)
+        lo = bisect.bisect_left(self.t, t - MAX_STEP_S, 0, hi)
+        m = self.x0 + self.cum[lo]
+        md = mdd = 0.0
+        for j in range(lo, hi):
+            tau = (t - self.t[j]) / self.D[j]
+            if tau >= 1.0:
+                m += self.d[j]
+            else:
+                p, v, a = _mj(tau)
+                m += self.d[j] * p
+                md += self.d[j] * v / self.D[j]
+                mdd += self.d[j] * a / self.D[j] ** 2
+        return m, md, mdd
+
+    def eval_array(self, t):
+        t = np.asarray(t, float)
+        m = np.full(t.shape, self.x0)
+        md = np.zeros(t.shape)
+        mdd = np.zeros(t.shape)
+        if not self.t:
+            return m, md, mdd
+        order = None
+        if t.ndim != 1 or (t.size > 1 and np.any(np.diff(t) < 0)):
+            order = np.argsort(t.ravel())
+            ts = t.ravel()[order]
+        else:
+            ts = t
+        mm = np.full(ts.shape, self.x0)
+        vv = np.zeros(ts.shape)
+        aa = np.zeros(ts.shape)
+        tj = np.asarray(self.t)
+        Dj = np.asarray(self.D)
+        dj = np.asarray(self.d)
+        i0 = np.searchsorted(ts, tj, "left")
+        i1 = np.searchsorted(ts, tj + Dj, "left")
+        # completed steps: add d_j from i1 on (difference array)
+        diff = np.zeros(ts.size + 1)
+        np.add.at(diff, i1, dj)
+        mm += np.cumsum(diff)[:-1]
+        for j in np.nonzero(i1 > i0)[0]:
+            sl = slice(i0[j], i1[j])
+            tau = (ts[sl] - tj[j]) / Dj[j]
+            p, v, a = _mj(tau)
+            mm[sl] += dj[j] * p
+            vv[sl] += dj[j] * v / Dj[j]
+            aa[sl] += dj[j] * a / Dj[j] ** 2
+        if order is None:
+            return mm, vv, aa
+        out = [np.empty(t.size) for _ in range(3)]
+        for o, src in zip(out, (mm, vv, aa)):
+            o[order] = src
+        return tuple(o.reshape(t.shape) for o in out)
+
+
+def _smooth(s):
+    """Quintic smooth-step and its first two derivatives (s in [0, 1])."""
+    return _mj(s)
+
+
+class SineChain:
+    """Sequence of sinusoid plans mu_i(t) = c_i + a_i sin(w_i (t - r_i) + phi_i),
+    plan i taking over from plan i-1 at T_i through a quintic blend of width
+    W_i (requires T_{i+1} >= T_i + W_i). A plan with a = 0 is a rest."""
+
+    def __init__(self, c0: float):
+        self.T = [-math.inf]
+        self.W = [0.0]
+        self.P = [(float(c0), 0.0, 1.0, 0.0, 0.0)]
+
+    def add_plan(self, t_from: float, width: float, c: float, a: float, w: float, t_ref: float, phi: float):
+        t_from = max(float(t_from), self.T[-1] + self.W[-1])
+        self.T.append(t_from)
+        self.W.append(max(float(width), 1e-3))
+        self.P.append((float(c), float(a), float(w), float(t_ref), float(phi)))
+        return t_from
+
+    @staticmethod
+    def _f(P, t):
+        c, a, w, r, phi = P
+        x = w * (t - r) + phi
+        s, co = np.sin(x), np.cos(x)
+        return c + a * s, a * w * co, -a * w * w * s
+
+    @staticmethod
+    def _f1(P, t):
+        c, a, w, r, phi = P
+        x = w * (t - r) + phi
+        s, co = math.sin(x), math.cos(x)
+        return c + a * s, a * w * co, -a * w * w * s
+
+    def eval(self, t: float):
+        i = bisect.bisect_right(self.T, t) - 1
+        i = max(i, 0)
+        m, v, a = self._f1(self.P[i], t)
+        if i > 0 and t < self.T[i] + self.W[i]:
+            m0, v0, a0 = self._f1(self.P[i - 1], t)
+            W = self.W[i]
+            s, sd, sdd = _smooth((t - self.T[i]) / W)
+            sd /= W
+            sdd /= W * W
+            dm, dv, da = m - m0, v - v0, a - a0
+            m = m0 + s * dm
+            v = v0 + s * dv + sd * dm
+            a = a0 + s * da + 2 * sd * dv + sdd * dm
+        return m, v, a
+
+    def eval_array(self, t):
+        t = np.asarray(t, float)
+        shape = t.shape
+        t = t.ravel()
+        order = None
+        if t.size > 1 and np.any(np.diff(t) < 0):
+            order = np.argsort(t)
+            t = t[order]
+        m = np.empty(t.shape)
+        v = np.empty(t.shape)
+        a = np.empty(t.shape)
+        Ts = np.asarray(self.T)
+        bounds = np.searchsorted(t, Ts, "left")
+        bounds = np.r_[bounds, t.size]
+        first = max(int(np.searchsorted(Ts, t[0], "right")) - 1, 0) if t.size else 0
+        for i in range(first, len(self.T)):
+            lo, hi = (0 if i == first else bounds[i]), bounds[i + 1]
+            if hi <= lo:
+                continue
+            ts = t[lo:hi]
+            mi, vi, ai = self._f(self.P[i], ts)
+            if i > 0:
+                W = self.W[i]
+                nb = int(np.searchsorted(ts, self.T[i] + W, "left"))
+                if nb > 0:
+                    tb = ts[:nb]
+                    m0, v0, a0 = self._f(self.P[i - 1], tb)
+                    s, sd, sdd = _smooth((tb - self.T[i]) / W)
+                    sd = sd / W
+                    sdd = sdd / (W * W)
+                    dm, dv, da = mi[:nb] - m0, vi[:nb] - v0, ai[:nb] - a0
+                    mi[:nb] = m0 + s * dm
+                    vi[:nb] = v0 + s * dv + sd * dm
+                    ai[:nb] = a0 + s * da + 2 * sd * dv + sdd * dm
+            m[lo:hi], v[lo:hi], a[lo:hi] = mi, vi, ai
+        if order is not None:
+            out = [np.empty(t.size) for _ in range(3)]
+            for o, src in zip(out, (m, v, a)):
+                o[order] = src
+            m, v, a = out
+        return m.reshape(shape), v.reshape(shape), a.reshape(shape)
+
+
+class MixedArm:
+    """w * sine + (1 - w) * stroke; with w = 0 or 1 only one family is used."""
+
+    def __init__(self, stroke: StrokeChain, sine: SineChain, w: float):
+        self.stroke, self.sine, self.w = stroke, sine, float(w)
+
+    def eval(self, t):
+        if self.w <= 0.0:
+            return self.stroke.eval(t)
+        if self.w >= 1.0:
+            return self.sine.eval(t)
+        a = self.stroke.eval(t)
+        b = self.sine.eval(t)
+        w = self.w
+        return tuple((1 - w) * x + w * y for x, y in zip(a, b))
+
+    def eval_array(self, t):
+        if self.w <= 0.0:
+            return self.stroke.eval_array(t)
+        if self.w >= 1.0:
+            return self.sine.eval_array(t)
+        a = self.stroke.eval_array(t)
+        b = self.sine.eval_array(t)
+        w = self.w
+        return tuple((1 - w) * x + w * y for x, y in zip(a, b))

@@ -1,0 +1,219 @@
+"""Ground truth of a simulated recording (SPEC §9, docs/design.md).
+
+Everything here is computed from the noise-free continuous trajectories of
+the simulation: the true impacts (event-driven, exact times) and the
+per-cycle values of SPEC §4.7 with the same names and definitions:
+
+* ``flight_time_s`` = t_k - t_{k-1} (previous arm impact);
+* ``theta_impact_deg`` |theta| of the puck centre at impact, ``r_impact_m``;
+* ``arm_velocity_impact_dps`` speed of the impacting arm towards the puck
+  (PUSH * mu_dot, positive when pushing), ``arm_acceleration_impact_dps2``
+  its time derivative (negative = decelerating);
+* ``energy_midflight_m2s2`` g_eff*y + |v|^2/2 at the middle of the flight;
+* ``sync_index`` = int v_r v_l / sqrt(int v_r^2 int v_l^2) over the flight;
+* ``activity_period_pct`` % of t_{k-2}..t_k with |v| > 5 deg/s OR
+  |a| > 20 deg/s^2 (impacting arm); ``arm_sq_velocity_dps2`` mean v^2 there;
+* ``gaze_error_lt5_frac``, ``pursuit_gain_mid`` from the true line of sight
+  of the head-eye model; ``eyes_closed_frac`` fraction of the flight with the
+  eyes closed (no valid pupil in either eye).
+
+Integrals use a 1 kHz grid of the analytic arm trajectories (trapezoid).
+``steady_state``: impact k and the flight before it are normal (alternating
+arms, the previous event was an arm impact, no lapse planned for this
+stroke, flight time within 40 % of the tempo), in runs of >= 4 successive
+normal impacts, without the first two and the last one of each run (SPEC
+§4.8 without the eyes-closed rule). ``selected`` adds the eyes-closed rule
+(> 80 % of the flight) for blocks without vision, ``exclusion_reason`` says
+why a row is not selected.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from .physics import PUSH
+
+FINE_HZ = 1000.0
+CYCLE_COLUMNS = [
+    "subject", "session", "run", "tempo_ms", "vision", "impact_index", "impact_time_s", "arm",
+    "flight_time_s", "theta_impact_deg", "r_impact_m", "arm_velocity_impact_dps",
+    "arm_acceleration_impact_dps2", "energy_midflight_m2s2", "sync_index", "activity_period_pct",
+    "arm_sq_velocity_dps2", "gaze_error_lt5_frac", "pursuit_gain_mid", "eyes_closed_frac",
+    "selected", "exclusion_reason", "mode", "steady_state",
+]
+
+
+def sample_puck(sim, t):
+    """Puck centre (x, y) in the table plane at times t (NaN while hidden or
+    before the first launch)."""
+    t = np.asarray(t, float)
+    out = np.full((t.size, 2), np.nan)
+    for seg in sim.segments:
+        if seg.p0 is None:
+            continue
+        lo, hi = np.searchsorted(t, [seg.t0, seg.t1], "left")
+        if hi <= lo:
+            continue
+        tau = t[lo:hi] - seg.t0
+        out[lo:hi, 0] = seg.p0[0] + seg.v0[0] * tau
+        out[lo:hi, 1] = seg.p0[1] + seg.v0[1] * tau - 0.5 * sim.app.g_eff * tau * tau
+    return out
+
+
+def puck_state_at(sim, t):
+    """(p, v) of the puck at a scalar time t (None when hidden)."""
+    for seg in sim.segments:
+        if seg.t0 <= t < seg.t1 and seg.p0 is not None:
+            tau = t - seg.t0
+            g = sim.app.g_eff
+            return (np.array([seg.p0[0] + seg.v0[0] * tau, seg.p0[1] + seg.v0[1] * tau - 0.5 * g * tau * tau]),
+                    np.array([seg.v0[0], seg.v0[1] - g * tau]))
+    return None
+
+
+def impacts_table(sim) -> pd.DataFrame:
+    rows = []
+    for i in sim.impacts:
+        p = i["p"]
+        rows.append({
+            "time_s": i["t"], "arm": i["side"],
+            "theta_deg": math.degrees(math.atan2(-p[0], p[1])), "r_m": float(np.hypot(*p)),
+            "arm_velocity_dps": math.degrees(PUSH[i["side"]] * i["mu_dot"]),
+            "arm_acceleration_dps2": math.degrees(PUSH[i["side"]] * i["mu_ddot"]),
+            "restitution": i["e"],
+            "arm_angle_deg": math.degrees(i["mu"]),
+            "lapse": i.get("lapse", ""),
+            "abnormal": bool(i.get("abnormal", False)),
+        })
+    cols = ["time_s", "arm", "theta_deg", "r_m", "arm_velocity_dps", "arm_acceleration_dps2",
+            "restitution", "arm_angle_deg", "lapse", "abnormal"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def _cum(t, y):
+    c = np.empty_like(y)
+    c[0] = 0.0
+    c[1:] = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))
+    return c
+
+
+def cycles_table(sim, meta: dict, gaze=None, eyes_open_fn=None) -> pd.DataFrame:
+    """SPEC §4.7 rows, one per true arm impact (see module doc).
+
+    ``meta``: subject, session, run, tempo_ms, vision (bool). ``gaze`` is an
+    optional callable (t_array) -> (err_deg, gain) arrays used for the gaze
+    columns (NaN without it)."""
+    imps = sim.impacts
+    n = len(imps)
+    T = sim.tempo_ms / 1000.0
+    tk = np.array([i["t"] for i in imps], float)
+    side = [i["side"] for i in imps]
+    tf = np.arange(0.0, sim.duration_s + 1e-9, 1.0 / FINE_HZ)
+    mL, vL, aL = sim.arms["left"].eval_array(tf)
+    mR, vR, aR = sim.arms["right"].eval_array(tf)
+    vLd, vRd = np.degrees(vL), np.degrees(vR)
+    aLd, aRd = np.degrees(aL), np.degrees(aR)
+    c_lr, c_ll, c_rr = _cum(tf, vLd * vRd), _cum(tf, vLd * vLd), _cum(tf, vRd * vRd)
+    actL = ((np.abs(vLd) > 5) | (np.abs(aLd) > 20)).astype(float)
+    actR = ((np.abs(vRd) > 5) | (np.abs(aRd) > 20)).astype(float)
+    c_actL, c_actR = _cum(tf, actL), _cum(tf, actR)
+    c_sqL, c_sqR = c_ll, c_rr
+    open_ind = np.zeros(tf.size)
+    for a, b in sim.eyes_open:
+        lo, hi = np.searchsorted(tf, [a, b])
+        open_ind[lo:hi] = 1.0
+    c_closed = _cum(tf, 1.0 - open_ind)
+
+    def I(c, a, b):
+        return np.interp(b, tf, c) - np.interp(a, tf, c)
+
+    # previous-event bookkeeping
+    ev_times = [(e["t"], e["kind"]) for e in sim.events]
+    prev_kind = []
+    j = 0
+    kinds = [k for _, k in ev_times]
+    times = [t for t, _ in ev_times]
+    for i in imps:
+        while j < len(times) and times[j] < i["t"]:
+            j += 1
+        # event before this impact in the event list
+        kk = j - 1
+        while kk >= 0 and times[kk] == i["t"] and kinds[kk] == "impact":
+            kk -= 1
+        prev_kind.append(kinds[kk] if kk >= 0 else "none")
+    rows = []
+    for k, imp in enumerate(imps):
+        p = imp["p"]
+        t1 = tk[k]
+        t0 = tk[k - 1] if k >= 1 else np.nan
+        tm2 = tk[k - 2] if k >= 2 else np.nan
+        ft = t1 - t0
+        row = {
+            "impact_index": k, "impact_time_s": t1, "arm": side[k], "flight_time_s": ft,
+            "theta_impact_deg": abs(math.degrees(math.atan2(-p[0], p[1]))), "r_impact_m": float(np.hypot(*p)),
+            "arm_velocity_impact_dps": math.degrees(PUSH[side[k]] * imp["mu_dot"]),
+            "arm_acceleration_impact_dps2": math.degrees(PUSH[side[k]] * imp["mu_ddot"]),
+        }
+        if k >= 1:
+            st = puck_state_at(sim, 0.5 * (t0 + t1))
+            row["energy_midflight_m2s2"] = (sim.app.g_eff * st[0][1] + 0.5 * float(st[1] @ st[1])
+                                            if st is not None else np.nan)
+            den = math.sqrt(max(I(c_rr, t0, t1) * I(c_ll, t0, t1), 0.0))
+            row["sync_index"] = I(c_lr, t0, t1) / den if den > 0 else np.nan
+            row["eyes_closed_frac"] = I(c_closed, t0, t1) / ft
+        else:
+            row["energy_midflight_m2s2"] = row["sync_index"] = row["eyes_closed_frac"] = np.nan
+        if k >= 2:
+            ca = c_actL if side[k] == "left" else c_actR
+            cs = c_sqL if side[k] == "left" else c_sqR
+            row["activity_period_pct"] = 100.0 * I(ca, tm2, t1) / (t1 - tm2)
+            row["arm_sq_velocity_dps2"] = I(cs, tm2, t1) / (t1 - tm2)
+        else:
+            row["activity_period_pct"] = row["arm_sq_velocity_dps2"] = np.nan
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    if n == 0:
+        df = pd.DataFrame(columns=CYCLE_COLUMNS)
+        return df
+    if gaze is not None and n > 1:
+        g_err, g_gain = gaze(tk)
+        df["gaze_error_lt5_frac"] = g_err
+        df["pursuit_gain_mid"] = g_gain
+    else:
+        df["gaze_error_lt5_frac"] = np.nan
+        df["pursuit_gain_mid"] = np.nan
+    # normal impacts and steady state
+    normal = np.ones(n, bool)
+    for k, imp in enumerate(imps):
+        if k == 0 or imp.get("same_arm") or prev_kind[k] != "impact" or imp.get("lapse"):
+            normal[k] = False
+        ft = df["flight_time_s"].iat[k]
+        if not (0.6 * T <= ft <= 1.4 * T):
+            normal[k] = False
+    steady = np.zeros(n, bool)
+    k = 0
+    while k < n:
+        if not normal[k]:
+            k += 1
+            continue
+        j = k
+        while j < n and normal[j]:
+            j += 1
+        if j - k >= 4:
+            steady[k + 2:j - 1] = True
+        k = j
+    df["steady_state"] = steady
+    vision = bool(meta["vision"])
+    closed_ok = df["eyes_closed_frac"].to_numpy() > 0.8
+    sel = steady & (vision | closed_ok)
+    reason = np.where(~normal, "abnormal", np.where(~steady, "run_edge_or_short", np.where(sel, "", "eyes_open")))
+    df["selected"] = sel
+    df["exclusion_reason"] = reason
+    df["mode"] = sim.mode
+    for key in ("subject", "session", "run", "tempo_ms"):
+        df[key] = meta[key]
+    df["vision"] = "with" if vision else "without"
+    return df[CYCLE_COLUMNS]
