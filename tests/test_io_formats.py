@@ -1,7 +1,5 @@
 """Round trips and the real NDI export for every marker/eye/event format (SPEC §3)."""
 
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 import pytest
@@ -12,8 +10,6 @@ from juggle_analysis.io import (EyeData, EyeSide, MarkerData, RecordingFormatErr
                                 read_markers, write_eye, write_events, write_markers)
 from juggle_analysis.io.n3d import HEADER, HEADER_SIZE, MISSING
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-NDI_EXPORT = SHARED / "data" / "ndi-first-principles-export.tsv"
 
 
 def _markers(rng, frames=50, n=4, missing_frac=0.1):
@@ -22,10 +18,8 @@ def _markers(rng, frames=50, n=4, missing_frac=0.1):
     return MarkerData(labels=[f"m{i}" for i in range(n)], rate_hz=200.0, xyz=xyz)
 
 
-def test_real_ndi_export_reads_as_documented():
-    if not NDI_EXPORT.is_file():
-        pytest.skip(f"shared data not found at {NDI_EXPORT}")
-    data = read_markers(NDI_EXPORT)
+def test_real_ndi_export_reads_as_documented(ndi_export):
+    data = read_markers(ndi_export)
     assert data.n_frames == 500
     assert data.rate_hz == 50.0
     assert len(data.labels) == 12 and data.labels[:2] == ["Beam1", "Beam2"]
@@ -52,10 +46,8 @@ def test_marker_round_trip(tmp_path, ext):
     np.testing.assert_allclose(back.xyz[ok], data.xyz[ok], rtol=0, atol=tol)
 
 
-def test_real_export_round_trips_through_every_format(tmp_path):
-    if not NDI_EXPORT.is_file():
-        pytest.skip(f"shared data not found at {NDI_EXPORT}")
-    data = read_markers(NDI_EXPORT)
+def test_real_export_round_trips_through_every_format(tmp_path, ndi_export):
+    data = read_markers(ndi_export)
     for ext in (".n3d", ".c3d", ".tsv"):
         write_markers(tmp_path / f"x{ext}", data)
         back = read_markers(tmp_path / f"x{ext}", labels=data.labels)
