@@ -1,0 +1,29 @@
+"""``juggle synth`` (SPEC §7): write a synthetic study with its ground truth."""
+
+from __future__ import annotations
+
+import click
+
+from .config import load_config
+from .study import write_study
+
+
+@click.command("synth")
+@click.argument("study", type=click.Path(file_okay=False))
+@click.option("--subjects", type=int, default=None, help="number of subjects (overrides the config)")
+@click.option("--sessions", type=int, default=None, help="sessions per subject")
+@click.option("--block-s", "block_s", type=float, default=None, help="seconds per recording (half-block)")
+@click.option("--seed", type=int, default=0, show_default=True, help="random seed (same seed, same bytes)")
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="TOML file with [apparatus], [design], [physics], [sensors], [population] tables")
+@click.option("--jobs", type=int, default=None, help="worker processes (default: all CPUs)")
+def synth(study, subjects, sessions, block_s, seed, config_file, jobs):
+    """Write a synthetic study in the SPEC §3 layout, ground truth in STUDY/truth/."""
+    try:
+        cfg = load_config(config_file, subjects=subjects, sessions=sessions, block_s=block_s)
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
+    write_study(study, cfg, seed, jobs=jobs)
+    d = cfg["design"]
+    click.echo(f"wrote {study}: {d['subjects']} subjects x {d['sessions']} sessions x "
+               f"{2 * len(d['blocks_ms'])} juggling recordings of {d['block_s']} s")
