@@ -75,6 +75,7 @@ class ImpactConfig:
     fit_rms_factor: float = 5.0      # known-g residual RMS > factor·σ: bad_fit
     wedge_margin_m: float = 0.03     # puck this far outside the wedge: drop
     noise_floor_m: float = 1e-5      # lower bound on the estimated marker noise σ (m)
+    merge_rms_factor: float = 1.5    # a cut is dropped when one free parabola fits both sides to 1.5 σ
 
 
 @dataclass
@@ -170,14 +171,24 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
         M = np.stack([np.stack([cnt, S1, S2], -1), np.stack([S1, S2, S3], -1), np.stack([S2, S3, S4], -1)], -2)
         ok = (cnt >= 5) & (np.abs(np.linalg.det(M)) > 1e-300)
         acc = np.full((nflight, 2), np.nan)
+        c0 = np.full((nflight, 2), np.nan)
+        c1 = np.full((nflight, 2), np.nan)
         se = np.full(nflight, np.nan)
+        rss_free = np.full(nflight, np.nan)
         if ok.any():
             Mi = np.linalg.inv(M[ok])
+            rss_free[ok] = 0.0
             for c, q in enumerate((p[:, 0], p[:, 1])):
                 b = np.stack([S(q), S(tau * q), S(tau**2 * q)], -1)[ok]
                 coef = np.einsum("fij,fj->fi", Mi, b)
                 acc[ok, c] = 2 * coef[:, 2]
+                c0[ok, c] = coef[:, 0]
+                c1[ok, c] = coef[:, 1]
+                rss_free[ok] += S(q * q)[ok] - np.sum(coef * b, -1)
             se[ok] = 2 * sigma * np.sqrt(Mi[:, 2, 2])
+        out["rms_free_m"] = np.sqrt(np.maximum(rss_free, 0) / np.maximum(2 * cnt - 6, 1))
+        out["px_free"], out["py_free"] = c0[:, 0], c0[:, 1]
+        out["vx_free"], out["vy_free"] = c1[:, 0], c1[:, 1]
     out["ax_fit"] = acc[:, 0]
     out["ay_fit"] = acc[:, 1]
     out["acc_se"] = se
@@ -249,7 +260,28 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     nan_s, nan_e = _runs(~ok)
     lost = [(s, e) for s, e in zip(nan_s, nan_e) if (e - s) > cfg.lost_gap_samples]
 
-    # 2-3. flights and sub-sample times, with one refinement pass
+    # 2. spurious cuts: two neighbouring flights that one free quadratic fits to the noise level
+    # (e.g. a flight flown with the wrong acceleration looks curved after gravity correction)
+    for _ in range(2):
+        fid = _cuts_to_fid(N, ok, cuts, lost)
+        nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
+        fb = _flight_at_or_before(fid, cuts)
+        fa = _flight_at_or_after(fid, cuts + 1)
+        merged_rms = np.full(cuts.size, np.inf)
+        merged_n = np.zeros(cuts.size)
+        for parity in (0, 1):
+            pid = np.where(fid >= 0, (fid + parity) // 2, -1)
+            npair = int(pid.max()) + 1 if (pid >= 0).any() else 0
+            pf = _fit_flights(t, xy, pid, npair, g, sigma)
+            sel = (fb >= 0) & (fa == fb + 1) & ((fb + parity) % 2 == 0)
+            merged_rms[sel] = pf["rms_free_m"][(fb[sel] + parity) // 2]
+            merged_n[sel] = pf["n_samples"][(fb[sel] + parity) // 2]
+        spurious = (merged_rms <= cfg.merge_rms_factor * sigma) & (merged_n >= 2 * cfg.min_fit_samples)
+        if not spurious.any():
+            break
+        cuts = cuts[~spurious]
+
+    # 3. flights and sub-sample times, with one refinement pass
     for it in range(2):
         fid = _cuts_to_fid(N, ok, cuts, lost)
         nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
@@ -257,7 +289,10 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
         fb = _flight_at_or_before(fid, cuts)
         fa = _flight_at_or_after(fid, cuts + 1)
         fits = _fit_flights(t, xy, fid, nfl, g, sigma)
-        tstar, coarse = _intersections(t, cuts, fb, fa, fits, g, cfg, dt)
+        acc_dev = np.hypot(fits["ax_fit"], fits["ay_fit"] + g)
+        bad_acc = (acc_dev > cfg.accel_tol_frac * g) & (acc_dev > cfg.accel_z * fits["acc_se"])
+        free = np.nan_to_num(bad_acc, nan=0).astype(bool)
+        tstar, coarse = _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free)
         if it == 1:
             break
         move = np.zeros(cuts.size, dtype=int)
@@ -286,8 +321,8 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     fits_df["t_last_s"] = t_last
 
     # positions at impact: mean of the two parabolas (or samples when coarse)
-    p_b, v_b = _eval(fits, fb, tstar, g)
-    p_a, v_a = _eval(fits, fa, tstar, g)
+    p_b, v_b = _eval(fits, fb, tstar, g, free)
+    p_a, v_a = _eval(fits, fa, tstar, g, free)
     pos = 0.5 * (p_b + p_a)
     cl = np.clip(cuts, 0, N - 2)
     lin = xy[cl] + (xy[cl + 1] - xy[cl]) * 0.5
@@ -335,10 +370,9 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     with np.errstate(invalid="ignore", divide="ignore"):
         rest = np.where(is_arm & (vin < 0), -vout / vin, np.nan)
 
-    # flight quality
-    acc_dev = np.hypot(fits["ax_fit"], fits["ay_fit"] + g)
-    bad_acc = (acc_dev > cfg.accel_tol_frac * g) & (acc_dev > cfg.accel_z * fits["acc_se"])
-    bad_fit = fits["rms_m"] > cfg.fit_rms_factor * sigma
+    # flight quality (residuals of the model used: known g, or free for bad-acceleration flights)
+    rms_used = np.where(free, fits["rms_free_m"], fits["rms_m"])
+    bad_fit = rms_used > cfg.fit_rms_factor * sigma
     outside = _outside_wedge(xy, fid, nfl, arms, apparatus, cfg)
 
     labels = [[] for _ in range(ne)]
@@ -429,7 +463,9 @@ def _flight_at_or_after(fid, idx):
     return np.where(ni < n, f[np.minimum(ni, n - 1)], -1)
 
 
-def _eval(fits, fl, tq, g):
+def _eval(fits, fl, tq, g, free=None):
+    """Positions and velocities of flights ``fl`` at times ``tq``: known-g parabola, or the free
+    quadratic where ``free[flight]`` is True."""
     fl = np.asarray(fl, dtype=int)
     okf = fl >= 0
     flc = np.where(okf, fl, 0)
@@ -438,6 +474,14 @@ def _eval(fits, fl, tq, g):
     y = fits["py"][flc] + fits["vy"][flc] * tau - 0.5 * g * tau**2
     vx = fits["vx"][flc] + 0.0 * tau
     vy = fits["vy"][flc] - g * tau
+    if free is not None:
+        fr = free[flc] & okf
+        if fr.any():
+            ax, ay = fits["ax_fit"][flc], fits["ay_fit"][flc]
+            x = np.where(fr, fits["px_free"][flc] + fits["vx_free"][flc] * tau + 0.5 * ax * tau**2, x)
+            y = np.where(fr, fits["py_free"][flc] + fits["vy_free"][flc] * tau + 0.5 * ay * tau**2, y)
+            vx = np.where(fr, fits["vx_free"][flc] + ax * tau, vx)
+            vy = np.where(fr, fits["vy_free"][flc] + ay * tau, vy)
     p = np.stack([x, y], -1)
     v = np.stack([vx, vy], -1)
     p[~okf] = np.nan
@@ -445,8 +489,13 @@ def _eval(fits, fl, tq, g):
     return p, v
 
 
-def _intersections(t, cuts, fb, fa, fits, g, cfg, dt):
-    """Least-squares intersection of neighbouring known-g parabolas (exactly linear difference)."""
+def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free):
+    """Least-squares intersection of neighbouring flight fits.
+
+    Two known-g parabolas differ by an exactly linear function of time (closed form). When a
+    neighbour is modelled by its free quadratic (abnormal acceleration), the squared distance is
+    minimised on a fine grid over the gap ± 1.5 samples, refined by a parabola through the minimum.
+    """
     N = t.size
     c = np.clip(cuts, 0, N - 2)
     t1, t2 = t[c], t[c + 1]
@@ -462,6 +511,24 @@ def _intersections(t, cuts, fb, fa, fits, g, cfg, dt):
     beta = ((pa2 - pb2) - D1) / (t2 - t1)[:, None]
     with np.errstate(invalid="ignore", divide="ignore"):
         ts = t1 - np.einsum("ij,ij->i", D1, beta) / np.einsum("ij,ij->i", beta, beta)
+    fbc, fac = np.maximum(fb, 0), np.maximum(fa, 0)
+    nonlin = enough & (free[fbc] | free[fac])
+    if nonlin.any():
+        k = np.flatnonzero(nonlin)
+        grid = np.linspace(-1.5, 2.5, 161)
+        tg = t1[k, None] + dt * grid[None, :]
+        fbk = np.repeat(fb[k], grid.size)
+        fak = np.repeat(fa[k], grid.size)
+        pbg, _ = _eval(fits, fbk, tg.ravel(), g, free)
+        pag, _ = _eval(fits, fak, tg.ravel(), g, free)
+        d2 = np.sum((pag - pbg) ** 2, -1).reshape(k.size, grid.size)
+        j = np.clip(np.argmin(d2, 1), 1, grid.size - 2)
+        rr = np.arange(k.size)
+        ym, y0, yp = d2[rr, j - 1], d2[rr, j], d2[rr, j + 1]
+        den = ym - 2 * y0 + yp
+        with np.errstate(invalid="ignore", divide="ignore"):
+            off = np.where(den > 0, 0.5 * (ym - yp) / den, 0.0)
+        ts[k] = tg[rr, j] + np.clip(off, -1, 1) * dt * (grid[1] - grid[0])
     coarse = ~enough | ~np.isfinite(ts)
     # an intersection far outside its gap is not trusted
     far = (ts < t1 - 1.5 * dt) | (ts > t2 + 1.5 * dt)
