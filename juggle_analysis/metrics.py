@@ -3,9 +3,8 @@ period, mean squared arm velocity, puck energy, fractions of an interval.
 
 All interval functions take sampled signals on a time grid ``t`` and arrays of
 interval bounds ``t0``, ``t1`` (seconds, vectorised over intervals). Integrals
-use the trapezoidal rule on the samples, with the running integral linearly
-interpolated at the bounds (exact for piecewise-linear signals, so sub-sample
-interval bounds are honoured). An interval containing a NaN sample gives NaN.
+integrate the piecewise-linear interpolant of the samples exactly (the
+trapezoidal rule, with sub-sample interval bounds honoured). An interval containing a NaN sample gives NaN.
 """
 
 from __future__ import annotations
@@ -40,7 +39,17 @@ def interval_integral(t, f, t0, t1):
     bad = ~np.isfinite(f)
     c = _cumtrapz(t, np.where(bad, 0.0, f))
     cb = np.concatenate([[0], np.cumsum(bad)])
-    out = np.interp(t1, t, c) - np.interp(t0, t, c)
+    fz = np.where(bad, 0.0, f)
+
+    def running(x):
+        # integral from t[0] to x of the piecewise-linear interpolant of f (exact)
+        i = np.clip(np.searchsorted(t, x, side="right") - 1, 0, t.size - 2)
+        h = t[i + 1] - t[i]
+        u = x - t[i]
+        slope = (fz[i + 1] - fz[i]) / h
+        return c[i] + fz[i] * u + 0.5 * slope * u * u
+
+    out = running(np.where(np.isfinite(t1), t1, t[0])) - running(np.where(np.isfinite(t0), t0, t[0]))
     # samples that influence [t0, t1]: from the one at/before t0 to the one at/after t1
     i0 = np.clip(np.searchsorted(t, t0, side="right") - 1, 0, t.size - 1)
     i1 = np.clip(np.searchsorted(t, t1, side="left"), 0, t.size - 1)
