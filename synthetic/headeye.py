@@ -104,8 +104,10 @@ DEFAULTS = {
     "tracker": {"noise_deg": [0.11, 0.09], "range_deg": 40.0},
     "a_offset_drift_per_h": 0.0015,        # SD of the per-hour drift of a13, a23 (≈0.1°/h)
     "donders": {"torsion_sd_deg": 0.6, "torsion_tau_s": 0.4, "coeff_jitter": 0.0},
-    "pursuit": {"gain": [0.85, 0.97], "lag_s": [0.07, 0.11], "position_gain_per_s": [2.0, 4.0],
-                "saccade_threshold_deg": [1.5, 2.5], "refractory_s": 0.12, "landing_sd_frac": 0.08},
+    "pursuit": {"gain": [0.84, 0.95], "lag_s": [0.07, 0.11], "prediction": [0.5, 0.8], "anticipation": [0.3, 0.6],
+                "position_gain_per_s": [0.0, 0.5],
+                "saccade_threshold_deg": [1.5, 2.5], "saccade_latency_s": [0.09, 0.14],
+                "refractory_s": 0.05, "landing_sd_frac": 0.08, "max_accel_dps2": 400.0},
     "head": {"yaw_gain": [0.25, 0.45], "pitch_gain": [0.45, 0.65], "tau_s": [0.25, 0.45],
              "no_vision_gain_factor": 0.3, "wander_sd_deg": 1.0, "wander_tau_s": 2.0,
              "sway_sd_m": 0.003, "sway_tau_s": 1.5, "hold_posture_sd_deg": 0.0},
@@ -185,8 +187,11 @@ def draw_headeye_subject(rng: np.random.Generator, config: dict | None = None) -
                     "torsion_tau_s": c["donders"]["torsion_tau_s"]}
     pc = c["pursuit"]
     p["pursuit"] = {"gain": _u(rng, pc["gain"]), "lag_s": _u(rng, pc["lag_s"]),
+                    "prediction": _u(rng, pc["prediction"]), "anticipation": _u(rng, pc["anticipation"]),
                     "position_gain_per_s": _u(rng, pc["position_gain_per_s"]),
                     "saccade_threshold_deg": _u(rng, pc["saccade_threshold_deg"]),
+                    "saccade_latency_s": _u(rng, pc["saccade_latency_s"]),
+                    "max_accel_dps2": pc["max_accel_dps2"],
                     "refractory_s": pc["refractory_s"], "landing_sd_frac": pc["landing_sd_frac"]}
     hd = c["head"]
     p["head"] = {"yaw_gain": _u(rng, hd["yaw_gain"]), "pitch_gain": _u(rng, hd["pitch_gain"]),
@@ -504,11 +509,29 @@ def simulate_calibration(subject_params, rng, position="A", pattern=1, duration_
 # --------------------------------------------------------------------------- juggling
 
 def _pursuit(target_ang, dt, pp, rng, noise):
-    """Cyclopean gaze angles (rad, (N, 2)) pursuing ``target_ang`` with catch-up saccades."""
+    """Cyclopean gaze angles (rad, (N, 2)) pursuing ``target_ang`` with catch-up saccades.
+
+    Smooth pursuit: gaze velocity = gain · [(1 − α)(v_t + a_t·prediction·lag) evaluated
+    ``lag`` earlier + α v_t now] + a weak position term.  The first part is a delayed
+    velocity signal extrapolated along the flight by an internal model (target
+    accelerations above ``max_accel_dps2`` — the impacts — are not extrapolated); the
+    second, weighted by ``anticipation`` α, is the subject's anticipation of the puck's
+    motion, including the reversal at the impacts the subject produces (efference copy).  Catch-up saccades: when the retinal error seen
+    ``saccade_latency_s`` earlier exceeds the threshold, a saccade (main sequence
+    duration 21 ms + 2.2 ms/deg, minimum-jerk profile) lands where the delayed target
+    estimate predicts the target at the saccade's end.
+    """
     n = target_ang.shape[0]
     vel = np.gradient(target_ang, dt, axis=0)
+    acc = np.gradient(vel, dt, axis=0)
+    amax = np.deg2rad(pp.get("max_accel_dps2", 400.0))
+    acc = np.where(np.linalg.norm(acc, axis=1, keepdims=True) > amax, 0.0, acc)
     lag = int(round(pp["lag_s"] / dt))
+    lead_s = pp.get("prediction", 0.0) * pp["lag_s"]
+    drive = vel + acc * lead_s
+    slat = int(round(pp.get("saccade_latency_s", pp["lag_s"] + 0.05) / dt))
     gain, kp = pp["gain"], pp["position_gain_per_s"]
+    anti = pp.get("anticipation", 0.0)
     thr = np.deg2rad(pp["saccade_threshold_deg"])
     refr = int(round(pp["refractory_s"] / dt))
     g = np.empty((n, 2))
@@ -528,13 +551,15 @@ def _pursuit(target_ang, dt, pp, rng, noise):
             continue
         m = max(i - 1 - lag, 0)
         e = target_ang[m] - g[m]
-        g[i] = g[i - 1] + dt * (gain * vel[m] + kp * e)
+        g[i] = g[i - 1] + dt * (gain * ((1 - anti) * drive[m] + anti * vel[i - 1]) + kp * e)
         since += 1
-        if since > refr and np.hypot(e[0], e[1]) > thr:
-            # saccade to where the target will be at the end of the movement
-            amp0 = np.hypot(*(target_ang[i] - g[i]))
+        ms = max(i - 1 - slat, 0)
+        es = target_ang[ms] - g[ms]
+        if since > refr + slat and np.hypot(es[0], es[1]) > thr:
+            est = target_ang[m] + drive[m] * (i - m) * dt          # delayed estimate, extrapolated to now
+            amp0 = np.hypot(*(est - g[i]))
             dur = 0.021 + 0.0022 * np.rad2deg(amp0)
-            land = target_ang[i] + vel[i] * (dur + 0.0)
+            land = est + drive[m] * dur
             if noise:
                 land = land + rng.normal(0, pp["landing_sd_frac"] * amp0, 2)
             nd = max(int(round(dur / dt)), 2)
