@@ -635,3 +635,29 @@ def simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, t
                   noise, clock_s, np.column_stack([th, ph, psi]))
     res.saccade = los_fn.saccade
     return res
+
+
+def period_one_puck(tempo_s, duration_s, rate_hz=200.0, r_m=0.58, tilt_deg=12.5, g_m_s2=9.81,
+                    height_m=0.01):
+    """An ideal period-one puck trajectory (table frame) for tests and demos of the gaze model.
+
+    Impacts alternate between the right (+x) and left (−x) arm at radial distance
+    ``r_m`` and angle θ with Δt = 2·sqrt(r sinθ tanθ / g_eff) (SPEC §1); in between,
+    parabolic flights under g_eff = g sin τ.  Not the study generator's physics.
+    Returns (time_s (N,), puck_xyz_table (N, 3), impact_times_s (K,)).
+    """
+    from scipy.optimize import brentq
+    g = g_m_s2 * np.sin(np.deg2rad(tilt_deg))
+    th = brentq(lambda a: 2 * np.sqrt(r_m * np.sin(a) * np.tan(a) / g) - tempo_s, 1e-4, 1.5)
+    t = np.arange(int(round(duration_s * rate_hz))) / rate_hz
+    imps = np.arange(0.0, duration_s + tempo_s, tempo_s)
+    xyz = np.zeros((t.size, 3))
+    xyz[:, 2] = height_m
+    x0, y0, vy = r_m * np.sin(th), r_m * np.cos(th), g * tempo_s / 2
+    for k in range(imps.size - 1):
+        m = (t >= imps[k]) & (t < imps[k + 1])
+        s = t[m] - imps[k]
+        sgn = 1.0 if k % 2 == 0 else -1.0
+        xyz[m, 0] = sgn * x0 * (1 - 2 * s / tempo_s)
+        xyz[m, 1] = y0 + vy * s - 0.5 * g * s * s
+    return t, xyz, imps[imps <= t[-1]]

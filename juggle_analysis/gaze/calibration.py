@@ -238,10 +238,10 @@ def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_lef
                              eye_centre_override=eye_centre_override, time_s=time_s)
 
 
-def calibration_rows(calibration: CalibrationResult, **keys) -> pd.DataFrame:
+def calibration_rows(result: CalibrationResult, **keys) -> pd.DataFrame:
     """calibration.csv rows (SPEC §6): one per eye, with ``keys`` (subject, session, run…)."""
     rows = []
-    for eye, c in calibration.eyes.items():
+    for eye, c in result.eyes.items():
         A = np.asarray(c.A)
         r = dict(keys)
         r.update(eye=eye, a11=A[0, 0], a12=A[0, 1], a13=A[0, 2], a21=A[1, 0], a22=A[1, 1], a23=A[1, 2],
