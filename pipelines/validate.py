@@ -18,9 +18,11 @@ impacts" are the rows of ``truth/<stem>_cycles.tsv`` with ``steady_state``.
   also selected); errors are absolute, or relative to |truth| where the
   tolerance is a percentage; the statistic is the 95th percentile (p95) unless
   the metric name says otherwise;
-* selection: kept = steady-state truth cycles the pipeline selected (an
-  undetected one counts as not kept); non-steady = selected cycles that are not
-  steady-state in truth (or match no true impact).
+* selection: the reference is the truth's ``selected`` column when present
+  (``steady_state`` plus the eyes-closed rule of blocks without vision, i.e.
+  what §8.2.2 should keep), else ``steady_state``. kept = reference cycles the
+  pipeline selected (an undetected one counts as not kept); non-steady =
+  selected cycles outside the reference (or matching no true impact).
 """
 
 from __future__ import annotations
@@ -143,14 +145,16 @@ def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
         raise FileNotFoundError(f"{truth}: no truth/<stem>_cycles.tsv files (is this a synthetic study?)")
     dt, arm_ok, ss_total, ss_matched, fp = [], [], 0, 0, 0
     errs: dict[str, list] = {m: [] for m, *_ in _PER_IMPACT + _PER_CYCLE}
-    kept, sel_total, sel_nonsteady = 0, 0, 0
+    kept, sel_total, sel_nonsteady, ref_total = 0, 0, 0, 0
     missing_recordings = []
     groups = {(_stem(s, se, r)): g for (s, se, r), g in cyc.groupby(["subject", "session", "run"], sort=True)}
     for stem in stems:
         tc = _read_truth_cycles(truth, stem)
         g = groups.get(stem)
         steady = tc["steady_state"].to_numpy(bool)
+        ref = tc["selected"].to_numpy(bool) if "selected" in tc else steady
         ss_total += int(steady.sum())
+        ref_total += int(ref.sum())
         if g is None:
             missing_recordings.append(stem)
             continue
@@ -175,7 +179,8 @@ def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
                     for m, col, kind, scale in _PER_CYCLE:
                         a, b = float(g.at[i, col]), float(tc.at[j, col])
                         errs[m].append(abs(a - b) * scale if kind == "abs" else abs(a - b) / abs(b) * scale if b else np.nan)
-                    kept += 1
+            if ref[j] and bool(g.at[i, "selected"]):
+                kept += 1
         for i in range(len(t_det)):
             if i not in det_to_true and any(lo < t_det[i] < hi for lo, hi in stretches):
                 fp += 1
@@ -183,7 +188,7 @@ def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
         sel_total += int(sel.sum())
         for i in np.flatnonzero(sel):
             j = det_to_true.get(int(i))
-            if j is None or not steady[j]:
+            if j is None or not ref[j]:
                 sel_nonsteady += 1
     obs: dict[str, tuple] = {}
     obs["impacts.recall"] = (100.0 * ss_matched / ss_total if ss_total else float("nan"), ss_total)
@@ -194,7 +199,7 @@ def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
     obs["impacts.arm_attribution"] = (100.0 * float(np.mean(arm_ok)) if arm_ok else float("nan"), len(arm_ok))
     for m in errs:
         obs[m] = _p(errs[m], 95)
-    obs["selection.kept_steady_pct"] = (100.0 * kept / ss_total if ss_total else float("nan"), ss_total)
+    obs["selection.kept_steady_pct"] = (100.0 * kept / ref_total if ref_total else float("nan"), ref_total)
     obs["selection.selected_nonsteady_pct"] = (100.0 * sel_nonsteady / sel_total if sel_total else float("nan"), sel_total)
     notes = {}
     if missing_recordings:
