@@ -124,10 +124,13 @@ def _setup_logging(deriv: Path, name: str, verbose: bool) -> Path:
 @click.option("--dry-run", is_flag=True, help="List what would be computed and why, compute nothing.")
 @click.option("--retry-failed", is_flag=True, help="Recompute failed tasks even when their inputs are unchanged.")
 @click.option("--rehash", is_flag=True, help="Re-read every input file for its checksum (ignore the size/mtime memo).")
+@click.option("--skip", multiple=True, metavar="STAGE",
+              help="Leave a study-level stage out of this run (repeatable), e.g. --skip report.")
 @click.option("--no-progress", is_flag=True, help="No progress bars.")
 @click.option("--show-config", is_flag=True, help="Print every configuration key with its documentation and value, then exit.")
 @click.option("-v", "--verbose", is_flag=True, help="Also log to the terminal.")
-def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehash, no_progress, show_config, verbose):
+def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehash, skip, no_progress, show_config,
+        verbose):
     """Run the whole analysis of STUDY into DERIV (cached; SPEC §6)."""
     from . import config as C
     from .stages import build_pipeline, run_pipeline
@@ -166,8 +169,11 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
             click.echo("  (nothing: everything is up to date)")
         return
     t0 = time.perf_counter()
-    summary = run_pipeline(pipe, jobs=jobs, scheduler=scheduler, retry_failed=retry_failed, rehash=rehash,
-                           progress=not no_progress)
+    try:
+        summary = run_pipeline(pipe, jobs=jobs, scheduler=scheduler, retry_failed=retry_failed, rehash=rehash,
+                               progress=not no_progress, skip=skip)
+    except ValueError as exc:
+        raise click.ClickException(str(exc)) from None
     wall = time.perf_counter() - t0
     click.echo(pipe.format_summary(summary, wall, logfile))
     if summary["failed"] or summary.get("problems"):
@@ -203,13 +209,19 @@ def validate(study, deriv, out_csv):
               help="Length of each block half (s); the thesis used 120.")
 @click.option("--seed", type=int, default=1, show_default=True)
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None)
+@click.option("--config", "config_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Analysis settings on top of the embedded defaults (pipelines/chapter8.toml).")
 @click.option("--no-progress", is_flag=True)
-def demo(out_dir, subjects, sessions, block_s, seed, jobs, no_progress):
+def demo(out_dir, subjects, sessions, block_s, seed, jobs, config_file, no_progress):
     """Small synthetic study → run → report → validate, on the embedded defaults."""
+    from .config import ConfigError
     from .demo import run_demo
 
-    code = run_demo(out_dir or Path("juggle-demo"), subjects=subjects, sessions=sessions, block_s=block_s,
-                    seed=seed, jobs=jobs, progress=not no_progress)
+    try:
+        code = run_demo(out_dir or Path("juggle-demo"), subjects=subjects, sessions=sessions, block_s=block_s,
+                        seed=seed, jobs=jobs, progress=not no_progress, config_file=config_file)
+    except ConfigError as exc:
+        raise click.ClickException(str(exc)) from None
     sys.exit(code)
 
 

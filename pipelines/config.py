@@ -65,6 +65,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "accel_tol_frac": Key(float, "bad_acceleration when |fitted a − (0, −g_eff)| > this × g_eff …", min=0, min_exclusive=True),
         "accel_z": Key(float, "… and > this many standard errors", min=0),
         "fit_rms_factor": Key(float, "bad_fit when the known-g residual RMS > this × the marker noise σ", min=1),
+        "merge_rms_factor": Key(float, "a cut is dropped when one free parabola fits both sides to this × σ (spurious impact)", min=0, min_exclusive=True),
         "wedge_margin_m": Key(float, "puck this far outside the wedge (m): dropped", min=0),
         "noise_floor_m": Key(float, "lower bound on the estimated marker noise σ (m)", min=0, min_exclusive=True),
     },

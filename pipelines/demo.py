@@ -73,7 +73,7 @@ def key_numbers(deriv: Path) -> list[str]:
 
 
 def run_demo(out_dir: Path, subjects=3, sessions=1, block_s=30.0, seed=1, jobs=None, progress=True,
-             echo=click.echo) -> int:
+             echo=click.echo, config_file=None) -> int:
     """The whole demo; returns the exit status (0 = run without failures and validation passes)."""
     from .cli import _setup_logging
     from .config import load_config
@@ -89,7 +89,7 @@ def run_demo(out_dir: Path, subjects=3, sessions=1, block_s=30.0, seed=1, jobs=N
     echo(f"      {'written' if written else 'reused (same settings)'} in {time.perf_counter() - t0:.1f} s")
     t1 = time.perf_counter()
     echo(f"[2/4] juggle run → {deriv}")
-    cfg = load_config()
+    cfg = load_config(config_file)
     logfile = _setup_logging(deriv, "juggle_run.log", verbose=False)
     pipe = build_pipeline(study, deriv, cfg)
     summary = run_pipeline(pipe, jobs=jobs, progress=progress)

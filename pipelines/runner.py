@@ -336,12 +336,16 @@ class LocalProcessExecutor:
 
     name = "local"
 
-    def __init__(self, jobs: int | None = None):
+    def __init__(self, jobs: int | None = None, preload: Iterable[str] = ()):
+        import importlib.util
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
         self.n_workers = max(1, int(jobs or os.cpu_count() or 1))
         ctx = mp.get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
+        if ctx.get_start_method() == "forkserver" and preload:
+            # the fork server imports the heavy modules once; every worker is forked from it
+            ctx.set_forkserver_preload([m for m in preload if importlib.util.find_spec(m.split(".")[0])])
         self.pool = ProcessPoolExecutor(max_workers=self.n_workers, mp_context=ctx)
 
     def run(self, items):
@@ -432,13 +436,13 @@ class DaskExecutor:
             self.client.close()
 
 
-def make_executor(jobs: int | None = None, scheduler=None):
+def make_executor(jobs: int | None = None, scheduler=None, preload: Iterable[str] = ()):
     """``scheduler`` (address/Client) → Dask; ``jobs == 1`` → serial; else a local process pool."""
     if scheduler is not None:
         return DaskExecutor(scheduler)
     if jobs == 1:
         return SerialExecutor()
-    return LocalProcessExecutor(jobs)
+    return LocalProcessExecutor(jobs, preload=preload)
 
 
 # --------------------------------------------------------------------------- the runner

@@ -662,16 +662,34 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
     return Pipeline(study_root=root, deriv=deriv, config=config, tasks=tasks, problems=problems)
 
 
+#: modules the local worker processes import once (fork-server preload)
+WORKER_PRELOAD = ["numpy", "pandas", "scipy.signal", "pyarrow.parquet", "juggle_analysis.io", "juggle_analysis.recording",
+                  "juggle_analysis.gaze", "pipelines.stages"]
+
+
 def run_pipeline(pipe: Pipeline, jobs: int | None = None, scheduler=None, retry_failed=False, rehash=False,
-                 progress=True) -> dict:
+                 progress=True, skip=()) -> dict:
     """Run a built pipeline with a local process pool (``jobs``) or a Dask cluster (``scheduler``)."""
+    if skip:
+        unknown = sorted(set(skip) - set(STAGE_ORDER))
+        if unknown:
+            raise ValueError(f"unknown stage(s) {unknown}; stages are {STAGE_ORDER}")
+        dropped = {t.id for t in pipe.tasks if t.stage in skip}
+        keep = [t for t in pipe.tasks if t.id not in dropped]
+        bad = sorted({t.stage for t in keep for d in t.required_deps() if d in dropped})
+        if bad:
+            raise ValueError(f"cannot skip {sorted(set(skip))}: the stage(s) {bad} need them")
+        for t in keep:
+            t.deps = [d for d in t.deps if d not in dropped]
+        pipe.tasks = keep
     runner = pipe.runner(retry_failed=retry_failed, rehash=rehash, progress=progress)
     plan = runner.plan()
     n_remote = sum(1 for st in plan if st.status == "pending" and st.task.remote)
     if scheduler is None and n_remote == 0:
         executor = make_executor(1)
     elif scheduler is None:
-        executor = make_executor(min(jobs or os.cpu_count() or 1, n_remote) if (jobs or 0) != 1 else 1)
+        executor = make_executor(min(jobs or os.cpu_count() or 1, n_remote) if (jobs or 0) != 1 else 1,
+                                 preload=WORKER_PRELOAD)
     else:
         executor = make_executor(scheduler=scheduler)
     try:

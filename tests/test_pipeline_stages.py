@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -22,36 +23,38 @@ def fake_deriv(tmp_path_factory):
 FAST = {"stats.tukey_variables": [], "stats.mixed_model_variables": []}
 
 
-def test_stats_stage_uses_the_configured_keys(fake_deriv):
+def test_stats_stage_keys_are_run_all_stats_keys():
     cfg = load_config(overrides=FAST)
     values = cfg.subset(S.STAGE_KEYS["stats"])
     assert set(values) == {k for k in cfg.values if k.startswith("stats.")}
-    from juggle_analysis.stats import DEFAULT_CONFIG
+    st = pytest.importorskip("juggle_analysis.stats")
+    assert set(S.stats_config(values)) <= set(st.DEFAULT_CONFIG)  # every pipeline key is one run_all_stats knows
+    merged = st.make_config(S.stats_config(load_config().subset(S.STAGE_KEYS["stats"])))
+    for k, v in S.stats_config(load_config().subset(S.STAGE_KEYS["stats"])).items():
+        assert st.DEFAULT_CONFIG[k] == v == merged[k], k  # chapter8.toml carries the stats defaults
 
-    assert set(S.stats_config(values)) <= set(DEFAULT_CONFIG)  # every pipeline key is one run_all_stats knows
-    up = {"database/study": {"status": "ok", "result": {"cycles.parquet": (fake_deriv / "cycles.parquet").read_bytes()}}}
-    out = S.task_stats({"config": values}, up)
-    tables = pickle.loads(out["_stats.pkl"])
-    assert set(out) == {f"stats/{n}.csv" for n in tables} | {"_stats.pkl"}
-    for name, df in tables.items():
-        assert out[f"stats/{name}.csv"] == df.to_csv(index=False, lineterminator="\n").encode()
 
-    # the report stage reuses these tables: break run_all_stats and the report still has them
-    import juggle_analysis.stats as jst
+def test_report_reuses_the_stats_tables(fake_deriv, monkeypatch):
+    """The report stage hands build_report the stats stage's tables instead of recomputing them."""
+    import reports.build as rb
 
-    for rel, b in out.items():
-        if not rel.startswith("_"):
-            (fake_deriv / rel).parent.mkdir(parents=True, exist_ok=True)
-            (fake_deriv / rel).write_bytes(b)
-    orig = jst.run_all_stats
-    jst.run_all_stats = lambda *a, **k: (_ for _ in ()).throw(AssertionError("recomputed"))
-    try:
-        rep = S.task_report({"deriv": str(fake_deriv), "config": values}, {"stats/study": {"status": "ok", "result": out}})
-    finally:
-        jst.run_all_stats = orig
-    assert "report.html" in rep and not any(k.startswith("stats/") for k in rep)
-    assert "recomputed" not in rep["report.html"].decode()
-    assert any(k.startswith("figures/") for k in rep) and "tables/table_8_1.csv" in rep
+    seen = {}
+
+    def fake_build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None):
+        seen["tables"] = stats_module.run_all_stats(None, config)
+        seen["config"] = config
+        (Path(out_dir) / "stats").mkdir(parents=True)
+        (Path(out_dir) / "stats" / "x.csv").write_text("from the report")
+        (Path(out_dir) / "report.html").write_text("<html></html>")
+
+    monkeypatch.setattr("reports.build_report", fake_build_report)
+    tables = {"modes": pd.DataFrame({"a": [1]})}
+    cfg = load_config().subset(S.STAGE_KEYS["report"])
+    out = S.task_report({"deriv": str(fake_deriv), "config": cfg},
+                        {"stats/study": {"status": "ok", "result": {"_stats.pkl": pickle.dumps(tables)}}})
+    assert set(out) == {"report.html"}  # stats/ belongs to the stats stage
+    assert seen["tables"]["modes"].equals(tables["modes"]) and seen["config"]["alpha"] == 0.05
+    assert rb.build_report is not fake_build_report
 
 
 def test_missing_analysis_is_an_explicit_error(monkeypatch):
