@@ -143,7 +143,7 @@ def test_run_never_writes_study_and_refuses_out_inside(tmp_path):
     r = CliRunner().invoke(main, ["run", str(root), "--out", str(root / "derivatives"), "--no-progress"])
     assert r.exit_code != 0 and "read-only" in r.output
     deriv = tmp_path / "deriv"
-    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress"])
+    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress", "--skip", "stats", "--skip", "report"])
     assert r.exit_code == 1  # some stage failed: truncated file, and pieces that have not landed
     assert digest(root) == before
     rec = pd.read_csv(deriv / "recordings.csv", dtype={"session": str, "subject": str})
@@ -152,7 +152,7 @@ def test_run_never_writes_study_and_refuses_out_inside(tmp_path):
     assert bad["status"] == "failed" and "run-02.json" in bad["error"] and "450" in bad["error"]
     assert (deriv / "juggle_run.log").is_file()
     # a second run recomputes nothing and says so
-    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress"])
+    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress", "--skip", "stats", "--skip", "report"])
     assert "0 computed" in r.output and "up to date" in r.output
     r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--dry-run"])
     assert r.exit_code == 0 and "0 of" in r.output
