@@ -68,8 +68,14 @@ TOLERANCES: list[Tol] = [
     Tol("cycle.sq_velocity_p95_pct", "<=", 5.0, "%", _ISSUE5, "mean squared arm velocity, relative"),
     Tol("selection.kept_steady_pct", ">=", 95.0, "%", _ISSUE5, "steady-state truth cycles selected"),
     Tol("selection.selected_nonsteady_pct", "<=", 1.0, "%", _ISSUE5, "selected cycles not steady-state in truth"),
-    Tol("calibration.A_gain_max_rel_pct", "<=", 3.0, "%", _ISSUE4,
-        "max over subject × session × calibration × eye of ‖A_fit − A_true‖_F / ‖A_true‖_F on the 2×2 gain block"),
+    Tol("calibration.A_max_rel_pct", "<=", 3.0, "%", _ISSUE4,
+        "max over subject × session × calibration × eye of ‖A_fit − A_true‖_F / ‖A_true‖_F (2×3, C.17)"),
+    Tol("calibration.mapping_max_deg", "<=", 0.5, "°", _ISSUE4,
+        "max angle between the fitted and true pupil → eye-in-head directions over ±30°"),
+    Tol("gaze_validation.dalpha_mean_max_deg", "<=", 1.0, "°", _ISSUE4,
+        "max over validation recordings × eye of the mean Δ|α| (C.21)"),
+    Tol("gaze_validation.dtheta_mean_abs_max_deg", "<=", 0.5, "°", _ISSUE4,
+        "max over validation recordings × eye of |mean Δθ|"),
 ]
 
 _OPS = {"<=": operator.le, ">=": operator.ge}
@@ -207,22 +213,50 @@ def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
     return obs, notes
 
 
+def _mapping_error_deg(a_fit, a_true, half_range_deg=30.0) -> float:
+    """Max angle (°) between the true and fitted pupil → eye-in-head directions over a ±range grid."""
+    from juggle_analysis import gaze as gz
+
+    g = np.deg2rad(np.linspace(-half_range_deg, half_range_deg, 13))
+    th, ph = np.meshgrid(g, g)
+    p = np.stack([np.cos(th) * np.cos(ph), np.sin(th) * np.cos(ph), -np.sin(ph)], -1).reshape(-1, 3)
+    xy = gz.pupil_from_direction(p, a_true)
+    return float(np.rad2deg(gz.angle_between(gz.eye_in_head_direction(xy, a_fit), p)).max())
+
+
 def compare_calibration(study: Path, deriv: Path) -> tuple[dict, dict]:
-    """Calibration gains A (C.17) against ``truth/subjects.json``."""
+    """Calibration gains A (C.17) against ``truth/subjects.json``; Table C.2 errors of the validation rows."""
     subj = json.loads((Path(study) / "truth" / "subjects.json").read_text())
+    obs, notes = {}, {}
     cal_path = Path(deriv) / "calibration.csv"
+    metrics = ("calibration.A_max_rel_pct", "calibration.mapping_max_deg")
     if not cal_path.is_file():
-        return {"calibration.A_gain_max_rel_pct": (float("nan"), 0)}, {
-            "calibration.A_gain_max_rel_pct": "DERIV/calibration.csv missing"}
-    cal = pd.read_csv(cal_path, dtype={"subject": str, "session": str})
-    rel = []
-    for _, row in cal.iterrows():
-        a_true = np.asarray(subj[f"sub-{row['subject']}"]["eyes"][row["eye"]]["A"], float)
-        a_fit = np.array([[row["a11"], row["a12"], row["a13"]], [row["a21"], row["a22"], row["a23"]]], float)
-        g_t, g_f = a_true[:, :2], a_fit[:, :2]
-        rel.append(100.0 * np.linalg.norm(g_f - g_t) / np.linalg.norm(g_t))
-    rel = np.asarray(rel)
-    return {"calibration.A_gain_max_rel_pct": (float(np.max(rel)) if rel.size else float("nan"), rel.size)}, {}
+        for m in metrics:
+            obs[m], notes[m] = (float("nan"), 0), "DERIV/calibration.csv missing (no calibration fitted)"
+    else:
+        cal = pd.read_csv(cal_path, dtype={"subject": str, "session": str})
+        rel, mapping = [], []
+        for _, row in cal.iterrows():
+            a_true = np.asarray(subj[f"sub-{row['subject']}"]["eyes"][row["eye"]]["A"], float)[:2]
+            a_fit = np.array([[row["a11"], row["a12"], row["a13"]], [row["a21"], row["a22"], row["a23"]]], float)
+            rel.append(100.0 * np.linalg.norm(a_fit - a_true) / np.linalg.norm(a_true))
+            mapping.append(_mapping_error_deg(a_fit, a_true))
+        obs[metrics[0]] = (float(np.max(rel)) if rel else float("nan"), len(rel))
+        obs[metrics[1]] = (float(np.max(mapping)) if mapping else float("nan"), len(mapping))
+    val_path = Path(deriv) / "gaze_validation.csv"
+    vm = ("gaze_validation.dalpha_mean_max_deg", "gaze_validation.dtheta_mean_abs_max_deg")
+    if not val_path.is_file():
+        for m in vm:
+            obs[m], notes[m] = (float("nan"), 0), "DERIV/gaze_validation.csv missing"
+    else:
+        val = pd.read_csv(val_path)
+        if "check" in val:
+            val = val[val["check"] != "end"]
+        da = np.concatenate([val[f"{e}_dalpha_mean_deg"].to_numpy(float) for e in ("left", "right")])
+        dt = np.concatenate([np.abs(val[f"{e}_dtheta_mean_deg"].to_numpy(float)) for e in ("left", "right")])
+        obs[vm[0]] = (float(np.nanmax(da)) if np.isfinite(da).any() else float("nan"), int(np.isfinite(da).sum()))
+        obs[vm[1]] = (float(np.nanmax(dt)) if np.isfinite(dt).any() else float("nan"), int(np.isfinite(dt).sum()))
+    return obs, notes
 
 
 def validate_derivatives(study: str | Path, deriv: str | Path, out_csv: str | Path | None = None) -> pd.DataFrame:

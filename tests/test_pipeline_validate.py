@@ -20,7 +20,7 @@ CYCLE_COLS = ["theta_impact_deg", "r_impact_m", "flight_time_s", "arm_velocity_i
               "energy_midflight_m2s2", "sync_index", "activity_period_pct", "arm_sq_velocity_dps2"]
 
 
-def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.01, seed=0):
+def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.005, seed=0):
     rng = np.random.default_rng(seed)
     study, deriv = tmp_path / "study", tmp_path / "deriv"
     (study / "truth").mkdir(parents=True)
@@ -50,6 +50,14 @@ def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.01, seed=0):
         rows.append({"subject": "01", "session": "1", "run": 1, "eye": eye,
                      **{f"a{i + 1}{j + 1}": a[i, j] for i in range(2) for j in range(3)}})
     pd.DataFrame(rows).to_csv(deriv / "calibration.csv", index=False)
+    dth = 0.9 if gain_err > 0.03 else 0.2
+    pd.DataFrame([{"subject": "01", "session": "1", "position": pos, "pattern": 1, "check": "validation",
+                   "left_dalpha_mean_deg": 0.7, "right_dalpha_mean_deg": 0.5,
+                   "left_dtheta_mean_deg": -dth, "right_dtheta_mean_deg": 0.1} for pos in "ABCD"]
+                 + [{"subject": "01", "session": "1", "position": "A", "pattern": 1, "check": "end",
+                     "left_dalpha_mean_deg": 5.0, "right_dalpha_mean_deg": 5.0,
+                     "left_dtheta_mean_deg": 5.0, "right_dtheta_mean_deg": 5.0}]
+                 ).to_csv(deriv / "gaze_validation.csv", index=False)
     return study, deriv
 
 
@@ -64,7 +72,8 @@ def test_all_pass_on_small_errors_and_cli_exit_zero(tmp_path):
     assert list(table["metric"]) == [t.metric for t in TOLERANCES]
     assert table["pass"].all(), table[~table["pass"]]
     assert result(table, "impacts.timing_median_ms")[0] == pytest.approx(0.5, abs=1e-6)
-    assert result(table, "calibration.A_gain_max_rel_pct")[0] == pytest.approx(1.0, rel=1e-6)
+    assert result(table, "calibration.A_max_rel_pct")[0] == pytest.approx(0.5, rel=1e-6)
+    assert result(table, "gaze_validation.dalpha_mean_max_deg") == (pytest.approx(0.7), True)
     assert (deriv / "validation.csv").is_file()
     r = CliRunner().invoke(main, ["validate", str(study), str(deriv)])
     assert r.exit_code == 0 and "PASS" in r.output and "impacts.recall" in r.output
@@ -86,7 +95,11 @@ def test_planted_faults_fail_the_right_rows(tmp_path):
     assert result(table, "impacts.precision") == (pytest.approx(100 * (n_ss - 2) / (n_ss - 1)), False)
     assert result(table, "impacts.timing_median_ms") == (pytest.approx(1.5, abs=1e-6), False)
     assert result(table, "impacts.arm_attribution")[1] is False
-    assert result(table, "calibration.A_gain_max_rel_pct") == (pytest.approx(5.0, rel=1e-6), False)
+    assert result(table, "calibration.A_max_rel_pct") == (pytest.approx(5.0, rel=1e-6), False)
+    # a 5 % error of every element of A maps to ~2.5° over ±30°: fails the 0.5° mapping tolerance
+    obs, ok = result(table, "calibration.mapping_max_deg")
+    assert 2.0 < obs < 3.0 and not ok
+    assert result(table, "gaze_validation.dtheta_mean_abs_max_deg") == (pytest.approx(0.9), False)
     assert result(table, "selection.selected_nonsteady_pct")[0] == pytest.approx(100 / (n_ss - 2 + 1))
     assert result(table, "impact.theta_p95_deg")[1] is True
     r = CliRunner().invoke(main, ["validate", str(study), str(deriv)])
