@@ -131,7 +131,23 @@ def _setup_logging(deriv: Path, name: str, verbose: bool) -> Path:
 @click.option("-v", "--verbose", is_flag=True, help="Also log to the terminal.")
 def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehash, skip, no_progress, show_config,
         verbose):
-    """Run the whole analysis of STUDY into DERIV (cached; SPEC §6)."""
+    """Run the whole analysis of STUDY into DERIV (cached; SPEC §6).
+
+    \b
+    Every stage's result is cached under DERIV/cache, keyed by the bytes of its
+    input files, the configuration values it uses and the code version: a re-run
+    recomputes only what changed (--dry-run says what and why). STUDY is never
+    written to. A failed recording is listed in DERIV/recordings.csv and the run
+    goes on; the exit status is 1 when anything failed. Log: DERIV/juggle_run.log.
+
+    \b
+    Scaling out on Dask (the workers need this package importable and STUDY
+    readable at the same path, e.g. a shared file system; they send their
+    results back, only this process writes DERIV):
+      dask scheduler                      # prints tcp://HOST:8786
+      dask worker tcp://HOST:8786 --nworkers 4 --nthreads 1
+      juggle run STUDY --out DERIV --scheduler tcp://HOST:8786
+    """
     from . import config as C
     from .stages import build_pipeline, run_pipeline
 
@@ -174,6 +190,11 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
                                progress=not no_progress, skip=skip)
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
+    except KeyboardInterrupt:
+        log.warning("interrupted")
+        click.echo("\njuggle run: interrupted. Finished tasks are cached; run the same command again to resume.",
+                   err=True)
+        sys.exit(130)
     wall = time.perf_counter() - t0
     click.echo(pipe.format_summary(summary, wall, logfile))
     if summary["failed"] or summary.get("problems"):

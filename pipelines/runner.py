@@ -747,9 +747,10 @@ def _check_rel(rel: str):
 
 
 class _Progress:
-    """tqdm bars on stderr: per stage, done / failed / left, current stage."""
+    """tqdm bar on stderr over the tasks to compute; the postfix shows the recordings done / failed /
+    left and the stage currently running."""
 
-    def __init__(self, runner: Runner, enabled: bool = True):
+    def __init__(self, runner: Runner, enabled: bool = True, unit_stage: str = "recording"):
         self.enabled = enabled
         self.bar = None
         if not enabled:
@@ -757,11 +758,11 @@ class _Progress:
         from tqdm.auto import tqdm
 
         todo = [s for s in runner.states.values() if s.status == "pending"]
-        self.total = len(todo)
-        self.failed = 0
-        self.done = 0
-        self.bar = tqdm(total=self.total, file=sys.stderr, unit="task", dynamic_ncols=True,
-                        desc="juggle run", disable=self.total == 0, leave=True)
+        self.unit_stage = unit_stage
+        self.rec_total = sum(1 for s in todo if s.task.stage == unit_stage)
+        self.rec_ok = self.rec_failed = 0
+        self.bar = tqdm(total=len(todo), file=sys.stderr, unit="task", dynamic_ncols=True,
+                        desc="juggle run", disable=not todo, leave=True)
         self.cur = ""
 
     def stage(self, name):
@@ -770,17 +771,18 @@ class _Progress:
             self._post()
 
     def _post(self):
-        self.bar.set_postfix_str(f"stage={self.cur} done={self.done} failed={self.failed} "
-                                 f"left={self.total - self.done - self.failed}", refresh=False)
+        left = self.rec_total - self.rec_ok - self.rec_failed
+        self.bar.set_postfix_str(f"recordings {self.rec_ok} done, {self.rec_failed} failed, {left} left "
+                                 f"| stage {self.cur}", refresh=True)
 
     def update(self, st):
         if self.bar is None:
             return
-        if st.status == "failed":
-            self.failed += 1
-        else:
-            self.done += 1
-        self.cur = st.task.stage
+        if st.task.stage == self.unit_stage:
+            if st.status == "failed":
+                self.rec_failed += 1
+            else:
+                self.rec_ok += 1
         self._post()
         self.bar.update(1)
 
