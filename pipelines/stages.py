@@ -233,7 +233,7 @@ def task_calibration(spec: dict, upstream: dict):
                                 "y_px": (pl if eye == "left" else pr)[:, 1], "target_h": ec.target_h,
                                 "target_v": ec.target_v, "fitted_h": ec.fitted_h, "fitted_v": ec.fitted_v,
                                 "used": np.asarray(ec.used, bool)}))
-    files = {"calibration.pkl": pickle.dumps(cal, protocol=5), "calibration_rows.parquet": _parquet(rows),
+    files = {"calibration.pkl": pickle.dumps(_strip_samples(cal), protocol=5), "calibration_rows.parquet": _parquet(rows),
              "fig_c_4.parquet": _parquet(pd.concat(c4, ignore_index=True))}
     # its own Table C.2 row: the A/P1 cell for the beginning calibration (evaluated with itself)
     if spec.get("check"):
@@ -244,6 +244,14 @@ def task_calibration(spec: dict, upstream: dict):
         files["validation_row.parquet"] = _parquet(row)
         files["head_angles.parquet"] = _parquet(_head_angles(gdf, prep, rec))
     return files, {"n_used": {e: int(c.n_used) for e, c in cal.eyes.items()}}
+
+
+def _strip_samples(cal):
+    """The calibration without its per-sample arrays (kept in fig_c_4 data): what the recordings need is
+    A, the hold matrix M and the eye-centre settings; this keeps the payload sent with every block small."""
+    eyes = {e: replace(c, used=np.zeros(0, bool), target_h=None, target_v=None, fitted_h=None, fitted_v=None)
+            for e, c in cal.eyes.items()}
+    return replace(cal, eyes=eyes)
 
 
 def _head_angles(gdf, prep, rec) -> pd.DataFrame:
