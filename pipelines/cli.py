@@ -149,7 +149,7 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
       juggle run STUDY --out DERIV --scheduler tcp://HOST:8786
     """
     from . import config as C
-    from .stages import build_pipeline, run_pipeline
+    from .stages import build_pipeline, run_pipeline, skip_stages
 
     try:
         cfg = C.load_config(config_file)
@@ -175,6 +175,10 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
         log.exception("cannot build the pipeline")
         raise click.ClickException(f"{exc}") from None
     if dry_run:
+        try:
+            skip_stages(pipe, skip)
+        except ValueError as exc:
+            raise click.ClickException(str(exc)) from None
         runner = pipe.runner(retry_failed=retry_failed, rehash=rehash, progress=False)
         plan = runner.plan()
         todo = [st for st in plan if st.status != "cached"]

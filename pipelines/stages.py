@@ -670,6 +670,24 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
     return Pipeline(study_root=root, deriv=deriv, config=config, tasks=tasks, problems=problems)
 
 
+def skip_stages(pipe: Pipeline, skip) -> Pipeline:
+    """Leave the tasks of the ``skip`` stages out of the graph (only stages nothing requires)."""
+    if not skip:
+        return pipe
+    unknown = sorted(set(skip) - set(STAGE_ORDER))
+    if unknown:
+        raise ValueError(f"unknown stage(s) {unknown}; stages are {STAGE_ORDER}")
+    dropped = {t.id for t in pipe.tasks if t.stage in skip}
+    keep = [t for t in pipe.tasks if t.id not in dropped]
+    bad = sorted({t.stage for t in keep for d in t.required_deps() if d in dropped})
+    if bad:
+        raise ValueError(f"cannot skip {sorted(set(skip))}: the stage(s) {bad} need them")
+    for t in keep:
+        t.deps = [d for d in t.deps if d not in dropped]
+    pipe.tasks = keep
+    return pipe
+
+
 #: modules the local worker processes import once (fork-server preload)
 WORKER_PRELOAD = ["numpy", "pandas", "scipy.signal", "pyarrow.parquet", "juggle_analysis.io", "juggle_analysis.recording",
                   "juggle_analysis.gaze", "pipelines.stages"]
@@ -678,18 +696,7 @@ WORKER_PRELOAD = ["numpy", "pandas", "scipy.signal", "pyarrow.parquet", "juggle_
 def run_pipeline(pipe: Pipeline, jobs: int | None = None, scheduler=None, retry_failed=False, rehash=False,
                  progress=True, skip=()) -> dict:
     """Run a built pipeline with a local process pool (``jobs``) or a Dask cluster (``scheduler``)."""
-    if skip:
-        unknown = sorted(set(skip) - set(STAGE_ORDER))
-        if unknown:
-            raise ValueError(f"unknown stage(s) {unknown}; stages are {STAGE_ORDER}")
-        dropped = {t.id for t in pipe.tasks if t.stage in skip}
-        keep = [t for t in pipe.tasks if t.id not in dropped]
-        bad = sorted({t.stage for t in keep for d in t.required_deps() if d in dropped})
-        if bad:
-            raise ValueError(f"cannot skip {sorted(set(skip))}: the stage(s) {bad} need them")
-        for t in keep:
-            t.deps = [d for d in t.deps if d not in dropped]
-        pipe.tasks = keep
+    skip_stages(pipe, skip)
     runner = pipe.runner(retry_failed=retry_failed, rehash=rehash, progress=progress)
     plan = runner.plan()
     n_remote = sum(1 for st in plan if st.status == "pending" and st.task.remote)

@@ -68,8 +68,10 @@ TOLERANCES: list[Tol] = [
     Tol("cycle.sq_velocity_p95_pct", "<=", 5.0, "%", _ISSUE5, "mean squared arm velocity, relative"),
     Tol("selection.kept_steady_pct", ">=", 95.0, "%", _ISSUE5, "steady-state truth cycles selected"),
     Tol("selection.selected_nonsteady_pct", "<=", 1.0, "%", _ISSUE5, "selected cycles not steady-state in truth"),
-    Tol("calibration.A_max_rel_pct", "<=", 3.0, "%", _ISSUE4,
-        "max over subject × session × calibration × eye of ‖A_fit − A_true‖_F / ‖A_true‖_F (2×3, C.17)"),
+    Tol("calibration.A_gain_max_rel_pct", "<=", 3.0, "%", _ISSUE4,
+        "max over subject × session × calibration × eye of ‖G_fit − G_true‖_F / ‖G_true‖_F, G = the 2×2 gain "
+        "block of A (C.17); the offsets a13, a23 absorb the planted eye-centre displacement, so they are "
+        "judged by the mapping check below"),
     Tol("calibration.mapping_max_deg", "<=", 0.5, "°", _ISSUE4,
         "max angle between the fitted and true pupil → eye-in-head directions over ±30°"),
     Tol("gaze_validation.dalpha_mean_max_deg", "<=", 1.0, "°", _ISSUE4,
@@ -229,7 +231,7 @@ def compare_calibration(study: Path, deriv: Path) -> tuple[dict, dict]:
     subj = json.loads((Path(study) / "truth" / "subjects.json").read_text())
     obs, notes = {}, {}
     cal_path = Path(deriv) / "calibration.csv"
-    metrics = ("calibration.A_max_rel_pct", "calibration.mapping_max_deg")
+    metrics = ("calibration.A_gain_max_rel_pct", "calibration.mapping_max_deg")
     if not cal_path.is_file():
         for m in metrics:
             obs[m], notes[m] = (float("nan"), 0), "DERIV/calibration.csv missing (no calibration fitted)"
@@ -239,7 +241,8 @@ def compare_calibration(study: Path, deriv: Path) -> tuple[dict, dict]:
         for _, row in cal.iterrows():
             a_true = np.asarray(subj[f"sub-{row['subject']}"]["eyes"][row["eye"]]["A"], float)[:2]
             a_fit = np.array([[row["a11"], row["a12"], row["a13"]], [row["a21"], row["a22"], row["a23"]]], float)
-            rel.append(100.0 * np.linalg.norm(a_fit - a_true) / np.linalg.norm(a_true))
+            g_fit, g_true = a_fit[:, :2], a_true[:, :2]
+            rel.append(100.0 * np.linalg.norm(g_fit - g_true) / np.linalg.norm(g_true))
             mapping.append(_mapping_error_deg(a_fit, a_true))
         obs[metrics[0]] = (float(np.max(rel)) if rel else float("nan"), len(rel))
         obs[metrics[1]] = (float(np.max(mapping)) if mapping else float("nan"), len(mapping))
@@ -266,10 +269,13 @@ def validate_derivatives(study: str | Path, deriv: str | Path, out_csv: str | Pa
     study, deriv = Path(study), Path(deriv)
     if not (study / "truth").is_dir():
         raise FileNotFoundError(f"{study}: no truth/ folder — validation needs a synthetic study")
-    for f in ("cycles.parquet",):
-        if not (deriv / f).is_file():
-            raise FileNotFoundError(f"{deriv}: no {f} — run `juggle run` first")
-    obs, notes = compare_impacts_and_cycles(study, deriv)
+    if not (deriv / "recordings.csv").is_file():
+        raise FileNotFoundError(f"{deriv}: no recordings.csv — run `juggle run` first")
+    if (deriv / "cycles.parquet").is_file():
+        obs, notes = compare_impacts_and_cycles(study, deriv)
+    else:  # every impact/cycle check fails with the reason
+        obs, notes = {}, {t.metric: "DERIV/cycles.parquet missing (no juggling recording analysed)"
+                          for t in TOLERANCES if t.source == _ISSUE5}
     o2, n2 = compare_calibration(study, deriv)
     obs.update(o2)
     notes.update(n2)

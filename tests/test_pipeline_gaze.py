@@ -45,7 +45,8 @@ def add_calibration_recordings(root, seed=5, duration_s=8.0):
         truth[f"sub-{subject}"]["eyes"] = {e: {"A": p["eyes"][e]["A"]} for e in ("left", "right")}
         ses = root / f"sub-{subject}" / f"ses-{session}"
         for acq, pat, run, purpose, minutes in CALIBS:
-            res, tgt = he.simulate_calibration(p, rng, position=acq, pattern=pat, duration_s=duration_s,
+            res, tgt = he.simulate_calibration(p, rng, position=acq, pattern=pat,
+                                               duration_s=20.0 if purpose == "calibration" else duration_s,
                                                hold_s=2.0 if purpose == "calibration" else 0.0, tilt_deg=tilt,
                                                anthropometry=anth)
             heads = res.markers_with_dropouts()
@@ -107,7 +108,7 @@ def test_calibration_and_validation_stages(gaze_study, gaze_deriv, tmp_path):
     assert sorted(c5["pattern"].unique()) == [1, 2, 3]
     # planted gains recovered within the issue-4 tolerances
     table = validate_derivatives(gaze_study, deriv).set_index("metric")
-    for m in ("calibration.A_max_rel_pct", "calibration.mapping_max_deg", "gaze_validation.dalpha_mean_max_deg"):
+    for m in ("calibration.A_gain_max_rel_pct", "calibration.mapping_max_deg", "gaze_validation.dalpha_mean_max_deg"):
         assert table.loc[m, "n"] > 0 and table.loc[m, "pass"], (m, table.loc[m, "observed"])
     # changing a gaze key recomputes the gaze stages and the blocks, not the session context
     cfg = tmp_path / "g.toml"

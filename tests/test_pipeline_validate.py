@@ -25,6 +25,7 @@ def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.005, seed=0):
     study, deriv = tmp_path / "study", tmp_path / "deriv"
     (study / "truth").mkdir(parents=True)
     deriv.mkdir()
+    (deriv / "recordings.csv").write_text("subject,session,run,task,stem,status,error\n")
     json.dump({"sub-01": {"eyes": {e: {"A": a} for e, a in A_TRUE.items()}}}, open(study / "truth" / "subjects.json", "w"))
     t = 0.4 * np.arange(n) + 1.0 + rng.normal(0, 0.01, n)
     truth = pd.DataFrame({
@@ -72,7 +73,7 @@ def test_all_pass_on_small_errors_and_cli_exit_zero(tmp_path):
     assert list(table["metric"]) == [t.metric for t in TOLERANCES]
     assert table["pass"].all(), table[~table["pass"]]
     assert result(table, "impacts.timing_median_ms")[0] == pytest.approx(0.5, abs=1e-6)
-    assert result(table, "calibration.A_max_rel_pct")[0] == pytest.approx(0.5, rel=1e-6)
+    assert result(table, "calibration.A_gain_max_rel_pct")[0] == pytest.approx(0.5, rel=1e-6)
     assert result(table, "gaze_validation.dalpha_mean_max_deg") == (pytest.approx(0.7), True)
     assert (deriv / "validation.csv").is_file()
     r = CliRunner().invoke(main, ["validate", str(study), str(deriv)])
@@ -95,7 +96,7 @@ def test_planted_faults_fail_the_right_rows(tmp_path):
     assert result(table, "impacts.precision") == (pytest.approx(100 * (n_ss - 2) / (n_ss - 1)), False)
     assert result(table, "impacts.timing_median_ms") == (pytest.approx(1.5, abs=1e-6), False)
     assert result(table, "impacts.arm_attribution")[1] is False
-    assert result(table, "calibration.A_max_rel_pct") == (pytest.approx(5.0, rel=1e-6), False)
+    assert result(table, "calibration.A_gain_max_rel_pct") == (pytest.approx(5.0, rel=1e-6), False)
     # a 5 % error of every element of A maps to ~2.5° over ±30°: fails the 0.5° mapping tolerance
     obs, ok = result(table, "calibration.mapping_max_deg")
     assert 2.0 < obs < 3.0 and not ok
