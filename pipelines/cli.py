@@ -192,7 +192,7 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
     try:
         summary = run_pipeline(pipe, jobs=jobs, scheduler=scheduler, retry_failed=retry_failed, rehash=rehash,
                                progress=not no_progress, skip=skip)
-    except ValueError as exc:
+    except (ValueError, RuntimeError) as exc:
         raise click.ClickException(str(exc)) from None
     except KeyboardInterrupt:
         log.warning("interrupted")

@@ -388,14 +388,27 @@ class DaskExecutor:
 
     name = "dask"
 
-    def __init__(self, address):
+    def __init__(self, address, check_code: Iterable[str] = ()):
         from distributed import Client
 
         self._own = True
         if isinstance(address, Client):
             self.client, self._own = address, False
         else:
-            self.client = Client(address)
+            try:
+                self.client = Client(address, timeout="20s")
+            except OSError as exc:
+                raise RuntimeError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+        check_code = sorted(set(check_code))
+        if check_code:
+            mine = code_version(check_code)
+            theirs = self.client.run(code_version, check_code)
+            bad = {w: v for w, v in theirs.items() if v != mine}
+            if bad:
+                self.close()
+                raise RuntimeError(f"Dask worker(s) {sorted(bad)} run other code than this process "
+                                   f"({check_code}: {mine} here, {sorted(set(bad.values()))} there); "
+                                   "their results would not be identical: restart them from this checkout")
         info = self.client.scheduler_info()
         workers = info.get("workers", {})
         self.n_workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()) or len(workers) or 1)
@@ -436,10 +449,11 @@ class DaskExecutor:
             self.client.close()
 
 
-def make_executor(jobs: int | None = None, scheduler=None, preload: Iterable[str] = ()):
+def make_executor(jobs: int | None = None, scheduler=None, preload: Iterable[str] = (),
+                  check_code: Iterable[str] = ()):
     """``scheduler`` (address/Client) → Dask; ``jobs == 1`` → serial; else a local process pool."""
     if scheduler is not None:
-        return DaskExecutor(scheduler)
+        return DaskExecutor(scheduler, check_code=check_code)
     if jobs == 1:
         return SerialExecutor()
     return LocalProcessExecutor(jobs, preload=preload)
@@ -631,17 +645,33 @@ class Runner:
                 raise RuntimeError(f"refusing to write {path}: inside the read-only study {p}")
 
     def publish(self, st: TaskState):
-        """Copy a published task's files into DERIV when absent or different."""
+        """Copy a published task's files into DERIV when absent or different; remove the files it
+        published before and no longer produces (``cache/<stage>/<unit>/published.json``)."""
         if not st.task.publish or self._final_status(st) != "ok":
             return
+        record = self._entry_dir(st.task) / "published.json"
+        try:
+            before = set(json.loads(record.read_text()))
+        except (OSError, ValueError):
+            before = set()
+        now = []
         for rel, data in sorted(self.load_result(st.task.id).items()):
             if rel.startswith("_"):
                 continue  # internal to the cache (e.g. pickled tables), never published
+            now.append(rel)
             target = self.deriv / rel
             self._check_not_protected(target)
             if target.is_file() and target.stat().st_size == len(data) and target.read_bytes() == data:
                 continue
             atomic_write_bytes(target, data)
+        for rel in sorted(before - set(now)):
+            stale = self.deriv / rel
+            if stale.is_file():
+                self._check_not_protected(stale)
+                stale.unlink()
+                log.info("removed stale output %s (no longer produced by %s)", rel, st.task.id)
+        if set(now) != before:
+            atomic_write_text(record, json.dumps(now))
 
     # ---------------------------------------------------------------- run
     def run(self, executor=None, on_event: Callable | None = None) -> dict:

@@ -706,7 +706,7 @@ def run_pipeline(pipe: Pipeline, jobs: int | None = None, scheduler=None, retry_
         executor = make_executor(min(jobs or os.cpu_count() or 1, n_remote) if (jobs or 0) != 1 else 1,
                                  preload=WORKER_PRELOAD)
     else:
-        executor = make_executor(scheduler=scheduler)
+        executor = make_executor(scheduler=scheduler, check_code=["juggle_analysis", "pipelines.stages"])
     try:
         summary = runner.run(executor)
     finally:

@@ -98,7 +98,7 @@ def test_local_processes_and_dask_give_identical_outputs(study, tmp_path):
     finally:
         ex.close()
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None) as cl:
-        ex = DaskExecutor(cl.scheduler_address)
+        ex = DaskExecutor(cl.scheduler_address, check_code=["juggle_analysis", "pipelines.stages"])
         try:
             s2 = runner_for(study, tmp_path / "dask").run(ex)
         finally:

@@ -282,3 +282,15 @@ def test_study_never_written_and_checksums_unchanged(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in root.rglob("*")} == mtimes
     with pytest.raises(ValueError, match="read-only"):
         Runner(toy_tasks(root, CFG), root / "derivatives", protect=[root])
+
+
+def toy_publish(spec, upstream):
+    return {f"out/{name}.txt": name.encode() for name in spec["names"]}
+
+
+def test_published_files_follow_the_result(tmp_path):
+    deriv = tmp_path / "d"
+    for names in (["a", "b"], ["a"], ["a", "c"]):
+        Runner([Task("pub", "study", toy_publish, spec={"names": names}, publish=True)], deriv,
+               progress=False).run()
+        assert sorted(p.name for p in (deriv / "out").iterdir()) == [f"{n}.txt" for n in names]
