@@ -170,3 +170,43 @@ def test_donders_torsion_puts_orientation_on_surface():
     got, rms = donders.fit_donders(q)
     np.testing.assert_allclose([got[k] for k in donders.COEFF_NAMES], [c[k] for k in donders.COEFF_NAMES],
                                atol=1e-9)
+
+
+def test_compute_gaze_fast_path_equals_general_functions():
+    """compute_gaze's component arithmetic reproduces the step-by-step Appendix C functions."""
+    n = 300
+    tilt = 12.5
+    G = geo.table_to_ground_matrix(tilt)
+    true = np.column_stack([RNG.uniform(-0.6, 0.6, n), RNG.uniform(-0.4, 0.4, n), RNG.uniform(-0.3, 0.3, n)])
+    off = Rotation.from_euler("ZYX", np.deg2rad([3.0, -2.0, 4.0])).as_matrix()
+    R = Rotation.from_euler("ZYX", true).as_matrix() @ off
+    ga, gb, gc = markers(R, RNG.normal([-0.4, 0, 0.5], 0.01, (n, 3)))
+    ta, tb, tc = (x @ G for x in (ga, gb, gc))
+    A = {"left": np.array([[0.0076, 0.0006, -0.0005], [-0.0002, 0.0089, -0.0013]]),
+         "right": np.array([[0.0081, -0.0004, 0.0003], [0.0003, 0.0085, 0.0009]])}
+    xy = {e: RNG.uniform(-40, 40, (n, 2)) for e in A}
+    ok = {e: RNG.uniform(size=n) > 0.1 for e in A}
+    anth = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    cal = {"eyes": {e: {"A": A[e]} for e in A}, "hold": off}
+    g = geo.compute_gaze(ta, tb, tc, xy["left"], xy["right"], ok["left"], ok["right"], cal, tilt, anth)
+    th, ph, ps = geo.head_fick_angles(ga, gb, gc, hold=off)
+    np.testing.assert_allclose(g[["head_theta_deg", "head_phi_deg", "head_psi_deg"]].to_numpy(),
+                               np.rad2deg(np.column_stack([th, ph, ps])), atol=1e-9)
+    np.testing.assert_allclose(np.rad2deg(np.column_stack([th, ph, ps])), np.rad2deg(true), atol=1e-9)
+    el, er = geo.eye_centres(ga, gb, gc, hold=off, anthropometry=anth)
+    Rc = geo.corrected_head_rotation(ga, gb, gc, off)
+    for eye, e in (("left", el), ("right", er)):
+        np.testing.assert_allclose(g[[f"{eye}_ex", f"{eye}_ey", f"{eye}_ez"]].to_numpy(), e @ G, atol=1e-12)
+        pg = geo.line_of_sight(Rc, geo.eye_in_head_direction(xy[eye], A[eye]))
+        pg[~ok[eye]] = np.nan
+        np.testing.assert_allclose(g[[f"{eye}_gx", f"{eye}_gy", f"{eye}_gz"]].to_numpy(), pg, atol=1e-12)
+        tg, pp = geo.direction_fick_angles(pg)
+        np.testing.assert_allclose(g[f"{eye}_theta_deg"], np.rad2deg(tg), atol=1e-9)
+        np.testing.assert_allclose(g[f"{eye}_phi_deg"], np.rad2deg(pp), atol=1e-9)
+    both = ok["left"] & ok["right"]
+    v = geo.vergence_point(el, g[["left_gx", "left_gy", "left_gz"]].to_numpy(), er,
+                           g[["right_gx", "right_gy", "right_gz"]].to_numpy())
+    ahead = both & (np.sum((v - el) * g[["left_gx", "left_gy", "left_gz"]].to_numpy(), 1) > 0) & \
+        (np.sum((v - er) * g[["right_gx", "right_gy", "right_gz"]].to_numpy(), 1) > 0)
+    np.testing.assert_allclose(g.loc[ahead, ["verg_x", "verg_y", "verg_z"]].to_numpy(), (v @ G)[ahead], atol=1e-9)
+    assert (g["eyes_closed"] == ~(ok["left"] | ok["right"])).all()

@@ -363,32 +363,83 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
         if t.shape != (n, 3):
             raise ValueError(f"{name} must have shape (N, 3) = ({n}, 3), got {t.shape}")
     a_l, a_r, hold, override = _calib_parts(calibration)
+    hold = np.eye(3) if hold is None else _arr(hold)
     Mtg = table_to_ground_matrix(tilt_deg)
-    ga, gb, gc = ta @ Mtg.T, tb @ Mtg.T, tc @ Mtg.T
-    R = corrected_head_rotation(ga, gb, gc, hold)
-    th, ph, ps = fick_angles_from_matrix(R)
-    el, er = eye_centres(ga, gb, gc, hold=hold, anthropometry=anthropometry, override=override)
+    # Column arithmetic on (N,) component arrays: the same equations as the general
+    # functions above (tested equal), written for speed on long recordings.
+    P = [t @ Mtg.T for t in (ta, tb, tc)]
+    ga, gb, gc = ([x[:, 0], x[:, 1], x[:, 2]] for x in P)
+    dot = lambda u, v: u[0] * v[0] + u[1] * v[1] + u[2] * v[2]             # noqa: E731
+    cross = lambda u, v: [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],  # noqa: E731
+                          u[0] * v[1] - u[1] * v[0]]
+    sub = lambda u, v: [u[0] - v[0], u[1] - v[1], u[2] - v[2]]                # noqa: E731
+
+    def nrm(u):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            k = 1.0 / np.sqrt(dot(u, u))
+        return [u[0] * k, u[1] * k, u[2] * k]
+
+    h1 = nrm(cross(sub(gc, ga), sub(gb, ga)))                               # C.3
+    f = sub(gc, gb)
+    fh = dot(f, h1)
+    f = nrm([f[j] - fh * h1[j] for j in range(3)])                          # F = unit(T_c − T_b)
+    h3 = cross(h1, f)
+    cols = (h1, f, h3)                                                      # R_h = [H1, F, H1×F]
+    # corrected orientation R_c = R_h Mᵀ: column j = Σ_k R_h[:, k] M[j, k]
+    rc = [[sum(cols[k][r] * hold[j, k] for k in range(3)) for r in range(3)] for j in range(3)]
+    R = np.empty((n, 3, 3))
+    for j in range(3):
+        for r in range(3):
+            R[:, r, j] = rc[j][r]
+    th = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    ph = -np.arcsin(np.clip(R[:, 2, 0], -1.0, 1.0))
+    ps = np.arctan2(R[:, 2, 1], R[:, 2, 2])
+    bary = [(ga[j] + gb[j] + gc[j]) / 3.0 for j in range(3)]
+
+    def in_corrected(v):                                # R_c @ v for per-sample local v
+        return [rc[0][r] * v[0] + rc[1][r] * v[1] + rc[2][r] * v[2] for r in range(3)]
+
+    if override is not None:
+        loc = {e: [np.full(n, float(x)) for x in _arr(override[e])] for e in ("left", "right")}
+    else:
+        if anthropometry is None:
+            raise ValueError("anthropometry (eye_back_m, eye_lateral_m) is required")
+        back, lat = float(anthropometry["eye_back_m"]), float(anthropometry["eye_lateral_m"])
+        loc = {}
+        for e, t, sgn in (("left", gc, 1.0), ("right", gb, -1.0)):
+            d = sub(t, bary)
+            # (2B + T')/3 − back·H1 ± lat·F with T' − B = R_c R_hᵀ (T − B)   (C.18, C.19, C.32)
+            lc = [dot(cols[k], d) / 3.0 for k in range(3)]
+            loc[e] = [lc[0] - back, lc[1] + sgn * lat, lc[2]]
+    eye_c = {e: np.column_stack([bary[r] + v for r, v in enumerate(in_corrected(loc[e]))])
+             for e in ("left", "right")}
+    el, er = eye_c["left"], eye_c["right"]
 
     out = {"head_theta_deg": np.rad2deg(th), "head_phi_deg": np.rad2deg(ph),
            "head_psi_deg": np.rad2deg(ps)}
     los = {}
     valid = {}
-    for eye, xy, ok, A, e in (("left", pupil_left_xy, valid_left, a_l, el),
-                              ("right", pupil_right_xy, valid_right, a_r, er)):
+    for eye, xy, ok, A in (("left", pupil_left_xy, valid_left, a_l), ("right", pupil_right_xy, valid_right, a_r)):
         xy = _arr(xy)
         if xy.shape != (n, 2):
             raise ValueError(f"pupil_{eye}_xy must have shape ({n}, 2), got {xy.shape}")
         ok = np.asarray(ok, dtype=bool)
         if ok.shape != (n,):
             raise ValueError(f"valid_{eye} must have shape ({n},), got {ok.shape}")
-        p = eye_in_head_direction(xy, A)
-        p[~ok] = np.nan
-        eih_t, eih_p = direction_fick_angles(p)
-        pg = line_of_sight(R, p)
+        A = _arr(A)
+        if A.shape not in ((2, 3), (3, 3)):
+            raise ValueError(f"A must be 2x3 (or 3x3), got shape {A.shape}")
+        h = A[0, 0] * xy[:, 0] + A[0, 1] * xy[:, 1] + A[0, 2]              # C.1, C.2, C.27
+        v = A[1, 0] * xy[:, 0] + A[1, 1] * xy[:, 1] + A[1, 2]
+        with np.errstate(invalid="ignore"):
+            p1 = np.sqrt(1.0 - h * h - v * v)
+        p1 = np.where(ok, p1, np.nan)
+        out[f"{eye}_eih_theta_deg"] = np.rad2deg(np.arctan2(h, p1))
+        out[f"{eye}_eih_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(v, -1, 1))) + 0 * p1
+        pg = np.column_stack(in_corrected([p1, h, v]))                      # C.8
         valid[eye] = np.isfinite(pg).all(axis=1)
+        pg[~valid[eye]] = np.nan
         los[eye] = pg
-        out[f"{eye}_eih_theta_deg"] = np.rad2deg(eih_t)
-        out[f"{eye}_eih_phi_deg"] = np.rad2deg(eih_p)
         out[f"{eye}_valid"] = valid[eye]
 
     # combined line of sight
@@ -407,16 +458,20 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
     for eye, e in (("left", el), ("right", er), ("cyc", ec)):
         et = e @ Mtg
         pt = los[eye] @ Mtg
-        t_, p_ = direction_fick_angles(los[eye])
+        g = los[eye]
         out[f"{eye}_ex"], out[f"{eye}_ey"], out[f"{eye}_ez"] = et[:, 0], et[:, 1], et[:, 2]
-        out[f"{eye}_gx"], out[f"{eye}_gy"], out[f"{eye}_gz"] = los[eye][:, 0], los[eye][:, 1], los[eye][:, 2]
+        out[f"{eye}_gx"], out[f"{eye}_gy"], out[f"{eye}_gz"] = g[:, 0], g[:, 1], g[:, 2]
         out[f"{eye}_tx"], out[f"{eye}_ty"], out[f"{eye}_tz"] = pt[:, 0], pt[:, 1], pt[:, 2]
-        out[f"{eye}_theta_deg"] = np.rad2deg(t_)
-        out[f"{eye}_phi_deg"] = np.rad2deg(p_)
+        out[f"{eye}_theta_deg"] = np.rad2deg(np.arctan2(g[:, 1], g[:, 0]))     # C.12
+        out[f"{eye}_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(g[:, 2], -1, 1)))  # C.13
     vt = vp @ Mtg
     out["verg_x"], out["verg_y"], out["verg_z"] = vt[:, 0], vt[:, 1], vt[:, 2]
-    hit = table_intersection(ec @ Mtg, los["cyc"] @ Mtg)
-    out["table_x"], out["table_y"] = hit[:, 0], hit[:, 1]
-    out["gaze_table_theta_deg"] = np.rad2deg(np.arctan2(-hit[:, 0], hit[:, 1]))
+    o, d = out, los["cyc"] @ Mtg
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = -o["cyc_ez"] / d[:, 2]
+    s = np.where(s > 0, s, np.nan)
+    out["table_x"] = o["cyc_ex"] + s * d[:, 0]
+    out["table_y"] = o["cyc_ey"] + s * d[:, 1]
+    out["gaze_table_theta_deg"] = np.rad2deg(np.arctan2(-out["table_x"], out["table_y"]))
     out["eyes_closed"] = ~(np.asarray(valid_left, bool) | np.asarray(valid_right, bool))
     return pd.DataFrame(out)
