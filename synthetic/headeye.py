@@ -33,6 +33,11 @@ Interface for the study generator (branch ``synth``)
     torsion) at position A (1.3 m from the target), B/C (0.5 m right/left) or
     D (0.5 m closer).  ``target_xyz_table`` (3,) is the fixation-target marker.
 
+``calibration_schedule(calibrations_per_session=3, validation_protocol=True, hold_s=3.0,
+                       duration_s=20.0) -> list of dict``
+    Which calibration/validation recordings a session holds and when (design.md
+    names: run, position = acq, pattern, purpose, after_block, hold_s).
+
 ``HeadEyeResult`` fields (N samples): ``time_s``; ``head_a``, ``head_b``,
 ``head_c`` (N, 3) helmet markers, table frame, m, NOISE-FREE and complete;
 ``marker_visible`` (N, 3) bool (LED drop-outs at eccentric head orientations:
@@ -81,7 +86,8 @@ from juggle_analysis.gaze import geometry as geo
 from juggle_analysis.gaze.donders import COEFF_NAMES, donders_torsion
 
 __all__ = ["DEFAULTS", "DONDERS_TABLE1", "HeadEyeResult", "draw_headeye_subject", "simulate_headeye",
-           "simulate_calibration", "calibration_layout", "PATTERN_NAMES"]
+           "simulate_calibration", "calibration_layout", "calibration_schedule", "period_one_puck",
+           "PATTERN_NAMES"]
 
 # seed 004, Table 1: data set → (h0, 2h1, 2h2, h11, h22, 2h12)
 DONDERS_TABLE1 = {
@@ -661,3 +667,32 @@ def period_one_puck(tempo_s, duration_s, rate_hz=200.0, r_m=0.58, tilt_deg=12.5,
         xyz[m, 0] = sgn * x0 * (1 - 2 * s / tempo_s)
         xyz[m, 1] = y0 + vy * s - 0.5 * g * s * s
     return t, xyz, imps[imps <= t[-1]]
+
+
+def calibration_schedule(calibrations_per_session=3, validation_protocol=True, hold_s=3.0, duration_s=20.0):
+    """The session's calibration/validation recordings (design.md naming), in recording order.
+
+    Calibrations: pattern 1 at A after a primary hold, ``run`` 1…N at the
+    beginning, (middle,) end of the session (``after_block``: 0 = before the first
+    block, 3 = between blocks 3 and 4 of 6, 6 = after the last; for N ≠ 3 spread
+    evenly).  With ``validation_protocol``, right after the first calibration:
+    patterns 1–3 at positions A–D except A/1 (``run`` 1, no hold, purpose
+    "validation"); the A/1 cell of Table C.2 is the first calibration itself.
+    Each entry: dict(purpose, position, pattern, run, after_block, hold_s, duration_s).
+    """
+    n = int(calibrations_per_session)
+    if n < 1:
+        raise ValueError("calibrations_per_session must be at least 1")
+    after = [0] if n == 1 else [int(round(6 * i / (n - 1))) for i in range(n)]
+    out = []
+    for i, b in enumerate(after):
+        out.append(dict(purpose="calibration", position="A", pattern=1, run=i + 1, after_block=b,
+                        hold_s=float(hold_s), duration_s=float(duration_s)))
+        if i == 0 and validation_protocol:
+            for pos in "ABCD":
+                for pat in (1, 2, 3):
+                    if (pos, pat) == ("A", 1):
+                        continue
+                    out.append(dict(purpose="validation", position=pos, pattern=pat, run=1, after_block=0,
+                                    hold_s=0.0, duration_s=float(duration_s)))
+    return out

@@ -130,6 +130,14 @@ def test_validation_realistic_noise_and_tables():
         # Table C.1/C.2 SDs are 0.24–3.5°: ours are of that order (above the 0.1° tracker noise)
         assert ((sd > 0.1) & (sd < 2.0)).all()
         assert (t2[(f"Δθ_{eye}", "mean")].abs() < 0.5).all()
+    # the thesis's final row: the end-of-session calibration recording checked with the first fit
+    end = rows.query("position == 'A' and pattern == 1").assign(check="end")
+    t2e = gz.table_c2(pd.concat([rows, end], ignore_index=True))
+    assert len(t2e) == 13 and t2e.index[-1] == ("A", "P1 (end)")
+    # Fig. C.4 data
+    res0, _, *_ = recording(p, np.random.default_rng(91))
+    fc4 = gz.calibration_samples(cal, res0.pupil_left_xy, res0.pupil_right_xy)
+    assert list(fc4.columns) == ["eye", "x_px", "y_px", "target_h", "target_v", "fitted_h", "fitted_v", "used"]
     # the thesis's columns
     top = list(dict.fromkeys(c[0] for c in t2.columns))
     assert top == ["θ_h", "φ_h", "ψ_h", "Δθ_left", "Δφ_left", "Δ|α|_left", "Δθ_right", "Δφ_right",

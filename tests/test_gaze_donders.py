@@ -72,3 +72,17 @@ def test_fit_donders_rejects_bad_input():
         gz.fit_donders(np.zeros((10, 3)))
     with pytest.raises(ValueError):
         gz.fit_donders(np.full((10, 4), np.nan))
+
+
+def test_fit_donders_by_group():
+    import pandas as pd
+    c = dict(zip(gz.COEFF_NAMES, he.DONDERS_TABLE1[3]))
+    rng = np.random.default_rng(1)
+    th, ph = rng.uniform(-0.5, 0.5, 400), rng.uniform(-0.4, 0.4, 400)
+    ps = gz.donders_torsion(th, ph, c)
+    df = pd.DataFrame({"subject": "01", "session": np.repeat(["1", "2"], 200), "head_theta_deg": np.rad2deg(th),
+                       "head_phi_deg": np.rad2deg(ph), "head_psi_deg": np.rad2deg(ps)})
+    out = gz.fit_donders_by_group(df)
+    assert list(out["session"]) == ["1", "2"] and (out["n"] == 200).all()
+    np.testing.assert_allclose(out[list(gz.COEFF_NAMES)].to_numpy(), np.tile(he.DONDERS_TABLE1[3], (2, 1)), atol=1e-8)
+    assert (out["rms"] < 1e-10).all()

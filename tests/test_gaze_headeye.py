@@ -105,3 +105,14 @@ def test_vergence_on_the_target():
     ec = 0.5 * (res.eye_left_table + res.eye_right_table) @ G.T
     # the vergence distance is the eye–puck distance
     np.testing.assert_allclose(np.linalg.norm(v - ec, axis=1), np.linalg.norm(puck @ G.T - ec, axis=1), rtol=1e-6)
+
+
+def test_calibration_schedule_follows_design():
+    s = he.calibration_schedule(3, True)
+    cal = [r for r in s if r["purpose"] == "calibration"]
+    val = [r for r in s if r["purpose"] == "validation"]
+    assert [(r["run"], r["after_block"]) for r in cal] == [(1, 0), (2, 3), (3, 6)]
+    assert all(r["position"] == "A" and r["pattern"] == 1 and r["hold_s"] > 0 for r in cal)
+    assert len(val) == 11 and ("A", 1) not in {(r["position"], r["pattern"]) for r in val}
+    assert s.index(val[0]) == 1                    # right after the beginning calibration
+    assert len(he.calibration_schedule(3, False)) == 3

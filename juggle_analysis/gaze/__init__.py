@@ -7,9 +7,10 @@ geometry     table_to_ground_matrix, table_to_ground, ground_to_table, fick_rota
              corrected_head_rotation, eye_centres, eye_in_head_direction, pupil_from_direction,
              line_of_sight, vergence_point, table_intersection, angle_between, compute_gaze
 calibration  fit_calibration, CalibrationResult, EyeCalibration, calibration_for_time,
-             calibration_drift, calibration_rows
+             calibration_drift, calibration_rows, calibration_samples (Fig. C.4 data)
 validation   validate_gaze, gaze_errors, table_c1, table_c2
-donders      donders_quaternions, fit_donders, donders_torsion, donders_residuals
+donders      donders_quaternions, fit_donders, fit_donders_by_group, donders_torsion,
+             donders_residuals
 metrics      flight_gaze_metrics, gaze_puck_angle
 """
 
@@ -20,10 +21,10 @@ from .geometry import (angle_between, compute_gaze, corrected_head_rotation, cor
                        pupil_from_direction, table_intersection, table_to_ground,
                        table_to_ground_matrix, unit, vergence_point)
 from .calibration import (CalibrationResult, EyeCalibration, calibration_drift, calibration_for_time,
-                          calibration_rows, fit_calibration, target_in_head)
+                          calibration_rows, calibration_samples, fit_calibration, target_in_head)
 from .validation import gaze_errors, table_c1, table_c2, validate_gaze
 from .donders import (COEFF_NAMES, donders_quaternions, donders_residuals, donders_table,
-                      donders_torsion, fit_donders)
+                      donders_torsion, fit_donders, fit_donders_by_group)
 from .metrics import angular_velocity, flight_gaze_metrics, gaze_puck_angle
 
 __all__ = [n for n in dir() if not n.startswith("_")]

@@ -319,3 +319,17 @@ def calibration_drift(calibrations, labels=None, half_range_deg=20.0) -> pd.Data
                              mean_drift_deg=float(np.nanmean(d)), max_drift_deg=float(np.nanmax(d)),
                              hold_change_deg=float(dM)))
     return pd.DataFrame(rows)
+
+
+def calibration_samples(result: CalibrationResult, pupil_left_xy, pupil_right_xy) -> pd.DataFrame:
+    """Fig. C.4 data (design.md ``examples/fig_c_4.parquet``): per eye and sample
+    ``eye, x_px, y_px, target_h, target_v, fitted_h, fitted_v, used`` with
+    h = sinθ cosφ and v = −sinφ (C.17)."""
+    parts = []
+    for eye, xy in (("left", pupil_left_xy), ("right", pupil_right_xy)):
+        c = result.eyes[eye]
+        xy = np.asarray(xy, float)
+        parts.append(pd.DataFrame({"eye": eye, "x_px": xy[:, 0], "y_px": xy[:, 1], "target_h": c.target_h,
+                                   "target_v": c.target_v, "fitted_h": c.fitted_h, "fitted_v": c.fitted_v,
+                                   "used": c.used}))
+    return pd.concat(parts, ignore_index=True)

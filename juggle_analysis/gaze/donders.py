@@ -126,3 +126,28 @@ def donders_table(rows) -> pd.DataFrame:
         d.update(r["coeffs"])
         out.append(d)
     return pd.DataFrame(out)
+
+
+def fit_donders_by_group(head_angles: pd.DataFrame, by=("subject", "session")) -> pd.DataFrame:
+    """Donders' surface per group (default subject × session) from head Fick angles.
+
+    ``head_angles`` has the ``by`` columns and ``head_theta_deg``, ``head_phi_deg``,
+    ``head_psi_deg`` (e.g. compute_gaze output of a session's juggling and
+    calibration pattern 1–2 recordings; pattern 3's deliberate torsion is off the
+    surface and should be left out).  One row per group: the six coefficients,
+    ``rms`` and ``n``.
+    """
+    rows = []
+    for key, g in head_angles.groupby(list(by), sort=True):
+        q = donders_quaternions(*np.deg2rad(g[["head_theta_deg", "head_phi_deg", "head_psi_deg"]].to_numpy().T))
+        ok = np.isfinite(q).all(axis=1)
+        r = dict(zip(by, key if isinstance(key, tuple) else (key,)))
+        if ok.sum() >= 6:
+            coeffs, rms = fit_donders(q)
+            r.update(coeffs)
+            r.update(rms=rms, n=int(ok.sum()))
+        else:
+            r.update({k: np.nan for k in COEFF_NAMES})
+            r.update(rms=np.nan, n=int(ok.sum()))
+        rows.append(r)
+    return pd.DataFrame(rows)

@@ -88,29 +88,40 @@ def flight_gaze_metrics(time_s, gaze_df: pd.DataFrame, puck_xyz_table, impact_ti
     sacc = np.rad2deg(np.linalg.norm(wg - wt, axis=1)) > saccade_dps
     sacc = _dilate(sacc, int(round(0.02 / dt)))
     closed = gaze_df["eyes_closed"].to_numpy(bool)
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("time_s must be strictly increasing")
+    fin = np.isfinite(ang)
+    wok = np.isfinite(wg).all(axis=1) & np.isfinite(wt).all(axis=1) & ~sacc
+    dotp = np.where(wok, np.sum(wg * wt, axis=1), 0.0)
+    tt = np.where(wok, np.sum(wt * wt, axis=1), 0.0)
+    # cumulative sums give every flight's sums in O(1)
+    c_n_fin = np.concatenate([[0], np.cumsum(fin)])
+    c_lt = np.concatenate([[0], np.cumsum(fin & (np.where(fin, ang, np.inf) < threshold_deg))])
+    c_closed = np.concatenate([[0], np.cumsum(closed)])
+    c_ok = np.concatenate([[0], np.cumsum(wok)])
+    c_dot = np.concatenate([[0], np.cumsum(dotp)])
+    c_tt = np.concatenate([[0], np.cumsum(tt)])
     rows = []
     for k in range(1, imp.size):
         t0, t1 = imp[k - 1], imp[k]
-        m = (t >= t0) & (t < t1)
-        nm = int(m.sum())
+        i0, i1 = np.searchsorted(t, [t0, t1], side="left")            # samples t0 <= t < t1
+        nm = int(i1 - i0)
         r = dict(impact_index=k, flight_start_s=t0, flight_end_s=t1,
                  gaze_error_lt5_frac=np.nan, pursuit_gain_mid=np.nan, eyes_closed_frac=np.nan)
-        if nm == 0:
-            rows.append(r)
-            continue
-        a = ang[m]
-        va = np.isfinite(a)
-        if va.sum() >= 0.5 * nm:
-            r["gaze_error_lt5_frac"] = float(np.mean(a[va] < threshold_deg))
-        r["eyes_closed_frac"] = float(np.mean(closed[m]))
-        tm = 0.5 * (t0 + t1)
-        half = 0.5 * mid_fraction * (t1 - t0)
-        w = (t >= tm - half) & (t <= tm + half)
-        ok = w & np.isfinite(wg).all(axis=1) & np.isfinite(wt).all(axis=1) & ~sacc
-        if ok.sum() >= 0.5 * w.sum() and w.sum() > 0:
-            den = np.sum(wt[ok] * wt[ok])
-            if den > 0:
-                r["pursuit_gain_mid"] = float(np.sum(wg[ok] * wt[ok]) / den)
+        if nm > 0:
+            nf = c_n_fin[i1] - c_n_fin[i0]
+            if nf >= 0.5 * nm:
+                r["gaze_error_lt5_frac"] = float((c_lt[i1] - c_lt[i0]) / nf)
+            r["eyes_closed_frac"] = float((c_closed[i1] - c_closed[i0]) / nm)
+            tm = 0.5 * (t0 + t1)
+            half = 0.5 * mid_fraction * (t1 - t0)
+            j0 = np.searchsorted(t, tm - half, side="left")
+            j1 = np.searchsorted(t, tm + half, side="right")          # tm − half <= t <= tm + half
+            nw = int(j1 - j0)
+            nok = c_ok[j1] - c_ok[j0]
+            den = c_tt[j1] - c_tt[j0]
+            if nw > 0 and nok >= 0.5 * nw and den > 0:
+                r["pursuit_gain_mid"] = float((c_dot[j1] - c_dot[j0]) / den)
         rows.append(r)
     return pd.DataFrame(rows).set_index("impact_index") if rows else pd.DataFrame(
         columns=["flight_start_s", "flight_end_s", "gaze_error_lt5_frac", "pursuit_gain_mid",
