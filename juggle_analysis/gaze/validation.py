@@ -22,8 +22,8 @@ __all__ = ["validate_gaze", "gaze_errors", "table_c1", "table_c2"]
 
 
 def gaze_errors(gaze_df: pd.DataFrame, target, tilt_deg, rate_hz, *, blink_margin_s=0.05,
-                exclude_saccades=True, saccade_velocity_dps=20.0, saccade_margin_s=0.02,
-                derivative_window_s=0.03) -> pd.DataFrame:
+                exclude_saccades=True, saccade_velocity_dps=15.0, saccade_margin_s=0.02,
+                derivative_window_s=0.045) -> pd.DataFrame:
     """Per-sample errors of both eyes against the target (table frame, m).
 
     Columns: ``{eye}_dtheta_deg``, ``{eye}_dphi_deg``, ``{eye}_dalpha_deg`` and
