@@ -106,7 +106,7 @@ DEFAULTS = {
                "led_tilt_deg": 25.0, "led_cone_deg": [64.0, 72.0],
                "neck_pivot_head_m": [-0.17, 0.0, -0.12]},
     "eyes": {"gain_x": [0.0070, 0.0092], "gain_y": [0.0075, 0.0095], "camera_roll_sd_deg": 3.0,
-             "shear_sd": 0.0003, "offset_sd": 0.0008, "centre_offset_sd_m": 0.003},
+             "shear_sd": 0.0003, "offset_sd": 0.0008, "centre_offset_sd_m": 0.002},
     "tracker": {"noise_deg": [0.11, 0.09], "range_deg": 40.0},
     "a_offset_drift_per_h": 0.0015,        # SD of the per-hour drift of a13, a23 (≈0.1°/h)
     "donders": {"torsion_sd_deg": 0.6, "torsion_tau_s": 0.4, "coeff_jitter": 0.0},
