@@ -110,9 +110,9 @@ DEFAULTS = {
     "tracker": {"noise_deg": [0.11, 0.09], "range_deg": 40.0},
     "a_offset_drift_per_h": 0.0015,        # SD of the per-hour drift of a13, a23 (≈0.1°/h)
     "donders": {"torsion_sd_deg": 0.6, "torsion_tau_s": 0.4, "coeff_jitter": 0.0},
-    "pursuit": {"gain": [0.84, 0.95], "lag_s": [0.07, 0.11], "prediction": [0.5, 0.8], "anticipation": [0.3, 0.6],
+    "pursuit": {"gain": [0.84, 0.95], "lag_s": [0.07, 0.11], "prediction": [0.5, 0.8], "anticipation": [0.4, 0.7],
                 "position_gain_per_s": [0.0, 0.5],
-                "saccade_threshold_deg": [1.5, 2.5], "saccade_latency_s": [0.09, 0.14],
+                "saccade_threshold_deg": [1.5, 2.5], "saccade_latency_s": [0.08, 0.13],
                 "refractory_s": 0.05, "landing_sd_frac": 0.08, "max_accel_dps2": 400.0},
     "head": {"yaw_gain": [0.25, 0.45], "pitch_gain": [0.45, 0.65], "tau_s": [0.25, 0.45],
              "no_vision_gain_factor": 0.3, "wander_sd_deg": 1.0, "wander_tau_s": 2.0,
