@@ -321,6 +321,18 @@ def _calib_parts(calibration):
             calibration.hold, getattr(calibration, "eye_centre_override", None))
 
 
+def _nan_quiet(fn):
+    """Run ``fn`` with NaN/inf floating-point warnings off (NaN in, NaN out by design)."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return fn(*args, **kwargs)
+    return wrapper
+
+
+@_nan_quiet
 def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_right,
                  calibration, tilt_deg, anthropometry):
     """Per-sample gaze of one recording (thesis C.2.1 "Summary of the procedure").
@@ -387,20 +399,16 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
     cols = (h1, f, h3)                                                      # R_h = [H1, F, H1×F]
     # corrected orientation R_c = R_h Mᵀ: column j = Σ_k R_h[:, k] M[j, k]
     rc = [[sum(cols[k][r] * hold[j, k] for k in range(3)) for r in range(3)] for j in range(3)]
-    R = np.empty((n, 3, 3))
-    for j in range(3):
-        for r in range(3):
-            R[:, r, j] = rc[j][r]
-    th = np.arctan2(R[:, 1, 0], R[:, 0, 0])
-    ph = -np.arcsin(np.clip(R[:, 2, 0], -1.0, 1.0))
-    ps = np.arctan2(R[:, 2, 1], R[:, 2, 2])
+    th = np.arctan2(rc[0][1], rc[0][0])                                     # C.4 (corrected)
+    ph = -np.arcsin(np.clip(rc[0][2], -1.0, 1.0))                           # C.5
+    ps = np.arctan2(rc[1][2], rc[2][2])                                     # C.7
     bary = [(ga[j] + gb[j] + gc[j]) / 3.0 for j in range(3)]
 
     def in_corrected(v):                                # R_c @ v for per-sample local v
         return [rc[0][r] * v[0] + rc[1][r] * v[1] + rc[2][r] * v[2] for r in range(3)]
 
     if override is not None:
-        loc = {e: [np.full(n, float(x)) for x in _arr(override[e])] for e in ("left", "right")}
+        loc = {e: [float(x) for x in _arr(override[e])] for e in ("left", "right")}
     else:
         if anthropometry is None:
             raise ValueError("anthropometry (eye_back_m, eye_lateral_m) is required")
@@ -411,67 +419,87 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
             # (2B + T')/3 − back·H1 ± lat·F with T' − B = R_c R_hᵀ (T − B)   (C.18, C.19, C.32)
             lc = [dot(cols[k], d) / 3.0 for k in range(3)]
             loc[e] = [lc[0] - back, lc[1] + sgn * lat, lc[2]]
-    eye_c = {e: np.column_stack([bary[r] + v for r, v in enumerate(in_corrected(loc[e]))])
-             for e in ("left", "right")}
-    el, er = eye_c["left"], eye_c["right"]
+    eye = {e: [bary[r] + v for r, v in enumerate(in_corrected(loc[e]))] for e in ("left", "right")}
 
     out = {"head_theta_deg": np.rad2deg(th), "head_phi_deg": np.rad2deg(ph),
            "head_psi_deg": np.rad2deg(ps)}
     los = {}
     valid = {}
-    for eye, xy, ok, A in (("left", pupil_left_xy, valid_left, a_l), ("right", pupil_right_xy, valid_right, a_r)):
+    for e, xy, ok, A in (("left", pupil_left_xy, valid_left, a_l), ("right", pupil_right_xy, valid_right, a_r)):
         xy = _arr(xy)
         if xy.shape != (n, 2):
-            raise ValueError(f"pupil_{eye}_xy must have shape ({n}, 2), got {xy.shape}")
+            raise ValueError(f"pupil_{e}_xy must have shape ({n}, 2), got {xy.shape}")
         ok = np.asarray(ok, dtype=bool)
         if ok.shape != (n,):
-            raise ValueError(f"valid_{eye} must have shape ({n},), got {ok.shape}")
+            raise ValueError(f"valid_{e} must have shape ({n},), got {ok.shape}")
         A = _arr(A)
         if A.shape not in ((2, 3), (3, 3)):
             raise ValueError(f"A must be 2x3 (or 3x3), got shape {A.shape}")
-        h = A[0, 0] * xy[:, 0] + A[0, 1] * xy[:, 1] + A[0, 2]              # C.1, C.2, C.27
-        v = A[1, 0] * xy[:, 0] + A[1, 1] * xy[:, 1] + A[1, 2]
+        x, y = xy[:, 0], xy[:, 1]
+        h = A[0, 0] * x + A[0, 1] * y + A[0, 2]                            # C.1, C.2, C.27
+        v = A[1, 0] * x + A[1, 1] * y + A[1, 2]
         with np.errstate(invalid="ignore"):
             p1 = np.sqrt(1.0 - h * h - v * v)
-        p1 = np.where(ok, p1, np.nan)
-        out[f"{eye}_eih_theta_deg"] = np.rad2deg(np.arctan2(h, p1))
-        out[f"{eye}_eih_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(v, -1, 1))) + 0 * p1
-        pg = np.column_stack(in_corrected([p1, h, v]))                      # C.8
-        valid[eye] = np.isfinite(pg).all(axis=1)
-        pg[~valid[eye]] = np.nan
-        los[eye] = pg
-        out[f"{eye}_valid"] = valid[eye]
+        p1[~ok] = np.nan
+        h = h + 0.0 * p1                                                    # NaN where p1 is NaN
+        v = v + 0.0 * p1
+        out[f"{e}_eih_theta_deg"] = np.rad2deg(np.arctan2(h, p1))
+        out[f"{e}_eih_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(v, -1, 1)))
+        pg = in_corrected([p1, h, v])                                       # C.8
+        fin = np.isfinite(pg[0]) & np.isfinite(pg[1]) & np.isfinite(pg[2])
+        pg = [np.where(fin, q, np.nan) for q in pg]
+        valid[e] = fin
+        los[e] = pg
+        out[f"{e}_valid"] = fin
 
-    # combined line of sight
-    ec = 0.5 * (el + er)
-    vp = vergence_point(el, los["left"], er, los["right"])
-    ahead = (np.sum((vp - el) * los["left"], axis=1) > 0) & (np.sum((vp - er) * los["right"], axis=1) > 0)
-    pc = unit(vp - ec)
-    pl = np.where(valid["left"][:, None], los["left"], 0.0)
-    pr = np.where(valid["right"][:, None], los["right"], 0.0)
-    fallback = unit(pl + pr)
-    use_v = ahead & np.isfinite(pc).all(axis=1)
-    pc = np.where(use_v[:, None], pc, fallback)
-    vp = np.where(ahead[:, None], vp, np.nan)
-    los["cyc"] = pc
-
-    for eye, e in (("left", el), ("right", er), ("cyc", ec)):
-        et = e @ Mtg
-        pt = los[eye] @ Mtg
-        g = los[eye]
-        out[f"{eye}_ex"], out[f"{eye}_ey"], out[f"{eye}_ez"] = et[:, 0], et[:, 1], et[:, 2]
-        out[f"{eye}_gx"], out[f"{eye}_gy"], out[f"{eye}_gz"] = g[:, 0], g[:, 1], g[:, 2]
-        out[f"{eye}_tx"], out[f"{eye}_ty"], out[f"{eye}_tz"] = pt[:, 0], pt[:, 1], pt[:, 2]
-        out[f"{eye}_theta_deg"] = np.rad2deg(np.arctan2(g[:, 1], g[:, 0]))     # C.12
-        out[f"{eye}_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(g[:, 2], -1, 1)))  # C.13
-    vt = vp @ Mtg
-    out["verg_x"], out["verg_y"], out["verg_z"] = vt[:, 0], vt[:, 1], vt[:, 2]
-    o, d = out, los["cyc"] @ Mtg
+    # vergence point (C.9–C.11) and the combined line of sight
+    el, er, pl, pr = eye["left"], eye["right"], los["left"], los["right"]
+    cr = cross(pl, pr)
+    n2 = dot(cr, cr)
+    dd = sub(er, el)
     with np.errstate(invalid="ignore", divide="ignore"):
-        s = -o["cyc_ez"] / d[:, 2]
+        s_l = dot(cross(dd, pr), cr) / n2
+        s_r = dot(cross(dd, pl), cr) / n2
+    par = ~(n2 >= 1e-12)
+    s_l[par] = np.nan
+    s_r[par] = np.nan
+    vp = [0.5 * (el[j] + pl[j] * s_l + er[j] + pr[j] * s_r) for j in range(3)]
+    ahead = (dot(sub(vp, el), pl) > 0) & (dot(sub(vp, er), pr) > 0)
+    ec = [0.5 * (el[j] + er[j]) for j in range(3)]
+    pc = nrm(sub(vp, ec))
+    vl, vr = valid["left"], valid["right"]
+    fb = nrm([np.where(vl, pl[j], 0.0) + np.where(vr, pr[j], 0.0) for j in range(3)])
+    use_v = ahead & np.isfinite(pc[0])
+    pc = [np.where(use_v, pc[j], fb[j]) for j in range(3)]
+    vp = [np.where(ahead, vp[j], np.nan) for j in range(3)]
+    los["cyc"] = pc
+    eye["cyc"] = ec
+
+    T = Mtg.T          # G → table: v_t = Mᵀ v_G
+
+    def to_table(u):
+        return [T[r, 0] * u[0] + T[r, 1] * u[1] + T[r, 2] * u[2] for r in range(3)]
+
+    for e in ("left", "right", "cyc"):
+        et, g = to_table(eye[e]), los[e]
+        pt = to_table(g)
+        out[f"{e}_ex"], out[f"{e}_ey"], out[f"{e}_ez"] = et
+        out[f"{e}_gx"], out[f"{e}_gy"], out[f"{e}_gz"] = g
+        out[f"{e}_tx"], out[f"{e}_ty"], out[f"{e}_tz"] = pt
+        out[f"{e}_theta_deg"] = np.rad2deg(np.arctan2(g[1], g[0]))                 # C.12
+        out[f"{e}_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(g[2], -1, 1)))         # C.13
+    out["verg_x"], out["verg_y"], out["verg_z"] = to_table(vp)
+    o, d = out, [out["cyc_tx"], out["cyc_ty"], out["cyc_tz"]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = -o["cyc_ez"] / d[2]
     s = np.where(s > 0, s, np.nan)
-    out["table_x"] = o["cyc_ex"] + s * d[:, 0]
-    out["table_y"] = o["cyc_ey"] + s * d[:, 1]
+    out["table_x"] = o["cyc_ex"] + s * d[0]
+    out["table_y"] = o["cyc_ey"] + s * d[1]
     out["gaze_table_theta_deg"] = np.rad2deg(np.arctan2(-out["table_x"], out["table_y"]))
     out["eyes_closed"] = ~(np.asarray(valid_left, bool) | np.asarray(valid_right, bool))
-    return pd.DataFrame(out)
+    order = (["head_theta_deg", "head_phi_deg", "head_psi_deg"]
+             + [f"{e}_{k}" for e in ("left", "right") for k in ("eih_theta_deg", "eih_phi_deg", "valid")]
+             + [f"{e}_{k}" for e in ("left", "right", "cyc")
+                for k in ("ex", "ey", "ez", "gx", "gy", "gz", "tx", "ty", "tz", "theta_deg", "phi_deg")]
+             + ["verg_x", "verg_y", "verg_z", "table_x", "table_y", "gaze_table_theta_deg", "eyes_closed"])
+    return pd.DataFrame({k: out[k] for k in order})
