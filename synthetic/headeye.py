@@ -49,6 +49,20 @@ WITH tracker noise, NaN where invalid; ``valid_left``, ``valid_right``;
 ``truth_gaze_table()`` gives the SPEC/design ``truth/<stem>_gaze.tsv`` rows.
 Optotrak noise and the lab-frame transform are the caller's (synth) job.
 
+``noise=False`` switches off the sensor and fixation noise (tracker noise,
+fixational drift and square-wave jerks, saccade landing errors, head wander,
+sway and torsional scatter); blinks, LED drop-outs, the helmet offset and the
+eye-centre displacements stay.  ``period_one_puck(tempo_s, duration_s, ...)`` is
+an ideal period-one puck for tests and demos (not the generator's physics).
+
+Frames and places: the ground frame G shares the table-frame origin.  While
+juggling the cyclopean eye stands at ``stance_ground_m`` (default 0.45 m behind
+and 0.55 m above the pivots); calibration stands A–D and the target come from
+``calibration_layout`` (target at eye height, A 1.3 m away, B/C 0.5 m to the
+right/left, D 0.5 m closer).  The head frame is the one the subject adopts in
+the primary-position hold (``hold_posture_sd_deg`` = 0 by default; a non-zero
+value rotates the reference, which the gains A then absorb to first order).
+
 ``clock_s`` is the session clock (s since the session's first calibration):
 it drives the slow drift of the tracker offsets a13, a23 (helmet slippage),
 so the beginning/middle/end calibrations differ slightly.  The planted ``A``
@@ -63,10 +77,13 @@ direction — the oculocentric division of labour of seed 003: the eye does the
 fast tracking).  Torsion puts the head on the subject's Donders surface
 (seed 004 eq. 8, solved for ψ in the Fick/Tait–Bryan parametrisation, eq. 9–10)
 plus a small slow scatter; pattern 3 adds a deliberate ±30° torsion.
-Eyes: smooth pursuit with gain and latency on the cyclopean direction to the
-target, catch-up saccades (main sequence, minimum-jerk profile) when the
-retinal error exceeds a threshold, vergence on the target distance.  During
-calibration fixation: conjugate drift (Ornstein–Uhlenbeck) and micro-saccades.
+Eyes: smooth pursuit with gain, latency, partial prediction along the flight
+and anticipation of the reversal at the impacts (the subject makes them) on the
+cyclopean direction to the target; catch-up saccades (main sequence,
+minimum-jerk profile) when the retinal error seen one saccadic latency earlier
+exceeds a threshold; vergence on the target distance.  During calibration
+fixation: conjugate drift (Ornstein–Uhlenbeck, a few arc-minutes) and
+square-wave jerks (0.6–1.5° away from the target and back).
 Sensors: pupil pixels = inverse of C.1–C.2 with the subject's A, tracker
 noise ~0.1° (Clarke et al.: 0.11° h, 0.09° v), detection range ±40°, blinks
 invalid; helmet markers rotated by the helmet offset; LEDs visible only within
