@@ -21,7 +21,8 @@ Interface for the study generator (branch ``synth``)
 ``simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, tilt_deg,
                    anthropometry, *, stance_xyz_ground=None, noise=True, clock_s=0.0) -> HeadEyeResult``
     A juggling recording: the eyes pursue ``target_xyz_table`` (N, 3) (the
-    puck, table frame, m); the head follows it slowly.  ``eyes_open``: True
+    puck, table frame, m; NaN rows — puck lost — are bridged linearly); the
+    head follows it slowly.  ``eyes_open``: True
     (vision block: blinks are added), False (eyes closed, with occasional
     openings) or an (N,) bool array used as is.
 
@@ -603,9 +604,17 @@ def simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, t
     if n < 2:
         raise ValueError("need at least 2 samples")
     dt = float(np.median(np.diff(t)))
-    tgt_g = geo.table_to_ground(np.asarray(target_xyz_table, float), tilt_deg)
-    if tgt_g.shape != (n, 3) or not np.isfinite(tgt_g).all():
-        raise ValueError("target_xyz_table must be (N, 3) and finite")
+    tgt = np.array(target_xyz_table, dtype=float)
+    if tgt.shape != (n, 3):
+        raise ValueError(f"target_xyz_table must have shape ({n}, 3), got {tgt.shape}")
+    good = np.isfinite(tgt).all(axis=1)
+    if not good.any():
+        raise ValueError("target_xyz_table has no finite sample")
+    if not good.all():          # puck not on the table (lost, relaunch): the gaze goes via the gap
+        idx = np.arange(n)
+        for j in range(3):
+            tgt[:, j] = np.interp(idx, idx[good], tgt[good, j])
+    tgt_g = geo.table_to_ground(tgt, tilt_deg)
     stance = np.asarray(stance_xyz_ground if stance_xyz_ground is not None else p["stance_ground_m"], float)
 
     # eyes open / blinks
