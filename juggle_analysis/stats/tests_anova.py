@@ -445,27 +445,27 @@ def _wald(b: np.ndarray, V: np.ndarray, L: np.ndarray) -> tuple[float, int, floa
 
 def mixed_model_rows(data: pd.DataFrame, dv: str, factors: list[str], subject: str,
                      vision: str | None = None, vision_levels: list[str] | None = None) -> list[dict]:
-    """Linear mixed model ``dv ~ C(f1) * C(f2)`` with a random intercept per subject
-    (statsmodels MixedLM, REML).  One row per model term: Wald χ² test of the
-    term's fixed-effect coefficients (treatment coding; df = their number).
-    When ``vision`` is one of the factors, one row per level of the other factor
-    with the simple effect without - with (estimate, z test).  Extra columns:
-    estimate, se, converged, subject_var, resid_var.
+    """Linear mixed model ``dv ~ C(f1, Sum) * C(f2, Sum)`` with a random intercept per subject
+    (statsmodels MixedLM, REML).
+
+    One row per model term: Wald χ² test of the term's coefficients (sum-to-zero
+    coding, so main effects are averaged over the other factor, like a Type III
+    ANOVA; df = number of coefficients).  When ``vision`` is a factor, one row
+    per level of the other factor with the simple effect ``without - with``
+    (difference of the two fitted cell means; estimate, se, z test).  Extra
+    columns: estimate, se, converged, subject_var, resid_var, n_subjects.
     """
+    import patsy
+
     d = data[[dv, subject] + factors].dropna().copy()
+    order = {}
     for f in factors:
-        d[f] = d[f].astype(str) if f != vision else d[f]
-    rhs = " * ".join(f"C({f})" for f in factors)
-    ref_terms = {}
-    if vision is not None and vision in factors and vision_levels:
-        rhs = rhs.replace(f"C({vision})", f"C({vision}, Treatment('{vision_levels[0]}'))")
-        ref_terms[vision] = f"C({vision}, Treatment('{vision_levels[0]}'))"
-    other = [f for f in factors if f != vision]
-    if other:
-        # numeric order of tempo levels for the reference level
-        lv = sorted(d[other[0]].unique(), key=lambda x: float(x) if str(x).lstrip("-").replace(".", "", 1).isdigit() else str(x))
-        rhs = rhs.replace(f"C({other[0]})", f"C({other[0]}, Treatment('{lv[0]}'))")
-    model = smf.mixedlm(f"{dv} ~ {rhs}", data=d, groups=d[subject])
+        lv = list(vision_levels) if f == vision and vision_levels else sorted(d[f].unique())
+        lv = [x for x in lv if x in set(d[f])]
+        order[f] = lv
+        d[f] = pd.Categorical(d[f].to_numpy(), categories=lv)
+    rhs = " * ".join(f"C({f}, Sum)" for f in factors)
+    model = smf.mixedlm(f"{dv} ~ {rhs}", data=d, groups=d[subject].to_numpy())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fit = model.fit(reml=True, method=["lbfgs", "powell"])
@@ -476,39 +476,34 @@ def mixed_model_rows(data: pd.DataFrame, dv: str, factors: list[str], subject: s
     rows = []
     n, nsub = len(d), d[subject].nunique()
     common = dict(converged=bool(fit.converged), subject_var=float(fit.cov_re.iloc[0, 0]),
-                  resid_var=float(fit.scale))
+                  resid_var=float(fit.scale), n_subjects=nsub)
     for term, sl in info.term_name_slices.items():
         if term == "Intercept":
             continue
         L = np.zeros((sl.stop - sl.start, len(b)))
         L[np.arange(sl.stop - sl.start), np.arange(sl.start, sl.stop)] = 1.0
         W, df, p = _wald(b, V, L)
-        eff = term
-        for f in factors:
-            eff = eff.replace(ref_terms.get(f, "\0"), f)
-        eff = re.sub(r"C\((\w+)(?:, Treatment\('[^']*'\))?\)", r"\1", eff).replace(":", " * ")
+        eff = re.sub(r"C\((\w+), Sum\)", r"\1", term).replace(":", " * ")
         rows.append(row(test="linear mixed model (subject random intercept), Wald χ²", level="mixed_model",
                         variable=dv, effect=eff, statistic=W, statistic_name="chi2", df1=df, p=p, n=n,
-                        n_subjects=nsub, **common))
-    if vision in factors and vision_levels:
-        vt = ref_terms[vision]
-        main = f"{vt}[T.{vision_levels[1]}]"
-        levels = sorted(d[other[0]].unique(), key=lambda x: float(x)) if other else [None]
+                        **common))
+    if vision in factors and vision_levels and len(order[vision]) == 2:
+        other = [f for f in factors if f != vision]
+        levels = order[other[0]] if other else [None]
         for lvl in levels:
-            L = np.zeros(len(b))
-            L[names.index(main)] = 1.0
+            cells = pd.DataFrame({vision: pd.Categorical(order[vision], categories=order[vision])})
             if other:
-                inter = [nm for nm in names if f"[T.{lvl}]:" in nm and nm.endswith(main)]
-                for nm in inter:
-                    L[names.index(nm)] = 1.0
+                cells[other[0]] = pd.Categorical([lvl, lvl], categories=order[other[0]])
+            X = np.asarray(patsy.build_design_matrices([info], cells)[0])
+            L = X[1] - X[0]
             est = float(L @ b)
             se = float(np.sqrt(L @ V @ L))
             z = est / se
             rows.append(row(test="linear mixed model (subject random intercept), simple effect z",
                             level="mixed_model", variable=dv,
-                            condition=condition_label(**({other[0]: lvl} if other else {})),
-                            effect=f"{vision}: {vision_levels[1]} - {vision_levels[0]}", statistic=z,
-                            statistic_name="z", p=float(2 * sps.norm.sf(abs(z))), n=n, n_subjects=nsub,
+                            condition=condition_label(**({other[0]: _py(lvl)} if other else {})),
+                            effect=f"{vision}: {order[vision][1]} - {order[vision][0]}", statistic=z,
+                            statistic_name="z", p=float(2 * sps.norm.sf(abs(z))), n=n,
                             estimate=est, se=se, **common))
     return rows
 
