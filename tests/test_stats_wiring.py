@@ -115,16 +115,32 @@ def test_rm_anova_matches_statsmodels_anovarm_on_subject_means():
         assert (ours["n"] == 6).all()
 
 
-def test_pooled_factorial_anova_matches_statsmodels_ols():
-    from statsmodels.stats.anova import anova_lm
+def test_pooled_factorial_anova_matches_nested_model_type2_ss_and_pingouin():
     cycles, truth, cfg, sel = _db()
     tab = anova_table(sel, _sm(), cfg)
     var = "arm_acceleration_impact_dps2"
     ours = tab[(tab.variable == var) & (tab.level == "pooled_cycles")].set_index("effect")
-    ref = anova_lm(smf.ols(f"{var} ~ C(tempo_ms) * C(vision)", data=sel).fit(), typ=2)
-    assert ours.loc["tempo_ms", "statistic"] == pytest.approx(ref.loc["C(tempo_ms)", "F"], rel=1e-8)
-    assert ours.loc["tempo_ms * vision", "statistic"] == pytest.approx(ref.loc["C(tempo_ms):C(vision)", "F"], rel=1e-8)
-    assert ours.loc["vision", "df2"] == ref.loc["Residual", "df"]
+    y = sel[var].to_numpy(float)
+    T = pd.get_dummies(sel.tempo_ms, drop_first=True).to_numpy(float)
+    W = (sel.vision == "without").to_numpy(float)[:, None]
+    one = np.ones((len(y), 1))
+    TW = T * W
+    rss = lambda *blocks: float(np.sum((y - (X := np.hstack(blocks)) @ np.linalg.lstsq(X, y, rcond=None)[0]) ** 2))
+    rss_full = rss(one, T, W, TW)
+    df_res = len(y) - 8
+    ms_res = rss_full / df_res
+    # Type II: each main effect adjusted for the other, the interaction for both
+    F_t = (rss(one, W) - rss(one, T, W)) / 3 / ms_res
+    F_v = (rss(one, T) - rss(one, T, W)) / 1 / ms_res
+    F_tv = (rss(one, T, W) - rss_full) / 3 / ms_res
+    assert ours.loc["tempo_ms", "statistic"] == pytest.approx(F_t, rel=1e-7)
+    assert ours.loc["vision", "statistic"] == pytest.approx(F_v, rel=1e-7)
+    assert ours.loc["tempo_ms * vision", "statistic"] == pytest.approx(F_tv, rel=1e-7)
+    assert ours.loc["vision", "df2"] == df_res
+    ref = pg.anova(data=sel, dv=var, between=["tempo_ms", "vision"], ss_type=2, effsize="np2").set_index("Source")
+    for eff in ("tempo_ms", "vision", "tempo_ms * vision"):
+        assert ours.loc[eff, "effect_size"] == pytest.approx(ref.loc[eff, "np2"], rel=1e-6)
+        assert ours.loc[eff, "p"] == pytest.approx(ref.loc[eff, "p_unc"], rel=1e-6, abs=1e-300)
 
 
 def test_tukey_cells_match_scipy_tukey_hsd():

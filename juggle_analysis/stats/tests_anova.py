@@ -134,22 +134,28 @@ def rm_anova_rows(data: pd.DataFrame, dv: str, within: list[str] | str, subject:
 
 def factorial_anova_rows(data: pd.DataFrame, dv: str, between: list[str] | str,
                          variable: str | None = None, condition: str = "") -> list[dict]:
-    """pingouin.anova (Type II SS, partial η²) on independent observations, as tidy rows."""
+    """Factorial ANOVA (Type II SS; statsmodels OLS + anova_lm) on independent observations.
+
+    Effects are named like pingouin ("tempo_ms", "tempo_ms * vision"); effect size
+    partial η² = SS_effect / (SS_effect + SS_residual).
+    """
+    from statsmodels.stats.anova import anova_lm
+
     between = [between] if isinstance(between, str) else list(between)
-    data = data[[dv] + between].astype({b: "category" for b in between})  # patsy is faster on categories
-    aov = pg.anova(data=data, dv=dv, between=between if len(between) > 1 else between[0],
-                   detailed=True, effsize="np2", ss_type=2)
-    resid = aov[aov["Source"].isin(["Residual", "Within"])]
-    df2 = float(resid["DF"].iloc[0])
+    d = data[[dv] + between].dropna().astype({b: "category" for b in between})  # patsy is faster on categories
+    fit = smf.ols(f"{dv} ~ " + " * ".join(f"C({b})" for b in between), data=d).fit()
+    tab = anova_lm(fit, typ=2)
+    ss_res, df2 = float(tab.loc["Residual", "sum_sq"]), float(tab.loc["Residual", "df"])
     rows = []
-    for r in aov.to_dict("records"):
-        if r["Source"] in ("Residual", "Within"):
+    for name, r in tab.iterrows():
+        if name == "Residual":
             continue
+        eff = re.sub(r"C\((\w+)\)", r"\1", str(name)).replace(":", " * ")
         rows.append(row(test="factorial ANOVA (cycles as observations)", level="pooled_cycles",
-                        variable=variable or dv, condition=condition, effect=str(r["Source"]),
-                        statistic=float(r["F"]), statistic_name="F", df1=float(r["DF"]), df2=df2,
-                        p=float(r["p_unc"]), effect_size=float(r["np2"]), effect_size_name="np2",
-                        n=int(data[dv].notna().sum())))
+                        variable=variable or dv, condition=condition, effect=eff,
+                        statistic=float(r["F"]), statistic_name="F", df1=float(r["df"]), df2=df2,
+                        p=float(r["PR(>F)"]), effect_size=float(r["sum_sq"]) / (float(r["sum_sq"]) + ss_res),
+                        effect_size_name="np2", n=len(d)))
     return rows
 
 
