@@ -197,7 +197,6 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
 
 def _complete_subjects(df: pd.DataFrame, within: list[str]) -> pd.DataFrame:
     """Keep the subjects that have a value in every cell of ``within`` (listwise deletion)."""
-    cells = df[within].drop_duplicates().shape[0]
-    counts = df.dropna().groupby("subject")[within].apply(lambda x: len(x.drop_duplicates()))
-    keep = counts[counts == cells].index
-    return df[df["subject"].isin(keep)].reset_index(drop=True)
+    from .tests_anova import complete_subjects
+
+    return complete_subjects(df.dropna(), "subject", within)

@@ -38,9 +38,10 @@ def _factors(d: pd.DataFrame, cfg: dict[str, Any]) -> list[str]:
 
 def complete_subjects(df: pd.DataFrame, subject: str, within: list[str]) -> pd.DataFrame:
     """The rows of subjects that have a value in every cell of ``within`` (listwise deletion)."""
-    cells = df[within].drop_duplicates().shape[0]
-    counts = df.groupby(subject)[within].apply(lambda x: len(x.drop_duplicates()))
-    keep = counts[counts == cells].index
+    u = df[[subject] + list(within)].drop_duplicates()
+    cells = u[list(within)].drop_duplicates().shape[0]
+    counts = u[subject].value_counts()
+    keep = counts.index[counts == cells]
     return df[df[subject].isin(keep)].reset_index(drop=True)
 
 
