@@ -64,6 +64,15 @@ def test_describe_formats_results_in_words():
     assert describe(pd.Series(r)) == "tempo_ms=400: F(2000, 2100) = 1.67, p = 0.012"
     r = row(effect="vision", statistic=9.0, statistic_name="chi2", df1=1, p=0.0027, n=9)
     assert describe(r) == "vision: χ²(1) = 9.00, p = 0.003, n = 9"
+    r = row(effect="tempo_ms", condition="vision=with", statistic=51.2, statistic_name="H", df1=3, p=2e-9,
+            effect_size=0.31, effect_size_name="epsilon2")
+    assert describe(r) == "tempo_ms (vision=with): H(3) = 51.20, p < 0.001, ε² = 0.31"
+    r = dict(row(effect="vision within tempo_ms", condition="tempo_ms=400", statistic=-4.59, statistic_name="t",
+                 df1=8, p=0.0236, effect_size=-1.2, effect_size_name="hedges_g"), A="with", B="without")
+    assert describe(r) == "with vs without (tempo_ms=400): t(8) = -4.59, p = 0.024, g = -1.20"
+    r = row(effect="slope", condition="tempo_ms=400, vision=with", statistic=-1.077, statistic_name="slope",
+            df1=2655, p=1e-300, effect_size=-0.66, effect_size_name="r", n=2657)
+    assert describe(r) == "slope (tempo_ms=400, vision=with): b = -1.08, p < 0.001, r = -0.66, n = 2657"
 
 
 def test_table_c_1_layout_and_session_pooling():

@@ -182,8 +182,11 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
         per = _complete_subjects(per, ["tempo", "vision"])
         if per["subject"].nunique() >= 2:
             within = ["tempo", "vision"] if per["tempo"].nunique() > 1 else "vision"
-            aov = pg.rm_anova(data=per, dv="slope", within=within, subject="subject",
-                              detailed=True, effsize="np2")
+            from .tests_anova import _quiet_pingouin
+
+            with _quiet_pingouin():
+                aov = pg.rm_anova(data=per, dv="slope", within=within, subject="subject",
+                                  detailed=True, effsize="np2")
             nsub = per["subject"].nunique()
             for r in aov.itertuples():
                 eff = str(r.Source).replace("tempo", t).replace("vision", vis)

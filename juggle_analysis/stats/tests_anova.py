@@ -27,6 +27,15 @@ from statsmodels.stats.diagnostic import lilliefors as _lilliefors
 from .tidy import condition_label, frame, row
 
 
+class _quiet_pingouin(warnings.catch_warnings):
+    """Silence pandas deprecation warnings raised inside pingouin 0.7 (pandas 3 ``inplace``)."""
+
+    def __enter__(self):
+        out = super().__enter__()
+        warnings.filterwarnings("ignore", message="The inplace keyword")
+        return out
+
+
 def _finite(df: pd.DataFrame, var: str) -> pd.DataFrame:
     return df[np.isfinite(df[var].to_numpy(float))]
 
@@ -114,8 +123,9 @@ def rm_anova_rows(data: pd.DataFrame, dv: str, within: list[str] | str, subject:
     columns.  Subjects lacking a cell are removed by pingouin (listwise).
     """
     within = [within] if isinstance(within, str) else list(within)
-    aov = pg.rm_anova(data=data, dv=dv, within=within if len(within) > 1 else within[0],
-                      subject=subject, detailed=True, effsize="np2")
+    with _quiet_pingouin():
+        aov = pg.rm_anova(data=data, dv=dv, within=within if len(within) > 1 else within[0],
+                          subject=subject, detailed=True, effsize="np2")
     nsub = complete_subjects(data.dropna(subset=[dv]), subject, within)[subject].nunique()
     rows = []
     for r in aov.to_dict("records"):
@@ -198,7 +208,8 @@ def tukey_rows(data: pd.DataFrame, dv: str, between: str, variable: str | None =
     statistic = T = diff / se (pingouin); the studentised range q = T·√2 is the
     extra column ``q``; df2 = n - k; p = Tukey-adjusted p; effect size Hedges' g.
     """
-    tk = pg.pairwise_tukey(data=data, dv=dv, between=between, effsize="hedges")
+    with _quiet_pingouin():
+        tk = pg.pairwise_tukey(data=data, dv=dv, between=between, effsize="hedges")
     n = int(data[dv].notna().sum())
     k = int(data.loc[data[dv].notna(), between].nunique())
     rows = []
@@ -374,7 +385,8 @@ def f_ratio_table(sel: pd.DataFrame, cfg: dict[str, Any], variable: str | None =
 
 def oneway_anova_rows(data: pd.DataFrame, dv: str, between: str) -> dict[str, float]:
     """One-way between-groups ANOVA (pingouin.anova): F, df1, df2, p, η² (= partial η² one-way)."""
-    aov = pg.anova(data=data, dv=dv, between=between, detailed=True, effsize="np2")
+    with _quiet_pingouin():
+        aov = pg.anova(data=data, dv=dv, between=between, detailed=True, effsize="np2")
     r = aov.iloc[0]
     return {"F": float(r["F"]), "df1": float(r["DF"]), "df2": float(aov.iloc[1]["DF"]),
             "p": float(r["p_unc"]), "eta2": float(r["np2"])}
@@ -430,7 +442,8 @@ def friedman_table(sm: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
                 g = complete_subjects(g, s, [factor])
                 if g[s].nunique() < 2:
                     continue
-                fr = pg.friedman(data=g, dv=var, within=factor, subject=s)
+                with _quiet_pingouin():
+                    fr = pg.friedman(data=g, dv=var, within=factor, subject=s)
                 r = fr.iloc[0]
                 lvl = int(lvl) if fixed == t else lvl
                 rows.append(row(test="Friedman", level="subject_means", variable=var,

@@ -166,18 +166,32 @@ def _df(x: float) -> str:
 
 
 def describe(r: Mapping[str, Any] | pd.Series) -> str:
-    """A tidy result row in words, e.g. ``"tempo_ms: F(3, 24) = 12.3, p < 0.001, η²p = 0.61"``.
+    """A tidy result row in words, e.g. ``"tempo_ms: F(3, 24) = 12.30, p < 0.001, η²p = 0.61"``.
 
-    The label is the ``effect`` (or the ``condition`` when there is no effect);
-    the statistic symbol comes from ``statistic_name``; degrees of freedom are
-    shown when present.
+    The label is the ``effect`` with the ``condition`` in parentheses (or
+    ``"A vs B (condition)"`` for a pairwise comparison); the statistic symbol
+    comes from ``statistic_name``; degrees of freedom are shown when present.
     """
     get = (lambda k: r.get(k, None)) if isinstance(r, Mapping) else (lambda k: r[k] if k in r.index else None)
-    label = get("effect") or get("condition") or get("variable") or get("test") or ""
-    sname = get("statistic_name") or ""
+
+    def s(k):
+        x = get(k)
+        return x if isinstance(x, str) and x else ""
+
+    if s("A") and s("B"):                      # a pairwise comparison
+        label = f"{s('A')} vs {s('B')}"
+        if s("condition") and s("condition") not in label:
+            label += f" ({s('condition')})"
+    else:
+        label = s("effect") or s("condition") or s("variable") or s("test")
+        if s("effect") and s("condition"):
+            label += f" ({s('condition')})"
+    sname = s("statistic_name")
     sym = _STAT_SYMBOL.get(sname, sname or "stat")
     df1, df2 = get("df1"), get("df2")
     dfs = [d for d in (df1, df2) if d is not None and isinstance(d, (int, float)) and np.isfinite(d)]
+    if sname in ("slope", "mean", "n"):        # descriptive statistics: no degrees of freedom shown
+        dfs = []
     dft = f"({', '.join(_df(d) for d in dfs)})" if dfs else ""
     parts = [f"{sym}{dft} = {_num(float(get('statistic')))}" if get("statistic") is not None else sym]
     p = get("p")
