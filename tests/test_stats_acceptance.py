@@ -15,7 +15,13 @@ TEMPI = (400, 600, 800, 1000)
 @functools.lru_cache(maxsize=None)
 def _study():
     cycles, truth = fabricate_cycles(n_subjects=9, n_sessions=2, cycles_per_run=12, seed=11)
-    res = run_all_stats(cycles)
+    # the variables the acceptance criteria name (the other variables run the same code paths)
+    res = run_all_stats(cycles, {
+        "variables": ["flight_time_s", "theta_impact_deg", "sync_index", "activity_period_pct",
+                      "arm_sq_velocity_dps2", "arm_velocity_impact_dps", "arm_acceleration_impact_dps2",
+                      "energy_midflight_m2s2"],
+        "tukey_variables": ["arm_sq_velocity_dps2", "arm_acceleration_impact_dps2"],
+        "mixed_model_variables": ["sync_index", "activity_period_pct"]})
     return cycles, truth, res
 
 

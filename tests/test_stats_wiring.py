@@ -279,8 +279,10 @@ def test_mixed_model_recovers_planted_effects_and_wald_matches_statsmodels():
 
 def test_every_table_is_tidy_and_labelled():
     cycles, truth, cfg, sel = _db()
-    res = run_all_stats(cycles, {"tukey_variables": ["arm_sq_velocity_dps2"],
-                                 "mixed_model_variables": ["sync_index"]})
+    res = run_all_stats(cycles, {"variables": ["sync_index", "arm_sq_velocity_dps2", "energy_midflight_m2s2",
+                                               "arm_velocity_impact_dps", "gaze_error_lt5_frac"],
+                                 "tukey_variables": ["arm_sq_velocity_dps2"],
+                                 "mixed_model_variables": ["sync_index", "gaze_error_lt5_frac"]})
     for name, tab in res.items():
         if name in ("database_counts", "exclusion_reasons", "condition_means"):
             continue
@@ -290,6 +292,9 @@ def test_every_table_is_tidy_and_labelled():
         assert (tab["test"] != "").all(), name
         assert tab["p"].dropna().between(0, 1).all(), name
     assert set(res["rm_anova"]["level"]) == {"pooled_cycles", "subject_means"}
+    # a with-vision-only variable (gaze) is analysed on tempo alone
+    gz = res["rm_anova"][res["rm_anova"].variable == "gaze_error_lt5_frac"]
+    assert set(gz.effect) == {"tempo_ms"}
     assert res["database_counts"]["n_selected"].sum() == int(cycles["selected"].sum())
     assert res["database_counts"]["n_total"].sum() == len(cycles)
     ex = res["exclusion_reasons"]
