@@ -16,7 +16,7 @@ import pytest
 from scipy import stats as sps
 from statsmodels.stats.anova import AnovaRM
 
-from juggle_analysis.stats import oneway_anova_rows, rm_anova_rows, tukey_rows
+from juggle_analysis.stats import oneway_anova, rm_anova_rows, tukey_rows
 from juggle_analysis.stats.tidy import frame
 
 
@@ -46,7 +46,7 @@ def test_two_way_rm_anova_matches_statsmodels_anovarm_on_reference_data():
 
 def test_oneway_anova_reproduces_mcclave_dietrich_hair_colour():
     df = pg.read_dataset("anova")
-    a = oneway_anova_rows(df, "Pain threshold", "Hair color")
+    a = oneway_anova(df, "Pain threshold", "Hair color")
     assert a["F"] == pytest.approx(6.791, abs=0.001)
     assert (a["df1"], a["df2"]) == (3, 15)
     assert a["p"] == pytest.approx(0.0041, abs=0.0001)

@@ -328,7 +328,7 @@ def _py(x):
 
 # ----------------------------------------------------------------------------- variances
 
-def f_ratio_rows(x_without: np.ndarray, x_with: np.ndarray) -> dict[str, float]:
+def f_ratio_test(x_without: np.ndarray, x_with: np.ndarray) -> dict[str, float]:
     """Variance ratio F = s²_without / s²_with with df (n_wo - 1, n_w - 1) and scipy.stats.f p-values.
 
     ``p`` is two-sided (2·min(sf, cdf)); ``p_greater`` is one-sided (ratio > 1).
@@ -359,7 +359,7 @@ def f_ratio_table(sel: pd.DataFrame, cfg: dict[str, Any], variable: str | None =
         a, b = g.loc[g[v] == lwo, var].to_numpy(float), g.loc[g[v] == lw, var].to_numpy(float)
         if min(a.size, b.size) < cfg["min_n"]:
             continue
-        f = f_ratio_rows(a, b)
+        f = f_ratio_test(a, b)
         rows.append(row(test="F-ratio of variances", level="pooled_cycles", variable=var,
                         condition=condition_label(**{t: int(tempo)}), effect=f"{v}: {lwo} / {lw}",
                         statistic=f["F"], statistic_name="F", df1=f["df1"], df2=f["df2"], p=f["p"],
@@ -383,7 +383,7 @@ def f_ratio_table(sel: pd.DataFrame, cfg: dict[str, Any], variable: str | None =
 
 # ----------------------------------------------------------------------------- per subject
 
-def oneway_anova_rows(data: pd.DataFrame, dv: str, between: str) -> dict[str, float]:
+def oneway_anova(data: pd.DataFrame, dv: str, between: str) -> dict[str, float]:
     """One-way between-groups ANOVA (pingouin.anova): F, df1, df2, p, η² (= partial η² one-way)."""
     with _quiet_pingouin():
         aov = pg.anova(data=data, dv=dv, between=between, detailed=True, effsize="np2")
@@ -408,7 +408,7 @@ def per_subject_sync_anova(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
         g = g.groupby(t).filter(lambda x: len(x) >= cfg["min_n"])
         if g[t].nunique() < 2:
             continue
-        a = oneway_anova_rows(g, var, t)
+        a = oneway_anova(g, var, t)
         slope = float(sps.linregress(g[t].to_numpy(float) / 100.0, g[var].to_numpy(float)).slope)
         rho = float(sps.spearmanr(g[t], g[var]).statistic)
         means = g.groupby(t)[var].mean()
