@@ -140,3 +140,15 @@ def test_normalise_by_is_configurable():
         el = energy_loop(loop, cfg)
         out.append(el[el.level == "pooled_cycles"].statistic.to_numpy())
     assert out[0].shape == out[1].shape == (8,) and not np.allclose(out[0], out[1])
+
+
+def test_energy_loop_points_reproduce_the_regression_slopes():
+    from juggle_analysis.stats import energy_loop_points
+    cy = _small()
+    pts = energy_loop_points(cy)
+    assert len(pts) == int(cy.selected.sum())
+    el = run_all_stats(cy, {"variables": ["energy_midflight_m2s2"], "tukey_variables": [],
+                            "mixed_model_variables": []})["energy_loop"]
+    r = el[(el.level == "pooled_cycles") & (el.tempo_ms == 600) & (el.vision == "without")].iloc[0]
+    g = pts[(pts.tempo_ms == 600) & (pts.vision == "without")]
+    assert np.polyfit(g.d_energy_pct, g.d_velocity_pct, 1)[0] == pytest.approx(r.statistic, rel=1e-9)

@@ -8,7 +8,7 @@ observations), ``subject_means`` or ``mixed_model``.
 """
 
 from .database import condition_means, database_counts, exclusion_reasons, selected_cycles, subject_means
-from .energy import energy_loop, homogeneity_of_slopes, normalise, normalised_energy_loop
+from .energy import energy_loop, energy_loop_points, homogeneity_of_slopes, normalise, normalised_energy_loop
 from .modes import MODES, classify, modes_table
 from .run import TABLE_NAMES, run_all_stats
 from .tables import table_8_1, table_8_2, table_8_3, table_c_1, table_c_2, to_markdown
@@ -19,7 +19,7 @@ from .tidy import DEFAULT_CONFIG, TIDY_COLUMNS, describe, format_p, make_config
 __all__ = [
     "run_all_stats", "TABLE_NAMES", "table_8_1", "table_8_2", "table_8_3", "table_c_1", "table_c_2",
     "to_markdown", "describe", "format_p", "make_config", "DEFAULT_CONFIG", "TIDY_COLUMNS", "MODES",
-    "classify", "modes_table", "normalise", "normalised_energy_loop", "energy_loop",
+    "classify", "modes_table", "normalise", "normalised_energy_loop", "energy_loop", "energy_loop_points",
     "homogeneity_of_slopes", "condition_means", "database_counts", "exclusion_reasons",
     "selected_cycles", "subject_means", "f_ratio_test", "factorial_anova_rows", "mixed_model_rows",
     "oneway_anova", "rm_anova_rows", "tukey_rows",

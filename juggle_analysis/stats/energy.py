@@ -203,3 +203,20 @@ def _complete_subjects(df: pd.DataFrame, within: list[str]) -> pd.DataFrame:
     from .tests_anova import complete_subjects
 
     return complete_subjects(df.dropna(), "subject", within)
+
+
+def energy_loop_points(cycles: pd.DataFrame, config: dict[str, Any] | None = None) -> pd.DataFrame:
+    """The Fig. 8.5 scatter: one row per selected cycle with finite energy and velocity.
+
+    Columns: subject, session, run, tempo_ms, vision, impact_index, d_energy_pct (ΔE%),
+    d_velocity_pct (ΔV%), normalised per ``normalise_by`` exactly as in :func:`energy_loop`.
+    """
+    from .database import check_cycles, selected_cycles
+    from .tidy import make_config
+
+    cfg = make_config(config)
+    check_cycles(cycles, cfg)
+    loop = normalised_energy_loop(selected_cycles(cycles, cfg), cfg)
+    keep = [c for c in (cfg["subject"], "session", "run", cfg["tempo"], cfg["vision"], "impact_index")
+            if c in loop.columns]
+    return loop[keep + [DE, DV]].reset_index(drop=True)
