@@ -140,6 +140,8 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
     t, vis, s = cfg["tempo"], cfg["vision"], cfg["subject"]
     lw, lwo = cfg["vision_levels"]
     d = loop[[s, t, vis, DE, DV]].rename(columns={t: "tempo", vis: "vision", s: "subject"})
+    # categorical factors, used without C() in the formulas: patsy's fast path
+    d = d.astype({"tempo": "category", "vision": "category"})
     rows = []
 
     def slopes(g):
@@ -152,7 +154,7 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
     for tempo, g in d.groupby("tempo", sort=True):
         if g["vision"].nunique() < 2 or len(g) < 2 * cfg["min_n"]:
             continue
-        a = _ancova_interaction(g, f"{DV} ~ {DE} * C(vision)", f"{DE}:C(vision)")
+        a = _ancova_interaction(g, f"{DV} ~ {DE} * vision", f"{DE}:vision")
         sl = slopes(g)
         rows.append(row(test="homogeneity of slopes (ANCOVA ΔE × vision)", level="pooled_cycles",
                         variable=f"{DV} ~ {DE}", condition=condition_label(**{t: int(tempo)}),
@@ -161,10 +163,10 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
                         slope_with=sl[lw], slope_without=sl[lwo], slope_ratio=sl[lwo] / sl[lw]))
     if d["vision"].nunique() == 2 and len(d) >= 2 * cfg["min_n"]:
         if d["tempo"].nunique() > 1:
-            formula = f"{DV} ~ {DE} * C(vision) + {DE} * C(tempo)"
+            formula = f"{DV} ~ {DE} * vision + {DE} * tempo"
         else:
-            formula = f"{DV} ~ {DE} * C(vision)"
-        a = _ancova_interaction(d, formula, f"{DE}:C(vision)")
+            formula = f"{DV} ~ {DE} * vision"
+        a = _ancova_interaction(d, formula, f"{DE}:vision")
         sl = slopes(d)
         rows.append(row(test="homogeneity of slopes (ANCOVA ΔE × vision)", level="pooled_cycles",
                         variable=f"{DV} ~ {DE}", condition="all tempi", effect=f"{DE} × {vis}",

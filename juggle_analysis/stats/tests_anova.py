@@ -153,8 +153,9 @@ def factorial_anova_rows(data: pd.DataFrame, dv: str, between: list[str] | str,
     from statsmodels.stats.anova import anova_lm
 
     between = [between] if isinstance(between, str) else list(between)
-    d = data[[dv] + between].dropna().astype({b: "category" for b in between})  # patsy is faster on categories
-    fit = smf.ols(f"{dv} ~ " + " * ".join(f"C({b})" for b in between), data=d).fit()
+    # category columns without C(): patsy then takes its fast path (codes, no per-row loop)
+    d = data[[dv] + between].dropna().astype({b: "category" for b in between})
+    fit = smf.ols(f"{dv} ~ " + " * ".join(between), data=d).fit()
     tab = anova_lm(fit, typ=2)
     ss_res, df2 = float(tab.loc["Residual", "sum_sq"]), float(tab.loc["Residual", "df"])
     rows = []
