@@ -49,7 +49,9 @@ def test_energy_loop_slopes_match_numpy_polyfit():
         assert r.intercept == pytest.approx(a, abs=1e-9)
         assert r.reverse_slope == pytest.approx(np.polyfit(dv, de, 1)[0], rel=1e-9)
         assert r.r == pytest.approx(np.corrcoef(de, dv)[0, 1], rel=1e-9)
-        assert r.ci_low < r.statistic < r.ci_high
+        ci = smf.ols("y ~ x", data=pd.DataFrame({"x": de, "y": dv})).fit().conf_int(0.05).loc["x"]
+        assert (r.ci_low, r.ci_high) == pytest.approx((ci[0], ci[1]), rel=1e-9)
+        assert r.slope == r.statistic
         # slope x reverse slope = r²
         assert r.statistic * r.reverse_slope == pytest.approx(r.r ** 2, rel=1e-9)
         assert r.n == len(g)

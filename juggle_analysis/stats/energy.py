@@ -72,7 +72,7 @@ def energy_loop(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
 
     ``pooled_cycles`` rows: OLS of ΔV% on ΔE% over the cycles; statistic = slope,
     df1 = n - 2 (the t test of the slope), p, effect_size = r, extra columns
-    intercept, slope_se, ci_low, ci_high, reverse_slope (ΔE% on ΔV%),
+    slope (= statistic), intercept, slope_se, ci_low, ci_high, reverse_slope (ΔE% on ΔV%),
     reverse_intercept, reverse_ci_low, reverse_ci_high, reverse_p.
     ``subject_means`` rows: the per-subject slopes summarised -- statistic = their
     mean, ci_low/ci_high its t CI, p of a one-sample t test against 0
@@ -92,7 +92,7 @@ def energy_loop(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
                         condition=condition_label(**{t: int(tempo), vis: vv}), effect="slope",
                         statistic=f["slope"], statistic_name="slope", df1=f["n"] - 2, p=f["p"],
                         effect_size=f["r"], effect_size_name="r", n=f["n"], **{t: int(tempo), vis: vv},
-                        intercept=f["intercept"], slope_se=f["slope_se"], ci_low=f["ci_low"],
+                        slope=f["slope"], intercept=f["intercept"], slope_se=f["slope_se"], ci_low=f["ci_low"],
                         ci_high=f["ci_high"], r=f["r"], reverse_slope=rv["slope"],
                         reverse_intercept=rv["intercept"], reverse_ci_low=rv["ci_low"],
                         reverse_ci_high=rv["ci_high"], reverse_p=rv["p"]))
