@@ -124,6 +124,8 @@ def test_bad_input_raises_clear_errors():
         make_config({"sync_treshold": 0.7})
     with pytest.raises(ValueError, match="holds"):
         run_all_stats(cy.assign(vision="open"))
+    with pytest.raises(ValueError, match="missing values"):
+        run_all_stats(cy.assign(selected=cy.selected.astype(object).where(cy.index > 0, None)))
     with pytest.raises(ValueError, match="no selected"):
         run_all_stats(cy.assign(selected=False))
 
