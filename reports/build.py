@@ -231,7 +231,9 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
     # ------------------------------------------------------------- QC, comparison, page
     per_cond, excl = _qc(cycles)
     try:
-        comp = comparison(selected)
+        if not all_stats:
+            raise RuntimeError("no statistics")
+        comp = comparison(all_stats)
         comp_missing = None
     except Exception as exc:  # noqa: BLE001
         log.exception("comparison failed")

@@ -1,6 +1,9 @@
-"""Our numbers beside the thesis's (``reports.thesis``), from the selected cycles.
+"""Our numbers beside the thesis's (``reports.thesis``).
 
-Definitions follow SPEC §5 (the thesis's pooled-cycle statistics):
+``comparison(all_stats)`` takes ours from the tidy tables of
+``juggle_analysis.stats.run_all_stats`` (pooled-cycle level, as the thesis).
+``independent_values(selected)`` recomputes them here, without the stats
+package, as a cross-check. Definitions follow SPEC §5 (the thesis's pooled-cycle statistics):
 flight time and |θ| at impact are means over selected cycles per tempo × vision
 (Table 8.1); modes count subjects whose mean with-vision sync index per tempo
 is ≥ ``sync_min`` (synchronised), ≤ ``decoupled_max`` (decoupled), else
@@ -41,8 +44,9 @@ def modes(cycles: pd.DataFrame, sync_min: float = 0.7, decoupled_max: float = 0.
     return m
 
 
-def ours(cycles: pd.DataFrame, sync_min: float = 0.7, decoupled_max: float = 0.3) -> pd.DataFrame:
-    """Our values in the layout of ``thesis.published()`` (quantity, tempo_ms, vision, value)."""
+def independent_values(cycles: pd.DataFrame, sync_min: float = 0.7, decoupled_max: float = 0.3) -> pd.DataFrame:
+    """Our values computed here from the selected cycles, independently of ``juggle_analysis.stats``
+    (a cross-check of it in the tests); layout quantity, tempo_ms, vision, ours, ours_note."""
     rows = []
 
     def add(q, v, t=None, vis=None, extra=""):
@@ -81,25 +85,99 @@ def _key(df):
     return df["quantity"].astype(str) + "|" + t.astype(str) + "|" + v
 
 
-def comparison(selected: pd.DataFrame, **kw) -> pd.DataFrame:
+def from_stats(all_stats: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Our values, taken from the tidy tables of ``run_all_stats`` (pooled-cycle level, as the thesis).
+
+    Same layout as :func:`independent_values`.
+    """
+    rows = []
+
+    def add(q, v, t=None, vis=None, extra=""):
+        rows.append({"quantity": q, "tempo_ms": None if t is None else int(t), "vision": vis, "ours": v,
+                     "ours_note": extra})
+
+    cm = all_stats["condition_means"]
+    cm = cm[cm["level"] == "pooled_cycles"]
+    for r in cm.itertuples(index=False):
+        if r.variable == "flight_time_s":
+            add("flight_time_ms", 1000.0 * r.mean, r.tempo_ms, r.vision)
+        elif r.variable == "theta_impact_deg":
+            add("theta_impact_deg", r.mean, r.tempo_ms, r.vision)
+        elif r.variable == "energy_midflight_m2s2":
+            add("energy_mean_m2s2", r.mean, r.tempo_ms, r.vision)
+            add("energy_sd_m2s2", r.sd, r.tempo_ms, r.vision)
+    for q in ("gaze_error_lt5_frac", "pursuit_gain_mid"):
+        g = cm[(cm["variable"] == q) & (cm["vision"] == "with")]
+        if len(g) and g["n"].sum() > 0:
+            pooled = float((g["mean"] * g["n"]).sum() / g["n"].sum())
+            per = ", ".join(f"{int(t)} ms: {m:.2f}" for t, m in zip(g["tempo_ms"], g["mean"]))
+            add(q, pooled, None, "with", f"all tempi (n = {int(g['n'].sum())}); {per}")
+    fr = all_stats["f_ratio"]
+    fr = fr[fr["level"] == "pooled_cycles"]
+    for r in fr.itertuples(index=False):
+        p1 = getattr(r, "p_greater", np.nan)
+        add("energy_f_ratio", r.statistic, r.tempo_ms, None,
+            f"F({int(r.df1)}, {int(r.df2)}), p = {r.p:.2g} (two-sided), p = {p1:.2g} (ratio > 1)")
+    md = all_stats["modes"]
+    tempi = sorted(int(t) for t in md["tempo_ms"].unique())
+    for mode_thesis, mode_ours in (("synchronized", "synchronised"), ("intermediate", "intermediate"),
+                                   ("decoupled", "decoupled")):
+        for t in tempi:
+            n = int(((md["tempo_ms"] == t) & (md["mode"] == mode_ours)).sum())
+            add(f"n_subjects_{mode_thesis}", n, t, "with", f"of {int((md['tempo_ms'] == t).sum())} subjects")
+    el = all_stats["energy_loop"]
+    el = el[el["level"] == "pooled_cycles"]
+    for r in el.itertuples(index=False):
+        add("energy_loop_slope", r.statistic, r.tempo_ms, r.vision,
+            f"n = {int(r.n)}, p = {r.p:.2g}; reverse slope (ΔE on Δv) {r.reverse_slope:.3g}")
+        add("energy_loop_r", r.r, r.tempo_ms, r.vision)
+    dc = all_stats["database_counts"]
+    add("n_selected_cycles", int(dc["n_selected"].sum()))
+    return pd.DataFrame(rows)
+
+
+LABELS = {
+    "flight_time_ms": "mean flight time Δt [ms]",
+    "theta_impact_deg": "|θ| at impact [deg]",
+    "n_subjects_synchronized": "subjects synchronised",
+    "n_subjects_intermediate": "subjects intermediate",
+    "n_subjects_decoupled": "subjects decoupled",
+    "energy_mean_m2s2": "energy mean [m²/s²]",
+    "energy_sd_m2s2": "energy SD [m²/s²]",
+    "energy_f_ratio": "energy F-ratio var(without)/var(with)",
+    "energy_loop_slope": "energy-loop slope (Δv % on ΔE %)",
+    "energy_loop_r": "energy-loop r",
+    "gaze_error_lt5_frac": "fraction of flight with gaze error < 5°",
+    "pursuit_gain_mid": "pursuit gain at mid-flight",
+    "n_selected_cycles": "selected cycles (database size)",
+}
+
+
+def comparison(all_stats: dict[str, pd.DataFrame] | None = None, selected: pd.DataFrame | None = None) -> pd.DataFrame:
     """Thesis beside ours: one row per published number (our value NaN when not computable).
 
-    Columns: quantity, tempo_ms, vision, thesis (text), ours, ours_note, source.
+    Our values come from ``all_stats`` (the tidy tables of ``run_all_stats``),
+    or, when only ``selected`` is given, from :func:`independent_values`.
+    Columns: source, quantity, tempo_ms, vision, thesis (text), ours, difference, ours_note.
+    ``difference`` is ours − thesis for point values, "within" / "outside" for ranges and bounds.
     """
     pub = thesis.published()
-    o = ours(selected, **kw)
+    o = from_stats(all_stats) if all_stats is not None else independent_values(selected)
     o_map = dict(zip(_key(o), zip(o["ours"], o["ours_note"])))
     out = []
     for key, r in zip(_key(pub), pub.itertuples(index=False)):
+        val, note = o_map.get(key, (np.nan, "not available"))
+        val = float(val) if val is not None and not pd.isna(val) else np.nan
         if pd.notna(r.value):
-            txt = f"{r.value:g}"
-            if r.quantity == "energy_loop_r" or r.quantity == "n_selected_cycles":
-                txt = ("≈ " if r.quantity == "energy_loop_r" else "") + txt
+            txt = ("≈ " if r.quantity == "energy_loop_r" else "") + f"{r.value:g}"
+            diff = f"{val - r.value:+.3g}" if np.isfinite(val) else ""
         elif pd.notna(r.low) and pd.notna(r.high):
             txt = f"{r.low:g} to {r.high:g}"
+            diff = ("within" if r.low <= val <= r.high else "outside") if np.isfinite(val) else ""
         else:
             txt = f"> {r.low:g}"
-        val, note = o_map.get(key, (np.nan, "not available"))
-        out.append({"quantity": r.quantity, "tempo_ms": r.tempo_ms, "vision": r.vision, "thesis": txt,
-                    "ours": val, "ours_note": note, "source": r.source})
+            diff = ("within" if val > r.low else "outside") if np.isfinite(val) else ""
+        out.append({"source": r.source, "quantity": LABELS.get(r.quantity, r.quantity),
+                    "tempo_ms": "" if pd.isna(r.tempo_ms) else str(int(r.tempo_ms)),
+                    "vision": r.vision or "", "thesis": txt, "ours": val, "difference": diff, "ours_note": note})
     return pd.DataFrame(out)

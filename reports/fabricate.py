@@ -262,10 +262,10 @@ def write_fake_deriv(path, n_subjects=3, sessions=2, cycles_per_recording=40, se
                             "subject": f"{s:02d}", "session": str(ses), "run": run, "eye": eye,
                             "a11": 0.0076 + rng.normal(0, 3e-4), "a12": 0.0006, "a13": -0.0005,
                             "a21": -0.0002, "a22": 0.0089 + rng.normal(0, 3e-4), "a23": -0.0013,
-                            "residual_theta_mean_deg": rng.normal(0, 0.03),
-                            "residual_theta_sd_deg": abs(rng.normal(0.6, 0.2)),
-                            "residual_phi_mean_deg": rng.normal(0, 0.01),
-                            "residual_phi_sd_deg": abs(rng.normal(0.6, 0.2)),
+                            "theta_res_mean_deg": rng.normal(0, 0.03),
+                            "theta_res_sd_deg": abs(rng.normal(0.6, 0.2)),
+                            "phi_res_mean_deg": rng.normal(0, 0.01),
+                            "phi_res_sd_deg": abs(rng.normal(0.6, 0.2)),
                         }
                     )
     pd.DataFrame(cal).to_csv(d / "calibration.csv", index=False)
@@ -285,6 +285,7 @@ def write_fake_deriv(path, n_subjects=3, sessions=2, cycles_per_recording=40, se
                                 "dtheta_mean_deg": rng.normal(0, 0.5), "dtheta_sd_deg": abs(rng.normal(1, 0.3)),
                                 "dphi_mean_deg": rng.normal(0, 0.5), "dphi_sd_deg": abs(rng.normal(1, 0.3)),
                                 "dalpha_mean_deg": abs(rng.normal(1.5, 0.5)), "dalpha_sd_deg": abs(rng.normal(1, 0.3)),
+                                "n": 2000,
                             }
                         )
     pd.DataFrame(val).to_csv(d / "gaze_validation.csv", index=False)

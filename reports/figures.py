@@ -13,6 +13,7 @@ velocities in °/s.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -69,12 +70,15 @@ def save_figure(fig: Figure, out_dir, stem: str) -> dict[str, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"png": out / f"{stem}.png", "svg": out / f"{stem}.svg"}
+    tmp = {k: p.with_name(f".{p.name}.tmp") for k, p in paths.items()}
     with matplotlib.rc_context(RC):
-        fig.savefig(paths["png"], dpi=PNG_DPI, metadata={"Software": None})
+        fig.savefig(tmp["png"], format="png", dpi=PNG_DPI, metadata={"Software": None})
         engine = fig.get_layout_engine()
         fig.set_layout_engine("none")  # keep the layout of the PNG: same geometry, half the time
-        fig.savefig(paths["svg"], metadata={"Date": None, "Creator": None})
+        fig.savefig(tmp["svg"], format="svg", metadata={"Date": None, "Creator": None})
         fig.set_layout_engine(engine)
+    for k in paths:
+        os.replace(tmp[k], paths[k])
     return paths
 
 

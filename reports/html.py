@@ -128,6 +128,53 @@ def df_html(df: pd.DataFrame, classes: str = "", row_class=None, text_cols=None)
     return "".join(out)
 
 
+def _label(x) -> str:
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else str(x)
+
+
+def table_html(df: pd.DataFrame) -> str:
+    """A thesis-style table: its index as leading columns, MultiIndex headers as spanning rows."""
+    idx_names = [_label(n) for n in df.index.names]
+    show_index = not (isinstance(df.index, pd.RangeIndex) and not any(idx_names))
+    n_idx = df.index.nlevels if show_index else 0
+    cols = list(df.columns)
+    levels = df.columns.nlevels
+    out = ['<div class="tw"><table class="thesis"><thead>']
+    for lv in range(levels):
+        out.append("<tr>")
+        if n_idx:
+            if lv == levels - 1:
+                out += [f'<th class="t">{esc(n)}</th>' for n in idx_names]
+            else:
+                out.append(f'<th colspan="{n_idx}"></th>')
+        j = 0
+        while j < len(cols):
+            key = cols[j][: lv + 1] if levels > 1 else (cols[j],)
+            k = j + 1
+            while k < len(cols) and (cols[k][: lv + 1] if levels > 1 else (cols[k],)) == key and lv < levels - 1:
+                k += 1
+            lab = key[-1]
+            span = f' colspan="{k - j}"' if k - j > 1 else ""
+            out.append(f"<th{span}>{esc(_label(lab))}</th>")
+            j = k
+        out.append("</tr>")
+    out.append("</thead><tbody>")
+    prev = ()
+    for i in range(len(df)):
+        out.append("<tr>")
+        if n_idx:
+            lab = df.index[i] if isinstance(df.index[i], tuple) else (df.index[i],)
+            same = True
+            for li, x in enumerate(lab):
+                same = same and li < len(prev) and prev[li] == x and li < len(lab) - 1
+                out.append(f'<th class="t">{"" if same else esc(_label(x))}</th>')
+            prev = lab
+        out += [f"<td>{esc(fmt(v))}</td>" for v in df.iloc[i].tolist()]
+        out.append("</tr>")
+    out.append("</tbody></table></div>")
+    return "".join(out)
+
+
 def _missing(text: str) -> str:
     return f'<p class="missing">{esc(text)}</p>'
 
@@ -193,7 +240,7 @@ def render_report(r: ReportContent) -> str:
         if t.df is None:
             p.append(_missing(t.missing or "not available"))
         else:
-            p.append(df_html(t.df))
+            p.append(table_html(t.df))
         p.append(_files(t.files))
 
     # ---------------------------------------------------------------- figures
@@ -234,6 +281,7 @@ def render_report(r: ReportContent) -> str:
     else:
         p.append('<p class="note">Published values (Ronsse, Tables 8.1–8.3, Fig. 8.5, §8.3.3, §8.2.2) beside ours, '
                  "computed on the selected cycles with the thesis's pooled-cycle definitions.</p>")
-        p.append(df_html(r.comparison, text_cols={"quantity", "vision", "thesis", "ours_note", "source"}))
+        p.append(df_html(r.comparison, text_cols={"source", "quantity", "tempo_ms", "vision", "thesis", "difference",
+                                                  "ours_note"}))
     p.append("</body></html>\n")
     return "\n".join(p)

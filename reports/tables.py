@@ -24,6 +24,19 @@ TABLES = [
 SOURCE_FILES = {"cycles": "cycles.parquet", "calibration": "calibration.csv", "validation": "gaze_validation.csv"}
 
 
+def flatten(df: pd.DataFrame) -> pd.DataFrame:
+    """Index levels as leading columns, MultiIndex column labels joined by a space ("400ms with")."""
+    d = df.copy()
+    if d.columns.nlevels > 1:
+        d.columns = [" ".join(str(x) for x in c if str(x) != "").strip() for c in d.columns]
+    if not isinstance(d.index, pd.RangeIndex) or any(n is not None for n in d.index.names):
+        names = [n if n not in (None, "") else ("row" if d.index.nlevels == 1 else f"level_{i}")
+                 for i, n in enumerate(d.index.names)]
+        d.index = d.index.set_names(names)
+        d = d.reset_index()
+    return d
+
+
 def write_tables(stats_module, out_dir, cycles: pd.DataFrame, calibration: pd.DataFrame | None,
                  validation: pd.DataFrame | None) -> list[TableItem]:
     """Compute each table with ``stats_module.table_*``, write ``tables/<name>.csv`` and ``.md``.
@@ -46,7 +59,7 @@ def write_tables(stats_module, out_dir, cycles: pd.DataFrame, calibration: pd.Da
             log.exception("%s failed", name)
             items.append(TableItem(name, title, None, f"{short} could not be computed: {type(exc).__name__}: {exc}"))
             continue
-        _write_csv(df, out / "tables" / f"{name}.csv")
+        _write_csv(flatten(df), out / "tables" / f"{name}.csv")
         _atomic_write(out / "tables" / f"{name}.md", stats_module.to_markdown(df).rstrip("\n") + "\n")
         items.append(TableItem(name, title, df, None, [f"tables/{name}.csv", f"tables/{name}.md"]))
     return items
