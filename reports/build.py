@@ -176,11 +176,14 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
         sentences = []
         for _, row in df.iterrows():
             try:
-                s = st.describe(row)
+                text = st.describe(row)
             except Exception as exc:  # noqa: BLE001
-                s = f"(could not describe row: {exc})"
-            if s:
-                sentences.append((str(row.get("level", "") or ""), s))
+                text = f"(could not describe row: {exc})"
+            cond = str(row.get("condition", "") or "")
+            if cond and str(row.get("effect", "") or "") and not text.startswith(cond):
+                text = f"[{cond}] {text}"
+            group = " — ".join(x for x in (str(row.get("variable", "") or ""), str(row.get("test", "") or "")) if x)
+            sentences.append((group, str(row.get("level", "") or ""), text))
         tests.append(TestItem(name=name, title=TEST_TITLES.get(name, name), sentences=sentences, file=rel))
 
     # ------------------------------------------------------------- tables

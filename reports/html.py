@@ -40,7 +40,7 @@ class FigureItem:
 class TestItem:
     name: str
     title: str
-    sentences: list[tuple[str, str]]  # (level, sentence)
+    sentences: list[tuple[str, str, str]]  # (group: "variable — test", level, sentence)
     file: str | None = None
     missing: str | None = None
 
@@ -77,7 +77,7 @@ figure{margin:1em 0 2em}figure img{max-width:100%;height:auto;border:1px solid #
 figcaption{font-size:.9em;color:#333;margin-top:.3em}
 nav ul{columns:2}code{font-size:.9em}
 .ok{color:#176117}.bad{color:#a01010;font-weight:bold}
-ul.tests li{margin:.15em 0}.tw{overflow-x:auto;max-width:100%}
+table.thesis thead th{text-align:center}ul.tests li{margin:.15em 0}p.grp{font-weight:600;margin:.6em 0 .1em}.tw{overflow-x:auto;max-width:100%}
 """
 
 
@@ -128,6 +128,19 @@ def df_html(df: pd.DataFrame, classes: str = "", row_class=None, text_cols=None)
     return "".join(out)
 
 
+def fmt_fixed(x, col=None) -> str:
+    """Thesis-table number: p-values to 2 significant digits, else 2 decimals (1 from 100, 0 from 1000)."""
+    last = col[-1] if isinstance(col, tuple) else col
+    if isinstance(x, (float, np.floating)) and math.isfinite(float(x)) and not float(x).is_integer():
+        v = float(x)
+        if str(last) == "p":
+            return f"{v:.2g}"
+        d = 2 if abs(v) < 100 else 1 if abs(v) < 1000 else 0
+        t = f"{v:.{d}f}"
+        return "0" if t.strip("-0.") == "" else t
+    return fmt(x)
+
+
 def _label(x) -> str:
     return "" if x is None or (isinstance(x, float) and math.isnan(x)) else str(x)
 
@@ -169,7 +182,7 @@ def table_html(df: pd.DataFrame) -> str:
                 same = same and li < len(prev) and prev[li] == x and li < len(lab) - 1
                 out.append(f'<th class="t">{"" if same else esc(_label(x))}</th>')
             prev = lab
-        out += [f"<td>{esc(fmt(v))}</td>" for v in df.iloc[i].tolist()]
+        out += [f"<td>{esc(fmt_fixed(v, c))}</td>" for v, c in zip(df.iloc[i].tolist(), cols)]
         out.append("</tr>")
     out.append("</tbody></table></div>")
     return "".join(out)
@@ -269,8 +282,17 @@ def render_report(r: ReportContent) -> str:
         elif not t.sentences:
             p.append("<p>No rows.</p>")
         else:
-            p.append('<ul class="tests">' + "".join(
-                f"<li>{('<i>' + esc(lv) + '</i> — ') if lv else ''}{esc(s)}</li>" for lv, s in t.sentences) + "</ul>")
+            groups: dict[str, list] = {}
+            for g, lv, text in t.sentences:
+                groups.setdefault(g, []).append((lv, text))
+            n = len(t.sentences)
+            p.append(f"<details{' open' if n <= 40 else ''}><summary>{n} result(s) in {len(groups)} group(s)</summary>")
+            for g, items in groups.items():
+                if g:
+                    p.append(f'<p class="grp">{esc(g)}</p>')
+                p.append('<ul class="tests">' + "".join(
+                    f"<li>{('<i>' + esc(lv) + '</i> — ') if lv else ''}{esc(text)}</li>" for lv, text in items) + "</ul>")
+            p.append("</details>")
         if t.file:
             p.append(_files([t.file]))
 
