@@ -253,9 +253,10 @@ def fig_8_3(cycles: pd.DataFrame) -> Figure:
         x = x[np.isfinite(x)]
         w = np.full(x.size, 100.0 / max(x.size, 1))
         ax.hist(x, bins=bins, weights=w, color="0.3", edgecolor="white", linewidth=0.3)
-        ax.set_title(f"Δt* = {tempo} ms (n = {x.size})")
-        ax.set_xlabel("sync index cos φ̂ [–]")
+        ax.set_title(f"Δt* = {tempo} ms\n(n = {x.size})")
+        ax.set_xlabel(r"sync index $\cos\hat{\phi}$ [–]")
         ax.set_xlim(-1, 1)
+        ax.set_xticks([-1, -0.5, 0, 0.5, 1], ["−1", "", "0", "", "1"])
     axes[0].set_ylabel("cycles [%]")
     return fig
 
@@ -284,7 +285,7 @@ def fig_8_4(cycles: pd.DataFrame) -> Figure:
     _require(cycles, ["tempo_ms", "vision", "sync_index", "activity_period_pct"], "Fig. 8.4")
     fig = _new((3.8, 4.6))
     a1, a2 = fig.subplots(2, 1, sharex=True)
-    _ci_plot(a1, cycles, "sync_index", "sync index cos φ̂ [–]")
+    _ci_plot(a1, cycles, "sync_index", r"sync index $\cos\hat{\phi}$ [–]")
     _ci_plot(a2, cycles, "activity_period_pct", "activity period [% of cycle]")
     a1.set_xlabel("")
     a1.legend(frameon=False, loc="best")
@@ -356,7 +357,7 @@ def fig_8_5(cycles: pd.DataFrame, max_points: int = 4000) -> tuple[Figure, pd.Da
     if len(d) == 0:
         raise FigureUnavailable("Fig. 8.5: no cycles with energy and arm velocity")
     tempi = _tempi(d)
-    fig = _new((7.2, 3.9))
+    fig = _new((7.2, 4.6))
     axes = fig.subplots(2, len(tempi), sharex=True, sharey=True, squeeze=False)
     fits = []
     rng = np.random.default_rng(0)
@@ -375,13 +376,13 @@ def fig_8_5(cycles: pd.DataFrame, max_points: int = 4000) -> tuple[Figure, pd.Da
             if np.isfinite(f["slope"]):
                 xx = np.array([-lim, lim])
                 ax.plot(xx, f["intercept"] + f["slope"] * xx, color="tab:red" if vision == "with" else "tab:orange", lw=1.2)
-            ax.set_title(f"{tempo} ms, {vision}: slope {f['slope']:.2f}, r = {f['r']:.2f}", fontsize=7.5)
+            ax.set_title(f"Δt* = {tempo} ms\nslope {f['slope']:.2f}, r = {f['r']:.2f}", fontsize=8)
+            if j == 0:
+                ax.set_ylabel(f"{vision} vision", fontweight="bold")
             ax.axhline(0, color="0.8", lw=0.5, zorder=0)
             ax.axvline(0, color="0.8", lw=0.5, zorder=0)
-            if i == 1:
-                ax.set_xlabel("Δ energy mid-flight [%]")
-            if j == 0:
-                ax.set_ylabel("Δ arm velocity at impact [%]")
+    fig.supxlabel("Δ puck energy at mid-flight k−1→k [%]", fontsize=9)
+    fig.supylabel("Δ arm velocity at impact k [%]", fontsize=9)
     axes[0, 0].set_xlim(-lim, lim)
     axes[0, 0].set_ylim(-lim, lim)
     return fig, pd.DataFrame(fits)
@@ -398,11 +399,11 @@ def _hv_to_deg(h, v):
 
 
 @_styled
-def fig_c_4(fit: pd.DataFrame, rate_hz: float = 200.0) -> Figure:
+def fig_c_4(fit: pd.DataFrame) -> Figure:
     """Calibration fit: target (dashed red) vs calibrated eye-in-head angle (solid blue), error (green).
 
     Samples not used in the fit are drawn as gaps. The x axis is ``time_s`` when
-    the file has it, else sample index / ``rate_hz``.
+    the file has it, else the sample index.
     """
     _require(fit, ["eye", "target_h", "target_v", "fitted_h", "fitted_v"], "examples/fig_c_4.parquet")
     eyes = [e for e in ("left", "right") if (fit["eye"].astype(str) == e).any()]
@@ -410,7 +411,8 @@ def fig_c_4(fit: pd.DataFrame, rate_hz: float = 200.0) -> Figure:
     axes = fig.subplots(2, len(eyes), sharex=True, squeeze=False)
     for j, eye in enumerate(eyes):
         g = fit[fit["eye"].astype(str) == eye]
-        t = g["time_s"].to_numpy(float) if "time_s" in g.columns else np.arange(len(g)) / rate_hz
+        has_t = "time_s" in g.columns
+        t = g["time_s"].to_numpy(float) if has_t else np.arange(len(g), dtype=float)
         used = g["used"].to_numpy(bool) if "used" in g.columns else np.ones(len(g), bool)
         th_t, ph_t = _hv_to_deg(g["target_h"], g["target_v"])
         th_f, ph_f = _hv_to_deg(g["fitted_h"], g["fitted_v"])
@@ -423,10 +425,11 @@ def fig_c_4(fit: pd.DataFrame, rate_hz: float = 200.0) -> Figure:
             ax.plot(t, tar - fitv, color="tab:green", lw=0.9, label="error")
             err = tar - fitv
             ax.set_title(f"{eye} eye, {name}: error {np.nanmean(err):.2f} ± {np.nanstd(err, ddof=1):.2f} deg")
-            ax.set_ylabel(f"{name}_tar [deg]")
+            ax.set_ylabel(f"{name} [deg]")
             if i == 1:
-                ax.set_xlabel("time [s]")
-    axes[0, 0].legend(frameon=False, loc="upper right", ncols=3)
+                ax.set_xlabel("time [s]" if has_t else "sample")
+    h, lab = axes[0, 0].get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncols=3, frameon=False)
     return fig
 
 
@@ -441,11 +444,12 @@ def fig_c_5(head: pd.DataFrame) -> Figure:
         g = head[head["pattern"].astype(int) == p].sort_values("time_s")
         t = g["time_s"].to_numpy(float)
         t = t - t[0]
-        ax.plot(t, g["theta_h_deg"], color="tab:blue", lw=1.0, ls="-", label="θ_h")
-        ax.plot(t, g["phi_h_deg"], color="tab:red", lw=1.0, ls="-.", label="φ_h")
-        ax.plot(t, g["psi_h_deg"], color="tab:green", lw=1.0, ls="--", label="ψ_h")
+        ax.plot(t, g["theta_h_deg"], color="tab:blue", lw=1.0, ls="-", label=r"$\theta_h$")
+        ax.plot(t, g["phi_h_deg"], color="tab:red", lw=1.0, ls="-.", label=r"$\phi_h$")
+        ax.plot(t, g["psi_h_deg"], color="tab:green", lw=1.0, ls="--", label=r"$\psi_h$")
         ax.set_title(f"pattern {p}")
         ax.set_ylabel("head angle [deg]")
     axes[-1].set_xlabel("time [s]")
-    axes[0].legend(frameon=False, loc="upper right", ncols=3)
+    h, lab = axes[0].get_legend_handles_labels()
+    fig.legend(h, lab, loc="outside lower center", ncols=3, frameon=False)
     return fig
