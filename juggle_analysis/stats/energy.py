@@ -182,8 +182,11 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
         per = _complete_subjects(per, ["tempo", "vision"])
         if per["subject"].nunique() >= 2:
             within = ["tempo", "vision"] if per["tempo"].nunique() > 1 else "vision"
-            aov = pg.rm_anova(data=per, dv="slope", within=within, subject="subject",
-                              detailed=True, effsize="np2")
+            from .tests_anova import _quiet_pingouin
+
+            with _quiet_pingouin():
+                aov = pg.rm_anova(data=per, dv="slope", within=within, subject="subject",
+                                  detailed=True, effsize="np2")
             nsub = per["subject"].nunique()
             for r in aov.itertuples():
                 eff = str(r.Source).replace("tempo", t).replace("vision", vis)
@@ -197,7 +200,6 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
 
 def _complete_subjects(df: pd.DataFrame, within: list[str]) -> pd.DataFrame:
     """Keep the subjects that have a value in every cell of ``within`` (listwise deletion)."""
-    cells = df[within].drop_duplicates().shape[0]
-    counts = df.dropna().groupby("subject")[within].apply(lambda x: len(x.drop_duplicates()))
-    keep = counts[counts == cells].index
-    return df[df["subject"].isin(keep)].reset_index(drop=True)
+    from .tests_anova import complete_subjects
+
+    return complete_subjects(df.dropna(), "subject", within)

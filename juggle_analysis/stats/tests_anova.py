@@ -27,6 +27,15 @@ from statsmodels.stats.diagnostic import lilliefors as _lilliefors
 from .tidy import condition_label, frame, row
 
 
+class _quiet_pingouin(warnings.catch_warnings):
+    """Silence pandas deprecation warnings raised inside pingouin 0.7 (pandas 3 ``inplace``)."""
+
+    def __enter__(self):
+        out = super().__enter__()
+        warnings.filterwarnings("ignore", message="The inplace keyword")
+        return out
+
+
 def _finite(df: pd.DataFrame, var: str) -> pd.DataFrame:
     return df[np.isfinite(df[var].to_numpy(float))]
 
@@ -38,9 +47,10 @@ def _factors(d: pd.DataFrame, cfg: dict[str, Any]) -> list[str]:
 
 def complete_subjects(df: pd.DataFrame, subject: str, within: list[str]) -> pd.DataFrame:
     """The rows of subjects that have a value in every cell of ``within`` (listwise deletion)."""
-    cells = df[within].drop_duplicates().shape[0]
-    counts = df.groupby(subject)[within].apply(lambda x: len(x.drop_duplicates()))
-    keep = counts[counts == cells].index
+    u = df[[subject] + list(within)].drop_duplicates()
+    cells = u[list(within)].drop_duplicates().shape[0]
+    counts = u[subject].value_counts()
+    keep = counts.index[counts == cells]
     return df[df[subject].isin(keep)].reset_index(drop=True)
 
 
@@ -113,8 +123,9 @@ def rm_anova_rows(data: pd.DataFrame, dv: str, within: list[str] | str, subject:
     columns.  Subjects lacking a cell are removed by pingouin (listwise).
     """
     within = [within] if isinstance(within, str) else list(within)
-    aov = pg.rm_anova(data=data, dv=dv, within=within if len(within) > 1 else within[0],
-                      subject=subject, detailed=True, effsize="np2")
+    with _quiet_pingouin():
+        aov = pg.rm_anova(data=data, dv=dv, within=within if len(within) > 1 else within[0],
+                          subject=subject, detailed=True, effsize="np2")
     nsub = complete_subjects(data.dropna(subset=[dv]), subject, within)[subject].nunique()
     rows = []
     for r in aov.to_dict("records"):
@@ -134,22 +145,28 @@ def rm_anova_rows(data: pd.DataFrame, dv: str, within: list[str] | str, subject:
 
 def factorial_anova_rows(data: pd.DataFrame, dv: str, between: list[str] | str,
                          variable: str | None = None, condition: str = "") -> list[dict]:
-    """pingouin.anova (Type II SS, partial η²) on independent observations, as tidy rows."""
+    """Factorial ANOVA (Type II SS; statsmodels OLS + anova_lm) on independent observations.
+
+    Effects are named like pingouin ("tempo_ms", "tempo_ms * vision"); effect size
+    partial η² = SS_effect / (SS_effect + SS_residual).
+    """
+    from statsmodels.stats.anova import anova_lm
+
     between = [between] if isinstance(between, str) else list(between)
-    data = data[[dv] + between].astype({b: "category" for b in between})  # patsy is faster on categories
-    aov = pg.anova(data=data, dv=dv, between=between if len(between) > 1 else between[0],
-                   detailed=True, effsize="np2", ss_type=2)
-    resid = aov[aov["Source"].isin(["Residual", "Within"])]
-    df2 = float(resid["DF"].iloc[0])
+    d = data[[dv] + between].dropna().astype({b: "category" for b in between})  # patsy is faster on categories
+    fit = smf.ols(f"{dv} ~ " + " * ".join(f"C({b})" for b in between), data=d).fit()
+    tab = anova_lm(fit, typ=2)
+    ss_res, df2 = float(tab.loc["Residual", "sum_sq"]), float(tab.loc["Residual", "df"])
     rows = []
-    for r in aov.to_dict("records"):
-        if r["Source"] in ("Residual", "Within"):
+    for name, r in tab.iterrows():
+        if name == "Residual":
             continue
+        eff = re.sub(r"C\((\w+)\)", r"\1", str(name)).replace(":", " * ")
         rows.append(row(test="factorial ANOVA (cycles as observations)", level="pooled_cycles",
-                        variable=variable or dv, condition=condition, effect=str(r["Source"]),
-                        statistic=float(r["F"]), statistic_name="F", df1=float(r["DF"]), df2=df2,
-                        p=float(r["p_unc"]), effect_size=float(r["np2"]), effect_size_name="np2",
-                        n=int(data[dv].notna().sum())))
+                        variable=variable or dv, condition=condition, effect=eff,
+                        statistic=float(r["F"]), statistic_name="F", df1=float(r["df"]), df2=df2,
+                        p=float(r["PR(>F)"]), effect_size=float(r["sum_sq"]) / (float(r["sum_sq"]) + ss_res),
+                        effect_size_name="np2", n=len(d)))
     return rows
 
 
@@ -191,7 +208,8 @@ def tukey_rows(data: pd.DataFrame, dv: str, between: str, variable: str | None =
     statistic = T = diff / se (pingouin); the studentised range q = T·√2 is the
     extra column ``q``; df2 = n - k; p = Tukey-adjusted p; effect size Hedges' g.
     """
-    tk = pg.pairwise_tukey(data=data, dv=dv, between=between, effsize="hedges")
+    with _quiet_pingouin():
+        tk = pg.pairwise_tukey(data=data, dv=dv, between=between, effsize="hedges")
     n = int(data[dv].notna().sum())
     k = int(data.loc[data[dv].notna(), between].nunique())
     rows = []
@@ -367,7 +385,8 @@ def f_ratio_table(sel: pd.DataFrame, cfg: dict[str, Any], variable: str | None =
 
 def oneway_anova_rows(data: pd.DataFrame, dv: str, between: str) -> dict[str, float]:
     """One-way between-groups ANOVA (pingouin.anova): F, df1, df2, p, η² (= partial η² one-way)."""
-    aov = pg.anova(data=data, dv=dv, between=between, detailed=True, effsize="np2")
+    with _quiet_pingouin():
+        aov = pg.anova(data=data, dv=dv, between=between, detailed=True, effsize="np2")
     r = aov.iloc[0]
     return {"F": float(r["F"]), "df1": float(r["DF"]), "df2": float(aov.iloc[1]["DF"]),
             "p": float(r["p_unc"]), "eta2": float(r["np2"])}
@@ -423,7 +442,8 @@ def friedman_table(sm: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
                 g = complete_subjects(g, s, [factor])
                 if g[s].nunique() < 2:
                     continue
-                fr = pg.friedman(data=g, dv=var, within=factor, subject=s)
+                with _quiet_pingouin():
+                    fr = pg.friedman(data=g, dv=var, within=factor, subject=s)
                 r = fr.iloc[0]
                 lvl = int(lvl) if fixed == t else lvl
                 rows.append(row(test="Friedman", level="subject_means", variable=var,
