@@ -187,7 +187,7 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
         tests.append(TestItem(name=name, title=TEST_TITLES.get(name, name), sentences=sentences, file=rel))
 
     # ------------------------------------------------------------- tables
-    tables = write_tables(st, out, cycles, opt["calibration"], opt["validation"])
+    tables = write_tables(st, out, cycles, opt["calibration"], opt["validation"], config)
 
     # ------------------------------------------------------------- figures
     figs: list[FigureItem] = []

@@ -38,8 +38,10 @@ def flatten(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def write_tables(stats_module, out_dir, cycles: pd.DataFrame, calibration: pd.DataFrame | None,
-                 validation: pd.DataFrame | None) -> list[TableItem]:
+                 validation: pd.DataFrame | None, config=None) -> list[TableItem]:
     """Compute each table with ``stats_module.table_*``, write ``tables/<name>.csv`` and ``.md``.
+
+    ``config`` (the stats configuration) is passed to the cycle-based tables 8.1–8.3.
 
     A table whose input is absent, or whose computation fails, comes back with
     ``df=None`` and the reason (shown in the report in its place).
@@ -54,7 +56,8 @@ def write_tables(stats_module, out_dir, cycles: pd.DataFrame, calibration: pd.Da
             items.append(TableItem(name, title, None, f"{SOURCE_FILES[src]} is absent or unreadable: no {short}."))
             continue
         try:
-            df = getattr(stats_module, name)(data)
+            fn = getattr(stats_module, name)
+            df = fn(data, config) if src == "cycles" and config is not None else fn(data)
         except Exception as exc:  # noqa: BLE001 - shown in the page
             log.exception("%s failed", name)
             items.append(TableItem(name, title, None, f"{short} could not be computed: {type(exc).__name__}: {exc}"))
