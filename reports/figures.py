@@ -126,10 +126,13 @@ def _require(df, cols, what):
 
 
 def _velocity_peaks(t, v, impacts_t, window_s):
-    """Time and value of max |v| within ±window_s/2 of each impact (Fig. 8.2 black dots)."""
+    """Time and value of max |v| from window_s/2 before to window_s/4 after each impact (Fig. 8.2 black dots).
+
+    The window leans before the impact: the stroke's peak precedes or meets it.
+    """
     out_t, out_v = [], []
     for ti in impacts_t:
-        m = (t >= ti - window_s / 2) & (t <= ti + window_s / 2)
+        m = (t >= ti - window_s / 2) & (t <= ti + window_s / 4)
         if not m.any():
             continue
         idx = np.flatnonzero(m)
@@ -183,6 +186,9 @@ def fig_8_2(slow: pd.DataFrame | None, fast: pd.DataFrame | None, impacts: pd.Da
         t_rel = t - t[0]
         ax, axv = axes[0, j], axes[1, j]
         title = f"{'slow' if name == 'slow' else 'fast'} tempo"
+        if {"subject", "session", "run"} <= set(ex.columns):
+            k0 = ex.iloc[0]
+            title = f"sub-{k0['subject']} ses-{k0['session']} run-{int(k0['run']):02d}: " + title
         if "tempo_ms" in ex.columns:
             title += f" (Δt* = {int(ex['tempo_ms'].iloc[0])} ms)"
         imp = _impacts_for(ex, impacts)
@@ -197,8 +203,11 @@ def fig_8_2(slow: pd.DataFrame | None, fast: pd.DataFrame | None, impacts: pd.Da
                 yr = np.where(ex[rest_col].to_numpy(bool), y, np.nan)
                 ax.plot(t_rel, yr, color=color, lw=3.0, alpha=0.8, solid_capstyle="butt")
         ax.plot(t_rel, ex["puck_theta_deg"].to_numpy(float), color="black", lw=0.9, label="puck θ")
-        if "gaze_table_theta_deg" in ex.columns:
-            ax.plot(t_rel, ex["gaze_table_theta_deg"].to_numpy(float), color="0.6", lw=0.9, label="gaze on table θ")
+        gz = ex["gaze_table_theta_deg"].to_numpy(float) if "gaze_table_theta_deg" in ex.columns else None
+        if gz is not None and np.isfinite(gz).any():
+            ax.plot(t_rel, gz, color="0.6", lw=0.9, label="gaze on table θ")
+        else:
+            notes.append(f"{name} example: no gaze–table angle (column absent or all missing): gray curve not drawn")
         for side, color in (("right", "tab:red"), ("left", "tab:blue")):
             axv.plot(t_rel, ex[f"arm_{side}_dps"].to_numpy(float), color=color, lw=0.9, label=f"{side} arm")
         if imp is None:

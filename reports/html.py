@@ -229,6 +229,10 @@ def render_report(r: ReportContent) -> str:
         n_ok, n_bad = int((st == "ok").sum()), int((st != "ok").sum())
         cls = "ok" if n_bad == 0 else "bad"
         p.append(f'<p><span class="ok">{n_ok} recording(s) ok</span>, <span class="{cls}">{n_bad} failed</span>.</p>')
+        if "task" in rec.columns and len(rec):
+            by = rec.assign(status=st).groupby(["task", "status"], sort=True).size().unstack(fill_value=0)
+            by = by.reset_index().rename_axis(None, axis=1)
+            p.append(df_html(by, text_cols={"task"}))
         failed = rec[st != "ok"]
         if len(failed):
             p.append("<h3>Failed recordings</h3>")
