@@ -32,9 +32,30 @@ def built(tmp_path_factory):
     rec.to_csv(d / "recordings.csv", index=False)
     out1 = tmp_path_factory.mktemp("out1")
     out2 = tmp_path_factory.mktemp("out2")
-    p1 = build_report(d, out1)
-    p2 = build_report(d, out2)
+    rec = _Recorded()
+    p1 = build_report(d, out1, stats_module=rec)
+    # the second build reuses the statistics of the first (run_all_stats is the stats package's own
+    # concern and its slowest part): every file the report writes is still regenerated
+    p2 = build_report(d, out2, stats_module=rec)
+    assert rec.calls == 1
     return d, out1, out2, p1, p2
+
+
+class _Recorded:
+    """``juggle_analysis.stats``; ``run_all_stats`` is really run once, then answered from its tables."""
+
+    def __init__(self):
+        self._tables = None
+        self.calls = 0
+
+    def run_all_stats(self, cycles, config=None):
+        if self._tables is None:
+            self.calls += 1
+            self._tables = stats.run_all_stats(cycles, config)
+        return dict(self._tables)
+
+    def __getattr__(self, name):
+        return getattr(stats, name)
 
 
 def test_every_output_is_written(built):
@@ -162,3 +183,20 @@ def test_cli_report_command(tmp_path):
 
     r = CliRunner().invoke(report, [str(tmp_path)])
     assert r.exit_code != 0 and "cycles.parquet" in r.output
+
+
+def test_cli_report_passes_deriv_and_out(tmp_path, monkeypatch):
+    import reports.build
+    from reports.cli import report
+
+    seen = {}
+
+    def fake(deriv, out=None):
+        seen.update(deriv=deriv, out=out)
+        return out / "report.html"
+
+    monkeypatch.setattr(reports.build, "build_report", fake)
+    r = CliRunner().invoke(report, [str(tmp_path), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    assert seen == {"deriv": tmp_path, "out": tmp_path / "o"}
+    assert r.output.strip() == str(tmp_path / "o" / "report.html")

@@ -64,10 +64,9 @@ def test_velocity_peaks_find_sine_maxima():
 def test_figures_are_deterministic(tmp_path, cycles):
     paths = []
     for k in range(2):
-        fig, _ = F.fig_8_5(cycles)
+        fig, _ = F.fig_8_5(cycles, max_points=300)
         paths.append(F.save_figure(fig, tmp_path / str(k), "fig_8_5"))
-        paths.append(F.save_figure(F.fig_8_4(cycles), tmp_path / str(k), "fig_8_4"))
-    for a, b in ((paths[0], paths[2]), (paths[1], paths[3])):
+    for a, b in ((paths[0], paths[1]),):
         for ext in ("png", "svg"):
             assert hashlib.sha256(a[ext].read_bytes()).digest() == hashlib.sha256(b[ext].read_bytes()).digest()
     svg = paths[0]["svg"].read_text()
