@@ -18,7 +18,7 @@ import pandas as pd
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--keep", type=Path, default=None, help="write DERIV and the report here (kept)")
-    ap.add_argument("--cycles-per-recording", type=int, default=93)
+    ap.add_argument("--cycles-per-recording", type=int, default=94)
     args = ap.parse_args()
 
     from juggle_analysis import stats

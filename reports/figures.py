@@ -264,7 +264,7 @@ def fig_8_3(cycles: pd.DataFrame) -> Figure:
         ax.hist(x, bins=bins, weights=w, color="0.3", edgecolor="white", linewidth=0.3)
         ax.set_title(f"Δt* = {tempo} ms\n(n = {x.size})")
         ax.set_xlabel(r"sync index $\cos\hat{\phi}$ [–]")
-        ax.set_xlim(-1, 1)
+        ax.set_xlim(-1.08, 1.08)
         ax.set_xticks([-1, -0.5, 0, 0.5, 1], ["−1", "", "0", "", "1"])
     axes[0].set_ylabel("cycles [%]")
     return fig
