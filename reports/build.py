@@ -233,14 +233,15 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
 
     # ------------------------------------------------------------- QC, comparison, page
     per_cond, excl = _qc(cycles)
-    try:
-        if not all_stats:
-            raise RuntimeError("no statistics")
-        comp = comparison(all_stats)
-        comp_missing = None
-    except Exception as exc:  # noqa: BLE001
-        log.exception("comparison failed")
-        comp, comp_missing = None, f"The comparison could not be computed: {type(exc).__name__}: {exc}"
+    comp, comp_missing = None, None
+    if not all_stats:
+        comp_missing = "The comparison could not be computed: no statistics (see the note at the top)."
+    else:
+        try:
+            comp = comparison(all_stats)
+        except Exception as exc:  # noqa: BLE001 - shown in the page
+            log.exception("comparison failed")
+            comp_missing = f"The comparison could not be computed: {type(exc).__name__}: {exc}"
     rec = opt["recordings"]
     summary = [
         ("subjects", str(cycles["subject"].nunique())),
