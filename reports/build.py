@@ -176,15 +176,18 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
         sentences = []
         for _, row in df.iterrows():
             try:
-                s = st.describe(row)
+                text = st.describe(row)
             except Exception as exc:  # noqa: BLE001
-                s = f"(could not describe row: {exc})"
-            if s:
-                sentences.append((str(row.get("level", "") or ""), s))
+                text = f"(could not describe row: {exc})"
+            cond = str(row.get("condition", "") or "")
+            if cond and str(row.get("effect", "") or "") and not text.startswith(cond):
+                text = f"[{cond}] {text}"
+            group = " — ".join(x for x in (str(row.get("variable", "") or ""), str(row.get("test", "") or "")) if x)
+            sentences.append((group, str(row.get("level", "") or ""), text))
         tests.append(TestItem(name=name, title=TEST_TITLES.get(name, name), sentences=sentences, file=rel))
 
     # ------------------------------------------------------------- tables
-    tables = write_tables(st, out, cycles, opt["calibration"], opt["validation"])
+    tables = write_tables(st, out, cycles, opt["calibration"], opt["validation"], config)
 
     # ------------------------------------------------------------- figures
     figs: list[FigureItem] = []
@@ -230,12 +233,15 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
 
     # ------------------------------------------------------------- QC, comparison, page
     per_cond, excl = _qc(cycles)
-    try:
-        comp = comparison(selected)
-        comp_missing = None
-    except Exception as exc:  # noqa: BLE001
-        log.exception("comparison failed")
-        comp, comp_missing = None, f"The comparison could not be computed: {type(exc).__name__}: {exc}"
+    comp, comp_missing = None, None
+    if not all_stats:
+        comp_missing = "The comparison could not be computed: no statistics (see the note at the top)."
+    else:
+        try:
+            comp = comparison(all_stats)
+        except Exception as exc:  # noqa: BLE001 - shown in the page
+            log.exception("comparison failed")
+            comp_missing = f"The comparison could not be computed: {type(exc).__name__}: {exc}"
     rec = opt["recordings"]
     summary = [
         ("subjects", str(cycles["subject"].nunique())),

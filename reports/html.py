@@ -40,7 +40,7 @@ class FigureItem:
 class TestItem:
     name: str
     title: str
-    sentences: list[tuple[str, str]]  # (level, sentence)
+    sentences: list[tuple[str, str, str]]  # (group: "variable — test", level, sentence)
     file: str | None = None
     missing: str | None = None
 
@@ -77,7 +77,7 @@ figure{margin:1em 0 2em}figure img{max-width:100%;height:auto;border:1px solid #
 figcaption{font-size:.9em;color:#333;margin-top:.3em}
 nav ul{columns:2}code{font-size:.9em}
 .ok{color:#176117}.bad{color:#a01010;font-weight:bold}
-ul.tests li{margin:.15em 0}.tw{overflow-x:auto;max-width:100%}
+table.thesis thead th{text-align:center}ul.tests li{margin:.15em 0}p.grp{font-weight:600;margin:.6em 0 .1em}.tw{overflow-x:auto;max-width:100%}
 """
 
 
@@ -128,6 +128,66 @@ def df_html(df: pd.DataFrame, classes: str = "", row_class=None, text_cols=None)
     return "".join(out)
 
 
+def fmt_fixed(x, col=None) -> str:
+    """Thesis-table number: p-values to 2 significant digits, else 2 decimals (1 from 100, 0 from 1000)."""
+    last = col[-1] if isinstance(col, tuple) else col
+    if isinstance(x, (float, np.floating)) and math.isfinite(float(x)) and not float(x).is_integer():
+        v = float(x)
+        if str(last) == "p":
+            return f"{v:.2g}"
+        d = 2 if abs(v) < 100 else 1 if abs(v) < 1000 else 0
+        t = f"{v:.{d}f}"
+        return "0" if t.strip("-0.") == "" else t
+    return fmt(x)
+
+
+def _label(x) -> str:
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else str(x)
+
+
+def table_html(df: pd.DataFrame) -> str:
+    """A thesis-style table: its index as leading columns, MultiIndex headers as spanning rows."""
+    idx_names = [_label(n) for n in df.index.names]
+    show_index = not (isinstance(df.index, pd.RangeIndex) and not any(idx_names))
+    n_idx = df.index.nlevels if show_index else 0
+    cols = list(df.columns)
+    levels = df.columns.nlevels
+    out = ['<div class="tw"><table class="thesis"><thead>']
+    for lv in range(levels):
+        out.append("<tr>")
+        if n_idx:
+            if lv == levels - 1:
+                out += [f'<th class="t">{esc(n)}</th>' for n in idx_names]
+            else:
+                out.append(f'<th colspan="{n_idx}"></th>')
+        j = 0
+        while j < len(cols):
+            key = cols[j][: lv + 1] if levels > 1 else (cols[j],)
+            k = j + 1
+            while k < len(cols) and (cols[k][: lv + 1] if levels > 1 else (cols[k],)) == key and lv < levels - 1:
+                k += 1
+            lab = key[-1]
+            span = f' colspan="{k - j}"' if k - j > 1 else ""
+            out.append(f"<th{span}>{esc(_label(lab))}</th>")
+            j = k
+        out.append("</tr>")
+    out.append("</thead><tbody>")
+    prev = ()
+    for i in range(len(df)):
+        out.append("<tr>")
+        if n_idx:
+            lab = df.index[i] if isinstance(df.index[i], tuple) else (df.index[i],)
+            same = True
+            for li, x in enumerate(lab):
+                same = same and li < len(prev) and prev[li] == x and li < len(lab) - 1
+                out.append(f'<th class="t">{"" if same else esc(_label(x))}</th>')
+            prev = lab
+        out += [f"<td>{esc(fmt_fixed(v, c))}</td>" for v, c in zip(df.iloc[i].tolist(), cols)]
+        out.append("</tr>")
+    out.append("</tbody></table></div>")
+    return "".join(out)
+
+
 def _missing(text: str) -> str:
     return f'<p class="missing">{esc(text)}</p>'
 
@@ -169,6 +229,10 @@ def render_report(r: ReportContent) -> str:
         n_ok, n_bad = int((st == "ok").sum()), int((st != "ok").sum())
         cls = "ok" if n_bad == 0 else "bad"
         p.append(f'<p><span class="ok">{n_ok} recording(s) ok</span>, <span class="{cls}">{n_bad} failed</span>.</p>')
+        if "task" in rec.columns and len(rec):
+            by = rec.assign(status=st).groupby(["task", "status"], sort=True).size().unstack(fill_value=0)
+            by = by.reset_index().rename_axis(None, axis=1)
+            p.append(df_html(by, text_cols={"task"}))
         failed = rec[st != "ok"]
         if len(failed):
             p.append("<h3>Failed recordings</h3>")
@@ -193,7 +257,7 @@ def render_report(r: ReportContent) -> str:
         if t.df is None:
             p.append(_missing(t.missing or "not available"))
         else:
-            p.append(df_html(t.df))
+            p.append(table_html(t.df))
         p.append(_files(t.files))
 
     # ---------------------------------------------------------------- figures
@@ -222,8 +286,17 @@ def render_report(r: ReportContent) -> str:
         elif not t.sentences:
             p.append("<p>No rows.</p>")
         else:
-            p.append('<ul class="tests">' + "".join(
-                f"<li>{('<i>' + esc(lv) + '</i> — ') if lv else ''}{esc(s)}</li>" for lv, s in t.sentences) + "</ul>")
+            groups: dict[str, list] = {}
+            for g, lv, text in t.sentences:
+                groups.setdefault(g, []).append((lv, text))
+            n = len(t.sentences)
+            p.append(f"<details{' open' if n <= 40 else ''}><summary>{n} result(s) in {len(groups)} group(s)</summary>")
+            for g, items in groups.items():
+                if g:
+                    p.append(f'<p class="grp">{esc(g)}</p>')
+                p.append('<ul class="tests">' + "".join(
+                    f"<li>{('<i>' + esc(lv) + '</i> — ') if lv else ''}{esc(text)}</li>" for lv, text in items) + "</ul>")
+            p.append("</details>")
         if t.file:
             p.append(_files([t.file]))
 
@@ -234,6 +307,7 @@ def render_report(r: ReportContent) -> str:
     else:
         p.append('<p class="note">Published values (Ronsse, Tables 8.1–8.3, Fig. 8.5, §8.3.3, §8.2.2) beside ours, '
                  "computed on the selected cycles with the thesis's pooled-cycle definitions.</p>")
-        p.append(df_html(r.comparison, text_cols={"quantity", "vision", "thesis", "ours_note", "source"}))
+        p.append(df_html(r.comparison, text_cols={"source", "quantity", "tempo_ms", "vision", "thesis", "difference",
+                                                  "ours_note"}))
     p.append("</body></html>\n")
     return "\n".join(p)

@@ -21,7 +21,8 @@ Interface for the study generator (branch ``synth``)
 ``simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, tilt_deg,
                    anthropometry, *, stance_xyz_ground=None, noise=True, clock_s=0.0) -> HeadEyeResult``
     A juggling recording: the eyes pursue ``target_xyz_table`` (N, 3) (the
-    puck, table frame, m); the head follows it slowly.  ``eyes_open``: True
+    puck, table frame, m; NaN rows — puck lost — are bridged linearly); the
+    head follows it slowly.  ``eyes_open``: True
     (vision block: blinks are added), False (eyes closed, with occasional
     openings) or an (N,) bool array used as is.
 
@@ -33,6 +34,11 @@ Interface for the study generator (branch ``synth``)
     torsion) at position A (1.3 m from the target), B/C (0.5 m right/left) or
     D (0.5 m closer).  ``target_xyz_table`` (3,) is the fixation-target marker.
 
+``calibration_schedule(calibrations_per_session=3, validation_protocol=True, hold_s=3.0,
+                       duration_s=20.0) -> list of dict``
+    Which calibration/validation recordings a session holds and when (design.md
+    names: run, position = acq, pattern, purpose, after_block, hold_s).
+
 ``HeadEyeResult`` fields (N samples): ``time_s``; ``head_a``, ``head_b``,
 ``head_c`` (N, 3) helmet markers, table frame, m, NOISE-FREE and complete;
 ``marker_visible`` (N, 3) bool (LED drop-outs at eccentric head orientations:
@@ -43,6 +49,20 @@ WITH tracker noise, NaN where invalid; ``valid_left``, ``valid_right``;
 ``head_fick_deg`` true head angles; ``eyes_open``, ``blink``, ``saccade``.
 ``truth_gaze_table()`` gives the SPEC/design ``truth/<stem>_gaze.tsv`` rows.
 Optotrak noise and the lab-frame transform are the caller's (synth) job.
+
+``noise=False`` switches off the sensor and fixation noise (tracker noise,
+fixational drift and square-wave jerks, saccade landing errors, head wander,
+sway and torsional scatter); blinks, LED drop-outs, the helmet offset and the
+eye-centre displacements stay.  ``period_one_puck(tempo_s, duration_s, ...)`` is
+an ideal period-one puck for tests and demos (not the generator's physics).
+
+Frames and places: the ground frame G shares the table-frame origin.  While
+juggling the cyclopean eye stands at ``stance_ground_m`` (default 0.45 m behind
+and 0.55 m above the pivots); calibration stands A–D and the target come from
+``calibration_layout`` (target at eye height, A 1.3 m away, B/C 0.5 m to the
+right/left, D 0.5 m closer).  The head frame is the one the subject adopts in
+the primary-position hold (``hold_posture_sd_deg`` = 0 by default; a non-zero
+value rotates the reference, which the gains A then absorb to first order).
 
 ``clock_s`` is the session clock (s since the session's first calibration):
 it drives the slow drift of the tracker offsets a13, a23 (helmet slippage),
@@ -58,10 +78,13 @@ direction — the oculocentric division of labour of seed 003: the eye does the
 fast tracking).  Torsion puts the head on the subject's Donders surface
 (seed 004 eq. 8, solved for ψ in the Fick/Tait–Bryan parametrisation, eq. 9–10)
 plus a small slow scatter; pattern 3 adds a deliberate ±30° torsion.
-Eyes: smooth pursuit with gain and latency on the cyclopean direction to the
-target, catch-up saccades (main sequence, minimum-jerk profile) when the
-retinal error exceeds a threshold, vergence on the target distance.  During
-calibration fixation: conjugate drift (Ornstein–Uhlenbeck) and micro-saccades.
+Eyes: smooth pursuit with gain, latency, partial prediction along the flight
+and anticipation of the reversal at the impacts (the subject makes them) on the
+cyclopean direction to the target; catch-up saccades (main sequence,
+minimum-jerk profile) when the retinal error seen one saccadic latency earlier
+exceeds a threshold; vergence on the target distance.  During calibration
+fixation: conjugate drift (Ornstein–Uhlenbeck, a few arc-minutes) and
+square-wave jerks (0.6–1.5° away from the target and back).
 Sensors: pupil pixels = inverse of C.1–C.2 with the subject's A, tracker
 noise ~0.1° (Clarke et al.: 0.11° h, 0.09° v), detection range ±40°, blinks
 invalid; helmet markers rotated by the helmet offset; LEDs visible only within
@@ -81,7 +104,8 @@ from juggle_analysis.gaze import geometry as geo
 from juggle_analysis.gaze.donders import COEFF_NAMES, donders_torsion
 
 __all__ = ["DEFAULTS", "DONDERS_TABLE1", "HeadEyeResult", "draw_headeye_subject", "simulate_headeye",
-           "simulate_calibration", "calibration_layout", "PATTERN_NAMES"]
+           "simulate_calibration", "calibration_layout", "calibration_schedule", "period_one_puck",
+           "PATTERN_NAMES"]
 
 # seed 004, Table 1: data set → (h0, 2h1, 2h2, h11, h22, 2h12)
 DONDERS_TABLE1 = {
@@ -100,13 +124,13 @@ DEFAULTS = {
                "led_tilt_deg": 25.0, "led_cone_deg": [64.0, 72.0],
                "neck_pivot_head_m": [-0.17, 0.0, -0.12]},
     "eyes": {"gain_x": [0.0070, 0.0092], "gain_y": [0.0075, 0.0095], "camera_roll_sd_deg": 3.0,
-             "shear_sd": 0.0003, "offset_sd": 0.0008, "centre_offset_sd_m": 0.003},
+             "shear_sd": 0.0003, "offset_sd": 0.0008, "centre_offset_sd_m": 0.002},
     "tracker": {"noise_deg": [0.11, 0.09], "range_deg": 40.0},
     "a_offset_drift_per_h": 0.0015,        # SD of the per-hour drift of a13, a23 (≈0.1°/h)
     "donders": {"torsion_sd_deg": 0.6, "torsion_tau_s": 0.4, "coeff_jitter": 0.0},
-    "pursuit": {"gain": [0.84, 0.95], "lag_s": [0.07, 0.11], "prediction": [0.5, 0.8], "anticipation": [0.3, 0.6],
+    "pursuit": {"gain": [0.84, 0.95], "lag_s": [0.07, 0.11], "prediction": [0.5, 0.8], "anticipation": [0.4, 0.7],
                 "position_gain_per_s": [0.0, 0.5],
-                "saccade_threshold_deg": [1.5, 2.5], "saccade_latency_s": [0.09, 0.14],
+                "saccade_threshold_deg": [1.5, 2.5], "saccade_latency_s": [0.08, 0.13],
                 "refractory_s": 0.05, "landing_sd_frac": 0.08, "max_accel_dps2": 400.0},
     "head": {"yaw_gain": [0.25, 0.45], "pitch_gain": [0.45, 0.65], "tau_s": [0.25, 0.45],
              "no_vision_gain_factor": 0.3, "wander_sd_deg": 1.0, "wander_tau_s": 2.0,
@@ -580,9 +604,17 @@ def simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, t
     if n < 2:
         raise ValueError("need at least 2 samples")
     dt = float(np.median(np.diff(t)))
-    tgt_g = geo.table_to_ground(np.asarray(target_xyz_table, float), tilt_deg)
-    if tgt_g.shape != (n, 3) or not np.isfinite(tgt_g).all():
-        raise ValueError("target_xyz_table must be (N, 3) and finite")
+    tgt = np.array(target_xyz_table, dtype=float)
+    if tgt.shape != (n, 3):
+        raise ValueError(f"target_xyz_table must have shape ({n}, 3), got {tgt.shape}")
+    good = np.isfinite(tgt).all(axis=1)
+    if not good.any():
+        raise ValueError("target_xyz_table has no finite sample")
+    if not good.all():          # puck not on the table (lost, relaunch): the gaze goes via the gap
+        idx = np.arange(n)
+        for j in range(3):
+            tgt[:, j] = np.interp(idx, idx[good], tgt[good, j])
+    tgt_g = geo.table_to_ground(tgt, tilt_deg)
     stance = np.asarray(stance_xyz_ground if stance_xyz_ground is not None else p["stance_ground_m"], float)
 
     # eyes open / blinks
@@ -661,3 +693,32 @@ def period_one_puck(tempo_s, duration_s, rate_hz=200.0, r_m=0.58, tilt_deg=12.5,
         xyz[m, 0] = sgn * x0 * (1 - 2 * s / tempo_s)
         xyz[m, 1] = y0 + vy * s - 0.5 * g * s * s
     return t, xyz, imps[imps <= t[-1]]
+
+
+def calibration_schedule(calibrations_per_session=3, validation_protocol=True, hold_s=3.0, duration_s=20.0):
+    """The session's calibration/validation recordings (design.md naming), in recording order.
+
+    Calibrations: pattern 1 at A after a primary hold, ``run`` 1…N at the
+    beginning, (middle,) end of the session (``after_block``: 0 = before the first
+    block, 3 = between blocks 3 and 4 of 6, 6 = after the last; for N ≠ 3 spread
+    evenly).  With ``validation_protocol``, right after the first calibration:
+    patterns 1–3 at positions A–D except A/1 (``run`` 1, no hold, purpose
+    "validation"); the A/1 cell of Table C.2 is the first calibration itself.
+    Each entry: dict(purpose, position, pattern, run, after_block, hold_s, duration_s).
+    """
+    n = int(calibrations_per_session)
+    if n < 1:
+        raise ValueError("calibrations_per_session must be at least 1")
+    after = [0] if n == 1 else [int(round(6 * i / (n - 1))) for i in range(n)]
+    out = []
+    for i, b in enumerate(after):
+        out.append(dict(purpose="calibration", position="A", pattern=1, run=i + 1, after_block=b,
+                        hold_s=float(hold_s), duration_s=float(duration_s)))
+        if i == 0 and validation_protocol:
+            for pos in "ABCD":
+                for pat in (1, 2, 3):
+                    if (pos, pat) == ("A", 1):
+                        continue
+                    out.append(dict(purpose="validation", position=pos, pattern=pat, run=1, after_block=0,
+                                    hold_s=0.0, duration_s=float(duration_s)))
+    return out

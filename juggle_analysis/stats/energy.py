@@ -72,7 +72,7 @@ def energy_loop(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
 
     ``pooled_cycles`` rows: OLS of ΔV% on ΔE% over the cycles; statistic = slope,
     df1 = n - 2 (the t test of the slope), p, effect_size = r, extra columns
-    intercept, slope_se, ci_low, ci_high, reverse_slope (ΔE% on ΔV%),
+    slope (= statistic), intercept, slope_se, ci_low, ci_high, reverse_slope (ΔE% on ΔV%),
     reverse_intercept, reverse_ci_low, reverse_ci_high, reverse_p.
     ``subject_means`` rows: the per-subject slopes summarised -- statistic = their
     mean, ci_low/ci_high its t CI, p of a one-sample t test against 0
@@ -92,7 +92,7 @@ def energy_loop(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
                         condition=condition_label(**{t: int(tempo), vis: vv}), effect="slope",
                         statistic=f["slope"], statistic_name="slope", df1=f["n"] - 2, p=f["p"],
                         effect_size=f["r"], effect_size_name="r", n=f["n"], **{t: int(tempo), vis: vv},
-                        intercept=f["intercept"], slope_se=f["slope_se"], ci_low=f["ci_low"],
+                        slope=f["slope"], intercept=f["intercept"], slope_se=f["slope_se"], ci_low=f["ci_low"],
                         ci_high=f["ci_high"], r=f["r"], reverse_slope=rv["slope"],
                         reverse_intercept=rv["intercept"], reverse_ci_low=rv["ci_low"],
                         reverse_ci_high=rv["ci_high"], reverse_p=rv["p"]))
@@ -140,6 +140,8 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
     t, vis, s = cfg["tempo"], cfg["vision"], cfg["subject"]
     lw, lwo = cfg["vision_levels"]
     d = loop[[s, t, vis, DE, DV]].rename(columns={t: "tempo", vis: "vision", s: "subject"})
+    # categorical factors, used without C() in the formulas: patsy's fast path
+    d = d.astype({"tempo": "category", "vision": "category"})
     rows = []
 
     def slopes(g):
@@ -152,7 +154,7 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
     for tempo, g in d.groupby("tempo", sort=True):
         if g["vision"].nunique() < 2 or len(g) < 2 * cfg["min_n"]:
             continue
-        a = _ancova_interaction(g, f"{DV} ~ {DE} * C(vision)", f"{DE}:C(vision)")
+        a = _ancova_interaction(g, f"{DV} ~ {DE} * vision", f"{DE}:vision")
         sl = slopes(g)
         rows.append(row(test="homogeneity of slopes (ANCOVA ΔE × vision)", level="pooled_cycles",
                         variable=f"{DV} ~ {DE}", condition=condition_label(**{t: int(tempo)}),
@@ -161,10 +163,10 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
                         slope_with=sl[lw], slope_without=sl[lwo], slope_ratio=sl[lwo] / sl[lw]))
     if d["vision"].nunique() == 2 and len(d) >= 2 * cfg["min_n"]:
         if d["tempo"].nunique() > 1:
-            formula = f"{DV} ~ {DE} * C(vision) + {DE} * C(tempo)"
+            formula = f"{DV} ~ {DE} * vision + {DE} * tempo"
         else:
-            formula = f"{DV} ~ {DE} * C(vision)"
-        a = _ancova_interaction(d, formula, f"{DE}:C(vision)")
+            formula = f"{DV} ~ {DE} * vision"
+        a = _ancova_interaction(d, formula, f"{DE}:vision")
         sl = slopes(d)
         rows.append(row(test="homogeneity of slopes (ANCOVA ΔE × vision)", level="pooled_cycles",
                         variable=f"{DV} ~ {DE}", condition="all tempi", effect=f"{DE} × {vis}",
@@ -182,8 +184,11 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
         per = _complete_subjects(per, ["tempo", "vision"])
         if per["subject"].nunique() >= 2:
             within = ["tempo", "vision"] if per["tempo"].nunique() > 1 else "vision"
-            aov = pg.rm_anova(data=per, dv="slope", within=within, subject="subject",
-                              detailed=True, effsize="np2")
+            from .tests_anova import _quiet_pingouin
+
+            with _quiet_pingouin():
+                aov = pg.rm_anova(data=per, dv="slope", within=within, subject="subject",
+                                  detailed=True, effsize="np2")
             nsub = per["subject"].nunique()
             for r in aov.itertuples():
                 eff = str(r.Source).replace("tempo", t).replace("vision", vis)
@@ -197,7 +202,23 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
 
 def _complete_subjects(df: pd.DataFrame, within: list[str]) -> pd.DataFrame:
     """Keep the subjects that have a value in every cell of ``within`` (listwise deletion)."""
-    cells = df[within].drop_duplicates().shape[0]
-    counts = df.dropna().groupby("subject")[within].apply(lambda x: len(x.drop_duplicates()))
-    keep = counts[counts == cells].index
-    return df[df["subject"].isin(keep)].reset_index(drop=True)
+    from .tests_anova import complete_subjects
+
+    return complete_subjects(df.dropna(), "subject", within)
+
+
+def energy_loop_points(cycles: pd.DataFrame, config: dict[str, Any] | None = None) -> pd.DataFrame:
+    """The Fig. 8.5 scatter: one row per selected cycle with finite energy and velocity.
+
+    Columns: subject, session, run, tempo_ms, vision, impact_index, d_energy_pct (ΔE%),
+    d_velocity_pct (ΔV%), normalised per ``normalise_by`` exactly as in :func:`energy_loop`.
+    """
+    from .database import check_cycles, selected_cycles
+    from .tidy import make_config
+
+    cfg = make_config(config)
+    check_cycles(cycles, cfg)
+    loop = normalised_energy_loop(selected_cycles(cycles, cfg), cfg)
+    keep = [c for c in (cfg["subject"], "session", "run", cfg["tempo"], cfg["vision"], "impact_index")
+            if c in loop.columns]
+    return loop[keep + [DE, DV]].reset_index(drop=True)

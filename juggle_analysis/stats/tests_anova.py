@@ -27,6 +27,15 @@ from statsmodels.stats.diagnostic import lilliefors as _lilliefors
 from .tidy import condition_label, frame, row
 
 
+class _quiet_pingouin(warnings.catch_warnings):
+    """Silence pandas deprecation warnings raised inside pingouin 0.7 (pandas 3 ``inplace``)."""
+
+    def __enter__(self):
+        out = super().__enter__()
+        warnings.filterwarnings("ignore", message="The inplace keyword")
+        return out
+
+
 def _finite(df: pd.DataFrame, var: str) -> pd.DataFrame:
     return df[np.isfinite(df[var].to_numpy(float))]
 
@@ -38,9 +47,10 @@ def _factors(d: pd.DataFrame, cfg: dict[str, Any]) -> list[str]:
 
 def complete_subjects(df: pd.DataFrame, subject: str, within: list[str]) -> pd.DataFrame:
     """The rows of subjects that have a value in every cell of ``within`` (listwise deletion)."""
-    cells = df[within].drop_duplicates().shape[0]
-    counts = df.groupby(subject)[within].apply(lambda x: len(x.drop_duplicates()))
-    keep = counts[counts == cells].index
+    u = df[[subject] + list(within)].drop_duplicates()
+    cells = u[list(within)].drop_duplicates().shape[0]
+    counts = u[subject].value_counts()
+    keep = counts.index[counts == cells]
     return df[df[subject].isin(keep)].reset_index(drop=True)
 
 
@@ -113,8 +123,9 @@ def rm_anova_rows(data: pd.DataFrame, dv: str, within: list[str] | str, subject:
     columns.  Subjects lacking a cell are removed by pingouin (listwise).
     """
     within = [within] if isinstance(within, str) else list(within)
-    aov = pg.rm_anova(data=data, dv=dv, within=within if len(within) > 1 else within[0],
-                      subject=subject, detailed=True, effsize="np2")
+    with _quiet_pingouin():
+        aov = pg.rm_anova(data=data, dv=dv, within=within if len(within) > 1 else within[0],
+                          subject=subject, detailed=True, effsize="np2")
     nsub = complete_subjects(data.dropna(subset=[dv]), subject, within)[subject].nunique()
     rows = []
     for r in aov.to_dict("records"):
@@ -134,22 +145,29 @@ def rm_anova_rows(data: pd.DataFrame, dv: str, within: list[str] | str, subject:
 
 def factorial_anova_rows(data: pd.DataFrame, dv: str, between: list[str] | str,
                          variable: str | None = None, condition: str = "") -> list[dict]:
-    """pingouin.anova (Type II SS, partial η²) on independent observations, as tidy rows."""
+    """Factorial ANOVA (Type II SS; statsmodels OLS + anova_lm) on independent observations.
+
+    Effects are named like pingouin ("tempo_ms", "tempo_ms * vision"); effect size
+    partial η² = SS_effect / (SS_effect + SS_residual).
+    """
+    from statsmodels.stats.anova import anova_lm
+
     between = [between] if isinstance(between, str) else list(between)
-    data = data[[dv] + between].astype({b: "category" for b in between})  # patsy is faster on categories
-    aov = pg.anova(data=data, dv=dv, between=between if len(between) > 1 else between[0],
-                   detailed=True, effsize="np2", ss_type=2)
-    resid = aov[aov["Source"].isin(["Residual", "Within"])]
-    df2 = float(resid["DF"].iloc[0])
+    # category columns without C(): patsy then takes its fast path (codes, no per-row loop)
+    d = data[[dv] + between].dropna().astype({b: "category" for b in between})
+    fit = smf.ols(f"{dv} ~ " + " * ".join(between), data=d).fit()
+    tab = anova_lm(fit, typ=2)
+    ss_res, df2 = float(tab.loc["Residual", "sum_sq"]), float(tab.loc["Residual", "df"])
     rows = []
-    for r in aov.to_dict("records"):
-        if r["Source"] in ("Residual", "Within"):
+    for name, r in tab.iterrows():
+        if name == "Residual":
             continue
+        eff = re.sub(r"C\((\w+)\)", r"\1", str(name)).replace(":", " * ")
         rows.append(row(test="factorial ANOVA (cycles as observations)", level="pooled_cycles",
-                        variable=variable or dv, condition=condition, effect=str(r["Source"]),
-                        statistic=float(r["F"]), statistic_name="F", df1=float(r["DF"]), df2=df2,
-                        p=float(r["p_unc"]), effect_size=float(r["np2"]), effect_size_name="np2",
-                        n=int(data[dv].notna().sum())))
+                        variable=variable or dv, condition=condition, effect=eff,
+                        statistic=float(r["F"]), statistic_name="F", df1=float(r["df"]), df2=df2,
+                        p=float(r["PR(>F)"]), effect_size=float(r["sum_sq"]) / (float(r["sum_sq"]) + ss_res),
+                        effect_size_name="np2", n=len(d)))
     return rows
 
 
@@ -191,7 +209,8 @@ def tukey_rows(data: pd.DataFrame, dv: str, between: str, variable: str | None =
     statistic = T = diff / se (pingouin); the studentised range q = T·√2 is the
     extra column ``q``; df2 = n - k; p = Tukey-adjusted p; effect size Hedges' g.
     """
-    tk = pg.pairwise_tukey(data=data, dv=dv, between=between, effsize="hedges")
+    with _quiet_pingouin():
+        tk = pg.pairwise_tukey(data=data, dv=dv, between=between, effsize="hedges")
     n = int(data[dv].notna().sum())
     k = int(data.loc[data[dv].notna(), between].nunique())
     rows = []
@@ -310,7 +329,7 @@ def _py(x):
 
 # ----------------------------------------------------------------------------- variances
 
-def f_ratio_rows(x_without: np.ndarray, x_with: np.ndarray) -> dict[str, float]:
+def f_ratio_test(x_without: np.ndarray, x_with: np.ndarray) -> dict[str, float]:
     """Variance ratio F = s²_without / s²_with with df (n_wo - 1, n_w - 1) and scipy.stats.f p-values.
 
     ``p`` is two-sided (2·min(sf, cdf)); ``p_greater`` is one-sided (ratio > 1).
@@ -341,7 +360,7 @@ def f_ratio_table(sel: pd.DataFrame, cfg: dict[str, Any], variable: str | None =
         a, b = g.loc[g[v] == lwo, var].to_numpy(float), g.loc[g[v] == lw, var].to_numpy(float)
         if min(a.size, b.size) < cfg["min_n"]:
             continue
-        f = f_ratio_rows(a, b)
+        f = f_ratio_test(a, b)
         rows.append(row(test="F-ratio of variances", level="pooled_cycles", variable=var,
                         condition=condition_label(**{t: int(tempo)}), effect=f"{v}: {lwo} / {lw}",
                         statistic=f["F"], statistic_name="F", df1=f["df1"], df2=f["df2"], p=f["p"],
@@ -365,9 +384,10 @@ def f_ratio_table(sel: pd.DataFrame, cfg: dict[str, Any], variable: str | None =
 
 # ----------------------------------------------------------------------------- per subject
 
-def oneway_anova_rows(data: pd.DataFrame, dv: str, between: str) -> dict[str, float]:
+def oneway_anova(data: pd.DataFrame, dv: str, between: str) -> dict[str, float]:
     """One-way between-groups ANOVA (pingouin.anova): F, df1, df2, p, η² (= partial η² one-way)."""
-    aov = pg.anova(data=data, dv=dv, between=between, detailed=True, effsize="np2")
+    with _quiet_pingouin():
+        aov = pg.anova(data=data, dv=dv, between=between, detailed=True, effsize="np2")
     r = aov.iloc[0]
     return {"F": float(r["F"]), "df1": float(r["DF"]), "df2": float(aov.iloc[1]["DF"]),
             "p": float(r["p_unc"]), "eta2": float(r["np2"])}
@@ -389,7 +409,7 @@ def per_subject_sync_anova(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
         g = g.groupby(t).filter(lambda x: len(x) >= cfg["min_n"])
         if g[t].nunique() < 2:
             continue
-        a = oneway_anova_rows(g, var, t)
+        a = oneway_anova(g, var, t)
         slope = float(sps.linregress(g[t].to_numpy(float) / 100.0, g[var].to_numpy(float)).slope)
         rho = float(sps.spearmanr(g[t], g[var]).statistic)
         means = g.groupby(t)[var].mean()
@@ -423,7 +443,8 @@ def friedman_table(sm: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
                 g = complete_subjects(g, s, [factor])
                 if g[s].nunique() < 2:
                     continue
-                fr = pg.friedman(data=g, dv=var, within=factor, subject=s)
+                with _quiet_pingouin():
+                    fr = pg.friedman(data=g, dv=var, within=factor, subject=s)
                 r = fr.iloc[0]
                 lvl = int(lvl) if fixed == t else lvl
                 rows.append(row(test="Friedman", level="subject_means", variable=var,
@@ -445,27 +466,27 @@ def _wald(b: np.ndarray, V: np.ndarray, L: np.ndarray) -> tuple[float, int, floa
 
 def mixed_model_rows(data: pd.DataFrame, dv: str, factors: list[str], subject: str,
                      vision: str | None = None, vision_levels: list[str] | None = None) -> list[dict]:
-    """Linear mixed model ``dv ~ C(f1) * C(f2)`` with a random intercept per subject
-    (statsmodels MixedLM, REML).  One row per model term: Wald χ² test of the
-    term's fixed-effect coefficients (treatment coding; df = their number).
-    When ``vision`` is one of the factors, one row per level of the other factor
-    with the simple effect without - with (estimate, z test).  Extra columns:
-    estimate, se, converged, subject_var, resid_var.
+    """Linear mixed model ``dv ~ C(f1, Sum) * C(f2, Sum)`` with a random intercept per subject
+    (statsmodels MixedLM, REML).
+
+    One row per model term: Wald χ² test of the term's coefficients (sum-to-zero
+    coding, so main effects are averaged over the other factor, like a Type III
+    ANOVA; df = number of coefficients).  When ``vision`` is a factor, one row
+    per level of the other factor with the simple effect ``without - with``
+    (difference of the two fitted cell means; estimate, se, z test).  Extra
+    columns: estimate, se, converged, subject_var, resid_var, n_subjects.
     """
+    import patsy
+
     d = data[[dv, subject] + factors].dropna().copy()
+    order = {}
     for f in factors:
-        d[f] = d[f].astype(str) if f != vision else d[f]
-    rhs = " * ".join(f"C({f})" for f in factors)
-    ref_terms = {}
-    if vision is not None and vision in factors and vision_levels:
-        rhs = rhs.replace(f"C({vision})", f"C({vision}, Treatment('{vision_levels[0]}'))")
-        ref_terms[vision] = f"C({vision}, Treatment('{vision_levels[0]}'))"
-    other = [f for f in factors if f != vision]
-    if other:
-        # numeric order of tempo levels for the reference level
-        lv = sorted(d[other[0]].unique(), key=lambda x: float(x) if str(x).lstrip("-").replace(".", "", 1).isdigit() else str(x))
-        rhs = rhs.replace(f"C({other[0]})", f"C({other[0]}, Treatment('{lv[0]}'))")
-    model = smf.mixedlm(f"{dv} ~ {rhs}", data=d, groups=d[subject])
+        lv = list(vision_levels) if f == vision and vision_levels else sorted(d[f].unique())
+        lv = [x for x in lv if x in set(d[f])]
+        order[f] = lv
+        d[f] = pd.Categorical(d[f].to_numpy(), categories=lv)
+    rhs = " * ".join(f"C({f}, Sum)" for f in factors)
+    model = smf.mixedlm(f"{dv} ~ {rhs}", data=d, groups=d[subject].to_numpy())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         fit = model.fit(reml=True, method=["lbfgs", "powell"])
@@ -476,39 +497,34 @@ def mixed_model_rows(data: pd.DataFrame, dv: str, factors: list[str], subject: s
     rows = []
     n, nsub = len(d), d[subject].nunique()
     common = dict(converged=bool(fit.converged), subject_var=float(fit.cov_re.iloc[0, 0]),
-                  resid_var=float(fit.scale))
+                  resid_var=float(fit.scale), n_subjects=nsub)
     for term, sl in info.term_name_slices.items():
         if term == "Intercept":
             continue
         L = np.zeros((sl.stop - sl.start, len(b)))
         L[np.arange(sl.stop - sl.start), np.arange(sl.start, sl.stop)] = 1.0
         W, df, p = _wald(b, V, L)
-        eff = term
-        for f in factors:
-            eff = eff.replace(ref_terms.get(f, "\0"), f)
-        eff = re.sub(r"C\((\w+)(?:, Treatment\('[^']*'\))?\)", r"\1", eff).replace(":", " * ")
+        eff = re.sub(r"C\((\w+), Sum\)", r"\1", term).replace(":", " * ")
         rows.append(row(test="linear mixed model (subject random intercept), Wald χ²", level="mixed_model",
                         variable=dv, effect=eff, statistic=W, statistic_name="chi2", df1=df, p=p, n=n,
-                        n_subjects=nsub, **common))
-    if vision in factors and vision_levels:
-        vt = ref_terms[vision]
-        main = f"{vt}[T.{vision_levels[1]}]"
-        levels = sorted(d[other[0]].unique(), key=lambda x: float(x)) if other else [None]
+                        **common))
+    if vision in factors and vision_levels and len(order[vision]) == 2:
+        other = [f for f in factors if f != vision]
+        levels = order[other[0]] if other else [None]
         for lvl in levels:
-            L = np.zeros(len(b))
-            L[names.index(main)] = 1.0
+            cells = pd.DataFrame({vision: pd.Categorical(order[vision], categories=order[vision])})
             if other:
-                inter = [nm for nm in names if f"[T.{lvl}]:" in nm and nm.endswith(main)]
-                for nm in inter:
-                    L[names.index(nm)] = 1.0
+                cells[other[0]] = pd.Categorical([lvl, lvl], categories=order[other[0]])
+            X = np.asarray(patsy.build_design_matrices([info], cells)[0])
+            L = X[1] - X[0]
             est = float(L @ b)
             se = float(np.sqrt(L @ V @ L))
             z = est / se
             rows.append(row(test="linear mixed model (subject random intercept), simple effect z",
                             level="mixed_model", variable=dv,
-                            condition=condition_label(**({other[0]: lvl} if other else {})),
-                            effect=f"{vision}: {vision_levels[1]} - {vision_levels[0]}", statistic=z,
-                            statistic_name="z", p=float(2 * sps.norm.sf(abs(z))), n=n, n_subjects=nsub,
+                            condition=condition_label(**({other[0]: _py(lvl)} if other else {})),
+                            effect=f"{vision}: {order[vision][1]} - {order[vision][0]}", statistic=z,
+                            statistic_name="z", p=float(2 * sps.norm.sf(abs(z))), n=n,
                             estimate=est, se=se, **common))
     return rows
 
