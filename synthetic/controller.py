@@ -434,7 +434,7 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
         eyes_open = _intervals(rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s,
                                1.5 * subj.peek_duration_s)
     ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng)
-    sim = Wiper(app)
+    sim = Wiper(app, scan_dt=3e-3, scan_chunk_s=1.3 * T)
     e_mean = app.restitution
 
     def e_draw():

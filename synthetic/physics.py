@@ -191,13 +191,14 @@ class Wiper:
     functions (s); contacts are then refined by Brent's method to 1e-12 s.
     """
 
-    def __init__(self, app: Apparatus, scan_dt: float = 2e-3):
+    def __init__(self, app: Apparatus, scan_dt: float = 2e-3, scan_chunk_s: float = 1.0):
         self.app = app
         self.g = app.g_eff
         self.rho = app.radius
         self.L = app.arm_length_m
         self.piv = {s: app.pivot(s) for s in SIDES}
         self.scan_dt = float(scan_dt)
+        self.scan_chunk_s = float(scan_chunk_s)
 
     # gap between the puck edge and the arm line (m), vectorised in t
     def gap_array(self, side, arm, t, t0, p0, v0):
@@ -233,24 +234,28 @@ class Wiper:
         t_wr = _quadratic_first_root(0.0, v0[0], p0[0] + rho - app.frame_half_width_m, 1e-9)
         t_closed = min(t_top, t_fall, t_wl, t_wr)
         horizon = min(t_max, t0 + t_closed) if math.isfinite(t_closed) else t_max
-        # vectorised scan of both gaps
-        n = max(int(math.ceil((horizon - t0) / self.scan_dt)), 1) + 1
-        ts = np.linspace(t0, horizon, n)
+        # vectorised scan of both gaps, in chunks (most flights end in the first)
         best = None
-        for side in SIDES:
-            d = self.gap_array(side, arms[side], ts, t0, p0, v0)
-            # skip the touching start (just after an impact on this arm)
-            ok = d[1:] <= 0.0
-            prev_pos = d[:-1] > 0.0
-            idx = np.nonzero(ok & prev_pos)[0]
-            if idx.size == 0:
-                continue
-            i = idx[0]
-            a, b = ts[i], ts[i + 1]
-            f = lambda t, side=side: self.gap(side, arms[side], t, t0, p0, v0)
-            tc = brentq(f, a, b, xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=200)
-            if best is None or tc < best[0]:
-                best = (tc, side)
+        a0 = t0
+        chunk = self.scan_chunk_s
+        while best is None and a0 < horizon:
+            b0 = min(horizon, a0 + chunk)
+            n = max(int(math.ceil((b0 - a0) / self.scan_dt)), 1) + 1
+            ts = np.linspace(a0, b0, n)
+            for side in SIDES:
+                d = self.gap_array(side, arms[side], ts, t0, p0, v0)
+                ok = d[1:] <= 0.0
+                prev_pos = d[:-1] > 0.0  # skips the touching start just after an impact
+                idx = np.nonzero(ok & prev_pos)[0]
+                if idx.size == 0:
+                    continue
+                i = idx[0]
+                f = lambda t, side=side: self.gap(side, arms[side], t, t0, p0, v0)
+                tc = brentq(f, ts[i], ts[i + 1], xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=200)
+                if best is None or tc < best[0]:
+                    best = (tc, side)
+            a0 = b0
+            chunk = horizon - a0
         if best is not None:
             tc, side = best
             (p,), (v,) = flight(p0, v0, np.array([tc - t0]), g)

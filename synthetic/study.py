@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.csv as pacsv
 
 from juggle_analysis.io import (EyeData, EyeSide, MarkerData, write_eye, write_events, write_markers,
                                 write_participants, write_sidecar, write_study_json)
@@ -93,6 +95,23 @@ def _write_table_recording(sdir, stem, subj_id, ses, cfg, R, o, start, rng):
         "optotrak_rate_hz": rate, "start_time": _fmt_time(start)})
 
 
+def _write_gaze_truth(path, t, gaze):
+    """truth/<stem>_gaze.tsv: time_s, eye, gx, gy, gz (unit line of sight in
+    G), ex, ey, ez (eye centre, table frame, m); values rounded to 1e-7
+    (pyarrow's C++ CSV writer: fast, deterministic)."""
+    cols = {"time_s": [], "eye": [], "gx": [], "gy": [], "gz": [], "ex": [], "ey": [], "ez": []}
+    for s in ("left", "right"):
+        g, e = gaze[s]
+        cols["time_s"].append(t)
+        cols["eye"].append(np.full(t.size, s))
+        for k, arr in zip(("gx", "gy", "gz", "ex", "ey", "ez"), (g[:, 0], g[:, 1], g[:, 2], e[:, 0], e[:, 1], e[:, 2])):
+            cols[k].append(np.round(arr, 7))
+    table = pa.table({k: np.concatenate(v) for k, v in cols.items()})
+    with open(path, "wb") as fh:
+        fh.write(("\t".join(cols) + "\n").encode())
+        pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False, delimiter="\t", quoting_style="none"))
+
+
 def _gaze_metrics(t, tk, gaze_dirs_t, eye_centre_t, puck_xyz):
     """Per impact k (flight k-1 -> k): fraction of samples with gaze-to-puck
     angle < 5 deg, and the pursuit gain (gaze / target angular speed) over
@@ -105,6 +124,7 @@ def _gaze_metrics(t, tk, gaze_dirs_t, eye_centre_t, puck_xyz):
     wg = np.linalg.norm(np.gradient(gaze_dirs_t, dt, axis=0), axis=1)
     wt = np.linalg.norm(np.gradient(tgt, dt, axis=0), axis=1)
     n = tk.size
+    wt[~np.isfinite(wt)] = np.nan
     err = np.full(n, np.nan)
     gain = np.full(n, np.nan)
     for k in range(1, n):
@@ -115,9 +135,10 @@ def _gaze_metrics(t, tk, gaze_dirs_t, eye_centre_t, puck_xyz):
             err[k] = float(np.mean(seg[ok] < 5.0))
         L = tk[k] - tk[k - 1]
         a2, b2 = np.searchsorted(t, [tk[k - 1] + 0.4 * L, tk[k - 1] + 0.6 * L])
-        den = np.nanmean(wt[a2:b2]) if b2 > a2 else np.nan
-        if b2 > a2 and np.isfinite(den) and den > 0:
-            gain[k] = float(np.nanmean(wg[a2:b2]) / den)
+        seg_t, seg_g = wt[a2:b2], wg[a2:b2]
+        ok = np.isfinite(seg_t) & np.isfinite(seg_g)
+        if ok.sum() >= 2 and seg_t[ok].mean() > 0:
+            gain[k] = float(seg_g[ok].mean() / seg_t[ok].mean())
     return err, gain
 
 
@@ -180,13 +201,7 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
     imp = impacts_table(sim)
     imp.to_csv(tdir / f"{stem}_impacts.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
     cyc.to_csv(tdir / f"{stem}_cycles.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
-    rows = []
-    for s in ("left", "right"):
-        g, e = he["gaze"][s]
-        rows.append(pd.DataFrame({"time_s": t, "eye": s, "gx": g[:, 0], "gy": g[:, 1], "gz": g[:, 2],
-                                  "ex": e[:, 0], "ey": e[:, 1], "ez": e[:, 2]}))
-    pd.concat(rows).to_csv(tdir / f"{stem}_gaze.tsv", sep="\t", index=False, float_format="%.6f",
-                           lineterminator="\n")
+    _write_gaze_truth(tdir / f"{stem}_gaze.tsv", t, he["gaze"])
     return {"stem": stem, "impacts": len(sim.impacts),
             "drops": sum(e["kind"] == "lost" for e in sim.events), "mode": sim.mode, "weight": sim.weight}
 
@@ -257,7 +272,7 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
     (root / "truth" / "subjects.json").write_text(json.dumps(truth_subj, indent=1, sort_keys=True) + "\n")
     args = [(str(root), cfg, int(seed), i, j, subjects[i].to_dict(), eyes[i])
             for i in range(n_sub) for j in range(n_ses)]
-    jobs = os.cpu_count() or 1 if jobs is None else int(jobs)
+    jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs > 1 and len(args) > 1:
         with ProcessPoolExecutor(max_workers=min(jobs, len(args))) as ex:
             results = list(ex.map(_session_job, args))

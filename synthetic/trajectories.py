@@ -97,15 +97,18 @@ class StrokeChain:
         mm = np.full(ts.shape, self.x0)
         vv = np.zeros(ts.shape)
         aa = np.zeros(ts.shape)
-        tj = np.asarray(self.t)
-        Dj = np.asarray(self.D)
-        dj = np.asarray(self.d)
+        # only the steps that can overlap [ts[0], ts[-1]]; earlier ones are complete
+        j_lo = bisect.bisect_left(self.t, ts[0] - MAX_STEP_S) if ts.size else 0
+        j_hi = bisect.bisect_right(self.t, ts[-1]) if ts.size else 0
+        mm += self.cum[j_lo]
+        tj = np.asarray(self.t[j_lo:j_hi])
+        Dj = np.asarray(self.D[j_lo:j_hi])
+        dj = np.asarray(self.d[j_lo:j_hi])
         i0 = np.searchsorted(ts, tj, "left")
         i1 = np.searchsorted(ts, tj + Dj, "left")
         # completed steps: add d_j from i1 on (difference array)
-        diff = np.zeros(ts.size + 1)
-        np.add.at(diff, i1, dj)
-        mm += np.cumsum(diff)[:-1]
+        if dj.size:
+            mm += np.cumsum(np.bincount(i1, weights=dj, minlength=ts.size + 1))[:-1]
         for j in np.nonzero(i1 > i0)[0]:
             sl = slice(i0[j], i1[j])
             tau = (ts[sl] - tj[j]) / Dj[j]
@@ -184,12 +187,13 @@ class SineChain:
         m = np.empty(t.shape)
         v = np.empty(t.shape)
         a = np.empty(t.shape)
-        Ts = np.asarray(self.T)
-        bounds = np.searchsorted(t, Ts, "left")
-        bounds = np.r_[bounds, t.size]
-        first = max(int(np.searchsorted(Ts, t[0], "right")) - 1, 0) if t.size else 0
-        for i in range(first, len(self.T)):
-            lo, hi = (0 if i == first else bounds[i]), bounds[i + 1]
+        if t.size == 0:
+            return m.reshape(shape), v.reshape(shape), a.reshape(shape)
+        first = max(bisect.bisect_right(self.T, t[0]) - 1, 0)
+        last = max(bisect.bisect_right(self.T, t[-1]) - 1, 0)
+        for i in range(first, last + 1):
+            lo = 0 if i == first else int(np.searchsorted(t, self.T[i], "left"))
+            hi = t.size if i == last else int(np.searchsorted(t, self.T[i + 1], "left"))
             if hi <= lo:
                 continue
             ts = t[lo:hi]

@@ -17,7 +17,7 @@ per-cycle values of SPEC §4.7 with the same names and definitions:
   of the head-eye model; ``eyes_closed_frac`` fraction of the flight with the
   eyes closed (no valid pupil in either eye).
 
-Integrals use a 1 kHz grid of the analytic arm trajectories (trapezoid).
+Integrals use a 500 Hz grid of the analytic arm trajectories (trapezoid).
 ``steady_state``: impact k and the flight before it are normal (alternating
 arms, the previous event was an arm impact, no lapse planned for this
 stroke, flight time within 40 % of the tempo), in runs of >= 4 successive
@@ -36,7 +36,7 @@ import pandas as pd
 
 from .physics import PUSH
 
-FINE_HZ = 1000.0
+FINE_HZ = 500.0
 CYCLE_COLUMNS = [
     "subject", "session", "run", "tempo_ms", "vision", "impact_index", "impact_time_s", "arm",
     "flight_time_s", "theta_impact_deg", "r_impact_m", "arm_velocity_impact_dps",
