@@ -205,6 +205,8 @@ class Controller:
         self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
         self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
         self.S_db = self._deadbeat_sensitivity()
+        self.base_scale = 1.0
+        self.t_last_impact = None
 
     def _deadbeat_sensitivity(self, d=0.02):
         """Relative sensitivity (dV/V*)/(dE/E*) of the deadbeat arm speed to
@@ -334,12 +336,21 @@ class Controller:
         t_u = t_now + tau + t_sd * rng.standard_normal()
         # how fast: energy loop. The deadbeat speed computed for the
         # *estimated* energy (dV/dE linearised from eq. 5.2) is applied with
-        # the fraction kappa (the subject's loop gain, lower without vision),
+        # the fraction kappa (the subject's loop gain, lower without vision)
         # around the steady speed (eq. 7.9)
         kappa = subj.gain_vision if self.vision else subj.gain_novision
+        # tempo adaptation: the steady speed the subject uses is slowly
+        # re-learned from the flight times (longer flights -> slower arm)
+        if self.t_last_impact is not None:
+            ft = t_now - self.t_last_impact
+            if 0.5 * self.T < ft < 1.5 * self.T:
+                self.base_scale *= 1 + subj.tempo_adapt_gain * (self.T - ft) / self.T
+                self.base_scale = min(max(self.base_scale, 0.7), 1.4)
+        self.t_last_impact = t_now if hit_side is not None else None
+        base = ss.mu_dot * self.base_scale
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
         V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
-        V = ss.mu_dot + kappa * (V_d - ss.mu_dot)
+        V = base + kappa * (V_d - base)
         V *= 1 + subj.motor_noise * rng.standard_normal()
         lapse = ""
         rate = subj.lapse_rate_vision if self.vision else subj.lapse_rate_novision
@@ -400,7 +411,7 @@ class Controller:
         w, phi = self.omega, self.phi
         a = V / (w * math.cos(phi))
         t_from = t_now + 0.02
-        width = max(0.7 * (t_u - t_from), 0.02)
+        width = max(0.85 * (t_u - t_from), 0.02)
         c = mu_imp - PUSH[side] * a * math.sin(phi)
         self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi)
         c_o = self.ss.arm_angle(other) - PUSH[other] * a * math.sin(phi)
@@ -453,7 +464,8 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
             c, s_ = math.cos(ang), math.sin(ang)
             v = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]]) * (1 + rng.normal(0, 0.08))
             events.append({"t": t, "kind": "launch", "side": "left"})
-            ctl.plan(t, p, v, "right", "left")
+            ctl.t_last_impact = None
+            ctl.plan(t, p, v, "right", None)
             pending_launch = False
             last_side = "left"
         t_max = min(t + 3.0 * T + 0.5, duration_s)

@@ -42,8 +42,9 @@ class SubjectParams:
     timing_noise_novision_s: float = 0.022
     motor_noise: float = 0.10           # SD of the relative arm-speed execution error
     aim_noise_deg: float = 0.6
-    aim_gain: float = 0.8
+    aim_gain: float = 0.5
     metronome_gain: float = 0.25
+    tempo_adapt_gain: float = 0.0       # per-impact relearning of the steady arm speed from flight times
     stroke_duration_s: float = 0.30     # discrete stroke (minimum-jerk) duration
     return_duration_s: float = 0.40
     return_pause_s: float = 0.06

@@ -1,0 +1,68 @@
+"""Summaries of a synthetic study's ground truth (truth/*_cycles.tsv): the
+Chapter 8 tables computed on the *true* cycles, used by the tests and to
+compare the generator with the thesis. The analysis pipeline computes the
+same tables from the raw files; this module never reads them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+
+def load_truth_cycles(study) -> pd.DataFrame:
+    files = sorted(Path(study, "truth").glob("*_cycles.tsv"))
+    if not files:
+        raise ValueError(f"no truth cycles in {study}/truth")
+    dfs = [pd.read_csv(f, sep="\t", dtype={"subject": str, "session": str}) for f in files]
+    return pd.concat(dfs, ignore_index=True)
+
+
+def table_8_1(cyc: pd.DataFrame) -> pd.DataFrame:
+    """Mean flight time (ms) and |theta| at impact (deg) per tempo x vision (selected cycles)."""
+    s = cyc[cyc["selected"]]
+    g = s.groupby(["tempo_ms", "vision"])
+    return pd.DataFrame({"flight_time_ms": g["flight_time_s"].mean() * 1000,
+                         "theta_impact_deg": g["theta_impact_deg"].mean(), "n": g.size()}).reset_index()
+
+
+def table_8_2(cyc: pd.DataFrame, hi: float = 0.7, lo: float = 0.3) -> pd.DataFrame:
+    """Subjects per behaviour (mean sync index, with vision, selected cycles) x tempo (SPEC §5)."""
+    s = cyc[cyc["selected"] & (cyc["vision"] == "with")]
+    m = s.groupby(["subject", "tempo_ms"])["sync_index"].mean().reset_index()
+    m["behaviour"] = np.where(m["sync_index"] >= hi, "synchronised",
+                              np.where(m["sync_index"] <= lo, "decoupled", "intermediate"))
+    t = m.groupby(["behaviour", "tempo_ms"]).size().unstack(fill_value=0)
+    return t.reindex(["synchronised", "intermediate", "decoupled"], fill_value=0)
+
+
+def energy_loop(cyc: pd.DataFrame) -> pd.DataFrame:
+    """Fig. 8.5 regressions: per tempo x vision, OLS slope of the relative arm
+    velocity at impact k on the relative mid-flight energy of flight k-1 -> k,
+    both normalised per subject x tempo x vision (SPEC §5), and r."""
+    s = cyc[cyc["selected"]].copy()
+    keys = ["subject", "tempo_ms", "vision"]
+    for col, new in (("energy_midflight_m2s2", "dE"), ("arm_velocity_impact_dps", "dV")):
+        mean = s.groupby(keys)[col].transform("mean")
+        s[new] = (s[col] - mean) / mean * 100
+    rows = []
+    for (tempo, vis), g in s.groupby(["tempo_ms", "vision"]):
+        if len(g) < 3:
+            continue
+        lr = stats.linregress(g["dE"], g["dV"])
+        rows.append({"tempo_ms": tempo, "vision": vis, "slope": lr.slope, "r": lr.rvalue, "n": len(g)})
+    return pd.DataFrame(rows)
+
+
+def by_condition(cyc: pd.DataFrame) -> pd.DataFrame:
+    """Means of the §4.7 metrics per tempo x vision (selected cycles)."""
+    s = cyc[cyc["selected"]]
+    cols = ["sync_index", "activity_period_pct", "arm_sq_velocity_dps2", "arm_acceleration_impact_dps2",
+            "arm_velocity_impact_dps", "energy_midflight_m2s2", "r_impact_m"]
+    out = s.groupby(["tempo_ms", "vision"])[cols].mean()
+    out["energy_sd"] = s.groupby(["tempo_ms", "vision"])["energy_midflight_m2s2"].std()
+    out["selected"] = s.groupby(["tempo_ms", "vision"]).size()
+    out["rows"] = cyc.groupby(["tempo_ms", "vision"]).size()
+    return out.reset_index()
