@@ -206,7 +206,6 @@ class Controller:
         self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
         self.S_db = self._deadbeat_sensitivity()
         self.base_scale = 1.0
-        self.t_last_impact = None
 
     def _deadbeat_sensitivity(self, d=0.02):
         """Relative sensitivity (dV/V*)/(dE/E*) of the deadbeat arm speed to
@@ -339,14 +338,13 @@ class Controller:
         # the fraction kappa (the subject's loop gain, lower without vision)
         # around the steady speed (eq. 7.9)
         kappa = subj.gain_vision if self.vision else subj.gain_novision
-        # tempo adaptation: the steady speed the subject uses is slowly
-        # re-learned from the flight times (longer flights -> slower arm)
-        if self.t_last_impact is not None:
-            ft = t_now - self.t_last_impact
-            if 0.5 * self.T < ft < 1.5 * self.T:
-                self.base_scale *= 1 + subj.tempo_adapt_gain * (self.T - ft) / self.T
-                self.base_scale = min(max(self.base_scale, 0.7), 1.4)
-        self.t_last_impact = t_now if hit_side is not None else None
+        # learning the steady state: the speed the subject uses as its steady
+        # value tracks, slowly, the speed the tracked puck actually required
+        # (low-pass of the deadbeat speed; removes the bias of the planning
+        # model without changing the fast loop)
+        if plan is not None:
+            self.base_scale += subj.tempo_adapt_gain * (V_d / ss.mu_dot - self.base_scale)
+            self.base_scale = min(max(self.base_scale, 0.7), 1.4)
         base = ss.mu_dot * self.base_scale
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
         V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
@@ -464,7 +462,6 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
             c, s_ = math.cos(ang), math.sin(ang)
             v = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]]) * (1 + rng.normal(0, 0.08))
             events.append({"t": t, "kind": "launch", "side": "left"})
-            ctl.t_last_impact = None
             ctl.plan(t, p, v, "right", None)
             pending_launch = False
             last_side = "left"

@@ -44,7 +44,7 @@ class SubjectParams:
     aim_noise_deg: float = 0.6
     aim_gain: float = 0.5
     metronome_gain: float = 0.25
-    tempo_adapt_gain: float = 0.0       # per-impact relearning of the steady arm speed from flight times
+    tempo_adapt_gain: float = 0.08      # per-impact learning rate of the steady arm speed
     stroke_duration_s: float = 0.30     # discrete stroke (minimum-jerk) duration
     return_duration_s: float = 0.40
     return_pause_s: float = 0.06
