@@ -335,9 +335,12 @@ class Controller:
         t_u = t_now + tau + t_sd * rng.standard_normal()
         # how fast: energy loop. The deadbeat speed computed for the
         # *estimated* energy (dV/dE linearised from eq. 5.2) is applied with
-        # the fraction kappa (the subject's loop gain, lower without vision)
-        # around the steady speed (eq. 7.9)
-        kappa = subj.gain_vision if self.vision else subj.gain_novision
+        # the fraction kappa = G / S around the learned steady speed (eq. 7.9),
+        # G < 0 the subject's relative gain (lower without vision) and S < 0
+        # the relative deadbeat sensitivity of the tempo (the subject's
+        # internal model), so that the gain is the subject's, not the tempo's
+        G = subj.gain_vision if self.vision else subj.gain_novision
+        kappa = min(max(G / self.S_db, 0.0), 1.0)
         # learning the steady state: the speed the subject uses as its steady
         # value tracks, slowly, the speed the tracked puck actually required
         # (low-pass of the deadbeat speed; removes the bias of the planning
@@ -349,7 +352,7 @@ class Controller:
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
         V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
         V = base + kappa * (V_d - base)
-        V *= 1 + subj.motor_noise * rng.standard_normal()
+        V *= 1 + (subj.motor_noise if self.vision else subj.motor_noise_novision) * rng.standard_normal()
         lapse = ""
         rate = subj.lapse_rate_vision if self.vision else subj.lapse_rate_novision
         if rng.uniform() < rate:

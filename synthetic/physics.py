@@ -251,7 +251,15 @@ class Wiper:
                     continue
                 i = idx[0]
                 f = lambda t, side=side: self.gap(side, arms[side], t, t0, p0, v0)
-                tc = brentq(f, ts[i], ts[i + 1], xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=200)
+                fa, fb = f(ts[i]), f(ts[i + 1])
+                if fb == 0.0:
+                    tc = ts[i + 1]
+                elif fa * fb > 0.0:
+                    # array and scalar evaluations disagree by rounding at a
+                    # bracket end: the root is at that end to rounding accuracy
+                    tc = ts[i] if abs(fa) < abs(fb) else ts[i + 1]
+                else:
+                    tc = brentq(f, ts[i], ts[i + 1], xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=200)
                 if best is None or tc < best[0]:
                     best = (tc, side)
             a0 = b0

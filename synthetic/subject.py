@@ -34,13 +34,14 @@ class SubjectParams:
     switch_tempo_ms: float = 720.0      # switching tempo with vision (sustained below it)
     switch_shift_novision_ms: float = 250.0
     switch_band_ms: float = 35.0
-    gain_vision: float = 0.55           # energy loop: fraction of the deadbeat speed correction (eq. 7.9)
-    gain_novision: float = 0.30
+    gain_vision: float = -1.5           # energy loop: relative gain (d speed/speed per dE/E of the deadbeat plan)
+    gain_novision: float = -0.75
     energy_noise_vision: float = 0.10   # SD of the relative energy estimate error
     energy_noise_novision: float = 0.25
     timing_noise_vision_s: float = 0.010
     timing_noise_novision_s: float = 0.022
-    motor_noise: float = 0.10           # SD of the relative arm-speed execution error
+    motor_noise: float = 0.10           # SD of the relative arm-speed execution error (with vision)
+    motor_noise_novision: float = 0.14  # the same without vision (no visual guidance of the stroke)
     aim_noise_deg: float = 0.6
     aim_gain: float = 0.5
     metronome_gain: float = 0.25
