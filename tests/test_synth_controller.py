@@ -1,0 +1,168 @@
+"""The juggling subject: steady state, modes, energy loop, lapses (in memory, short blocks)."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from synthetic.controller import simulate_recording, steady_state
+from synthetic.physics import Apparatus, FixedArm, Wiper
+from synthetic.subject import SubjectParams, draw_population
+from synthetic.config import load_defaults
+from synthetic.trajectories import SineChain, StrokeChain, MixedArm
+from synthetic.truth import cycles_table
+
+META = dict(subject="01", session="1", run=1)
+
+
+def _cycles(app, subj, tempo, vision, dur, seed, **kw):
+    sim = simulate_recording(app, subj, tempo, vision, dur, np.random.default_rng(seed), **kw)
+    return sim, cycles_table(sim, dict(META, tempo_ms=tempo, vision=vision))
+
+
+@pytest.mark.parametrize("tempo", [0.4, 0.6, 0.8, 1.0])
+def test_steady_state_is_a_period_one_orbit(tempo):
+    app = Apparatus(restitution=1.0)
+    ss = steady_state(app, 0.58, tempo)
+    sim = Wiper(app)
+    arms = {"left": FixedArm(ss.mu), "right": FixedArm(-ss.mu)}
+    p, v = ss.point("left"), ss.out_velocity("left")
+    ev = sim.next_event(0.0, p, v, arms, 5.0)
+    assert ev.kind == "impact" and ev.side == "right"
+    assert ev.t == pytest.approx(tempo, abs=1e-9)
+    np.testing.assert_allclose(ev.p, ss.point("right"), atol=1e-9)
+    assert math.hypot(*ev.p) == pytest.approx(0.58, abs=1e-9)
+    # incoming velocity normal to the arm (V_r = 0, §6.3.1)
+    n = np.array([-math.cos(-ss.mu), -math.sin(-ss.mu)])
+    assert abs(ev.v_minus @ np.array([-n[1], n[0]])) < 1e-9
+    # SPEC §1 sanity figure (point puck from the origin): within 1 deg with the real geometry
+    expect = {0.4: 21.6, 0.6: 31.9, 0.8: 41.5, 1.0: 50.0}[tempo]
+    assert math.degrees(ss.theta_c) == pytest.approx(expect, abs=1.0)
+
+
+def test_steady_state_follows_tilt_and_restitution():
+    base = steady_state(Apparatus(), 0.58, 0.6)
+    steep = steady_state(Apparatus(tilt_deg=25.0), 0.58, 0.6)
+    # stronger in-plane gravity: the same flight time needs a wider wedge,
+    # sin(theta) tan(theta) = g_eff dt^2 / (4 r) (SPEC §1, point puck from the origin)
+    from scipy.optimize import brentq
+    for app, ss in ((Apparatus(), base), (Apparatus(tilt_deg=25.0), steep)):
+        th = brentq(lambda x: math.sin(x) * math.tan(x) - app.g_eff * 0.36 / (4 * 0.58), 0.01, 1.5)
+        assert ss.theta_c == pytest.approx(th, abs=math.radians(1.0))
+    assert steep.theta_c > base.theta_c + math.radians(5)
+    for e in (0.3, 0.48, 0.7):
+        ss = steady_state(Apparatus(restitution=e), 0.58, 0.6)
+        assert ss.arm_speed == pytest.approx((1 - e) / (1 + e) * ss.speed, rel=1e-12)  # eq. 6.9
+        assert ss.theta_c == pytest.approx(base.theta_c, abs=1e-12)  # geometry does not depend on e
+
+
+def _quiet(**kw):
+    base = dict(lapse_rate_vision=0.0, lapse_rate_novision=0.0)
+    base.update(kw)
+    return SubjectParams(**base)
+
+
+@pytest.mark.parametrize("tilt,e", [(20.0, 0.48), (12.5, 0.65)])
+def test_simulated_subject_follows_non_default_apparatus(tilt, e):
+    app = Apparatus(tilt_deg=tilt, restitution=e)
+    ss = steady_state(app, 0.58, 0.8)
+    _, c = _cycles(app, _quiet(switch_tempo_ms=10.0), 800, True, 40.0, 3, restitution_sd=0.02)
+    s = c[c.steady_state]
+    assert len(s) > 20
+    assert s.theta_impact_deg.mean() == pytest.approx(math.degrees(ss.theta_c), abs=1.5)
+    assert s.flight_time_s.mean() == pytest.approx(0.8, rel=0.03)
+    assert s.arm_velocity_impact_dps.mean() == pytest.approx(math.degrees(ss.mu_dot), rel=0.15)
+
+
+def test_sustained_and_intermittent_modes():
+    app = Apparatus()
+    _, cs = _cycles(app, _quiet(switch_tempo_ms=5000.0), 600, True, 40.0, 1)
+    _, ci = _cycles(app, _quiet(switch_tempo_ms=10.0), 600, True, 40.0, 1)
+    s, i = cs[cs.steady_state], ci[ci.steady_state]
+    assert len(s) > 30 and len(i) > 30
+    assert (cs["mode"] == "sustained").all() and (ci["mode"] == "intermittent").all()
+    assert s.sync_index.mean() >= 0.8
+    assert s.arm_acceleration_impact_dps2.mean() < -20
+    assert i.sync_index.mean() <= 0.3
+    assert abs(i.arm_acceleration_impact_dps2.mean()) < 15
+    assert i.activity_period_pct.mean() < s.activity_period_pct.mean() - 10
+    assert i.arm_sq_velocity_dps2.mean() < 0.7 * s.arm_sq_velocity_dps2.mean()
+
+
+def test_rest_between_strokes_at_slow_tempo():
+    _, c = _cycles(Apparatus(), _quiet(switch_tempo_ms=10.0), 1000, True, 30.0, 2)
+    s = c[c.steady_state]
+    assert s.activity_period_pct.mean() < 70
+    assert s.sync_index.abs().mean() < 0.2
+
+
+def _slope(c):
+    s = c[c.steady_state]
+    dE = s.energy_midflight_m2s2 / s.energy_midflight_m2s2.mean() - 1
+    dv = s.arm_velocity_impact_dps / s.arm_velocity_impact_dps.mean() - 1
+    return stats.linregress(dE, dv).slope
+
+
+def test_energy_loop_negative_and_steeper_with_vision():
+    app = Apparatus()
+    subj = SubjectParams()
+    cv = pd.concat([_cycles(app, subj, 800, True, 60.0, k)[1] for k in range(2)])
+    cn = pd.concat([_cycles(app, subj, 800, False, 60.0, k)[1] for k in range(2)])
+    sv, sn = _slope(cv), _slope(cn)
+    assert sv < 0 and sn < 0
+    assert sv < sn - 0.15
+
+
+def test_lapses_drops_and_relaunches():
+    subj = SubjectParams(lapse_rate_vision=0.08)
+    sim, c = _cycles(Apparatus(), subj, 600, True, 60.0, 4)
+    kinds = [e["kind"] for e in sim.events]
+    assert kinds.count("lost") >= 1
+    assert kinds.count("launch") == kinds.count("lost") + (0 if kinds[-1] == "lost" else 1)
+    assert any(i.get("lapse") for i in sim.impacts)
+    assert (~c.steady_state).sum() > 5 and c.steady_state.sum() > 10
+    # the puck is hidden (held) between a drop and the relaunch
+    hidden = [s for s in sim.segments if s.p0 is None]
+    assert len(hidden) >= kinds.count("lost")
+
+
+def test_eyes_closed_blocks_have_peeks():
+    subj = SubjectParams(peek_rate_hz=0.3)
+    sim, c = _cycles(Apparatus(), subj, 600, False, 60.0, 5)
+    assert len(sim.eyes_open) > 3
+    f = c.eyes_closed_frac.dropna()
+    assert (f > 0.8).mean() > 0.5 and (f < 0.8).sum() >= 1
+
+
+def test_population_stratified_and_switching_tempo():
+    pop = load_defaults()["population"]
+    subs = draw_population(pop, 9, np.random.default_rng(0))
+    sw = np.array([s.switch_tempo_ms for s in subs])
+    assert len(set(sw)) == 9 and sw.min() > 450
+    for s in subs:
+        for t in (400, 600, 800, 1000):
+            assert s.sustained_weight(t, False) >= s.sustained_weight(t, True)  # slower switch without vision
+        assert s.sustained_weight(400, True) > s.sustained_weight(1000, True)
+    with pytest.raises(ValueError):
+        draw_population({"nonsense": {"dist": "const", "value": 1}}, 2, np.random.default_rng(0))
+
+
+def test_trajectory_derivatives_are_consistent():
+    sc = SineChain(0.1)
+    sc.add_plan(1.0, 0.5, 0.2, 0.1, 3.0, 1.2, 0.3)
+    sc.add_plan(2.0, 0.3, 0.25, 0.12, 3.1, 2.4, 0.3)
+    ch = StrokeChain(0.3)
+    ch.add_step(0.5, 0.3, -0.1)
+    ch.add_step(0.7, 0.4, 0.12)
+    t = np.linspace(0, 4, 40001)
+    for obj in (sc, ch, MixedArm(ch, sc, 0.4)):
+        m, v, a = obj.eval_array(t)
+        np.testing.assert_allclose(np.gradient(m, t)[2:-2], v[2:-2], atol=1e-5)
+        # C2: acceleration continuous (the jerk jumps at blend ends: finite-difference error ~1e-2)
+        np.testing.assert_allclose(np.gradient(v, t)[2:-2], a[2:-2], atol=1e-2)
+        scal = np.array([obj.eval(x) for x in t[::997]])
+        np.testing.assert_allclose(scal[:, 0], m[::997], atol=1e-12)
+    # strokes start and end at rest: the displacement is the sum of the steps
+    assert ch.eval(10.0) == (pytest.approx(0.32), 0.0, 0.0)
