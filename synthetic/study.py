@@ -246,7 +246,7 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
     (root / "truth").mkdir(exist_ok=True)
     d = cfg["design"]
     n_sub, n_ses = int(d["subjects"]), int(d["sessions"])
-    write_study_json(root / "study.json", study_json(cfg, root.name))
+    write_study_json(root / "study.json", study_json(cfg, f"synthetic study (seed {int(seed)})"))
     subjects = draw_population(cfg["population"], n_sub, _rng(seed, 0))
     eyes = [draw_eye_params(_rng(seed, 4, i)) for i in range(n_sub)]
     write_participants(root / "participants.tsv", pd.DataFrame({

@@ -1,0 +1,159 @@
+"""Whole synthetic studies on disk: layout, formats, lab frame, truth, Table 8.1, determinism, CLI."""
+
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from juggle_analysis.io import read_eye, read_events, read_markers, read_sidecar, scan_study
+from synthetic.cli import synth
+from synthetic.study import write_study
+from synthetic.summary import load_truth_cycles, table_8_1, energy_loop
+from synthetic.truth import CYCLE_COLUMNS
+
+TABLE_8_1_THETA = {400: (21.6, 22.1), 600: (31.9, 32.2), 800: (42.3, 42.5), 1000: (49.9, 51.5)}
+SMALL = {"design": {"subjects": 3, "sessions": 1, "blocks_ms": [400, 600, 800, 1000], "block_s": 40.0}}
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("synth") / "study"
+    write_study(root, SMALL, seed=11, jobs=2)
+    return root
+
+
+def test_layout_and_sidecars(study):
+    meta = json.loads((study / "study.json").read_text())
+    assert meta["apparatus"]["tilt_deg"] == 12.5 and meta["design"]["subjects"] == 3
+    parts = pd.read_csv(study / "participants.tsv", sep="\t")
+    assert list(parts.participant_id) == ["sub-01", "sub-02", "sub-03"]
+    ses = study / "sub-02" / "ses-1"
+    for run in range(1, 9):
+        stem = f"sub-02_ses-1_task-juggle_run-{run:02d}"
+        for suffix in ("_optotrak.n3d", "_eye.tsv", "_events.tsv", ".json"):
+            assert (ses / f"{stem}{suffix}").is_file()
+        side = read_sidecar(ses / f"{stem}.json")
+        assert side["block"] == (run + 1) // 2 and side["vision"] == (run % 2 == 1)
+        for name in ("_impacts.tsv", "_cycles.tsv", "_gaze.tsv"):
+            assert (study / "truth" / f"{stem}{name}").is_file()
+    assert (ses / "sub-02_ses-1_task-table_run-01_optotrak.n3d").is_file()
+    st = scan_study(study)
+    assert not st.problems
+    assert len(st.find(task="juggle")) == 3 * 8 and len(st.find(task="table")) == 3
+    # randomised block order: each session holds every tempo of the design
+    tempi = sorted(read_sidecar(ses / f"sub-02_ses-1_task-juggle_run-{2 * b - 1:02d}.json")["tempo_ms"]
+                   for b in range(1, 5))
+    assert tempi == [400, 600, 800, 1000]
+    subj = json.loads((study / "truth" / "subjects.json").read_text())
+    A = np.array(subj["sub-01"]["eyes"]["left"]["A"])
+    assert A.shape == (2, 3) and 0.005 < A[0, 0] < 0.011
+
+
+def _table_frame(study, sub):
+    st = scan_study(study)
+    tab = st.find(subject=sub, session="1", task="table")[0].load_markers()
+    pl, pr, top = (np.nanmean(tab[k], axis=0) for k in ("table_pivot_left", "table_pivot_right", "table_top"))
+    o = 0.5 * (pl + pr)
+    x = (pr - pl) / np.linalg.norm(pr - pl)
+    y = top - o
+    y -= (y @ x) * x
+    y /= np.linalg.norm(y)
+    R = np.vstack([x, y, np.cross(x, y)])
+    return st, o, R
+
+
+def test_markers_in_lab_frame_recover_the_table_geometry(study):
+    st, o, R = _table_frame(study, "01")
+    rec = [r for r in st.find(subject="01", session="1", task="juggle") if r.run == 1][0]
+    md = rec.load_markers()
+    tip = (md["arm_left_tip"] - o) @ R.T
+    ok = np.isfinite(tip[:, 0])
+    assert ok.mean() > 0.9
+    d = np.linalg.norm(tip[ok, :2] - np.array([-0.05, 0.0]), axis=1)
+    np.testing.assert_allclose(d, 1.0, atol=1e-3)               # 1-m arm about its pivot
+    assert np.all(np.abs(tip[ok, 2] - 0.015) < 1e-3)           # IRED height above the table
+    puck = (md["puck"] - o) @ R.T
+    okp = np.isfinite(puck[:, 0])
+    assert 0.3 < okp.mean() < 1.0                               # hidden while held, drop-outs
+    imp = pd.read_csv(study / "truth" / f"{rec.stem}_impacts.tsv", sep="\t")
+    # the puck centre at a true impact (interpolated from the raw file) is where the truth says
+    k = imp.index[len(imp) // 2]
+    t = np.arange(md.n_frames) / md.rate_hz
+    xy = [np.interp(imp.time_s[k], t[okp], puck[okp, j]) for j in range(2)]
+    th = math.degrees(math.atan2(-xy[0], xy[1]))
+    assert th == pytest.approx(imp.theta_deg[k], abs=0.5)
+    eye = read_eye(rec.paths["eye"])
+    assert eye.n_frames == md.n_frames
+    assert np.nanmax(np.abs(eye.left.x)) < 200                  # pupils near the centre
+    ev = read_events(rec.paths["events"])
+    assert np.allclose(np.diff(ev.onset_s), 0.4 if rec.sidecar["tempo_ms"] == 400 else np.diff(ev.onset_s)[0])
+
+
+def test_truth_cycles_columns_and_table_8_1(study):
+    cyc = load_truth_cycles(study)
+    assert list(cyc.columns) == CYCLE_COLUMNS
+    assert set(cyc["mode"]) <= {"intermittent", "sustained", "intermediate"}
+    t81 = table_8_1(cyc)
+    pooled = cyc[cyc.selected].groupby("tempo_ms")
+    for tempo, (lo, hi) in TABLE_8_1_THETA.items():
+        th = pooled.theta_impact_deg.mean()[tempo]
+        assert lo - 2 <= th <= hi + 2
+        assert pooled.flight_time_s.mean()[tempo] == pytest.approx(tempo / 1000, rel=0.03)
+    assert len(t81) == 8
+    el = energy_loop(cyc)
+    assert (el.slope < 0).all()
+    v = el[el.vision == "with"].slope.mean()
+    nv = el[el.vision == "without"].slope.mean()
+    assert v < nv
+
+
+def test_blocks_hold_transients_and_abnormal_flights(study):
+    cyc = load_truth_cycles(study)
+    assert (~cyc.steady_state).sum() > 0.05 * len(cyc)
+    imp = pd.concat(pd.read_csv(f, sep="\t") for f in sorted((study / "truth").glob("*_impacts.tsv")))
+    assert (imp.lapse.fillna("") != "").sum() > 0
+    gen = json.loads((study / "truth" / "generator.json").read_text())
+    drops = sum(r["drops"] for s in gen["sessions"] for r in s["recordings"])
+    assert drops >= 2
+    # some no-vision flights fail the 80 % eyes-closed rule
+    nv = cyc[(cyc.vision == "without") & cyc.steady_state]
+    assert (nv.eyes_closed_frac < 0.8).sum() >= 1 and (nv.eyes_closed_frac > 0.8).mean() > 0.5
+
+
+def _digest(root):
+    h = {}
+    for p in sorted(Path(root).rglob("*")):
+        if p.is_file():
+            h[str(p.relative_to(root))] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return h
+
+
+def test_same_seed_same_bytes(tmp_path):
+    cfg = {"design": {"subjects": 1, "sessions": 1, "blocks_ms": [600, 1000], "block_s": 8.0}}
+    write_study(tmp_path / "a", cfg, seed=7, jobs=1)
+    write_study(tmp_path / "b", cfg, seed=7, jobs=2)
+    write_study(tmp_path / "c", cfg, seed=8, jobs=1)
+    da, db, dc = _digest(tmp_path / "a"), _digest(tmp_path / "b"), _digest(tmp_path / "c")
+    assert da == db
+    assert da.keys() == dc.keys() and da != dc
+
+
+def test_cli_with_config_file(tmp_path):
+    conf = tmp_path / "c.toml"
+    conf.write_text('[apparatus]\ntilt_deg = 15.0\nrestitution = 0.55\n[design]\nblocks_ms = [800]\n')
+    res = CliRunner().invoke(synth, [str(tmp_path / "s"), "--subjects", "1", "--sessions", "1",
+                                     "--block-s", "6", "--seed", "3", "--config", str(conf), "--jobs", "1"])
+    assert res.exit_code == 0, res.output
+    meta = json.loads((tmp_path / "s" / "study.json").read_text())
+    assert meta["apparatus"]["tilt_deg"] == 15.0 and meta["apparatus"]["restitution"] == 0.55
+    assert meta["design"]["block_s"] == 6.0 and meta["design"]["subjects"] == 1
+    assert len(list((tmp_path / "s" / "sub-01" / "ses-1").glob("*task-juggle*_optotrak.n3d"))) == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[apparatus]\nnot_a_key = 1\n")
+    res = CliRunner().invoke(synth, [str(tmp_path / "t"), "--config", str(bad)])
+    assert res.exit_code != 0 and "not_a_key" in res.output
