@@ -50,9 +50,9 @@ class SubjectParams:
     return_duration_s: float = 0.40
     return_pause_s: float = 0.06
     accel_factor: float = 1.0           # sustained impact acceleration / gamma_stat (eq. 4.20)
-    lapse_rate_vision: float = 0.012    # lapses per impact
-    lapse_rate_novision: float = 0.025
-    relaunch_pause_s: float = 2.5
+    lapse_rate_vision: float = 0.02     # lapses per impact
+    lapse_rate_novision: float = 0.035
+    relaunch_pause_s: float = 3.0
     head_sway_mm: float = 4.0
     blink_rate_hz: float = 0.3
     peek_rate_hz: float = 0.06
