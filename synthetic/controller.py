@@ -9,15 +9,25 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
   aperture theta*, arm angle mu*, impact speed |v*|. The arm's local normal
   speed at impact is (1 - e)/(1 + e) |v*| (eq. 6.9), giving the angular
   speed mu_dot* at the contact distance.
-* **Each impact k**, the subject plans the next impact on the other arm from
-  its estimate of the puck during flight k (noise larger with the eyes
-  closed): the predicted contact time (timing noise), the arm angle at impact
-  (aiming: the normal that would send the puck to the steady impact point of
-  the opposite arm in dt_des, partial gain ``aim_gain``), and the arm speed
-  from the **energy loop** mu_dot = mu_dot* (1 + G (E_hat - E_ref)/E_ref)
-  (1 + motor noise), G < 0 (``gain_vision``/``gain_novision``). The
-  metronome loop shifts E_ref by the phase error of the predicted impact to
-  the nearest beep (dt ~ sqrt(E), eq. 6.12).
+* **Each impact k**, the subject plans the next impact on the other arm
+  (predictive control from the puck tracked during flight k):
+  - *where*: the deadbeat plan (:meth:`Controller._aim`) gives the arm angle
+    whose normal turns the incoming velocity into the one that reaches the
+    opposite steady impact point in dt_des; the subject applies a fraction
+    ``aim_gain`` of the correction, plus aiming noise;
+  - *when*: the predicted contact time of the tracked puck with the arm at
+    that angle, plus timing noise (larger with the eyes closed);
+  - *how fast* (**energy loop**): the deadbeat arm speed, with the energy
+    replaced by the subject's estimate E_hat = E (1 + eps) (eps larger when
+    the eyes were closed during the flight), applied with the fraction
+    kappa = G / S around the learned steady speed (eq. 7.9); G < 0 is the
+    subject's relative gain (``gain_vision`` / ``gain_novision``) and S the
+    relative sensitivity of the deadbeat speed to the energy at this tempo
+    (the subject's internal model), so that the energy-to-arm-speed gain is
+    the subject's, not the tempo's; then motor noise (larger without vision);
+  - the *metronome loop* sets dt_des from the phase error of the following
+    impact to the nearest beep; the steady speed itself is slowly re-learned
+    (``tempo_adapt_gain``: low-pass of the deadbeat speed).
 * **Intermittent mode** (discrete generator): one minimum-jerk stroke whose
   bell-shaped velocity peaks at the predicted impact with the planned speed,
   then a pause and a return to the ready position, then rest.

@@ -247,19 +247,22 @@ class Wiper:
                 ok = d[1:] <= 0.0
                 prev_pos = d[:-1] > 0.0  # skips the touching start just after an impact
                 idx = np.nonzero(ok & prev_pos)[0]
-                if idx.size == 0:
-                    continue
-                i = idx[0]
                 f = lambda t, side=side: self.gap(side, arms[side], t, t0, p0, v0)
-                fa, fb = f(ts[i]), f(ts[i + 1])
-                if fb == 0.0:
-                    tc = ts[i + 1]
-                elif fa * fb > 0.0:
-                    # array and scalar evaluations disagree by rounding at a
-                    # bracket end: the root is at that end to rounding accuracy
-                    tc = ts[i] if abs(fa) < abs(fb) else ts[i + 1]
-                else:
-                    tc = brentq(f, ts[i], ts[i + 1], xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=200)
+                tc = None
+                for i in idx[:4]:
+                    fa, fb = f(ts[i]), f(ts[i + 1])
+                    if fb == 0.0:
+                        tc = ts[i + 1]
+                    elif fa > 0.0 > fb:
+                        tc = brentq(f, ts[i], ts[i + 1], xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=200)
+                    elif fa <= 0.0 and fb < 0.0 and ts[i] > t0 + 1e-9:
+                        # array and scalar evaluations disagree by rounding at the
+                        # bracket start: the root is there to rounding accuracy
+                        tc = ts[i]
+                    if tc is not None:
+                        break
+                if tc is None:
+                    continue
                 if best is None or tc < best[0]:
                     best = (tc, side)
             a0 = b0

@@ -75,8 +75,23 @@ def puck_state_at(sim, t):
 
 
 def impacts_table(sim) -> pd.DataFrame:
+    """True arm impacts: SPEC §9 columns plus ``arm_angle_deg``, ``lapse``
+    (planned lapse of that stroke), ``after`` (kind of the previous event:
+    impact, launch, frame) and ``abnormal`` (same arm twice in a row, a
+    lapse, or not preceded by an arm impact)."""
     rows = []
+    prev = "none"
+    kinds = [(e["t"], e["kind"]) for e in sim.events]
+    j = 0
     for i in sim.impacts:
+        while j < len(kinds) and not (kinds[j][0] == i["t"] and kinds[j][1] == "impact"):
+            prev = kinds[j][1]
+            j += 1
+        after = prev
+        prev = "impact"
+        j += 1
+        i["abnormal"] = bool(i.get("same_arm") or i.get("lapse") or after != "impact")
+        i["after"] = after
         p = i["p"]
         rows.append({
             "time_s": i["t"], "arm": i["side"],
@@ -86,10 +101,11 @@ def impacts_table(sim) -> pd.DataFrame:
             "restitution": i["e"],
             "arm_angle_deg": math.degrees(i["mu"]),
             "lapse": i.get("lapse", ""),
-            "abnormal": bool(i.get("abnormal", False)),
+            "after": i["after"],
+            "abnormal": i["abnormal"],
         })
     cols = ["time_s", "arm", "theta_deg", "r_m", "arm_velocity_dps", "arm_acceleration_dps2",
-            "restitution", "arm_angle_deg", "lapse", "abnormal"]
+            "restitution", "arm_angle_deg", "lapse", "after", "abnormal"]
     return pd.DataFrame(rows, columns=cols)
 
 
@@ -163,10 +179,10 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_open_fn=None) -> pd.DataFrame:
                                             if st is not None else np.nan)
             den = math.sqrt(max(I(c_rr, t0, t1) * I(c_ll, t0, t1), 0.0))
             row["sync_index"] = I(c_lr, t0, t1) / den if den > 0 else np.nan
-            row["eyes_closed_frac"] = I(c_closed, t0, t1) / ft
+            row["eyes_closed_frac"] = I(c_closed, t0, t1) / ft if ft > 0 else np.nan
         else:
             row["energy_midflight_m2s2"] = row["sync_index"] = row["eyes_closed_frac"] = np.nan
-        if k >= 2:
+        if k >= 2 and t1 > tm2:
             ca = c_actL if side[k] == "left" else c_actR
             cs = c_sqL if side[k] == "left" else c_sqR
             row["activity_period_pct"] = 100.0 * I(ca, tm2, t1) / (t1 - tm2)
