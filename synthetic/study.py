@@ -5,9 +5,10 @@ then for every subject x session: a static table recording, the six blocks
 in a randomised order, each as two recordings (with vision: run 2b-1, eyes
 closed: run 2b), every recording with its Optotrak file (lab frame, mm), eye
 tracker file, metronome events and sidecar, and the ground truth in
-``STUDY/truth/``. Calibration recordings (task-calib) need the gaze helper's
-``synthetic.headeye.simulate_calibration``; they are written when it is
-importable and skipped otherwise (recorded in ``truth/generator.json``).
+``STUDY/truth/``. Head, eyes and the calibration recordings (task-calib, design.md
+numbering) come from the gaze helper's ``synthetic.headeye`` when
+``[sensors] headeye = "full"`` (default); ``"simple"`` uses the standing
+subject of ``headeye_simple`` and writes no calibration recordings.
 
 Determinism: every session and every recording has its own random stream,
 ``SeedSequence(seed, spawn_key=...)`` keyed by its indices, so the bytes do
@@ -33,7 +34,7 @@ from juggle_analysis.io import (EyeData, EyeSide, MarkerData, write_eye, write_e
 
 from . import config as cfgmod
 from .controller import simulate_recording
-from .headeye_simple import draw_eye_params, simulate_headeye_simple
+from .headeye_simple import draw_eye_params, simulate_headeye_simple, table_to_ground
 from .physics import Apparatus
 from .sensors import lab_transform, optotrak
 from .subject import SubjectParams, draw_population
@@ -100,7 +101,7 @@ def _write_gaze_truth(path, t, gaze):
     G), ex, ey, ez (eye centre, table frame, m); values rounded to 1e-7
     (pyarrow's C++ CSV writer: fast, deterministic)."""
     cols = {"time_s": [], "eye": [], "gx": [], "gy": [], "gz": [], "ex": [], "ey": [], "ez": []}
-    for s in ("left", "right"):
+    for s in gaze:
         g, e = gaze[s]
         cols["time_s"].append(t)
         cols["eye"].append(np.full(t.size, s))
@@ -142,8 +143,46 @@ def _gaze_metrics(t, tk, gaze_dirs_t, eye_centre_t, puck_xyz):
     return err, gain
 
 
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _write_calib(sdir, tdir, stem, subj_id, ses, entry, cfg, eye_par, app, R, o, start, clock_s, seed_key, seed):
+    """One gaze calibration / validation recording (App. C.2.3) with the
+    gaze helper's simulate_calibration: helmet markers and the fixation
+    target in the Optotrak file, pupils in the eye file, true lines of sight."""
+    from . import headeye as HE
+    rng = _rng(seed, *seed_key)
+    rate = float(cfg["apparatus"]["optotrak_rate_hz"])
+    sens = cfg["sensors"]
+    res, C = HE.simulate_calibration(eye_par, rng, position=entry["position"], pattern=entry["pattern"],
+                                     duration_s=entry["duration_s"], rate_hz=rate, hold_s=entry["hold_s"],
+                                     tilt_deg=app.tilt_deg, clock_s=clock_s)
+    n = res.time_s.size
+    ha, hb, hc = res.markers_with_dropouts()
+    xyz = np.stack([ha, hb, hc, np.repeat(np.asarray(C, float)[None], n, axis=0)], axis=1)
+    labels = ["head_a", "head_b", "head_c", "target"]
+    lab = optotrak(xyz, R, o, sens, rate, rng)
+    write_markers(sdir / f"{stem}_optotrak.n3d", MarkerData(labels, rate, lab),
+                  **_n3d_fields(start, f"calib {entry['position']}{entry['pattern']}"))
+    off = float(rng.uniform(*sens["eye_offset_s"]))
+    pl, pr = res.pupil_left_xy.T, res.pupil_right_xy.T
+    write_eye(sdir / f"{stem}_eye.tsv", EyeData(time_s=res.time_s + off, left=EyeSide(pl[0], pl[1], res.valid_left),
+                                                 right=EyeSide(pr[0], pr[1], res.valid_right)))
+    write_sidecar(sdir / f"{stem}.json", {
+        "subject": subj_id, "session": ses, "task": "calib", "run": int(entry["run"]), "markers": labels,
+        "optotrak_rate_hz": rate, "eye_rate_hz": float(cfg["apparatus"]["eye_rate_hz"]),
+        "eye_offset_s": round(off, 6), "start_time": _fmt_time(start), "position": entry["position"],
+        "pattern": int(entry["pattern"]), "target_marker": "target", "primary_hold_s": float(entry["hold_s"]),
+        "purpose": entry["purpose"]})
+    _write_gaze_truth(tdir / f"{stem}_gaze.tsv", res.time_s, {
+        "left": (res.los_left_g, res.eye_left_table), "right": (res.los_right_g, res.eye_right_table),
+        "cyclopean": (res.los_cyc_g, 0.5 * (res.eye_left_table + res.eye_right_table))})
+    return {"stem": stem}
+
+
 def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg, subj: SubjectParams,
-                  eye_par, app: Apparatus, R, o, start, seed_key, seed):
+                  eye_par, app: Apparatus, R, o, start, seed_key, seed, clock_s=0.0):
     rng = _rng(seed, *seed_key)
     rate = float(cfg["apparatus"]["optotrak_rate_hz"])
     dur = float(cfg["design"]["block_s"])
@@ -165,15 +204,29 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
     for a, b in sim.eyes_open:
         i0, i1 = np.searchsorted(t, [a, b])
         open_ind[i0:i1] = True
-    he = simulate_headeye_simple(t, puck_xyz, open_ind, eye_par, app, rng, sway_mm=subj.head_sway_mm)
-    hm = he["head_markers"]
-    xyz = np.stack([hm["head_a"], hm["head_b"], hm["head_c"], tips[0], tips[1], puck_xyz], axis=1)
+    anth = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    if sens["headeye"] == "full":
+        from . import headeye as HE
+        res = HE.simulate_headeye(t, puck_xyz, eye_par, rng, open_ind, app.tilt_deg, anth, clock_s=clock_s)
+        ha, hb, hc = res.markers_with_dropouts()
+        pl, pr = res.pupil_left_xy.T, res.pupil_right_xy.T
+        valid_l, valid_r = res.valid_left, res.valid_right
+        gaze_truth = {"left": (res.los_left_g, res.eye_left_table), "right": (res.los_right_g, res.eye_right_table),
+                      "cyclopean": (res.los_cyc_g, 0.5 * (res.eye_left_table + res.eye_right_table))}
+    else:
+        he = simulate_headeye_simple(t, puck_xyz, open_ind, eye_par, app, rng, sway_mm=subj.head_sway_mm)
+        ha, hb, hc = (he["head_markers"][k] for k in ("head_a", "head_b", "head_c"))
+        pl, pr = he["pupils"]["left"], he["pupils"]["right"]
+        valid_l = valid_r = open_ind
+        gaze_truth = dict(he["gaze"])
+        gaze_truth["cyclopean"] = (_unit(gaze_truth["left"][0] + gaze_truth["right"][0]),
+                                   0.5 * (gaze_truth["left"][1] + gaze_truth["right"][1]))
+    xyz = np.stack([ha, hb, hc, tips[0], tips[1], puck_xyz], axis=1)
     lab = optotrak(xyz, R, o, sens, rate, rng)
     write_markers(sdir / f"{stem}_optotrak.n3d", MarkerData(JUGGLE_MARKERS, rate, lab),
                   **_n3d_fields(start, f"juggle {int(tempo)} ms"))
     off = float(rng.uniform(*sens["eye_offset_s"]))
-    pl, pr = he["pupils"]["left"], he["pupils"]["right"]
-    eye = EyeData(time_s=t + off, left=EyeSide(pl[0], pl[1], open_ind), right=EyeSide(pr[0], pr[1], open_ind))
+    eye = EyeData(time_s=t + off, left=EyeSide(pl[0], pl[1], valid_l), right=EyeSide(pr[0], pr[1], valid_r))
     write_eye(sdir / f"{stem}_eye.tsv", eye)
     write_events(sdir / f"{stem}_events.tsv", pd.DataFrame({"onset_s": sim.beeps, "type": "beep"}))
     write_sidecar(sdir / f"{stem}.json", {
@@ -182,11 +235,9 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
         "eye_offset_s": round(off, 6), "start_time": _fmt_time(start),
         "tempo_ms": float(tempo), "vision": bool(vision), "block": block})
     # ground truth
-    M = he["ground"]
-    gdirs = {s: he["gaze"][s][0] for s in ("left", "right")}
-    cyc_dir_t = (gdirs["left"] + gdirs["right"]) @ M
-    cyc_dir_t /= np.linalg.norm(cyc_dir_t, axis=1, keepdims=True)
-    cyc_centre = 0.5 * (he["gaze"]["left"][1] + he["gaze"]["right"][1])
+    M = table_to_ground(app.tilt_deg)
+    cyc_dir_t = gaze_truth["cyclopean"][0] @ M
+    cyc_centre = gaze_truth["cyclopean"][1]
     tk = np.array([i["t"] for i in sim.impacts])
     meta = {"subject": subj_id, "session": ses, "run": run, "tempo_ms": float(tempo), "vision": vision}
 
@@ -197,11 +248,11 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
             gain[:] = np.nan
         return err, gain
 
-    cyc = cycles_table(sim, meta, gaze=gaze if tk.size else None)
+    cyc = cycles_table(sim, meta, gaze=gaze if tk.size else None, eyes_valid=(t, valid_l | valid_r))
     imp = impacts_table(sim)
     imp.to_csv(tdir / f"{stem}_impacts.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
     cyc.to_csv(tdir / f"{stem}_cycles.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
-    _write_gaze_truth(tdir / f"{stem}_gaze.tsv", t, he["gaze"])
+    _write_gaze_truth(tdir / f"{stem}_gaze.tsv", t, gaze_truth)
     return {"stem": stem, "impacts": len(sim.impacts),
             "drops": sum(e["kind"] == "lost" for e in sim.events), "mode": sim.mode, "weight": sim.weight}
 
@@ -223,14 +274,40 @@ def _session_job(args):
     pre = f"sub-{subj_id}_ses-{ses}"
     _write_table_recording(sdir, f"{pre}_task-table_run-01", subj_id, ses, cfg, R, o, start, _rng(seed, 3, i, j))
     t_clock = start + timedelta(seconds=60)
+    t0_clock = t_clock
+    d = cfg["design"]
+    calib = []
+    if cfg["sensors"]["headeye"] == "full" and int(d["calibrations_per_session"]) > 0:
+        from . import headeye as HE
+        calib = HE.calibration_schedule(int(d["calibrations_per_session"]), bool(d["validation_protocol"]),
+                                        hold_s=float(cfg["sensors"]["calib_hold_s"]),
+                                        duration_s=float(cfg["sensors"]["calib_duration_s"]))
+        n_blocks = len(order)
+        for c in calib:  # the schedule is written for 6 blocks
+            c["after_block"] = int(round(c["after_block"] * n_blocks / 6))
     out = []
+
+    def do_calib(after):
+        nonlocal t_clock
+        for k, c in enumerate(calib):
+            if c["after_block"] != after:
+                continue
+            stem = f"{pre}_task-calib_acq-{c['position']}_pattern-{c['pattern']}_run-{c['run']:02d}"
+            clock = (t_clock - t0_clock).total_seconds()
+            out.append(_write_calib(sdir, tdir, stem, subj_id, ses, c, cfg, eye_par, app, R, o, t_clock, clock,
+                                    (5, i, j, k), seed))
+            t_clock += timedelta(seconds=c["duration_s"] + 20.0)
+
+    do_calib(0)
     for b, tempo in enumerate(order, start=1):
         for half, vision in ((0, True), (1, False)):
             run = 2 * b - 1 + half
             stem = f"{pre}_task-juggle_run-{run:02d}"
+            clock = (t_clock - t0_clock).total_seconds()
             out.append(_write_juggle(sdir, tdir, stem, subj_id, ses, run, b, tempo, vision, cfg, subj, eye_par,
-                                     app, R, o, t_clock, (2, i, j, run), seed))
-            t_clock += timedelta(seconds=float(cfg["design"]["block_s"]) + GAP_BETWEEN_RECORDINGS_S)
+                                     app, R, o, t_clock, (2, i, j, run), seed, clock))
+            t_clock += timedelta(seconds=float(d["block_s"]) + GAP_BETWEEN_RECORDINGS_S)
+        do_calib(b)
     return {"subject": subj_id, "session": ses, "block_order_ms": order,
             "lab_R": R.tolist(), "lab_origin_m": o.tolist(), "recordings": out}
 
@@ -248,7 +325,13 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
     n_sub, n_ses = int(d["subjects"]), int(d["sessions"])
     write_study_json(root / "study.json", study_json(cfg, f"synthetic study (seed {int(seed)})"))
     subjects = draw_population(cfg["population"], n_sub, _rng(seed, 0))
-    eyes = [draw_eye_params(_rng(seed, 4, i)) for i in range(n_sub)]
+    if cfg["sensors"]["headeye"] == "full":
+        from . import headeye as HE
+        eyes = [HE.draw_headeye_subject(_rng(seed, 4, i)) for i in range(n_sub)]
+    elif cfg["sensors"]["headeye"] == "simple":
+        eyes = [draw_eye_params(_rng(seed, 4, i)) for i in range(n_sub)]
+    else:
+        raise ValueError(f"sensors.headeye must be 'full' or 'simple', got {cfg['sensors']['headeye']!r}")
     write_participants(root / "participants.tsv", pd.DataFrame({
         "participant_id": [f"sub-{i + 1:02d}" for i in range(n_sub)],
         "sex": [s.sex for s in subjects], "age": [s.age for s in subjects],
@@ -265,10 +348,14 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
                 "r_m": ss.r_c, "arm_speed_dps": math.degrees(ss.mu_dot), "energy_m2s2": ss.energy,
                 "sustained_weight_vision": s.sustained_weight(tempo, True),
                 "sustained_weight_novision": s.sustained_weight(tempo, False)}
-        truth_subj[f"sub-{i + 1:02d}"] = {"eyes": {"left": e["left"], "right": e["right"]},
-                                          "helmet_offsets_m": e["helmet_offsets_m"],
-                                          "head_home_m": e["head_home_m"],
-                                          "params": s.to_dict(), "steady_state": steady}
+        entry = {"params": s.to_dict(), "steady_state": steady}
+        if cfg["sensors"]["headeye"] == "full":
+            entry["eyes"] = e["eyes"]
+            entry["headeye"] = {k: v for k, v in e.items() if k != "eyes"}
+        else:
+            entry["eyes"] = {"left": e["left"], "right": e["right"]}
+            entry["headeye"] = {k: e[k] for k in ("helmet_offsets_m", "head_home_m")}
+        truth_subj[f"sub-{i + 1:02d}"] = entry
     (root / "truth" / "subjects.json").write_text(json.dumps(truth_subj, indent=1, sort_keys=True) + "\n")
     args = [(str(root), cfg, int(seed), i, j, subjects[i].to_dict(), eyes[i])
             for i in range(n_sub) for j in range(n_ses)]
@@ -278,11 +365,8 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
             results = list(ex.map(_session_job, args))
     else:
         results = [_session_job(a) for a in args]
-    try:
-        import synthetic.headeye as _he  # noqa: F401
-        calib = "available but not yet wired"
-    except ImportError:
-        calib = "skipped: synthetic.headeye (gaze helper) not available"
+    calib = ("written (synthetic.headeye.simulate_calibration)" if cfg["sensors"]["headeye"] == "full"
+             else "skipped: sensors.headeye = 'simple'")
     (root / "truth" / "generator.json").write_text(json.dumps(
         {"seed": int(seed), "config": cfg, "calibration_recordings": calib, "sessions": results},
         indent=1, sort_keys=True) + "\n")

@@ -116,12 +116,14 @@ def _cum(t, y):
     return c
 
 
-def cycles_table(sim, meta: dict, gaze=None, eyes_open_fn=None) -> pd.DataFrame:
+def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None) -> pd.DataFrame:
     """SPEC §4.7 rows, one per true arm impact (see module doc).
 
     ``meta``: subject, session, run, tempo_ms, vision (bool). ``gaze`` is an
     optional callable (t_array) -> (err_deg, gain) arrays used for the gaze
-    columns (NaN without it)."""
+    columns (NaN without it). ``eyes_valid`` = (t, mask): samples at which
+    a pupil is valid in either eye (default: the simulation's eyes-open
+    intervals)."""
     imps = sim.impacts
     n = len(imps)
     T = sim.tempo_ms / 1000.0
@@ -137,10 +139,15 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_open_fn=None) -> pd.DataFrame:
     actR = ((np.abs(vRd) > 5) | (np.abs(aRd) > 20)).astype(float)
     c_actL, c_actR = _cum(tf, actL), _cum(tf, actR)
     c_sqL, c_sqR = c_ll, c_rr
-    open_ind = np.zeros(tf.size)
-    for a, b in sim.eyes_open:
-        lo, hi = np.searchsorted(tf, [a, b])
-        open_ind[lo:hi] = 1.0
+    if eyes_valid is None:
+        open_ind = np.zeros(tf.size)
+        for a, b in sim.eyes_open:
+            lo, hi = np.searchsorted(tf, [a, b])
+            open_ind[lo:hi] = 1.0
+    else:
+        te, me = eyes_valid
+        idx = np.clip(np.searchsorted(te, tf, "right") - 1, 0, len(te) - 1)
+        open_ind = np.asarray(me, float)[idx]
     c_closed = _cum(tf, 1.0 - open_ind)
 
     def I(c, a, b):

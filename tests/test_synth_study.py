@@ -42,6 +42,19 @@ def test_layout_and_sidecars(study):
         for name in ("_impacts.tsv", "_cycles.tsv", "_gaze.tsv"):
             assert (study / "truth" / f"{stem}{name}").is_file()
     assert (ses / "sub-02_ses-1_task-table_run-01_optotrak.n3d").is_file()
+    # gaze calibrations (beginning, middle, end) and the validation protocol (design.md numbering)
+    for run in (1, 2, 3):
+        side = read_sidecar(ses / f"sub-02_ses-1_task-calib_acq-A_pattern-1_run-{run:02d}.json")
+        assert side["purpose"] == "calibration" and side["primary_hold_s"] > 0
+    for pos in "ABCD":
+        for pat in (1, 2, 3):
+            if (pos, pat) != ("A", 1):
+                side = read_sidecar(ses / f"sub-02_ses-1_task-calib_acq-{pos}_pattern-{pat}_run-01.json")
+                assert side["purpose"] == "validation"
+    starts = {p.stem: read_sidecar(p)["start_time"] for p in ses.glob("*.json")}
+    assert (starts["sub-02_ses-1_task-calib_acq-A_pattern-1_run-01"] < starts["sub-02_ses-1_task-juggle_run-01"]
+            < starts["sub-02_ses-1_task-calib_acq-A_pattern-1_run-02"] < starts["sub-02_ses-1_task-juggle_run-05"]
+            < starts["sub-02_ses-1_task-calib_acq-A_pattern-1_run-03"])
     st = scan_study(study)
     assert not st.problems
     assert len(st.find(task="juggle")) == 3 * 8 and len(st.find(task="table")) == 3
@@ -118,7 +131,7 @@ def test_blocks_hold_transients_and_abnormal_flights(study):
     imp = pd.concat(pd.read_csv(f, sep="\t") for f in sorted((study / "truth").glob("*_impacts.tsv")))
     assert (imp.lapse.fillna("") != "").sum() > 0
     gen = json.loads((study / "truth" / "generator.json").read_text())
-    drops = sum(r["drops"] for s in gen["sessions"] for r in s["recordings"])
+    drops = sum(r.get("drops", 0) for s in gen["sessions"] for r in s["recordings"])
     assert drops >= 2
     # some no-vision flights fail the 80 % eyes-closed rule
     nv = cyc[(cyc.vision == "without") & cyc.steady_state]
