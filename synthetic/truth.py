@@ -17,7 +17,7 @@ per-cycle values of SPEC §4.7 with the same names and definitions:
   of the head-eye model; ``eyes_closed_frac`` fraction of the flight with the
   eyes closed (no valid pupil in either eye).
 
-Integrals use a 1 kHz grid of the analytic arm trajectories (trapezoid).
+Integrals use a 500 Hz grid of the analytic arm trajectories (trapezoid).
 ``steady_state``: impact k and the flight before it are normal (alternating
 arms, the previous event was an arm impact, no lapse planned for this
 stroke, flight time within 40 % of the tempo), in runs of >= 4 successive
@@ -36,7 +36,7 @@ import pandas as pd
 
 from .physics import PUSH
 
-FINE_HZ = 1000.0
+FINE_HZ = 500.0
 CYCLE_COLUMNS = [
     "subject", "session", "run", "tempo_ms", "vision", "impact_index", "impact_time_s", "arm",
     "flight_time_s", "theta_impact_deg", "r_impact_m", "arm_velocity_impact_dps",
@@ -75,8 +75,23 @@ def puck_state_at(sim, t):
 
 
 def impacts_table(sim) -> pd.DataFrame:
+    """True arm impacts: SPEC §9 columns plus ``arm_angle_deg``, ``lapse``
+    (planned lapse of that stroke), ``after`` (kind of the previous event:
+    impact, launch, frame) and ``abnormal`` (same arm twice in a row, a
+    lapse, or not preceded by an arm impact)."""
     rows = []
+    prev = "none"
+    kinds = [(e["t"], e["kind"]) for e in sim.events]
+    j = 0
     for i in sim.impacts:
+        while j < len(kinds) and not (kinds[j][0] == i["t"] and kinds[j][1] == "impact"):
+            prev = kinds[j][1]
+            j += 1
+        after = prev
+        prev = "impact"
+        j += 1
+        i["abnormal"] = bool(i.get("same_arm") or i.get("lapse") or after != "impact")
+        i["after"] = after
         p = i["p"]
         rows.append({
             "time_s": i["t"], "arm": i["side"],
@@ -86,10 +101,11 @@ def impacts_table(sim) -> pd.DataFrame:
             "restitution": i["e"],
             "arm_angle_deg": math.degrees(i["mu"]),
             "lapse": i.get("lapse", ""),
-            "abnormal": bool(i.get("abnormal", False)),
+            "after": i["after"],
+            "abnormal": i["abnormal"],
         })
     cols = ["time_s", "arm", "theta_deg", "r_m", "arm_velocity_dps", "arm_acceleration_dps2",
-            "restitution", "arm_angle_deg", "lapse", "abnormal"]
+            "restitution", "arm_angle_deg", "lapse", "after", "abnormal"]
     return pd.DataFrame(rows, columns=cols)
 
 
@@ -100,12 +116,14 @@ def _cum(t, y):
     return c
 
 
-def cycles_table(sim, meta: dict, gaze=None, eyes_open_fn=None) -> pd.DataFrame:
+def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None) -> pd.DataFrame:
     """SPEC §4.7 rows, one per true arm impact (see module doc).
 
     ``meta``: subject, session, run, tempo_ms, vision (bool). ``gaze`` is an
     optional callable (t_array) -> (err_deg, gain) arrays used for the gaze
-    columns (NaN without it)."""
+    columns (NaN without it). ``eyes_valid`` = (t, mask): samples at which
+    a pupil is valid in either eye (default: the simulation's eyes-open
+    intervals)."""
     imps = sim.impacts
     n = len(imps)
     T = sim.tempo_ms / 1000.0
@@ -121,10 +139,15 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_open_fn=None) -> pd.DataFrame:
     actR = ((np.abs(vRd) > 5) | (np.abs(aRd) > 20)).astype(float)
     c_actL, c_actR = _cum(tf, actL), _cum(tf, actR)
     c_sqL, c_sqR = c_ll, c_rr
-    open_ind = np.zeros(tf.size)
-    for a, b in sim.eyes_open:
-        lo, hi = np.searchsorted(tf, [a, b])
-        open_ind[lo:hi] = 1.0
+    if eyes_valid is None:
+        open_ind = np.zeros(tf.size)
+        for a, b in sim.eyes_open:
+            lo, hi = np.searchsorted(tf, [a, b])
+            open_ind[lo:hi] = 1.0
+    else:
+        te, me = eyes_valid
+        idx = np.clip(np.searchsorted(te, tf, "right") - 1, 0, len(te) - 1)
+        open_ind = np.asarray(me, float)[idx]
     c_closed = _cum(tf, 1.0 - open_ind)
 
     def I(c, a, b):
@@ -163,10 +186,10 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_open_fn=None) -> pd.DataFrame:
                                             if st is not None else np.nan)
             den = math.sqrt(max(I(c_rr, t0, t1) * I(c_ll, t0, t1), 0.0))
             row["sync_index"] = I(c_lr, t0, t1) / den if den > 0 else np.nan
-            row["eyes_closed_frac"] = I(c_closed, t0, t1) / ft
+            row["eyes_closed_frac"] = I(c_closed, t0, t1) / ft if ft > 0 else np.nan
         else:
             row["energy_midflight_m2s2"] = row["sync_index"] = row["eyes_closed_frac"] = np.nan
-        if k >= 2:
+        if k >= 2 and t1 > tm2:
             ca = c_actL if side[k] == "left" else c_actR
             cs = c_sqL if side[k] == "left" else c_sqR
             row["activity_period_pct"] = 100.0 * I(ca, tm2, t1) / (t1 - tm2)
