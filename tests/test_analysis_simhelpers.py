@@ -44,10 +44,13 @@ def hermite7(kt, kp, kv, ka, kj, t):
                   kp[i + 1], kv[i + 1] * h, ka[i + 1] * h**2, kj[i + 1] * h**3], -1)
     c = b @ _MINV.T
     s = (t - kt[i]) / h
-    pw = s[:, None] ** np.arange(8)
-    p = np.sum(c * pw, -1)
-    dp = np.sum(c[:, 1:] * np.arange(1, 8) * pw[:, :7], -1)
-    ddp = np.sum(c[:, 2:] * (np.arange(2, 8) * np.arange(1, 7)) * pw[:, :6], -1)
+    p = np.zeros_like(s)
+    dp = np.zeros_like(s)
+    ddp = np.zeros_like(s)
+    for k in range(7, -1, -1):          # Horner, with the derivatives carried along
+        ddp = ddp * s + 2 * dp
+        dp = dp * s + p
+        p = p * s + c[:, k]
     return p, dp / h, ddp / h**2
 
 
@@ -215,7 +218,7 @@ def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_s
                           "r_m": r_ev, "arm_velocity_dps": np.rad2deg(ev.speed),
                           "arm_acceleration_dps2": np.rad2deg(ev.rate), "restitution": ev.e})
     tt = truth.time_s.to_numpy()
-    fine = np.arange(0.0, t_end, 1e-4)
+    fine = np.arange(0.0, t_end, 2e-4)
     vl = np.rad2deg(arms["left"](fine)[1])
     vr = np.rad2deg(arms["right"](fine)[1])
     al = np.rad2deg(arms["left"](fine)[2])
