@@ -12,7 +12,7 @@ Method
    standard error (noise σ estimated robustly from second differences) is the
    kink statistic. Local maxima with |Δv| ≥ ``min_dv_m_s`` and statistic ≥
    ``z_threshold`` are candidate impacts.
-2. *Flights.* Candidates and long tracking gaps (> ``lost_gap_samples``) cut
+2. *Flights.* Candidates and long tracking gaps (> ``lost_gap_s``) cut
    the samples into flights. Each flight gets (a) a fit with the known
    gravity (position, velocity; used for the impact times and the energy) and
    (b) a free quadratic fit (its fitted acceleration is checked against g_eff).
@@ -68,7 +68,8 @@ class ImpactConfig:
     min_dv_m_s: float = 0.05         # smallest velocity jump taken as an event (m/s)
     z_threshold: float = 8.0         # jump / its standard error
     min_fit_samples: int = 4         # fewer samples in a flight: coarse timing
-    lost_gap_samples: int = 20       # NaN run longer than this: puck lost (flight broken)
+    lost_gap_s: float = 0.4          # NaN run longer than this: puck lost (flight broken)
+    gap_min_samples: int = 2         # shorter NaN runs are left to the kink detector
     contact_tol_m: float = 0.02      # |puck-to-arm distance − puck radius| for attribution (m)
     accel_tol_frac: float = 0.25     # |fitted a − (0, −g_eff)| > frac·g_eff ...
     accel_z: float = 5.0             # ... and > accel_z standard errors: bad_acceleration
@@ -256,15 +257,34 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     cuts = peaks - 1
     del M
 
-    # tracking losses
+    # tracking: long NaN runs = puck lost (flight broken); shorter interior gaps may hide an impact,
+    # so each becomes a candidate cut whose impact time is searched over the whole gap
     nan_s, nan_e = _runs(~ok)
-    lost = [(s, e) for s, e in zip(nan_s, nan_e) if (e - s) > cfg.lost_gap_samples]
+    lost_n = int(round(cfg.lost_gap_s / dt))
+    lost = [(s, e) for s, e in zip(nan_s, nan_e) if (e - s) > lost_n]
+    gaps = np.array([(s, e) for s, e in zip(nan_s, nan_e)
+                     if cfg.gap_min_samples <= (e - s) <= lost_n and s > 0 and e < N], dtype=int).reshape(-1, 2)
+    if gaps.size:
+        # kink cuts next to a gap are replaced by the gap's cut
+        near = np.zeros(cuts.size, dtype=bool)
+        for gs, ge in gaps:
+            near |= (cuts >= gs - 1 - n) & (cuts <= ge + n - 1)
+        cuts = cuts[~near]
+    lo_ext = np.concatenate([np.full(cuts.size, 1.5), np.full(len(gaps), float(n))])
+    gap_lo = np.concatenate([cuts, gaps[:, 0] - 1])           # last valid sample before the window
+    gap_hi = np.concatenate([cuts + 1, gaps[:, 1]])           # first valid sample after
+    cuts = gap_lo.copy()
+    order = np.argsort(cuts, kind="stable")
+    cuts, lo_ext, gap_lo, gap_hi = cuts[order], lo_ext[order], gap_lo[order], gap_hi[order]
+
+    def windows():
+        return t[np.clip(gap_lo, 0, N - 1)] - lo_ext * dt, t[np.clip(gap_hi, 0, N - 1)] + lo_ext * dt
 
     # 2. spurious cuts: two neighbouring flights that one free quadratic fits to the noise level
-    # (e.g. a flight flown with the wrong acceleration looks curved after gravity correction)
-    for _ in range(2):
+    # (a gap with no impact in it; a flight flown with the wrong acceleration, which looks curved
+    # after the gravity correction)
+    for _ in range(3):
         fid = _cuts_to_fid(N, ok, cuts, lost)
-        nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
         fb = _flight_at_or_before(fid, cuts)
         fa = _flight_at_or_after(fid, cuts + 1)
         merged_rms = np.full(cuts.size, np.inf)
@@ -279,31 +299,32 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
         spurious = (merged_rms <= cfg.merge_rms_factor * sigma) & (merged_n >= 2 * cfg.min_fit_samples)
         if not spurious.any():
             break
-        cuts = cuts[~spurious]
+        # never merge two neighbours at once in one pass: drop only cuts whose left neighbour stays
+        drop = spurious & ~np.concatenate([[False], spurious[:-1]])
+        keep = ~drop
+        cuts, lo_ext, gap_lo, gap_hi = cuts[keep], lo_ext[keep], gap_lo[keep], gap_hi[keep]
 
-    # 3. flights and sub-sample times, with one refinement pass
-    for it in range(2):
+    # 3. flights and sub-sample times; cuts are moved to the sample before the intersection and
+    # the fits redone (a few passes)
+    for it in range(4):
         fid = _cuts_to_fid(N, ok, cuts, lost)
         nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
-        # flight ids on each side of each cut
         fb = _flight_at_or_before(fid, cuts)
         fa = _flight_at_or_after(fid, cuts + 1)
         fits = _fit_flights(t, xy, fid, nfl, g, sigma)
         acc_dev = np.hypot(fits["ax_fit"], fits["ay_fit"] + g)
         bad_acc = (acc_dev > cfg.accel_tol_frac * g) & (acc_dev > cfg.accel_z * fits["acc_se"])
         free = np.nan_to_num(bad_acc, nan=0).astype(bool)
-        tstar, coarse = _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free)
-        if it == 1:
+        wlo, whi = windows()
+        tstar, coarse = _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free, wlo, whi)
+        if it == 3:
             break
-        move = np.zeros(cuts.size, dtype=int)
-        move[tstar < t[cuts] - 0.05 * dt] = -1
-        move[tstar > t[np.minimum(cuts + 1, N - 1)] + 0.05 * dt] = 1
-        move[coarse] = 0
-        if not move.any():
+        new = np.clip(np.searchsorted(t, tstar, side="right") - 1, 0, N - 2)
+        new = np.where(coarse, cuts, new)
+        if np.array_equal(new, cuts):
             break
-        new = cuts + move
-        keep = np.concatenate([[True], np.diff(new) > 1]) & (new >= 0) & (new < N - 1)
-        cuts = np.unique(new[keep])
+        keep = np.concatenate([[True], np.diff(new) > 0])
+        cuts, lo_ext, gap_lo, gap_hi = new[keep], lo_ext[keep], gap_lo[keep], gap_hi[keep]
 
     ne = cuts.size
     fits_df = pd.DataFrame(fits)
@@ -489,12 +510,13 @@ def _eval(fits, fl, tq, g, free=None):
     return p, v
 
 
-def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free):
+def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free, wlo, whi):
     """Least-squares intersection of neighbouring flight fits.
 
     Two known-g parabolas differ by an exactly linear function of time (closed form). When a
     neighbour is modelled by its free quadratic (abnormal acceleration), the squared distance is
-    minimised on a fine grid over the gap ± 1.5 samples, refined by a parabola through the minimum.
+    minimised on a fine grid over the search window [wlo, whi] (the sample gap ± 1.5 samples, or a
+    tracking gap ± the detection window), refined by a parabola through the minimum.
     """
     N = t.size
     c = np.clip(cuts, 0, N - 2)
@@ -515,8 +537,8 @@ def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free):
     nonlin = enough & (free[fbc] | free[fac])
     if nonlin.any():
         k = np.flatnonzero(nonlin)
-        grid = np.linspace(-1.5, 2.5, 161)
-        tg = t1[k, None] + dt * grid[None, :]
+        grid = np.linspace(0.0, 1.0, 161)
+        tg = wlo[k, None] + (whi - wlo)[k, None] * grid[None, :]
         fbk = np.repeat(fb[k], grid.size)
         fak = np.repeat(fa[k], grid.size)
         pbg, _ = _eval(fits, fbk, tg.ravel(), g, free)
@@ -528,10 +550,10 @@ def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free):
         den = ym - 2 * y0 + yp
         with np.errstate(invalid="ignore", divide="ignore"):
             off = np.where(den > 0, 0.5 * (ym - yp) / den, 0.0)
-        ts[k] = tg[rr, j] + np.clip(off, -1, 1) * dt * (grid[1] - grid[0])
+        ts[k] = tg[rr, j] + np.clip(off, -1, 1) * (whi - wlo)[k] * (grid[1] - grid[0])
     coarse = ~enough | ~np.isfinite(ts)
     # an intersection far outside its gap is not trusted
-    far = (ts < t1 - 1.5 * dt) | (ts > t2 + 1.5 * dt)
+    far = (ts < wlo) | (ts > whi)
     coarse |= far
     ts = np.where(coarse, 0.5 * (t1 + t2), ts)
     return ts, coarse

@@ -36,7 +36,7 @@ class SelectionConfig:
     drop_first: int = 2                 # §8.2.2: "removed the two first ..."
     drop_last: int = 1                  # "... and the last one"
     eyes_closed_min_frac: float = 0.8   # §8.2.2: eyes closed > 80 % of the flight
-    flight_time_tol_frac: float = 0.3   # not in the thesis: |Δt − Δt*| ≤ 30 % of Δt*
+    flight_time_tol_frac: float = 0.4   # not in the thesis: |Δt − Δt*| ≤ 40 % of Δt*
     require_eye_data_without_vision: bool = True
 
 
