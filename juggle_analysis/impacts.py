@@ -139,29 +139,46 @@ def _window_slopes(q: np.ndarray, w: np.ndarray, n: int, dt: float):
     return slope, np.where(bad, np.nan, D)
 
 
+def _segment_sums(f, cols, nflight):
+    """Per-flight sums of the columns of ``cols`` (n, k); ``f`` sorted non-decreasing."""
+    out = np.zeros((nflight, cols.shape[1]))
+    if f.size == 0:
+        return out
+    starts = np.flatnonzero(np.concatenate([[True], np.diff(f) != 0]))
+    out[f[starts]] = np.add.reduceat(cols, starts, axis=0)
+    return out
+
+
 def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
-    """Known-g and free-acceleration LS fits of every flight (vectorised)."""
+    """Known-g and free-acceleration LS fits of every flight (vectorised moment sums).
+
+    ``fid`` is non-decreasing over the samples it assigns (flights are time-ordered).
+    """
     use = fid >= 0
     f = fid[use]
     tt = t[use]
     p = xy[use]
-    cnt = np.bincount(f, minlength=nflight).astype(float)
-    tsum = np.bincount(f, weights=tt, minlength=nflight)
+    s0 = _segment_sums(f, np.stack([np.ones_like(tt), tt], -1), nflight)
+    cnt = s0[:, 0]
     with np.errstate(invalid="ignore", divide="ignore"):
-        tref = np.where(cnt > 0, tsum / cnt, np.nan)
+        tref = np.where(cnt > 0, s0[:, 1] / np.where(cnt > 0, cnt, 1), np.nan)
     tau = tt - tref[f]
-    qy = p[:, 1] + 0.5 * g_eff * tau**2
-
-    def S(wts):
-        return np.bincount(f, weights=wts, minlength=nflight)
-
-    S1, S2, S3, S4 = S(tau), S(tau**2), S(tau**3), S(tau**4)
+    X, Y = p[:, 0], p[:, 1]
+    qy = Y + 0.5 * g_eff * tau**2
+    t2 = tau * tau
+    M_ = _segment_sums(f, np.stack([tau, t2, t2 * tau, t2 * t2,
+                                    X, tau * X, t2 * X, X * X,
+                                    qy, tau * qy, qy * qy,
+                                    Y, tau * Y, t2 * Y, Y * Y], -1), nflight)
+    S1, S2, S3, S4 = M_[:, 0], M_[:, 1], M_[:, 2], M_[:, 3]
+    mom = {"x": (M_[:, 4], M_[:, 5], M_[:, 7]), "y": (M_[:, 8], M_[:, 9], M_[:, 10])}
+    free_b = {"x": (M_[:, 4], M_[:, 5], M_[:, 6], M_[:, 7]), "y": (M_[:, 11], M_[:, 12], M_[:, 13], M_[:, 14])}
     out = {}
     with np.errstate(invalid="ignore", divide="ignore"):
         den = cnt * S2 - S1**2
         rss = np.zeros(nflight)
-        for name, q in (("x", p[:, 0]), ("y", qy)):
-            Sq, S1q, Sqq = S(q), S(tau * q), S(q * q)
+        for name in ("x", "y"):
+            Sq, S1q, Sqq = mom[name]
             v = (cnt * S1q - S1 * Sq) / den
             a = (Sq - v * S1) / cnt
             out["p" + name] = a
@@ -170,7 +187,9 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
         out["rms_m"] = np.sqrt(np.maximum(rss, 0) / np.maximum(2 * cnt - 4, 1))
         # free quadratic: coefficients c0 + c1 τ + c2 τ², acceleration 2 c2
         M = np.stack([np.stack([cnt, S1, S2], -1), np.stack([S1, S2, S3], -1), np.stack([S2, S3, S4], -1)], -2)
-        ok = (cnt >= 5) & (np.abs(np.linalg.det(M)) > 1e-300)
+        ok = cnt >= 5
+        if ok.any():
+            ok[ok] = np.abs(np.linalg.det(M[ok])) > 1e-300
         acc = np.full((nflight, 2), np.nan)
         c0 = np.full((nflight, 2), np.nan)
         c1 = np.full((nflight, 2), np.nan)
@@ -179,13 +198,14 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
         if ok.any():
             Mi = np.linalg.inv(M[ok])
             rss_free[ok] = 0.0
-            for c, q in enumerate((p[:, 0], p[:, 1])):
-                b = np.stack([S(q), S(tau * q), S(tau**2 * q)], -1)[ok]
+            for c, name in enumerate(("x", "y")):
+                Sq, S1q, S2q, Sqq = free_b[name]
+                b = np.stack([Sq, S1q, S2q], -1)[ok]
                 coef = np.einsum("fij,fj->fi", Mi, b)
                 acc[ok, c] = 2 * coef[:, 2]
                 c0[ok, c] = coef[:, 0]
                 c1[ok, c] = coef[:, 1]
-                rss_free[ok] += S(q * q)[ok] - np.sum(coef * b, -1)
+                rss_free[ok] += Sqq[ok] - np.sum(coef * b, -1)
             se[ok] = 2 * sigma * np.sqrt(Mi[:, 2, 2])
         out["rms_free_m"] = np.sqrt(np.maximum(rss_free, 0) / np.maximum(2 * cnt - 6, 1))
         out["px_free"], out["py_free"] = c0[:, 0], c0[:, 1]

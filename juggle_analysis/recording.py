@@ -142,8 +142,9 @@ class PreparedRecording:
     ``markers``: label → (N, 3) table-frame positions (m), filtered per role;
     ``puck_xy``: (N, 2) unfiltered puck or None; ``mu``/``dmu``/``ddmu``: arm
     angle (rad) and its central-difference derivatives, per side, or None;
-    ``eye``: None or dict with ``t`` (Optotrak clock), ``left_xy``, ``right_xy``
-    (filtered pixels, on the eye samples), ``valid_left``, ``valid_right``.
+    ``eye``: None or dict with ``t`` (Optotrak clock), ``left_xy_raw``, ``right_xy_raw``
+    (pixels, on the eye samples), ``valid_left``, ``valid_right``; the pupils are
+    filtered (``filter.eye_cutoff_hz``) by ``filtered_pupils`` when the gaze stage needs them.
     """
 
     t: np.ndarray
@@ -207,17 +208,26 @@ def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionCont
     if eye_data is not None:
         off = float(sidecar.get("eye_offset_s", 0.0) or 0.0)
         te = eye_data.time_s - off
-        erate = 1.0 / np.median(np.diff(te)) if te.size > 1 else rate
-        egap = int(round(fc.max_gap_s * erate))
-        lxy = np.stack([eye_data.left.x, eye_data.left.y], -1)
-        rxy = np.stack([eye_data.right.x, eye_data.right.y], -1)
-        both = lowpass_zero_phase(np.concatenate([lxy, rxy], 1), erate, fc.eye_cutoff_hz, fc.order, egap)
-        eye = {"t": te, "left_xy": both[:, :2], "right_xy": both[:, 2:],
+        eye = {"t": te, "left_xy_raw": np.stack([eye_data.left.x, eye_data.left.y], -1),
+               "right_xy_raw": np.stack([eye_data.right.x, eye_data.right.y], -1),
                "valid_left": eye_data.left.valid.copy(), "valid_right": eye_data.right.valid.copy()}
     return PreparedRecording(t, rate, markers, puck_xy, mu, dmu, ddmu, eye, dict(sidecar))
 
 
-def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times: np.ndarray):
+def filtered_pupils(prep: PreparedRecording, config: AnalysisConfig | None = None):
+    """Zero-phase low-passed pupil centres (eye cut-off, default 48 Hz), left and right (n, 2) each."""
+    fc = (config or AnalysisConfig()).filter
+    e = prep.eye
+    te = e["t"]
+    erate = 1.0 / np.median(np.diff(te)) if te.size > 1 else prep.rate_hz
+    egap = int(round(fc.max_gap_s * erate))
+    both = lowpass_zero_phase(np.concatenate([e["left_xy_raw"], e["right_xy_raw"]], 1), erate,
+                              fc.eye_cutoff_hz, fc.order, egap)
+    return both[:, :2], both[:, 2:]
+
+
+def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times: np.ndarray,
+                  config: AnalysisConfig | None = None):
     """Gaze columns per event via ``juggle_analysis.gaze`` (None when no calibration, no eye
     data, or the gaze package is not available). Kept isolated so the wiring is in one place."""
     if context.calibration is None or prep.eye is None:
@@ -230,11 +240,13 @@ def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times:
         return None
     hm = context.markers["head"]
     e = prep.eye
-    # pupils onto the Optotrak samples
-    def on_t(x):
+    left_xy, right_xy = filtered_pupils(prep, config)
+
+    def on_t(x):  # pupils onto the Optotrak samples
         return np.interp(prep.t, e["t"], x, left=np.nan, right=np.nan)
-    pl = np.stack([on_t(e["left_xy"][:, 0]), on_t(e["left_xy"][:, 1])], -1)
-    pr = np.stack([on_t(e["right_xy"][:, 0]), on_t(e["right_xy"][:, 1])], -1)
+
+    pl = np.stack([on_t(left_xy[:, 0]), on_t(left_xy[:, 1])], -1)
+    pr = np.stack([on_t(right_xy[:, 0]), on_t(right_xy[:, 1])], -1)
     vl = np.interp(prep.t, e["t"], e["valid_left"].astype(float)) > 0.5
     vr = np.interp(prep.t, e["t"], e["valid_right"].astype(float)) > 0.5
     gdf = compute_gaze(prep.markers[hm[0]], prep.markers[hm[1]], prep.markers[hm[2]], pl, pr, vl, vr,
@@ -267,7 +279,7 @@ def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: A
     meta = {"subject": sc.get("subject"), "session": sc.get("session"), "run": sc.get("run"),
             "tempo_ms": sc.get("tempo_ms"), "vision": bool(sc.get("vision", True))}
     eye = None if prep.eye is None else (prep.eye["t"], prep.eye["valid_left"], prep.eye["valid_right"])
-    gm = _gaze_metrics(prep, context, res.events["time_s"].to_numpy()) if gaze else None
+    gm = _gaze_metrics(prep, context, res.events["time_s"].to_numpy(), cfg) if gaze else None
     v = {s: np.rad2deg(prep.dmu[s]) for s in ("left", "right")}
     a = {s: np.rad2deg(prep.ddmu[s]) for s in ("left", "right")}
     cyc = build_cycle_table(res, prep.t, v, a, app.g_eff, meta, eye=eye, gaze_metrics=gm,

@@ -51,21 +51,21 @@ def nan_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
-def _filter_column(x: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) -> np.ndarray:
-    """Filter one 1-D column with NaN handling (see module docstring)."""
-    nan = ~np.isfinite(x)
-    out = np.full_like(x, np.nan)
+def _filter_group(X: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) -> np.ndarray:
+    """Filter columns (N, k) that share one NaN pattern (see module docstring)."""
+    N = X.shape[0]
+    nan = ~np.isfinite(X[:, 0])
+    out = np.full_like(X, np.nan)
     if nan.all():
         return out
     starts, stops = nan_runs(nan)
-    y = x.copy()
-    long_gap = np.zeros(x.shape[0], dtype=bool)
-    idx = np.arange(x.shape[0])
-    good = ~nan
+    Y = X.copy()
+    long_gap = np.zeros(N, dtype=bool)
     for s, e in zip(starts, stops):
-        interior = s > 0 and e < x.shape[0]
-        if interior and (e - s) <= max_gap:
-            y[s:e] = np.interp(idx[s:e], idx[good], x[good])
+        if s > 0 and e < N and (e - s) <= max_gap:
+            # linear bridge between the neighbours of the gap
+            w = (np.arange(s, e) - (s - 1)) / (e - s + 1.0)
+            Y[s:e] = X[s - 1] + w[:, None] * (X[e] - X[s - 1])
         else:
             long_gap[s:e] = True
     seg_s, seg_e = nan_runs(~long_gap)
@@ -74,7 +74,7 @@ def _filter_column(x: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) -
         n = e - s
         if n < min_seg:
             continue
-        out[s:e] = _sig.sosfiltfilt(sos, y[s:e], padlen=min(padlen_default, n - 1))
+        out[s:e] = _sig.sosfiltfilt(sos, Y[s:e], axis=0, padlen=min(padlen_default, n - 1))
     out[nan] = np.nan
     return out
 
@@ -84,7 +84,8 @@ def lowpass_zero_phase(x: np.ndarray, rate_hz: float, cutoff_hz: float | None, o
     """Zero-phase low-pass along axis 0 (time), NaN-aware (module docstring).
 
     x : (N,) or (N, ...) array. ``cutoff_hz=None`` returns a copy unfiltered.
-    Columns without NaN are filtered in one vectorised call.
+    Columns are grouped by their NaN pattern (e.g. the x, y, z of one marker) and each group is
+    filtered in one vectorised call per segment.
     """
     x = np.asarray(x, dtype=float)
     if cutoff_hz is None:
@@ -94,15 +95,11 @@ def lowpass_zero_phase(x: np.ndarray, rate_hz: float, cutoff_hz: float | None, o
     X = x.reshape(shape[0], -1)
     out = np.empty_like(X)
     finite = np.isfinite(X)
-    full = finite.all(axis=0)
-    padlen_default = 3 * (2 * sos.shape[0] + 1)
-    if full.any():
-        if shape[0] >= min_segment_samples:
-            out[:, full] = _sig.sosfiltfilt(sos, X[:, full], axis=0, padlen=min(padlen_default, shape[0] - 1))
-        else:
-            out[:, full] = np.nan
-    for j in np.flatnonzero(~full):
-        out[:, j] = _filter_column(X[:, j], sos, int(max_gap_samples), int(min_segment_samples))
+    groups: dict = {}
+    for j in range(X.shape[1]):
+        groups.setdefault(finite[:, j].tobytes(), []).append(j)
+    for cols in groups.values():
+        out[:, cols] = _filter_group(X[:, cols], sos, int(max_gap_samples), int(min_segment_samples))
     return out.reshape(shape)
 
 
