@@ -157,7 +157,8 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
     use = fid >= 0
     f = fid[use]
     tt = t[use]
-    p = xy[use]
+    centre = np.nanmean(xy[use], axis=0) if use.any() else np.zeros(2)
+    p = xy[use] - centre           # centred: moment sums stay well conditioned
     s0 = _segment_sums(f, np.stack([np.ones_like(tt), tt], -1), nflight)
     cnt = s0[:, 0]
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -181,7 +182,7 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
             Sq, S1q, Sqq = mom[name]
             v = (cnt * S1q - S1 * Sq) / den
             a = (Sq - v * S1) / cnt
-            out["p" + name] = a
+            out["p" + name] = a + centre[0 if name == "x" else 1]
             out["v" + name] = v
             rss += Sqq - a * Sq - v * S1q
         out["rms_m"] = np.sqrt(np.maximum(rss, 0) / np.maximum(2 * cnt - 4, 1))
@@ -208,14 +209,57 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
                 rss_free[ok] += Sqq[ok] - np.sum(coef * b, -1)
             se[ok] = 2 * sigma * np.sqrt(Mi[:, 2, 2])
         out["rms_free_m"] = np.sqrt(np.maximum(rss_free, 0) / np.maximum(2 * cnt - 6, 1))
-        out["px_free"], out["py_free"] = c0[:, 0], c0[:, 1]
+        out["px_free"], out["py_free"] = c0[:, 0] + centre[0], c0[:, 1] + centre[1]
         out["vx_free"], out["vy_free"] = c1[:, 0], c1[:, 1]
     out["ax_fit"] = acc[:, 0]
     out["ay_fit"] = acc[:, 1]
     out["acc_se"] = se
     out["n_samples"] = cnt.astype(int)
     out["t_ref"] = tref
+    out["_mom"] = np.stack([cnt, S1, S2, S3, S4, M_[:, 4], M_[:, 5], M_[:, 6], M_[:, 7],
+                            M_[:, 11], M_[:, 12], M_[:, 13], M_[:, 14]], -1)
     return out
+
+
+def _merged_free_rms(fits, fa_idx, fb_idx):
+    """RMS residual of one free quadratic fitted to flights fa_idx ∪ fb_idx (moment sums shifted
+    to a common time origin: Σ(τ+δ)^k w = Σ_j C(k,j) δ^(k−j) Σ τ^j w)."""
+    from math import comb
+    mom = fits["_mom"]
+    A, B = mom[fa_idx], mom[fb_idx]
+    ta, tb = fits["t_ref"][fa_idx], fits["t_ref"][fb_idx]
+    n = A[:, 0] + B[:, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tn = (A[:, 0] * ta + B[:, 0] * tb) / n
+
+    def shifted(Mm, d):
+        S = [Mm[:, 0], Mm[:, 1], Mm[:, 2], Mm[:, 3], Mm[:, 4]]
+        tau_k = [sum(comb(k, j) * d ** (k - j) * S[j] for j in range(k + 1)) for k in range(5)]
+        outw = []
+        for base in (5, 9):
+            W = [Mm[:, base], Mm[:, base + 1], Mm[:, base + 2]]
+            outw.append([sum(comb(k, j) * d ** (k - j) * W[j] for j in range(k + 1)) for k in range(3)]
+                        + [Mm[:, base + 3]])
+        return tau_k, outw
+
+    ka, wa = shifted(A, ta - tn)
+    kb, wb = shifted(B, tb - tn)
+    Sk = [x + y for x, y in zip(ka, kb)]
+    M = np.stack([np.stack([Sk[0], Sk[1], Sk[2]], -1), np.stack([Sk[1], Sk[2], Sk[3]], -1),
+                  np.stack([Sk[2], Sk[3], Sk[4]], -1)], -2)
+    rss = np.zeros(n.size)
+    ok = (n >= 6) & np.isfinite(M).all(axis=(1, 2))
+    if ok.any():
+        ok[ok] = np.abs(np.linalg.det(M[ok])) > 1e-300
+    if ok.any():
+        Mi = np.linalg.inv(M[ok])
+        for c in range(2):
+            b = np.stack([wa[c][0] + wb[c][0], wa[c][1] + wb[c][1], wa[c][2] + wb[c][2]], -1)[ok]
+            coef = np.einsum("fij,fj->fi", Mi, b)
+            rss[ok] += (wa[c][3] + wb[c][3])[ok] - np.sum(coef * b, -1)
+    out = np.full(n.size, np.inf)
+    out[ok] = np.sqrt(np.maximum(rss[ok], 0) / np.maximum(2 * n[ok] - 6, 1))
+    return out, n
 
 
 def _cuts_to_fid(N, ok, cut_after, lost_runs):
@@ -303,19 +347,18 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     # 2. spurious cuts: two neighbouring flights that one free quadratic fits to the noise level
     # (a gap with no impact in it; a flight flown with the wrong acceleration, which looks curved
     # after the gravity correction)
-    for _ in range(3):
+    fits = None
+    for _ in range(4):
         fid = _cuts_to_fid(N, ok, cuts, lost)
+        nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
         fb = _flight_at_or_before(fid, cuts)
         fa = _flight_at_or_after(fid, cuts + 1)
+        fits = _fit_flights(t, xy, fid, nfl, g, sigma)
         merged_rms = np.full(cuts.size, np.inf)
         merged_n = np.zeros(cuts.size)
-        for parity in (0, 1):
-            pid = np.where(fid >= 0, (fid + parity) // 2, -1)
-            npair = int(pid.max()) + 1 if (pid >= 0).any() else 0
-            pf = _fit_flights(t, xy, pid, npair, g, sigma)
-            sel = (fb >= 0) & (fa == fb + 1) & ((fb + parity) % 2 == 0)
-            merged_rms[sel] = pf["rms_free_m"][(fb[sel] + parity) // 2]
-            merged_n[sel] = pf["n_samples"][(fb[sel] + parity) // 2]
+        sel = (fb >= 0) & (fa == fb + 1)
+        if sel.any():
+            merged_rms[sel], merged_n[sel] = _merged_free_rms(fits, fb[sel], fa[sel])
         spurious = (merged_rms <= cfg.merge_rms_factor * sigma) & (merged_n >= 2 * cfg.min_fit_samples)
         if not spurious.any():
             break
@@ -323,15 +366,17 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
         drop = spurious & ~np.concatenate([[False], spurious[:-1]])
         keep = ~drop
         cuts, lo_ext, gap_lo, gap_hi = cuts[keep], lo_ext[keep], gap_lo[keep], gap_hi[keep]
+        fits = None
 
     # 3. flights and sub-sample times; cuts are moved to the sample before the intersection and
     # the fits redone (a few passes)
     for it in range(4):
-        fid = _cuts_to_fid(N, ok, cuts, lost)
-        nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
-        fb = _flight_at_or_before(fid, cuts)
-        fa = _flight_at_or_after(fid, cuts + 1)
-        fits = _fit_flights(t, xy, fid, nfl, g, sigma)
+        if fits is None:
+            fid = _cuts_to_fid(N, ok, cuts, lost)
+            nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
+            fb = _flight_at_or_before(fid, cuts)
+            fa = _flight_at_or_after(fid, cuts + 1)
+            fits = _fit_flights(t, xy, fid, nfl, g, sigma)
         acc_dev = np.hypot(fits["ax_fit"], fits["ay_fit"] + g)
         bad_acc = (acc_dev > cfg.accel_tol_frac * g) & (acc_dev > cfg.accel_z * fits["acc_se"])
         free = np.nan_to_num(bad_acc, nan=0).astype(bool)
@@ -345,9 +390,10 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
             break
         keep = np.concatenate([[True], np.diff(new) > 0])
         cuts, lo_ext, gap_lo, gap_hi = new[keep], lo_ext[keep], gap_lo[keep], gap_hi[keep]
+        fits = None
 
     ne = cuts.size
-    fits_df = pd.DataFrame(fits)
+    fits_df = pd.DataFrame({k: v for k, v in fits.items() if not k.startswith("_")})
     fits_df.index.name = "flight"
     # flight extents and outside-wedge flags
     valid_s = fid >= 0

@@ -22,12 +22,36 @@ from functools import lru_cache
 import numpy as np
 from scipy import signal as _sig
 
-__all__ = ["butter_sos", "lowpass_zero_phase", "central_difference", "second_difference", "nan_runs"]
+__all__ = ["butter_sos", "sosfiltfilt_fast", "lowpass_zero_phase", "central_difference", "second_difference", "nan_runs"]
 
 
 @lru_cache(maxsize=64)
 def _butter_sos_cached(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
     return _sig.butter(order, cutoff_hz, btype="low", fs=rate_hz, output="sos")
+
+
+@lru_cache(maxsize=64)
+def _sos_zi_cached(key: bytes, n_sections: int) -> np.ndarray:
+    return _sig.sosfilt_zi(np.frombuffer(key).reshape(n_sections, 6))
+
+
+def sosfiltfilt_fast(sos: np.ndarray, x: np.ndarray, padlen: int) -> np.ndarray:
+    """Forward–backward ``sosfilt`` along axis 0 with odd extension of ``padlen`` samples —
+    the same computation as ``scipy.signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)``
+    (tested equal), with the initial-condition matrix cached (segments are many and short)."""
+    zi = _sos_zi_cached(np.ascontiguousarray(sos).tobytes(), sos.shape[0])
+    zi = zi.reshape(zi.shape + (1,) * (x.ndim - 1))
+    if padlen > 0:
+        left = 2 * x[0] - x[padlen:0:-1]
+        right = 2 * x[-1] - x[-2:-padlen - 2:-1]
+        ext = np.concatenate([left, x, right], axis=0)
+    else:
+        ext = x
+    y, _ = _sig.sosfilt(sos, ext, axis=0, zi=zi * ext[0])
+    y = y[::-1]
+    y, _ = _sig.sosfilt(sos, y, axis=0, zi=zi * y[0])
+    y = y[::-1]
+    return y[padlen:ext.shape[0] - padlen] if padlen > 0 else y
 
 
 def butter_sos(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
@@ -74,7 +98,7 @@ def _filter_group(X: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) ->
         n = e - s
         if n < min_seg:
             continue
-        out[s:e] = _sig.sosfiltfilt(sos, Y[s:e], axis=0, padlen=min(padlen_default, n - 1))
+        out[s:e] = sosfiltfilt_fast(sos, Y[s:e], min(padlen_default, n - 1))
     out[nan] = np.nan
     return out
 

@@ -209,3 +209,20 @@ def test_too_little_puck_raises():
     xy = np.full((t.size, 2), np.nan)
     with pytest.raises(ValueError, match="puck"):
         detect_impacts(t, xy, static_kin(t, 0.5, -0.5), app, ImpactConfig())
+
+
+def test_merged_fit_by_shifted_moments_equals_direct_fit():
+    from juggle_analysis.impacts import _fit_flights, _merged_free_rms
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 2, 1 / FS) + 37.0      # late in a block; positions on the table (metres)
+    u = t - 37.0
+    xy = np.stack([0.2 + 0.5 * u - 0.1 * u**2, 0.3 - 0.3 * u + 0.7 * u**2], -1) + 1e-4 * rng.standard_normal((t.size, 2))
+    fid = np.where(t < 37.7, 0, 1)
+    fits = _fit_flights(t, xy, fid, 2, 2.1, 1e-4)
+    rms, n = _merged_free_rms(fits, np.array([0]), np.array([1]))
+    res = 0.0
+    for c in range(2):
+        coef = np.polyfit(t - t.mean(), xy[:, c], 2)
+        res += np.sum((np.polyval(coef, t - t.mean()) - xy[:, c]) ** 2)
+    assert n[0] == t.size
+    assert rms[0] == pytest.approx(np.sqrt(res / (2 * t.size - 6)), rel=1e-6)

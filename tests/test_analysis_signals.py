@@ -90,3 +90,13 @@ def test_central_differences_against_analytic_derivatives():
     # vector-valued along axis 0
     X = np.stack([x, p], 1)
     assert np.allclose(central_difference(X, dt)[:, 0], v)
+
+
+def test_fast_filtfilt_equals_scipy():
+    from juggle_analysis.signals import sosfiltfilt_fast
+    rng = np.random.default_rng(3)
+    sos = butter_sos(4, 10.0, FS)
+    for n, pad in ((500, 27), (20, 19), (9, 8)):
+        x = rng.standard_normal((n, 3))
+        assert np.allclose(sosfiltfilt_fast(sos, x, pad), signal.sosfiltfilt(sos, x, axis=0, padlen=pad),
+                           atol=1e-12)
