@@ -11,8 +11,9 @@ Choices written down here:
   when tracking was lost during the flight, '' for the first event).
 * The energy at mid-flight is evaluated on the flight's known-g parabola fit
   (the puck is not filtered), at (t_{k−1} + t_k)/2.
-* Sync index, activity period and squared velocity use the filtered arm
-  angular velocities (°/s) and accelerations (°/s², central differences).
+* Sync index and squared velocity use the filtered arm angular velocities
+  (°/s, 10 Hz by default, central differences); the activity period uses the
+  signals given for it (see ``recording.FilterConfig.arm_activity_cutoff_hz``).
 * ``eyes_closed_frac`` is the fraction of the eye-tracker samples (on the
   Optotrak clock) in [t_{k−1}, t_k] with no valid pupil in either eye.
 """
@@ -54,15 +55,20 @@ def eyes_closed_fraction(t_eye_s, valid_left, valid_right, t0, t1):
 
 def build_cycle_table(impacts, t, arm_v_dps: dict, arm_a_dps2: dict, g_eff: float, meta: dict,
                       eye=None, gaze_metrics: pd.DataFrame | None = None,
-                      rest_velocity_dps: float = 5.0, rest_acceleration_dps2: float = 20.0) -> pd.DataFrame:
+                      rest_velocity_dps: float = 5.0, rest_acceleration_dps2: float = 20.0,
+                      activity_v_dps: dict | None = None, activity_a_dps2: dict | None = None,
+                      activity_min_burst_samples: int = 0) -> pd.DataFrame:
     """Cycle rows (without the selection columns' values, filled by ``selection.select_cycles``).
 
     impacts : ``ImpactResult``; t : sample times (s); arm_v_dps / arm_a_dps2 : {'left', 'right'} →
     signed angular velocity (°/s) / acceleration (°/s²) on ``t``; meta : subject, session, run,
     tempo_ms, vision (bool); eye : None or (t_eye_on_optotrak_clock, valid_left, valid_right);
     gaze_metrics : None or one row per event (aligned with ``impacts.events``) with
-    ``gaze_error_lt5_frac`` and ``pursuit_gain_mid``.
+    ``gaze_error_lt5_frac`` and ``pursuit_gain_mid``; activity_v_dps / activity_a_dps2 : the
+    signals the activity criterion is applied to (default: arm_v_dps / arm_a_dps2).
     """
+    av = activity_v_dps or arm_v_dps
+    aa = activity_a_dps2 or arm_a_dps2
     ev = impacts.events
     te = ev["time_s"].to_numpy()
     ne = te.size
@@ -92,8 +98,8 @@ def build_cycle_table(impacts, t, arm_v_dps: dict, arm_a_dps2: dict, g_eff: floa
     for side in ("left", "right"):
         m = arm == side
         if m.any():
-            act[m] = activity_period_pct(t, arm_v_dps[side], arm_a_dps2[side], t_prev2[m], te[m],
-                                         rest_velocity_dps, rest_acceleration_dps2)
+            act[m] = activity_period_pct(t, av[side], aa[side], t_prev2[m], te[m],
+                                         rest_velocity_dps, rest_acceleration_dps2, activity_min_burst_samples)
             sq[m] = mean_square(t, arm_v_dps[side], t_prev2[m], te[m])
     if eye is not None:
         closed = eyes_closed_fraction(eye[0], eye[1], eye[2], t_prev, te)

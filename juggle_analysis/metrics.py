@@ -84,18 +84,31 @@ def sync_index(t, v_left, v_right, t0, t1):
         return num / np.sqrt(dl * dr)
 
 
-def activity_mask(v_dps, a_dps2, v_threshold_dps=5.0, a_threshold_dps2=20.0):
-    """Arm moving (§8.2.2): |v| > 5 °/s OR |a| > 20 °/s² (thresholds configurable). NaN where unknown."""
+def activity_mask(v_dps, a_dps2, v_threshold_dps=5.0, a_threshold_dps2=20.0, min_burst_samples=0):
+    """Arm moving (§8.2.2): |v| > 5 °/s OR |a| > 20 °/s² (thresholds configurable). NaN where unknown.
+
+    ``min_burst_samples`` > 0: active runs shorter than that many samples are set to rest (they
+    are noise: a real stroke lasts far longer); 0 applies the thesis criterion sample by sample.
+    """
     v = np.asarray(v_dps, dtype=float)
     a = np.asarray(a_dps2, dtype=float)
-    m = ((np.abs(v) > v_threshold_dps) | (np.abs(a) > a_threshold_dps2)).astype(float)
+    active = (np.abs(v) > v_threshold_dps) | (np.abs(a) > a_threshold_dps2)
+    if min_burst_samples > 0:
+        d = np.diff(np.concatenate([[0], active.astype(np.int8), [0]]))
+        starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+        short = (stops - starts) < min_burst_samples
+        for s0, e0 in zip(starts[short], stops[short]):
+            active[s0:e0] = False
+    m = active.astype(float)
     m[~(np.isfinite(v) & np.isfinite(a))] = np.nan
     return m
 
 
-def activity_period_pct(t, v_dps, a_dps2, t0, t1, v_threshold_dps=5.0, a_threshold_dps2=20.0):
+def activity_period_pct(t, v_dps, a_dps2, t0, t1, v_threshold_dps=5.0, a_threshold_dps2=20.0,
+                        min_burst_samples=0):
     """Activity period (%) of an arm over [t0, t1] (§8.2.2; the cycle t_{k−2}…t_k)."""
-    return 100.0 * interval_fraction(t, activity_mask(v_dps, a_dps2, v_threshold_dps, a_threshold_dps2), t0, t1)
+    return 100.0 * interval_fraction(
+        t, activity_mask(v_dps, a_dps2, v_threshold_dps, a_threshold_dps2, min_burst_samples), t0, t1)
 
 
 def mean_square(t, v, t0, t1):

@@ -58,6 +58,14 @@ class FilterConfig:
     head_cutoff_hz: float | None = 48.0      # §8.2.2
     eye_cutoff_hz: float | None = 48.0       # §8.2.2
     arm_cutoff_hz: float | None = 10.0       # §8.2.2
+    # Not in the thesis (set both to 10.0 to reproduce it exactly). Against noise-free synthetic
+    # truth, the 10-Hz arm signals underestimate the arm speed at impact of fast strokes (95th
+    # percentile error 4-6 % at 400 ms) and widen every stroke in the activity criterion (activity
+    # period +4 points on average, 8 at the 95th percentile); at 15 Hz these are 0.9 % and 1.2 / 3.7
+    # points, the marker noise still far below the 5 °/s and 20 °/s² thresholds.
+    arm_impact_cutoff_hz: float | None = 15.0    # arm speed at impact (the angle and the
+                                                 # acceleration at impact use arm_cutoff_hz)
+    arm_activity_cutoff_hz: float | None = 15.0  # activity period and the rest flags of Fig. 8.2
     puck_cutoff_hz: float | None = None      # §8.2.2: the puck is not filtered
     other_cutoff_hz: float | None = None     # markers with no role (e.g. target, unknown labels)
     order: int = 4                           # per pass; forward–backward doubles it
@@ -70,6 +78,8 @@ class MetricsConfig:
 
     rest_velocity_dps: float = 5.0
     rest_acceleration_dps2: float = 20.0
+    # not in the thesis: active bursts shorter than this are noise (0 = sample by sample)
+    activity_min_burst_s: float = 0.04
 
 
 @dataclass(frozen=True)
@@ -156,6 +166,7 @@ class PreparedRecording:
     ddmu: dict | None
     eye: dict | None
     sidecar: dict
+    arm_kin: dict = field(default_factory=dict)   # cut-off → {side: (mu, dmu, ddmu)}
 
 
 def _role_cutoffs(markers: dict, cfg: FilterConfig) -> dict:
@@ -196,14 +207,25 @@ def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionCont
     puck = markers.get(m.get("puck")) if m.get("puck") else None
     puck_xy = None if puck is None else puck[:, :2]
     mu = dmu = ddmu = None
+    arm_kin = {}
     if m.get("arm_left_tip") in markers and m.get("arm_right_tip") in markers:
         app = context.apparatus
-        mu, dmu, ddmu = {}, {}, {}
-        for side, piv in (("left", app.pivot_left_xy), ("right", app.pivot_right_xy)):
-            a = arm_angle(markers[m[f"arm_{side}_tip"]][:, :2], piv)
-            mu[side] = a
-            dmu[side] = central_difference(a, dt)
-            ddmu[side] = second_difference(a, dt)
+        lab = {s: marker_data.index(m[f"arm_{s}_tip"]) for s in ("left", "right")}
+        for cut in dict.fromkeys([fc.arm_cutoff_hz, fc.arm_impact_cutoff_hz, fc.arm_activity_cutoff_hz]):
+            if cut == fc.arm_cutoff_hz:
+                tips = {s: markers[m[f"arm_{s}_tip"]] for s in ("left", "right")}
+            else:
+                both = lowpass_zero_phase(xyz[:, [lab["left"], lab["right"]], :2], rate, cut, fc.order, max_gap)
+                tips = {"left": both[:, 0], "right": both[:, 1]}
+            kin = {}
+            for side, piv in (("left", app.pivot_left_xy), ("right", app.pivot_right_xy)):
+                a = arm_angle(tips[side][:, :2], piv)
+                kin[side] = (a, central_difference(a, dt), second_difference(a, dt))
+            arm_kin[cut] = kin
+        base = arm_kin[fc.arm_cutoff_hz]
+        mu = {s: base[s][0] for s in base}
+        dmu = {s: base[s][1] for s in base}
+        ddmu = {s: base[s][2] for s in base}
     eye = None
     if eye_data is not None:
         off = float(sidecar.get("eye_offset_s", 0.0) or 0.0)
@@ -211,7 +233,7 @@ def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionCont
         eye = {"t": te, "left_xy_raw": np.stack([eye_data.left.x, eye_data.left.y], -1),
                "right_xy_raw": np.stack([eye_data.right.x, eye_data.right.y], -1),
                "valid_left": eye_data.left.valid.copy(), "valid_right": eye_data.right.valid.copy()}
-    return PreparedRecording(t, rate, markers, puck_xy, mu, dmu, ddmu, eye, dict(sidecar))
+    return PreparedRecording(t, rate, markers, puck_xy, mu, dmu, ddmu, eye, dict(sidecar), arm_kin)
 
 
 def filtered_pupils(prep: PreparedRecording, config: AnalysisConfig | None = None):
@@ -270,7 +292,11 @@ def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: A
     if not np.isfinite(prep.puck_xy).all(axis=1).any():
         raise NoPuckError(f"the puck marker {puck_label!r} is never visible: impacts cannot be detected")
     app = context.apparatus
-    kin = ArmKinematics(prep.mu["left"], prep.mu["right"], prep.dmu["left"], prep.dmu["right"],
+    fast = prep.arm_kin.get(cfg.filter.arm_impact_cutoff_hz)
+    if fast is None:
+        raise ValueError("prepared recording lacks the arm signals at arm_impact_cutoff_hz; "
+                         "prepare it with the same configuration")
+    kin = ArmKinematics(prep.mu["left"], prep.mu["right"], fast["left"][1], fast["right"][1],
                         prep.ddmu["left"], prep.ddmu["right"])
     try:
         res = detect_impacts(prep.t, prep.puck_xy, kin, app, cfg.impacts)
@@ -282,9 +308,14 @@ def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: A
     gm = _gaze_metrics(prep, context, res.events["time_s"].to_numpy(), cfg) if gaze else None
     v = {s: np.rad2deg(prep.dmu[s]) for s in ("left", "right")}
     a = {s: np.rad2deg(prep.ddmu[s]) for s in ("left", "right")}
+    ak = prep.arm_kin[cfg.filter.arm_activity_cutoff_hz]
+    av = {s: np.rad2deg(ak[s][1]) for s in ("left", "right")}
+    aa = {s: np.rad2deg(ak[s][2]) for s in ("left", "right")}
     cyc = build_cycle_table(res, prep.t, v, a, app.g_eff, meta, eye=eye, gaze_metrics=gm,
                             rest_velocity_dps=cfg.metrics.rest_velocity_dps,
-                            rest_acceleration_dps2=cfg.metrics.rest_acceleration_dps2)
+                            rest_acceleration_dps2=cfg.metrics.rest_acceleration_dps2,
+                            activity_v_dps=av, activity_a_dps2=aa,
+                            activity_min_burst_samples=int(round(cfg.metrics.activity_min_burst_s * prep.rate_hz)))
     tempo = sc.get("tempo_ms")
     if tempo is None:
         raise ValueError("juggling sidecar has no tempo_ms")
@@ -337,8 +368,9 @@ def recording_timeseries(recording, session_context: SessionContext, config: Ana
     for s in ("left", "right"):
         out[f"arm_{s}_dps"] = np.rad2deg(p.dmu[s][sel])
     mc = cfg.metrics
+    ak = p.arm_kin[cfg.filter.arm_activity_cutoff_hz]
     for s in ("left", "right"):
-        act = activity_mask(np.rad2deg(p.dmu[s]), np.rad2deg(p.ddmu[s]), mc.rest_velocity_dps,
-                            mc.rest_acceleration_dps2)
+        act = activity_mask(np.rad2deg(ak[s][1]), np.rad2deg(ak[s][2]), mc.rest_velocity_dps,
+                            mc.rest_acceleration_dps2, int(round(mc.activity_min_burst_s * p.rate_hz)))
         out[f"rest_{s}"] = (act == 0.0)[sel]
     return pd.DataFrame(out)

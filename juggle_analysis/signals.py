@@ -8,7 +8,7 @@ and backward (``scipy.signal.sosfiltfilt``); the effective order doubles and the
 cut-off is the −6 dB point (−3 dB of each pass).
 
 Missing data (NaN): gaps of at most ``max_gap_samples`` consecutive samples are
-bridged by linear interpolation before filtering and set back to NaN after;
+bridged by cubic Hermite interpolation (end slopes from the neighbouring samples) before filtering and set back to NaN after;
 longer gaps split the signal into segments that are filtered separately (no
 filter ever runs across a long gap). Segments too short for the filter's
 default padding use a shorter padding; segments shorter than
@@ -87,9 +87,15 @@ def _filter_group(X: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) ->
     long_gap = np.zeros(N, dtype=bool)
     for s, e in zip(starts, stops):
         if s > 0 and e < N and (e - s) <= max_gap:
-            # linear bridge between the neighbours of the gap
-            w = (np.arange(s, e) - (s - 1)) / (e - s + 1.0)
-            Y[s:e] = X[s - 1] + w[:, None] * (X[e] - X[s - 1])
+            # cubic Hermite bridge between the neighbours of the gap, with their one-sided
+            # slopes (a linear bridge would put kinks, i.e. acceleration spikes, at its ends)
+            h = e - s + 1.0
+            x0, x1 = X[s - 1], X[e]
+            v0 = X[s - 1] - X[s - 2] if s >= 2 and np.isfinite(X[s - 2, 0]) else (x1 - x0) / h
+            v1 = X[e + 1] - X[e] if e + 1 < N and np.isfinite(X[e + 1, 0]) else (x1 - x0) / h
+            u = ((np.arange(s, e) - (s - 1)) / h)[:, None]
+            h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+            Y[s:e] = h00 * x0 + h10 * h * v0 + h01 * x1 + h11 * h * v1
         else:
             long_gap[s:e] = True
     seg_s, seg_e = nan_runs(~long_gap)

@@ -51,11 +51,7 @@ def test_short_gaps_bridged_and_restored_long_gaps_not_crossed():
     ref = np.sin(2 * np.pi * 1.0 * t)
     assert np.nanmax(np.abs(y[250:350] - ref[250:350])) < 1e-3      # bridged gap: no artefact
     # each side of the long gap is filtered on its own: nothing leaks across it
-    before = x[:600].copy()
-    before[300:305] = np.interp(np.arange(300, 305), [299, 305], before[[299, 305]])
-    yb = lowpass_zero_phase(before, FS, 10.0)
-    yb[300:305] = np.nan
-    assert np.allclose(y[:600], yb, equal_nan=True, atol=1e-12)
+    assert np.allclose(y[:600], lowpass_zero_phase(x[:600], FS, 10.0), equal_nan=True, atol=1e-12)
     assert np.allclose(y[700:], lowpass_zero_phase(x[700:], FS, 10.0), atol=1e-12)
     # multi-column input: NaN columns and full columns together
     X = np.stack([x, ref], 1)
