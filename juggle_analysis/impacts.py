@@ -28,7 +28,9 @@ Method
    from the line of one arm (arm angles from the filtered tip markers,
    interpolated): the arm with the smallest contact gap wins if that gap is
    within ``contact_tol_m`` and the contact point lies on the arm; otherwise
-   the event is not an arm impact (``kind='frame'``).
+   the event is not an arm impact (``kind='frame'``). Arm-marker gaps shorter than
+   ``lost_gap_s`` are interpolated for this attribution only (the arm speed and
+   acceleration at such an impact stay NaN).
 5. *Labels* (column ``abnormal``, ';'-separated, empty when normal):
    ``frame_contact`` (velocity jump away from the arms: table frame), ``relaunch``
    (a non-arm event after the puck was lost: hand throw), ``same_arm`` (the
@@ -422,7 +424,7 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
 
     kin = {}
     for side in ("left", "right"):
-        kin[side] = (at(getattr(arms, f"mu_{side}")), at(getattr(arms, f"dmu_{side}")),
+        kin[side] = (at(_fill_gaps(getattr(arms, f"mu_{side}"), lost_n)), at(getattr(arms, f"dmu_{side}")),
                      at(getattr(arms, f"ddmu_{side}")))
     gaps = {}
     along = {}
@@ -521,6 +523,21 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     fits_df["acc_dev_m_s2"] = acc_dev
     fits_df["outside_wedge"] = outside
     return ImpactResult(ev, fits_df, sigma)
+
+
+def _fill_gaps(x, max_len):
+    """Arm angle with NaN runs of at most ``max_len`` samples interpolated linearly (attribution
+    only: the kinematics at impact stay NaN when the arm marker is missing)."""
+    bad = ~np.isfinite(x)
+    if not bad.any() or bad.all():
+        return x
+    y = x.copy()
+    idx = np.arange(x.size)
+    s, e = _runs(bad)
+    for a, b in zip(s, e):
+        if a > 0 and b < x.size and (b - a) <= max_len:
+            y[a:b] = np.interp(idx[a:b], [a - 1, b], [x[a - 1], x[b]])
+    return y
 
 
 def _runs(mask):

@@ -7,7 +7,10 @@ Rules, applied in this order; each excluded row gets the first reason that appli
    (``frame_contact``, ``relaunch``, ``same_arm``, ``drop``, ``bad_acceleration``,
    ``bad_fit``, ``short_flight``, ``unattributed``; see ``juggle_analysis.impacts``).
 3. ``previous_not_arm``: the flight k−1→k started at a non-arm event (frame contact, relaunch).
-4. ``flight_time``: |Δt − Δt*| > ``flight_time_tol_frac``·Δt* (far from the tempo).
+4. ``weak_stroke``: the arm speed at impact is below ``weak_stroke_frac`` (50 %) of the
+   recording's median arm speed at impact (a failed stroke: a resting or barely moving arm;
+   not in the thesis, which excludes "abnormal impacts" without a definition).
+   ``flight_time``: |Δt − Δt*| > ``flight_time_tol_frac``·Δt* (far from the tempo).
 5. runs: rows passing 1–4 form runs of successive impacts; a run shorter than
    ``min_run`` (4) gives ``short_run``; in each kept run the first ``drop_first`` (2)
    give ``run_start`` and the last ``drop_last`` (1) gives ``run_end``.
@@ -37,6 +40,7 @@ class SelectionConfig:
     drop_last: int = 1                  # "... and the last one"
     eyes_closed_min_frac: float = 0.8   # §8.2.2: eyes closed > 80 % of the flight
     flight_time_tol_frac: float = 0.4   # not in the thesis: |Δt − Δt*| ≤ 40 % of Δt*
+    weak_stroke_frac: float = 0.5       # not in the thesis: speed at impact ≥ 50 % of the median
     require_eye_data_without_vision: bool = True
 
 
@@ -44,7 +48,8 @@ def select_cycles(cycles: pd.DataFrame, tempo_ms: float, vision: bool,
                   config: SelectionConfig = SelectionConfig()) -> pd.DataFrame:
     """Return a copy of ``cycles`` with ``selected`` (bool) and ``exclusion_reason`` (str, '' if kept).
 
-    Needs the columns ``flight_time_s``, ``abnormal``, ``previous_event`` (kind of event k−1:
+    Needs the columns ``flight_time_s``, ``abnormal``, ``arm_velocity_impact_dps`` (optional),
+    ``previous_event`` (kind of event k−1:
     'arm', 'frame' or '' when none) and, without vision, ``eyes_closed_frac``. Rows must be in time order.
     """
     c = cycles.copy()
@@ -54,6 +59,12 @@ def select_cycles(cycles: pd.DataFrame, tempo_ms: float, vision: bool,
     ab = c["abnormal"].fillna("").astype(str).to_numpy() if n else np.array([], dtype=str)
     ft = c["flight_time_s"].to_numpy(dtype=float) if n else np.array([])
     tempo_s = float(tempo_ms) / 1000.0
+    if n and "arm_velocity_impact_dps" in c and config.weak_stroke_frac > 0:
+        sp = c["arm_velocity_impact_dps"].to_numpy(dtype=float)
+        med = np.nanmedian(sp) if np.isfinite(sp).any() else np.nan
+        weak = np.isfinite(sp) & (sp < config.weak_stroke_frac * med)
+    else:
+        weak = np.zeros(n, dtype=bool)
     for i in range(n):
         if prev[i] in ("", "nan", "none"):
             reason[i] = "no_previous_impact"
@@ -61,6 +72,8 @@ def select_cycles(cycles: pd.DataFrame, tempo_ms: float, vision: bool,
             reason[i] = ab[i].split(";")[0]
         elif prev[i] != "arm":
             reason[i] = "previous_not_arm"
+        elif weak[i]:
+            reason[i] = "weak_stroke"
         elif not (np.isfinite(ft[i]) and abs(ft[i] - tempo_s) <= config.flight_time_tol_frac * tempo_s):
             reason[i] = "flight_time"
     normal = reason == ""

@@ -44,6 +44,14 @@ def test_flight_time_and_previous_event_rules():
     assert c["exclusion_reason"][4] != "flight_time"
 
 
+def test_weak_stroke_rule():
+    t = table(10)
+    t["arm_velocity_impact_dps"] = [50, 48, 52, 49, 20, 51, 50, 47, 53, 50.0]
+    c = select_cycles(t, 600, True)
+    assert c["exclusion_reason"][4] == "weak_stroke"
+    assert select_cycles(t, 600, True, SelectionConfig(weak_stroke_frac=0.3))["exclusion_reason"][4] != "weak_stroke"
+
+
 def test_eyes_closed_rule_without_vision_only():
     closed = np.array([1, 1, 1, 0.5, 0.85, 0.8, np.nan, 1, 1, 1])
     c = select_cycles(table(10, closed=closed), 600, False)
