@@ -76,12 +76,18 @@ def _robust_point(p: np.ndarray, name: str) -> np.ndarray:
     return np.median(p[ok], axis=0)
 
 
-def table_transform_from_points(pivot_left, pivot_right, table_top) -> TableTransform:
+def table_transform_from_points(pivot_left, pivot_right, table_top, pivot_x_m=None,
+                                pivot_tolerance_m: float = 0.01) -> TableTransform:
     """Transform from the three table markers (lab frame, metres; (3,) or (frames, 3)).
 
     Static recordings are reduced to the per-marker median over visible frames.
     origin = pivot midpoint; x = unit(pivot_right − pivot_left); y = the component
     of (table_top − origin) orthogonal to x, normalised; z = x × y (SPEC §2).
+
+    ``pivot_x_m`` (study.json, optional): the pivots' nominal x in the table frame. The measured
+    pivot distance must agree within ``pivot_tolerance_m`` (else ValueError); if the nominal
+    values are not symmetric, the origin is shifted along x so that the pivots sit at them
+    (SPEC §2's "midway" is then read as the apparatus's own origin).
     """
     pl = _robust_point(pivot_left, "pivot_left")
     pr = _robust_point(pivot_right, "pivot_right")
@@ -99,15 +105,22 @@ def table_transform_from_points(pivot_left, pivot_right, table_top) -> TableTran
         raise ValueError("table_top lies on the pivot axis: cannot build the table frame")
     y = y / ny
     z = np.cross(x, y)
+    if pivot_x_m is not None:
+        px = [float(v) for v in pivot_x_m]
+        if abs(nx - (px[1] - px[0])) > pivot_tolerance_m:
+            raise ValueError(f"the table recording puts the pivots {nx:.4f} m apart but study.json's pivot_x_m "
+                             f"{px} says {px[1] - px[0]:.4f} m")
+        origin = origin - 0.5 * (px[0] + px[1]) * x
     return TableTransform(np.vstack([x, y, z]), origin)
 
 
-def table_transform_from_markers(markers, labels=("table_pivot_left", "table_pivot_right", "table_top")) -> TableTransform:
+def table_transform_from_markers(markers, labels=("table_pivot_left", "table_pivot_right", "table_top"),
+                                 pivot_x_m=None) -> TableTransform:
     """Transform from a session's static table recording (a ``MarkerData``, metres)."""
     missing = [lab for lab in labels if lab not in markers]
     if missing:
         raise ValueError(f"table recording lacks markers {missing}; it has {list(markers.labels)}")
-    return table_transform_from_points(*(markers[lab] for lab in labels))
+    return table_transform_from_points(*(markers[lab] for lab in labels), pivot_x_m=pivot_x_m)
 
 
 def polar(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -140,8 +140,9 @@ class SessionContext:
         """Context from a session's table recording (``MarkerData``) and study.json (``Study.meta``)."""
         meta = study_meta or {}
         markers = {**DEFAULT_MARKERS, **(meta.get("markers") or {})}
-        tr = table_transform_from_markers(table_markers, tuple(markers["table"]))
-        return cls(transform=tr, apparatus=Apparatus.from_dict(meta.get("apparatus")), markers=markers,
+        app = Apparatus.from_dict(meta.get("apparatus"))
+        tr = table_transform_from_markers(table_markers, tuple(markers["table"]), pivot_x_m=app.pivot_x_m)
+        return cls(transform=tr, apparatus=app, markers=markers,
                    calibration=calibration, anthropometry=anthropometry or meta.get("anthropometry"))
 
 

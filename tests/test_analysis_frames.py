@@ -34,6 +34,15 @@ def test_transform_recovers_known_rigid_motion():
     assert np.isclose(np.linalg.det(tr.rotation), 1.0)
 
 
+def test_asymmetric_pivots_and_spacing_check():
+    pl, pr, top = np.array([-0.03, 0, 0]), np.array([0.06, 0, 0]), np.array([0.0, 1.0, 0])
+    tr = table_transform_from_points(pl, pr, top, pivot_x_m=[-0.03, 0.06])
+    assert np.allclose(tr.apply(np.stack([pl, pr, top])), np.stack([pl, pr, top]), atol=1e-12)
+    assert np.allclose(table_transform_from_points(pl, pr, top).apply(pl), [-0.045, 0, 0])
+    with pytest.raises(ValueError, match="apart"):
+        table_transform_from_points(pl, pr, top, pivot_x_m=[-0.05, 0.05])
+
+
 def test_transform_errors():
     with pytest.raises(ValueError, match="coincide"):
         table_transform_from_points([0, 0, 0], [0, 0, 0], [0, 1, 0])
