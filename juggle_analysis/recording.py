@@ -34,6 +34,7 @@ from .signals import central_difference, lowpass_zero_phase, second_difference
 __all__ = [
     "FilterConfig", "MetricsConfig", "AnalysisConfig", "SessionContext", "PreparedRecording",
     "NoPuckError", "prepare_recording", "analyze_prepared", "analyze_recording", "recording_timeseries",
+    "recording_gaze", "filtered_pupils",
     "DEFAULT_MARKERS",
 ]
 
@@ -249,33 +250,40 @@ def filtered_pupils(prep: PreparedRecording, config: AnalysisConfig | None = Non
     return both[:, :2], both[:, 2:]
 
 
-def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times: np.ndarray,
-                  config: AnalysisConfig | None = None):
-    """Gaze columns per event via ``juggle_analysis.gaze`` (None when no calibration, no eye
-    data, or the gaze package is not available). Kept isolated so the wiring is in one place."""
+def recording_gaze(prep: PreparedRecording, context: SessionContext, config: AnalysisConfig | None = None):
+    """Per-sample gaze (``juggle_analysis.gaze.compute_gaze``) on the Optotrak samples, or None when
+    there is no calibration or no eye data. Kept isolated: the one place the gaze stage is wired."""
     if context.calibration is None or prep.eye is None:
         return None
-    try:
-        from . import gaze  # noqa: F401  (written on the gaze branch)
-        compute_gaze = gaze.compute_gaze
-        flight_gaze_metrics = gaze.flight_gaze_metrics
-    except (ImportError, AttributeError):
-        return None
+    from .gaze import compute_gaze
     hm = context.markers["head"]
     e = prep.eye
     left_xy, right_xy = filtered_pupils(prep, config)
 
-    def on_t(x):  # pupils onto the Optotrak samples
+    def on_t(x):  # eye samples onto the Optotrak samples (eye clock − offset)
         return np.interp(prep.t, e["t"], x, left=np.nan, right=np.nan)
 
     pl = np.stack([on_t(left_xy[:, 0]), on_t(left_xy[:, 1])], -1)
     pr = np.stack([on_t(right_xy[:, 0]), on_t(right_xy[:, 1])], -1)
-    vl = np.interp(prep.t, e["t"], e["valid_left"].astype(float)) > 0.5
-    vr = np.interp(prep.t, e["t"], e["valid_right"].astype(float)) > 0.5
-    gdf = compute_gaze(prep.markers[hm[0]], prep.markers[hm[1]], prep.markers[hm[2]], pl, pr, vl, vr,
-                       context.calibration, context.apparatus.tilt_deg, context.anthropometry)
+    vl = (np.interp(prep.t, e["t"], e["valid_left"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pl).all(1)
+    vr = (np.interp(prep.t, e["t"], e["valid_right"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pr).all(1)
+    anthropometry = context.anthropometry or {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    return compute_gaze(prep.markers[hm[0]], prep.markers[hm[1]], prep.markers[hm[2]], pl, pr, vl, vr,
+                        context.calibration, context.apparatus.tilt_deg, anthropometry)
+
+
+def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times: np.ndarray,
+                  config: AnalysisConfig | None = None):
+    """Gaze columns per event (row k: the flight k−1 → k; row 0 NaN) or None without calibration."""
+    gdf = recording_gaze(prep, context, config)
+    if gdf is None:
+        return None
+    from .gaze import flight_gaze_metrics
     puck = prep.markers[context.markers["puck"]]
-    return flight_gaze_metrics(prep.t, gdf, puck, event_times)
+    fm = flight_gaze_metrics(prep.t, gdf, puck, event_times)
+    if "impact_index" in fm.columns:
+        fm = fm.set_index("impact_index")
+    return fm.reindex(range(len(event_times)))
 
 
 def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: AnalysisConfig | None = None,
@@ -350,6 +358,7 @@ def recording_timeseries(recording, session_context: SessionContext, config: Ana
     Columns: time_s, arm_left_deg, arm_right_deg, puck_theta_deg, gaze_table_theta_deg (θ of the
     gaze–table intersection; NaN unless given, e.g. from the gaze stage), arm_left_dps,
     arm_right_dps, rest_left, rest_right (True when the arm is at rest by the activity criterion).
+    The gaze column comes from ``recording_gaze`` when the context has a calibration, else NaN.
     """
     cfg = config or AnalysisConfig()
     if prepared is None:
@@ -360,7 +369,11 @@ def recording_timeseries(recording, session_context: SessionContext, config: Ana
         raise ValueError("recording lacks the arm tip markers")
     sel = (p.t >= t0) & (p.t < t0 + duration_s)
     th = polar(p.puck_xy)[0] if p.puck_xy is not None else np.full(p.t.size, np.nan)
-    gz = np.full(p.t.size, np.nan) if gaze_table_theta_deg is None else np.asarray(gaze_table_theta_deg, float)
+    if gaze_table_theta_deg is None:
+        gdf = recording_gaze(p, session_context, cfg)
+        gz = np.full(p.t.size, np.nan) if gdf is None else gdf["gaze_table_theta_deg"].to_numpy(float)
+    else:
+        gz = np.asarray(gaze_table_theta_deg, float)
     out = {"time_s": p.t[sel]}
     for s in ("left", "right"):
         out[f"arm_{s}_deg"] = np.rad2deg(p.mu[s][sel])

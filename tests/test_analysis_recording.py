@@ -123,3 +123,23 @@ def test_timeseries_excerpt():
     # intermittent strokes: the arms rest part of the time, and rest means slow
     assert 0.1 < df["rest_left"].mean() < 0.9
     assert (df.loc[df["rest_left"], "arm_left_dps"].abs() <= 5).all()
+
+
+def test_gaze_stage_is_wired_when_a_calibration_is_given():
+    pytest.importorskip("juggle_analysis.gaze")
+    app = Apparatus()
+    sim = simulate(app, tempo_s=0.6, n_impacts=10, mode="sustained", seed=31)
+    rec, ctx = make_recording(sim, app, 600, vision=True, seed=31)
+    A = np.array([[0.002, 0.0, -0.6], [0.0, -0.002, 0.4]])     # pixels → (sinθcosφ, −sinφ), C.17
+    ctx.calibration = {"eyes": {"left": {"A": A}, "right": {"A": A}}, "hold": np.eye(3)}
+    ctx.anthropometry = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    _, cyc = analyze_recording(rec, ctx)
+    assert np.isnan(cyc["gaze_error_lt5_frac"].iloc[0])             # no flight before the first impact
+    g = cyc["gaze_error_lt5_frac"].iloc[1:]
+    assert g.notna().all() and ((g >= 0) & (g <= 1)).all()
+    ts = recording_timeseries(rec, ctx, t0=1.0, duration_s=2.0)
+    assert ts["gaze_table_theta_deg"].notna().any()
+    # without calibration the gaze columns are NaN but the eyes-closed fraction is still there
+    ctx.calibration = None
+    _, cyc2 = analyze_recording(rec, ctx)
+    assert cyc2["gaze_error_lt5_frac"].isna().all() and (cyc2["eyes_closed_frac"].iloc[1:] == 0).all()
