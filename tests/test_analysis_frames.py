@@ -99,8 +99,11 @@ def read_ndi_export(path):
 def test_real_ndi_export_frames_and_filtering():
     from juggle_analysis.recording import (AnalysisConfig, FilterConfig, NoPuckError, SessionContext,
                                            analyze_prepared, prepare_recording)
-    md = read_ndi_export(NDI)
-    assert md.xyz.shape == (500, 12, 3)
+    from juggle_analysis.io import read_markers
+    md = read_markers(NDI)
+    ind = read_ndi_export(NDI)      # an independent pandas parse agrees with the io reader
+    assert md.labels == ind.labels and np.allclose(md.xyz, ind.xyz, equal_nan=True)
+    assert md.xyz.shape == (500, 12, 3) and md.rate_hz == 50.0
     assert np.allclose(md["Beam2"][6], [0.349382965088, -0.561469482422, -2.551994140625])
     tr = table_transform_from_points(md["Beam1"], md["Beam2"], md["Column1"])
     ctx = SessionContext(transform=tr, apparatus=Apparatus(optotrak_rate_hz=50.0))
