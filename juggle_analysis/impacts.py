@@ -161,18 +161,38 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
     tt = t[use]
     centre = np.nanmean(xy[use], axis=0) if use.any() else np.zeros(2)
     p = xy[use] - centre           # centred: moment sums stay well conditioned
-    s0 = _segment_sums(f, np.stack([np.ones_like(tt), tt], -1), nflight)
-    cnt = s0[:, 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        tref = np.where(cnt > 0, s0[:, 1] / np.where(cnt > 0, cnt, 1), np.nan)
+    starts = np.flatnonzero(np.concatenate([[True], np.diff(f) != 0])) if f.size else np.zeros(0, int)
+    ids = f[starts]
+    cnt = np.zeros(nflight)
+    cnt[ids] = np.diff(np.concatenate([starts, [f.size]]))
+    tref = np.full(nflight, np.nan)
+    if f.size:
+        tref[ids] = np.add.reduceat(tt, starts) / cnt[ids]
     tau = tt - tref[f]
     X, Y = p[:, 0], p[:, 1]
-    qy = Y + 0.5 * g_eff * tau**2
-    t2 = tau * tau
-    M_ = _segment_sums(f, np.stack([tau, t2, t2 * tau, t2 * t2,
-                                    X, tau * X, t2 * X, X * X,
-                                    qy, tau * qy, qy * qy,
-                                    Y, tau * Y, t2 * Y, Y * Y], -1), nflight)
+    R = np.empty((11, f.size))          # rows: τ, τ², τ³, τ⁴, X, τX, τ²X, X², Y, τY, τ²Y ...
+    R[0] = tau
+    np.multiply(tau, tau, out=R[1])
+    np.multiply(R[1], tau, out=R[2])
+    np.multiply(R[1], R[1], out=R[3])
+    R[4] = X
+    np.multiply(tau, X, out=R[5])
+    np.multiply(R[1], X, out=R[6])
+    np.multiply(X, X, out=R[7])
+    R[8] = Y
+    np.multiply(tau, Y, out=R[9])
+    np.multiply(R[1], Y, out=R[10])
+    Msum = np.zeros((nflight, 12))
+    if f.size:
+        Msum[ids, :11] = np.add.reduceat(R, starts, axis=1).T
+        Msum[ids, 11] = np.add.reduceat(Y * Y, starts)
+    # the gravity-corrected qy = Y + ½ g τ²: its sums follow from the others
+    hg = 0.5 * g_eff
+    Sqy = Msum[:, 8] + hg * Msum[:, 1]
+    S1qy = Msum[:, 9] + hg * Msum[:, 2]
+    Sqyqy = Msum[:, 11] + 2 * hg * Msum[:, 10] + hg * hg * Msum[:, 3]
+    M_ = np.column_stack([Msum[:, 0], Msum[:, 1], Msum[:, 2], Msum[:, 3], Msum[:, 4], Msum[:, 5], Msum[:, 6],
+                          Msum[:, 7], Sqy, S1qy, Sqyqy, Msum[:, 8], Msum[:, 9], Msum[:, 10], Msum[:, 11]])
     S1, S2, S3, S4 = M_[:, 0], M_[:, 1], M_[:, 2], M_[:, 3]
     mom = {"x": (M_[:, 4], M_[:, 5], M_[:, 7]), "y": (M_[:, 8], M_[:, 9], M_[:, 10])}
     free_b = {"x": (M_[:, 4], M_[:, 5], M_[:, 6], M_[:, 7]), "y": (M_[:, 11], M_[:, 12], M_[:, 13], M_[:, 14])}

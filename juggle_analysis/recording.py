@@ -19,7 +19,8 @@ metrics (``juggle_analysis.gaze`` when a calibration is given) → selection.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import pandas as pd
@@ -29,7 +30,7 @@ from .frames import Apparatus, TableTransform, arm_angle, polar, table_transform
 from .impacts import ArmKinematics, ImpactConfig, detect_impacts
 from .metrics import activity_mask
 from .selection import SelectionConfig, select_cycles
-from .signals import central_difference, lowpass_zero_phase, second_difference
+from .signals import butter_sos, central_difference, lowpass_zero_phase, second_difference
 
 __all__ = [
     "FilterConfig", "MetricsConfig", "AnalysisConfig", "SessionContext", "PreparedRecording",
@@ -151,7 +152,8 @@ class SessionContext:
 class PreparedRecording:
     """Table-frame, filtered signals of one recording on the Optotrak time base.
 
-    ``markers``: label → (N, 3) table-frame positions (m), filtered per role;
+    ``markers``: label → (N, 3) table-frame positions (m), filtered per role (a ``LazyMarkers``
+    mapping: computed on first access);
     ``puck_xy``: (N, 2) unfiltered puck or None; ``mu``/``dmu``/``ddmu``: arm
     angle (rad) and its central-difference derivatives, per side, or None;
     ``eye``: None or dict with ``t`` (Optotrak clock), ``left_xy_raw``, ``right_xy_raw``
@@ -169,6 +171,41 @@ class PreparedRecording:
     eye: dict | None
     sidecar: dict
     arm_kin: dict = field(default_factory=dict)   # cut-off → {side: (mu, dmu, ddmu)}
+
+
+class LazyMarkers(Mapping):
+    """label → (N, 3) table-frame positions (m), filtered at the label's cut-off; each marker is
+    transformed and filtered on first access and cached (markers nobody uses cost nothing)."""
+
+    def __init__(self, marker_data, transform: TableTransform, cutoffs: dict, rate_hz: float, order: int,
+                 max_gap_samples: int):
+        self._md, self._tr, self._cut = marker_data, transform, cutoffs
+        self._rate, self._order, self._gap = rate_hz, order, max_gap_samples
+        self._raw: dict = {}
+        self._filt: dict = {}
+
+    def table_frame(self, label: str) -> np.ndarray:
+        """Unfiltered table-frame positions of one marker."""
+        if label not in self._raw:
+            self._raw[label] = self._tr.apply(self._md[label])
+        return self._raw[label]
+
+    def __getitem__(self, label: str) -> np.ndarray:
+        if label not in self._filt:
+            if label not in self._cut:
+                raise KeyError(label)
+            self._filt[label] = lowpass_zero_phase(self.table_frame(label), self._rate, self._cut[label],
+                                                   self._order, self._gap)
+        return self._filt[label]
+
+    def __contains__(self, label) -> bool:
+        return label in self._cut
+
+    def __iter__(self):
+        return iter(self._md.labels)
+
+    def __len__(self):
+        return len(self._md.labels)
 
 
 def _role_cutoffs(markers: dict, cfg: FilterConfig) -> dict:
@@ -195,30 +232,27 @@ def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionCont
     dt = 1.0 / rate
     t = marker_data.time_s
     max_gap = int(round(fc.max_gap_s * rate))
-    xyz = context.transform.apply(marker_data.xyz)   # (N, M, 3) table frame
     roles = _role_cutoffs(context.markers, fc)
-    # group markers by cut-off so that each group is one vectorised filter call
-    groups: dict = {}
-    for j, lab in enumerate(marker_data.labels):
-        groups.setdefault(roles.get(lab, fc.other_cutoff_hz), []).append(j)
-    filt = np.empty_like(xyz)
-    for cut, idx in groups.items():
-        filt[:, idx, :] = lowpass_zero_phase(xyz[:, idx, :], rate, cut, fc.order, max_gap)
-    markers = {lab: filt[:, j, :] for j, lab in enumerate(marker_data.labels)}
+    cutoffs = {lab: roles.get(lab, fc.other_cutoff_hz) for lab in marker_data.labels}
+    for cut in set(cutoffs.values()) | {fc.arm_impact_cutoff_hz, fc.arm_activity_cutoff_hz}:
+        if cut is not None:
+            butter_sos(fc.order, cut, rate)      # a bad cut-off fails here, not at first use
+    markers = LazyMarkers(marker_data, context.transform,
+                          {lab: roles.get(lab, fc.other_cutoff_hz) for lab in marker_data.labels},
+                          rate, fc.order, max_gap)
     m = context.markers
-    puck = markers.get(m.get("puck")) if m.get("puck") else None
+    puck = markers[m["puck"]] if m.get("puck") in marker_data.labels else None
     puck_xy = None if puck is None else puck[:, :2]
     mu = dmu = ddmu = None
     arm_kin = {}
     if m.get("arm_left_tip") in markers and m.get("arm_right_tip") in markers:
         app = context.apparatus
-        lab = {s: marker_data.index(m[f"arm_{s}_tip"]) for s in ("left", "right")}
         for cut in dict.fromkeys([fc.arm_cutoff_hz, fc.arm_impact_cutoff_hz, fc.arm_activity_cutoff_hz]):
             if cut == fc.arm_cutoff_hz:
                 tips = {s: markers[m[f"arm_{s}_tip"]] for s in ("left", "right")}
             else:
-                both = lowpass_zero_phase(xyz[:, [lab["left"], lab["right"]], :2], rate, cut, fc.order, max_gap)
-                tips = {"left": both[:, 0], "right": both[:, 1]}
+                tips = {s: lowpass_zero_phase(markers.table_frame(m[f"arm_{s}_tip"])[:, :2], rate, cut,
+                                              fc.order, max_gap) for s in ("left", "right")}
             kin = {}
             for side, piv in (("left", app.pivot_left_xy), ("right", app.pivot_right_xy)):
                 a = arm_angle(tips[side][:, :2], piv)
