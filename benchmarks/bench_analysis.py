@@ -52,23 +52,27 @@ def main(repeats: int = 15):
         print(f"block: {md.n_frames} frames x {len(md.labels)} markers at {md.rate_hz:g} Hz + eye data "
               f"({rec.stem})")
         sos = signal.butter(4, 10.0, fs=md.rate_hz, output="sos")
-        t_an, t_fl = [], []
+        t_an, t_fl, c_an, c_fl = [], [], [], []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             imp, cyc = analyze_recording(rec, ctx, gaze=False)
             t_an.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
+            c_an.append(time.process_time() - c0)
+            t0, c0 = time.perf_counter(), time.process_time()
             m = read_markers(rec.paths["optotrak"], rec.sidecar["markers"])
             e = read_eye(rec.paths["eye"])
             X = np.concatenate([m.xyz.reshape(m.n_frames, -1),
                                 np.stack([e.left.x, e.left.y, e.right.x, e.right.y], 1)], 1)
             signal.sosfiltfilt(sos, np.nan_to_num(X), axis=0)
             t_fl.append(time.perf_counter() - t0)
+            c_fl.append(time.process_time() - c0)
         a, f = np.median(t_an), np.median(t_fl)
+        ca, cf = np.median(c_an), np.median(c_fl)
         print(f"impacts detected: {len(imp)}, cycles: {len(cyc)}, selected: {int(cyc['selected'].sum())}")
-        print(f"analysis (gaze excluded): {1000 * a:.1f} ms  (target <= 100 ms)")
-        print(f"floor (read files + one sosfiltfilt pass over {X.shape[1]} channels): {1000 * f:.1f} ms")
-        print(f"ratio analysis / floor: {a / f:.2f}  (target <= 3)")
+        print(f"analysis (gaze excluded): {1000 * a:.1f} ms wall, {1000 * ca:.1f} ms CPU  (target <= 100 ms)")
+        print(f"floor (read files + one sosfiltfilt pass over {X.shape[1]} channels): {1000 * f:.1f} ms wall, "
+              f"{1000 * cf:.1f} ms CPU")
+        print(f"ratio analysis / floor: {a / f:.2f} wall, {ca / cf:.2f} CPU  (target <= 3)")
 
 
 if __name__ == "__main__":

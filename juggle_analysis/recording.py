@@ -378,8 +378,10 @@ def analyze_recording(recording, session_context: SessionContext, config: Analys
 
     Raises ``NoPuckError`` (a ValueError) when the recording has no usable puck marker.
     """
-    markers = recording.load_markers()
-    eye = recording.load_eye()
+    if hasattr(recording, "load_all"):      # io.Recording: also checks the Optotrak / eye lengths
+        markers, eye, _ = recording.load_all()
+    else:
+        markers, eye = recording.load_markers(), recording.load_eye()
     prep = prepare_recording(markers, eye, recording.sidecar, session_context, config)
     return analyze_prepared(prep, session_context, config, gaze=gaze)
 
