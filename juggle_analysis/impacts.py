@@ -12,7 +12,7 @@ Method
    standard error (noise σ estimated robustly from second differences) is the
    kink statistic. Local maxima with |Δv| ≥ ``min_dv_m_s`` and statistic ≥
    ``z_threshold`` are candidate impacts.
-2. *Flights.* Candidates and long tracking gaps (> ``lost_gap_samples``) cut
+2. *Flights.* Candidates and long tracking gaps (> ``lost_gap_s``) cut
    the samples into flights. Each flight gets (a) a fit with the known
    gravity (position, velocity; used for the impact times and the energy) and
    (b) a free quadratic fit (its fitted acceleration is checked against g_eff).
@@ -28,7 +28,9 @@ Method
    from the line of one arm (arm angles from the filtered tip markers,
    interpolated): the arm with the smallest contact gap wins if that gap is
    within ``contact_tol_m`` and the contact point lies on the arm; otherwise
-   the event is not an arm impact (``kind='frame'``).
+   the event is not an arm impact (``kind='frame'``). Arm-marker gaps shorter than
+   ``lost_gap_s`` are interpolated for this attribution only (the arm speed and
+   acceleration at such an impact stay NaN).
 5. *Labels* (column ``abnormal``, ';'-separated, empty when normal):
    ``frame_contact`` (velocity jump away from the arms: table frame), ``relaunch``
    (a non-arm event after the puck was lost: hand throw), ``same_arm`` (the
@@ -68,7 +70,8 @@ class ImpactConfig:
     min_dv_m_s: float = 0.05         # smallest velocity jump taken as an event (m/s)
     z_threshold: float = 8.0         # jump / its standard error
     min_fit_samples: int = 4         # fewer samples in a flight: coarse timing
-    lost_gap_samples: int = 20       # NaN run longer than this: puck lost (flight broken)
+    lost_gap_s: float = 0.4          # NaN run longer than this: puck lost (flight broken)
+    gap_min_samples: int = 2         # shorter NaN runs are left to the kink detector
     contact_tol_m: float = 0.02      # |puck-to-arm distance − puck radius| for attribution (m)
     accel_tol_frac: float = 0.25     # |fitted a − (0, −g_eff)| > frac·g_eff ...
     accel_z: float = 5.0             # ... and > accel_z standard errors: bad_acceleration
@@ -138,38 +141,78 @@ def _window_slopes(q: np.ndarray, w: np.ndarray, n: int, dt: float):
     return slope, np.where(bad, np.nan, D)
 
 
+def _segment_sums(f, cols, nflight):
+    """Per-flight sums of the columns of ``cols`` (n, k); ``f`` sorted non-decreasing."""
+    out = np.zeros((nflight, cols.shape[1]))
+    if f.size == 0:
+        return out
+    starts = np.flatnonzero(np.concatenate([[True], np.diff(f) != 0]))
+    out[f[starts]] = np.add.reduceat(cols, starts, axis=0)
+    return out
+
+
 def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
-    """Known-g and free-acceleration LS fits of every flight (vectorised)."""
+    """Known-g and free-acceleration LS fits of every flight (vectorised moment sums).
+
+    ``fid`` is non-decreasing over the samples it assigns (flights are time-ordered).
+    """
     use = fid >= 0
     f = fid[use]
     tt = t[use]
-    p = xy[use]
-    cnt = np.bincount(f, minlength=nflight).astype(float)
-    tsum = np.bincount(f, weights=tt, minlength=nflight)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        tref = np.where(cnt > 0, tsum / cnt, np.nan)
+    centre = np.nanmean(xy[use], axis=0) if use.any() else np.zeros(2)
+    p = xy[use] - centre           # centred: moment sums stay well conditioned
+    starts = np.flatnonzero(np.concatenate([[True], np.diff(f) != 0])) if f.size else np.zeros(0, int)
+    ids = f[starts]
+    cnt = np.zeros(nflight)
+    cnt[ids] = np.diff(np.concatenate([starts, [f.size]]))
+    tref = np.full(nflight, np.nan)
+    if f.size:
+        tref[ids] = np.add.reduceat(tt, starts) / cnt[ids]
     tau = tt - tref[f]
-    qy = p[:, 1] + 0.5 * g_eff * tau**2
-
-    def S(wts):
-        return np.bincount(f, weights=wts, minlength=nflight)
-
-    S1, S2, S3, S4 = S(tau), S(tau**2), S(tau**3), S(tau**4)
+    X, Y = p[:, 0], p[:, 1]
+    R = np.empty((11, f.size))          # rows: τ, τ², τ³, τ⁴, X, τX, τ²X, X², Y, τY, τ²Y ...
+    R[0] = tau
+    np.multiply(tau, tau, out=R[1])
+    np.multiply(R[1], tau, out=R[2])
+    np.multiply(R[1], R[1], out=R[3])
+    R[4] = X
+    np.multiply(tau, X, out=R[5])
+    np.multiply(R[1], X, out=R[6])
+    np.multiply(X, X, out=R[7])
+    R[8] = Y
+    np.multiply(tau, Y, out=R[9])
+    np.multiply(R[1], Y, out=R[10])
+    Msum = np.zeros((nflight, 12))
+    if f.size:
+        Msum[ids, :11] = np.add.reduceat(R, starts, axis=1).T
+        Msum[ids, 11] = np.add.reduceat(Y * Y, starts)
+    # the gravity-corrected qy = Y + ½ g τ²: its sums follow from the others
+    hg = 0.5 * g_eff
+    Sqy = Msum[:, 8] + hg * Msum[:, 1]
+    S1qy = Msum[:, 9] + hg * Msum[:, 2]
+    Sqyqy = Msum[:, 11] + 2 * hg * Msum[:, 10] + hg * hg * Msum[:, 3]
+    M_ = np.column_stack([Msum[:, 0], Msum[:, 1], Msum[:, 2], Msum[:, 3], Msum[:, 4], Msum[:, 5], Msum[:, 6],
+                          Msum[:, 7], Sqy, S1qy, Sqyqy, Msum[:, 8], Msum[:, 9], Msum[:, 10], Msum[:, 11]])
+    S1, S2, S3, S4 = M_[:, 0], M_[:, 1], M_[:, 2], M_[:, 3]
+    mom = {"x": (M_[:, 4], M_[:, 5], M_[:, 7]), "y": (M_[:, 8], M_[:, 9], M_[:, 10])}
+    free_b = {"x": (M_[:, 4], M_[:, 5], M_[:, 6], M_[:, 7]), "y": (M_[:, 11], M_[:, 12], M_[:, 13], M_[:, 14])}
     out = {}
     with np.errstate(invalid="ignore", divide="ignore"):
         den = cnt * S2 - S1**2
         rss = np.zeros(nflight)
-        for name, q in (("x", p[:, 0]), ("y", qy)):
-            Sq, S1q, Sqq = S(q), S(tau * q), S(q * q)
+        for name in ("x", "y"):
+            Sq, S1q, Sqq = mom[name]
             v = (cnt * S1q - S1 * Sq) / den
             a = (Sq - v * S1) / cnt
-            out["p" + name] = a
+            out["p" + name] = a + centre[0 if name == "x" else 1]
             out["v" + name] = v
             rss += Sqq - a * Sq - v * S1q
         out["rms_m"] = np.sqrt(np.maximum(rss, 0) / np.maximum(2 * cnt - 4, 1))
         # free quadratic: coefficients c0 + c1 τ + c2 τ², acceleration 2 c2
         M = np.stack([np.stack([cnt, S1, S2], -1), np.stack([S1, S2, S3], -1), np.stack([S2, S3, S4], -1)], -2)
-        ok = (cnt >= 5) & (np.abs(np.linalg.det(M)) > 1e-300)
+        ok = cnt >= 5
+        if ok.any():
+            ok[ok] = np.abs(np.linalg.det(M[ok])) > 1e-300
         acc = np.full((nflight, 2), np.nan)
         c0 = np.full((nflight, 2), np.nan)
         c1 = np.full((nflight, 2), np.nan)
@@ -178,23 +221,67 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
         if ok.any():
             Mi = np.linalg.inv(M[ok])
             rss_free[ok] = 0.0
-            for c, q in enumerate((p[:, 0], p[:, 1])):
-                b = np.stack([S(q), S(tau * q), S(tau**2 * q)], -1)[ok]
+            for c, name in enumerate(("x", "y")):
+                Sq, S1q, S2q, Sqq = free_b[name]
+                b = np.stack([Sq, S1q, S2q], -1)[ok]
                 coef = np.einsum("fij,fj->fi", Mi, b)
                 acc[ok, c] = 2 * coef[:, 2]
                 c0[ok, c] = coef[:, 0]
                 c1[ok, c] = coef[:, 1]
-                rss_free[ok] += S(q * q)[ok] - np.sum(coef * b, -1)
+                rss_free[ok] += Sqq[ok] - np.sum(coef * b, -1)
             se[ok] = 2 * sigma * np.sqrt(Mi[:, 2, 2])
         out["rms_free_m"] = np.sqrt(np.maximum(rss_free, 0) / np.maximum(2 * cnt - 6, 1))
-        out["px_free"], out["py_free"] = c0[:, 0], c0[:, 1]
+        out["px_free"], out["py_free"] = c0[:, 0] + centre[0], c0[:, 1] + centre[1]
         out["vx_free"], out["vy_free"] = c1[:, 0], c1[:, 1]
     out["ax_fit"] = acc[:, 0]
     out["ay_fit"] = acc[:, 1]
     out["acc_se"] = se
     out["n_samples"] = cnt.astype(int)
     out["t_ref"] = tref
+    out["_mom"] = np.stack([cnt, S1, S2, S3, S4, M_[:, 4], M_[:, 5], M_[:, 6], M_[:, 7],
+                            M_[:, 11], M_[:, 12], M_[:, 13], M_[:, 14]], -1)
     return out
+
+
+def _merged_free_rms(fits, fa_idx, fb_idx):
+    """RMS residual of one free quadratic fitted to flights fa_idx ∪ fb_idx (moment sums shifted
+    to a common time origin: Σ(τ+δ)^k w = Σ_j C(k,j) δ^(k−j) Σ τ^j w)."""
+    from math import comb
+    mom = fits["_mom"]
+    A, B = mom[fa_idx], mom[fb_idx]
+    ta, tb = fits["t_ref"][fa_idx], fits["t_ref"][fb_idx]
+    n = A[:, 0] + B[:, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tn = (A[:, 0] * ta + B[:, 0] * tb) / n
+
+    def shifted(Mm, d):
+        S = [Mm[:, 0], Mm[:, 1], Mm[:, 2], Mm[:, 3], Mm[:, 4]]
+        tau_k = [sum(comb(k, j) * d ** (k - j) * S[j] for j in range(k + 1)) for k in range(5)]
+        outw = []
+        for base in (5, 9):
+            W = [Mm[:, base], Mm[:, base + 1], Mm[:, base + 2]]
+            outw.append([sum(comb(k, j) * d ** (k - j) * W[j] for j in range(k + 1)) for k in range(3)]
+                        + [Mm[:, base + 3]])
+        return tau_k, outw
+
+    ka, wa = shifted(A, ta - tn)
+    kb, wb = shifted(B, tb - tn)
+    Sk = [x + y for x, y in zip(ka, kb)]
+    M = np.stack([np.stack([Sk[0], Sk[1], Sk[2]], -1), np.stack([Sk[1], Sk[2], Sk[3]], -1),
+                  np.stack([Sk[2], Sk[3], Sk[4]], -1)], -2)
+    rss = np.zeros(n.size)
+    ok = (n >= 6) & np.isfinite(M).all(axis=(1, 2))
+    if ok.any():
+        ok[ok] = np.abs(np.linalg.det(M[ok])) > 1e-300
+    if ok.any():
+        Mi = np.linalg.inv(M[ok])
+        for c in range(2):
+            b = np.stack([wa[c][0] + wb[c][0], wa[c][1] + wb[c][1], wa[c][2] + wb[c][2]], -1)[ok]
+            coef = np.einsum("fij,fj->fi", Mi, b)
+            rss[ok] += (wa[c][3] + wb[c][3])[ok] - np.sum(coef * b, -1)
+    out = np.full(n.size, np.inf)
+    out[ok] = np.sqrt(np.maximum(rss[ok], 0) / np.maximum(2 * n[ok] - 6, 1))
+    return out, n
 
 
 def _cuts_to_fid(N, ok, cut_after, lost_runs):
@@ -256,57 +343,79 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     cuts = peaks - 1
     del M
 
-    # tracking losses
+    # tracking: long NaN runs = puck lost (flight broken); shorter interior gaps may hide an impact,
+    # so each becomes a candidate cut whose impact time is searched over the whole gap
     nan_s, nan_e = _runs(~ok)
-    lost = [(s, e) for s, e in zip(nan_s, nan_e) if (e - s) > cfg.lost_gap_samples]
+    lost_n = int(round(cfg.lost_gap_s / dt))
+    lost = [(s, e) for s, e in zip(nan_s, nan_e) if (e - s) > lost_n]
+    gaps = np.array([(s, e) for s, e in zip(nan_s, nan_e)
+                     if cfg.gap_min_samples <= (e - s) <= lost_n and s > 0 and e < N], dtype=int).reshape(-1, 2)
+    if gaps.size:
+        # kink cuts next to a gap are replaced by the gap's cut
+        near = np.zeros(cuts.size, dtype=bool)
+        for gs, ge in gaps:
+            near |= (cuts >= gs - 1 - n) & (cuts <= ge + n - 1)
+        cuts = cuts[~near]
+    lo_ext = np.concatenate([np.full(cuts.size, 1.5), np.full(len(gaps), float(n))])
+    gap_lo = np.concatenate([cuts, gaps[:, 0] - 1])           # last valid sample before the window
+    gap_hi = np.concatenate([cuts + 1, gaps[:, 1]])           # first valid sample after
+    cuts = gap_lo.copy()
+    order = np.argsort(cuts, kind="stable")
+    cuts, lo_ext, gap_lo, gap_hi = cuts[order], lo_ext[order], gap_lo[order], gap_hi[order]
+
+    def windows():
+        return t[np.clip(gap_lo, 0, N - 1)] - lo_ext * dt, t[np.clip(gap_hi, 0, N - 1)] + lo_ext * dt
 
     # 2. spurious cuts: two neighbouring flights that one free quadratic fits to the noise level
-    # (e.g. a flight flown with the wrong acceleration looks curved after gravity correction)
-    for _ in range(2):
+    # (a gap with no impact in it; a flight flown with the wrong acceleration, which looks curved
+    # after the gravity correction)
+    fits = None
+    for _ in range(4):
         fid = _cuts_to_fid(N, ok, cuts, lost)
         nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
-        fb = _flight_at_or_before(fid, cuts)
-        fa = _flight_at_or_after(fid, cuts + 1)
-        merged_rms = np.full(cuts.size, np.inf)
-        merged_n = np.zeros(cuts.size)
-        for parity in (0, 1):
-            pid = np.where(fid >= 0, (fid + parity) // 2, -1)
-            npair = int(pid.max()) + 1 if (pid >= 0).any() else 0
-            pf = _fit_flights(t, xy, pid, npair, g, sigma)
-            sel = (fb >= 0) & (fa == fb + 1) & ((fb + parity) % 2 == 0)
-            merged_rms[sel] = pf["rms_free_m"][(fb[sel] + parity) // 2]
-            merged_n[sel] = pf["n_samples"][(fb[sel] + parity) // 2]
-        spurious = (merged_rms <= cfg.merge_rms_factor * sigma) & (merged_n >= 2 * cfg.min_fit_samples)
-        if not spurious.any():
-            break
-        cuts = cuts[~spurious]
-
-    # 3. flights and sub-sample times, with one refinement pass
-    for it in range(2):
-        fid = _cuts_to_fid(N, ok, cuts, lost)
-        nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
-        # flight ids on each side of each cut
         fb = _flight_at_or_before(fid, cuts)
         fa = _flight_at_or_after(fid, cuts + 1)
         fits = _fit_flights(t, xy, fid, nfl, g, sigma)
+        merged_rms = np.full(cuts.size, np.inf)
+        merged_n = np.zeros(cuts.size)
+        sel = (fb >= 0) & (fa == fb + 1)
+        if sel.any():
+            merged_rms[sel], merged_n[sel] = _merged_free_rms(fits, fb[sel], fa[sel])
+        spurious = (merged_rms <= cfg.merge_rms_factor * sigma) & (merged_n >= 2 * cfg.min_fit_samples)
+        if not spurious.any():
+            break
+        # never merge two neighbours at once in one pass: drop only cuts whose left neighbour stays
+        drop = spurious & ~np.concatenate([[False], spurious[:-1]])
+        keep = ~drop
+        cuts, lo_ext, gap_lo, gap_hi = cuts[keep], lo_ext[keep], gap_lo[keep], gap_hi[keep]
+        fits = None
+
+    # 3. flights and sub-sample times; cuts are moved to the sample before the intersection and
+    # the fits redone (a few passes)
+    for it in range(4):
+        if fits is None:
+            fid = _cuts_to_fid(N, ok, cuts, lost)
+            nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
+            fb = _flight_at_or_before(fid, cuts)
+            fa = _flight_at_or_after(fid, cuts + 1)
+            fits = _fit_flights(t, xy, fid, nfl, g, sigma)
         acc_dev = np.hypot(fits["ax_fit"], fits["ay_fit"] + g)
         bad_acc = (acc_dev > cfg.accel_tol_frac * g) & (acc_dev > cfg.accel_z * fits["acc_se"])
         free = np.nan_to_num(bad_acc, nan=0).astype(bool)
-        tstar, coarse = _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free)
-        if it == 1:
+        wlo, whi = windows()
+        tstar, coarse = _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free, wlo, whi)
+        if it == 3:
             break
-        move = np.zeros(cuts.size, dtype=int)
-        move[tstar < t[cuts] - 0.05 * dt] = -1
-        move[tstar > t[np.minimum(cuts + 1, N - 1)] + 0.05 * dt] = 1
-        move[coarse] = 0
-        if not move.any():
+        new = np.clip(np.searchsorted(t, tstar, side="right") - 1, 0, N - 2)
+        new = np.where(coarse, cuts, new)
+        if np.array_equal(new, cuts):
             break
-        new = cuts + move
-        keep = np.concatenate([[True], np.diff(new) > 1]) & (new >= 0) & (new < N - 1)
-        cuts = np.unique(new[keep])
+        keep = np.concatenate([[True], np.diff(new) > 0])
+        cuts, lo_ext, gap_lo, gap_hi = new[keep], lo_ext[keep], gap_lo[keep], gap_hi[keep]
+        fits = None
 
     ne = cuts.size
-    fits_df = pd.DataFrame(fits)
+    fits_df = pd.DataFrame({k: v for k, v in fits.items() if not k.startswith("_")})
     fits_df.index.name = "flight"
     # flight extents and outside-wedge flags
     valid_s = fid >= 0
@@ -335,7 +444,7 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
 
     kin = {}
     for side in ("left", "right"):
-        kin[side] = (at(getattr(arms, f"mu_{side}")), at(getattr(arms, f"dmu_{side}")),
+        kin[side] = (at(_fill_gaps(getattr(arms, f"mu_{side}"), lost_n)), at(getattr(arms, f"dmu_{side}")),
                      at(getattr(arms, f"ddmu_{side}")))
     gaps = {}
     along = {}
@@ -436,6 +545,21 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     return ImpactResult(ev, fits_df, sigma)
 
 
+def _fill_gaps(x, max_len):
+    """Arm angle with NaN runs of at most ``max_len`` samples interpolated linearly (attribution
+    only: the kinematics at impact stay NaN when the arm marker is missing)."""
+    bad = ~np.isfinite(x)
+    if not bad.any() or bad.all():
+        return x
+    y = x.copy()
+    idx = np.arange(x.size)
+    s, e = _runs(bad)
+    for a, b in zip(s, e):
+        if a > 0 and b < x.size and (b - a) <= max_len:
+            y[a:b] = np.interp(idx[a:b], [a - 1, b], [x[a - 1], x[b]])
+    return y
+
+
 def _runs(mask):
     m = np.concatenate([[False], np.asarray(mask, bool), [False]])
     d = np.diff(m.astype(np.int8))
@@ -489,12 +613,13 @@ def _eval(fits, fl, tq, g, free=None):
     return p, v
 
 
-def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free):
+def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free, wlo, whi):
     """Least-squares intersection of neighbouring flight fits.
 
     Two known-g parabolas differ by an exactly linear function of time (closed form). When a
     neighbour is modelled by its free quadratic (abnormal acceleration), the squared distance is
-    minimised on a fine grid over the gap ± 1.5 samples, refined by a parabola through the minimum.
+    minimised on a fine grid over the search window [wlo, whi] (the sample gap ± 1.5 samples, or a
+    tracking gap ± the detection window), refined by a parabola through the minimum.
     """
     N = t.size
     c = np.clip(cuts, 0, N - 2)
@@ -515,8 +640,8 @@ def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free):
     nonlin = enough & (free[fbc] | free[fac])
     if nonlin.any():
         k = np.flatnonzero(nonlin)
-        grid = np.linspace(-1.5, 2.5, 161)
-        tg = t1[k, None] + dt * grid[None, :]
+        grid = np.linspace(0.0, 1.0, 161)
+        tg = wlo[k, None] + (whi - wlo)[k, None] * grid[None, :]
         fbk = np.repeat(fb[k], grid.size)
         fak = np.repeat(fa[k], grid.size)
         pbg, _ = _eval(fits, fbk, tg.ravel(), g, free)
@@ -528,10 +653,10 @@ def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free):
         den = ym - 2 * y0 + yp
         with np.errstate(invalid="ignore", divide="ignore"):
             off = np.where(den > 0, 0.5 * (ym - yp) / den, 0.0)
-        ts[k] = tg[rr, j] + np.clip(off, -1, 1) * dt * (grid[1] - grid[0])
+        ts[k] = tg[rr, j] + np.clip(off, -1, 1) * (whi - wlo)[k] * (grid[1] - grid[0])
     coarse = ~enough | ~np.isfinite(ts)
     # an intersection far outside its gap is not trusted
-    far = (ts < t1 - 1.5 * dt) | (ts > t2 + 1.5 * dt)
+    far = (ts < wlo) | (ts > whi)
     coarse |= far
     ts = np.where(coarse, 0.5 * (t1 + t2), ts)
     return ts, coarse

@@ -19,7 +19,8 @@ metrics (``juggle_analysis.gaze`` when a calibration is given) → selection.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import pandas as pd
@@ -29,11 +30,12 @@ from .frames import Apparatus, TableTransform, arm_angle, polar, table_transform
 from .impacts import ArmKinematics, ImpactConfig, detect_impacts
 from .metrics import activity_mask
 from .selection import SelectionConfig, select_cycles
-from .signals import central_difference, lowpass_zero_phase, second_difference
+from .signals import butter_sos, central_difference, lowpass_zero_phase, second_difference
 
 __all__ = [
     "FilterConfig", "MetricsConfig", "AnalysisConfig", "SessionContext", "PreparedRecording",
     "NoPuckError", "prepare_recording", "analyze_prepared", "analyze_recording", "recording_timeseries",
+    "recording_gaze", "filtered_pupils",
     "DEFAULT_MARKERS",
 ]
 
@@ -58,6 +60,14 @@ class FilterConfig:
     head_cutoff_hz: float | None = 48.0      # §8.2.2
     eye_cutoff_hz: float | None = 48.0       # §8.2.2
     arm_cutoff_hz: float | None = 10.0       # §8.2.2
+    # Not in the thesis (set both to 10.0 to reproduce it exactly). Against noise-free synthetic
+    # truth, the 10-Hz arm signals underestimate the arm speed at impact of fast strokes (95th
+    # percentile error 4-6 % at 400 ms) and widen every stroke in the activity criterion (activity
+    # period +4 points on average, 8 at the 95th percentile); at 15 Hz these are 0.9 % and 1.2 / 3.7
+    # points, the marker noise still far below the 5 °/s and 20 °/s² thresholds.
+    arm_impact_cutoff_hz: float | None = 15.0    # arm speed at impact (the angle and the
+                                                 # acceleration at impact use arm_cutoff_hz)
+    arm_activity_cutoff_hz: float | None = 15.0  # activity period and the rest flags of Fig. 8.2
     puck_cutoff_hz: float | None = None      # §8.2.2: the puck is not filtered
     other_cutoff_hz: float | None = None     # markers with no role (e.g. target, unknown labels)
     order: int = 4                           # per pass; forward–backward doubles it
@@ -70,6 +80,8 @@ class MetricsConfig:
 
     rest_velocity_dps: float = 5.0
     rest_acceleration_dps2: float = 20.0
+    # not in the thesis: active bursts shorter than this are noise (0 = sample by sample)
+    activity_min_burst_s: float = 0.04
 
 
 @dataclass(frozen=True)
@@ -130,8 +142,9 @@ class SessionContext:
         """Context from a session's table recording (``MarkerData``) and study.json (``Study.meta``)."""
         meta = study_meta or {}
         markers = {**DEFAULT_MARKERS, **(meta.get("markers") or {})}
-        tr = table_transform_from_markers(table_markers, tuple(markers["table"]))
-        return cls(transform=tr, apparatus=Apparatus.from_dict(meta.get("apparatus")), markers=markers,
+        app = Apparatus.from_dict(meta.get("apparatus"))
+        tr = table_transform_from_markers(table_markers, tuple(markers["table"]), pivot_x_m=app.pivot_x_m)
+        return cls(transform=tr, apparatus=app, markers=markers,
                    calibration=calibration, anthropometry=anthropometry or meta.get("anthropometry"))
 
 
@@ -139,11 +152,13 @@ class SessionContext:
 class PreparedRecording:
     """Table-frame, filtered signals of one recording on the Optotrak time base.
 
-    ``markers``: label → (N, 3) table-frame positions (m), filtered per role;
+    ``markers``: label → (N, 3) table-frame positions (m), filtered per role (a ``LazyMarkers``
+    mapping: computed on first access);
     ``puck_xy``: (N, 2) unfiltered puck or None; ``mu``/``dmu``/``ddmu``: arm
     angle (rad) and its central-difference derivatives, per side, or None;
-    ``eye``: None or dict with ``t`` (Optotrak clock), ``left_xy``, ``right_xy``
-    (filtered pixels, on the eye samples), ``valid_left``, ``valid_right``.
+    ``eye``: None or dict with ``t`` (Optotrak clock), ``left_xy_raw``, ``right_xy_raw``
+    (pixels, on the eye samples), ``valid_left``, ``valid_right``; the pupils are
+    filtered (``filter.eye_cutoff_hz``) by ``filtered_pupils`` when the gaze stage needs them.
     """
 
     t: np.ndarray
@@ -155,6 +170,42 @@ class PreparedRecording:
     ddmu: dict | None
     eye: dict | None
     sidecar: dict
+    arm_kin: dict = field(default_factory=dict)   # cut-off → {side: (mu, dmu, ddmu)}
+
+
+class LazyMarkers(Mapping):
+    """label → (N, 3) table-frame positions (m), filtered at the label's cut-off; each marker is
+    transformed and filtered on first access and cached (markers nobody uses cost nothing)."""
+
+    def __init__(self, marker_data, transform: TableTransform, cutoffs: dict, rate_hz: float, order: int,
+                 max_gap_samples: int):
+        self._md, self._tr, self._cut = marker_data, transform, cutoffs
+        self._rate, self._order, self._gap = rate_hz, order, max_gap_samples
+        self._raw: dict = {}
+        self._filt: dict = {}
+
+    def table_frame(self, label: str) -> np.ndarray:
+        """Unfiltered table-frame positions of one marker."""
+        if label not in self._raw:
+            self._raw[label] = self._tr.apply(self._md[label])
+        return self._raw[label]
+
+    def __getitem__(self, label: str) -> np.ndarray:
+        if label not in self._filt:
+            if label not in self._cut:
+                raise KeyError(label)
+            self._filt[label] = lowpass_zero_phase(self.table_frame(label), self._rate, self._cut[label],
+                                                   self._order, self._gap)
+        return self._filt[label]
+
+    def __contains__(self, label) -> bool:
+        return label in self._cut
+
+    def __iter__(self):
+        return iter(self._md.labels)
+
+    def __len__(self):
+        return len(self._md.labels)
 
 
 def _role_cutoffs(markers: dict, cfg: FilterConfig) -> dict:
@@ -181,66 +232,92 @@ def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionCont
     dt = 1.0 / rate
     t = marker_data.time_s
     max_gap = int(round(fc.max_gap_s * rate))
-    xyz = context.transform.apply(marker_data.xyz)   # (N, M, 3) table frame
     roles = _role_cutoffs(context.markers, fc)
-    # group markers by cut-off so that each group is one vectorised filter call
-    groups: dict = {}
-    for j, lab in enumerate(marker_data.labels):
-        groups.setdefault(roles.get(lab, fc.other_cutoff_hz), []).append(j)
-    filt = np.empty_like(xyz)
-    for cut, idx in groups.items():
-        filt[:, idx, :] = lowpass_zero_phase(xyz[:, idx, :], rate, cut, fc.order, max_gap)
-    markers = {lab: filt[:, j, :] for j, lab in enumerate(marker_data.labels)}
+    cutoffs = {lab: roles.get(lab, fc.other_cutoff_hz) for lab in marker_data.labels}
+    for cut in set(cutoffs.values()) | {fc.arm_impact_cutoff_hz, fc.arm_activity_cutoff_hz}:
+        if cut is not None:
+            butter_sos(fc.order, cut, rate)      # a bad cut-off fails here, not at first use
+    markers = LazyMarkers(marker_data, context.transform,
+                          {lab: roles.get(lab, fc.other_cutoff_hz) for lab in marker_data.labels},
+                          rate, fc.order, max_gap)
     m = context.markers
-    puck = markers.get(m.get("puck")) if m.get("puck") else None
+    puck = markers[m["puck"]] if m.get("puck") in marker_data.labels else None
     puck_xy = None if puck is None else puck[:, :2]
     mu = dmu = ddmu = None
+    arm_kin = {}
     if m.get("arm_left_tip") in markers and m.get("arm_right_tip") in markers:
         app = context.apparatus
-        mu, dmu, ddmu = {}, {}, {}
-        for side, piv in (("left", app.pivot_left_xy), ("right", app.pivot_right_xy)):
-            a = arm_angle(markers[m[f"arm_{side}_tip"]][:, :2], piv)
-            mu[side] = a
-            dmu[side] = central_difference(a, dt)
-            ddmu[side] = second_difference(a, dt)
+        for cut in dict.fromkeys([fc.arm_cutoff_hz, fc.arm_impact_cutoff_hz, fc.arm_activity_cutoff_hz]):
+            if cut == fc.arm_cutoff_hz:
+                tips = {s: markers[m[f"arm_{s}_tip"]] for s in ("left", "right")}
+            else:
+                tips = {s: lowpass_zero_phase(markers.table_frame(m[f"arm_{s}_tip"])[:, :2], rate, cut,
+                                              fc.order, max_gap) for s in ("left", "right")}
+            kin = {}
+            for side, piv in (("left", app.pivot_left_xy), ("right", app.pivot_right_xy)):
+                a = arm_angle(tips[side][:, :2], piv)
+                kin[side] = (a, central_difference(a, dt), second_difference(a, dt))
+            arm_kin[cut] = kin
+        base = arm_kin[fc.arm_cutoff_hz]
+        mu = {s: base[s][0] for s in base}
+        dmu = {s: base[s][1] for s in base}
+        ddmu = {s: base[s][2] for s in base}
     eye = None
     if eye_data is not None:
         off = float(sidecar.get("eye_offset_s", 0.0) or 0.0)
         te = eye_data.time_s - off
-        erate = 1.0 / np.median(np.diff(te)) if te.size > 1 else rate
-        egap = int(round(fc.max_gap_s * erate))
-        lxy = np.stack([eye_data.left.x, eye_data.left.y], -1)
-        rxy = np.stack([eye_data.right.x, eye_data.right.y], -1)
-        both = lowpass_zero_phase(np.concatenate([lxy, rxy], 1), erate, fc.eye_cutoff_hz, fc.order, egap)
-        eye = {"t": te, "left_xy": both[:, :2], "right_xy": both[:, 2:],
+        eye = {"t": te, "left_xy_raw": np.stack([eye_data.left.x, eye_data.left.y], -1),
+               "right_xy_raw": np.stack([eye_data.right.x, eye_data.right.y], -1),
                "valid_left": eye_data.left.valid.copy(), "valid_right": eye_data.right.valid.copy()}
-    return PreparedRecording(t, rate, markers, puck_xy, mu, dmu, ddmu, eye, dict(sidecar))
+    return PreparedRecording(t, rate, markers, puck_xy, mu, dmu, ddmu, eye, dict(sidecar), arm_kin)
 
 
-def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times: np.ndarray):
-    """Gaze columns per event via ``juggle_analysis.gaze`` (None when no calibration, no eye
-    data, or the gaze package is not available). Kept isolated so the wiring is in one place."""
+def filtered_pupils(prep: PreparedRecording, config: AnalysisConfig | None = None):
+    """Zero-phase low-passed pupil centres (eye cut-off, default 48 Hz), left and right (n, 2) each."""
+    fc = (config or AnalysisConfig()).filter
+    e = prep.eye
+    te = e["t"]
+    erate = 1.0 / np.median(np.diff(te)) if te.size > 1 else prep.rate_hz
+    egap = int(round(fc.max_gap_s * erate))
+    both = lowpass_zero_phase(np.concatenate([e["left_xy_raw"], e["right_xy_raw"]], 1), erate,
+                              fc.eye_cutoff_hz, fc.order, egap)
+    return both[:, :2], both[:, 2:]
+
+
+def recording_gaze(prep: PreparedRecording, context: SessionContext, config: AnalysisConfig | None = None):
+    """Per-sample gaze (``juggle_analysis.gaze.compute_gaze``) on the Optotrak samples, or None when
+    there is no calibration or no eye data. Kept isolated: the one place the gaze stage is wired."""
     if context.calibration is None or prep.eye is None:
         return None
-    try:
-        from . import gaze  # noqa: F401  (written on the gaze branch)
-        compute_gaze = gaze.compute_gaze
-        flight_gaze_metrics = gaze.flight_gaze_metrics
-    except (ImportError, AttributeError):
-        return None
+    from .gaze import compute_gaze
     hm = context.markers["head"]
     e = prep.eye
-    # pupils onto the Optotrak samples
-    def on_t(x):
+    left_xy, right_xy = filtered_pupils(prep, config)
+
+    def on_t(x):  # eye samples onto the Optotrak samples (eye clock − offset)
         return np.interp(prep.t, e["t"], x, left=np.nan, right=np.nan)
-    pl = np.stack([on_t(e["left_xy"][:, 0]), on_t(e["left_xy"][:, 1])], -1)
-    pr = np.stack([on_t(e["right_xy"][:, 0]), on_t(e["right_xy"][:, 1])], -1)
-    vl = np.interp(prep.t, e["t"], e["valid_left"].astype(float)) > 0.5
-    vr = np.interp(prep.t, e["t"], e["valid_right"].astype(float)) > 0.5
-    gdf = compute_gaze(prep.markers[hm[0]], prep.markers[hm[1]], prep.markers[hm[2]], pl, pr, vl, vr,
-                       context.calibration, context.apparatus.tilt_deg, context.anthropometry)
+
+    pl = np.stack([on_t(left_xy[:, 0]), on_t(left_xy[:, 1])], -1)
+    pr = np.stack([on_t(right_xy[:, 0]), on_t(right_xy[:, 1])], -1)
+    vl = (np.interp(prep.t, e["t"], e["valid_left"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pl).all(1)
+    vr = (np.interp(prep.t, e["t"], e["valid_right"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pr).all(1)
+    anthropometry = context.anthropometry or {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    return compute_gaze(prep.markers[hm[0]], prep.markers[hm[1]], prep.markers[hm[2]], pl, pr, vl, vr,
+                        context.calibration, context.apparatus.tilt_deg, anthropometry)
+
+
+def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times: np.ndarray,
+                  config: AnalysisConfig | None = None):
+    """Gaze columns per event (row k: the flight k−1 → k; row 0 NaN) or None without calibration."""
+    gdf = recording_gaze(prep, context, config)
+    if gdf is None:
+        return None
+    from .gaze import flight_gaze_metrics
     puck = prep.markers[context.markers["puck"]]
-    return flight_gaze_metrics(prep.t, gdf, puck, event_times)
+    fm = flight_gaze_metrics(prep.t, gdf, puck, event_times)
+    if "impact_index" in fm.columns:
+        fm = fm.set_index("impact_index")
+    return fm.reindex(range(len(event_times)))
 
 
 def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: AnalysisConfig | None = None,
@@ -258,7 +335,11 @@ def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: A
     if not np.isfinite(prep.puck_xy).all(axis=1).any():
         raise NoPuckError(f"the puck marker {puck_label!r} is never visible: impacts cannot be detected")
     app = context.apparatus
-    kin = ArmKinematics(prep.mu["left"], prep.mu["right"], prep.dmu["left"], prep.dmu["right"],
+    fast = prep.arm_kin.get(cfg.filter.arm_impact_cutoff_hz)
+    if fast is None:
+        raise ValueError("prepared recording lacks the arm signals at arm_impact_cutoff_hz; "
+                         "prepare it with the same configuration")
+    kin = ArmKinematics(prep.mu["left"], prep.mu["right"], fast["left"][1], fast["right"][1],
                         prep.ddmu["left"], prep.ddmu["right"])
     try:
         res = detect_impacts(prep.t, prep.puck_xy, kin, app, cfg.impacts)
@@ -267,12 +348,17 @@ def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: A
     meta = {"subject": sc.get("subject"), "session": sc.get("session"), "run": sc.get("run"),
             "tempo_ms": sc.get("tempo_ms"), "vision": bool(sc.get("vision", True))}
     eye = None if prep.eye is None else (prep.eye["t"], prep.eye["valid_left"], prep.eye["valid_right"])
-    gm = _gaze_metrics(prep, context, res.events["time_s"].to_numpy()) if gaze else None
+    gm = _gaze_metrics(prep, context, res.events["time_s"].to_numpy(), cfg) if gaze else None
     v = {s: np.rad2deg(prep.dmu[s]) for s in ("left", "right")}
     a = {s: np.rad2deg(prep.ddmu[s]) for s in ("left", "right")}
+    ak = prep.arm_kin[cfg.filter.arm_activity_cutoff_hz]
+    av = {s: np.rad2deg(ak[s][1]) for s in ("left", "right")}
+    aa = {s: np.rad2deg(ak[s][2]) for s in ("left", "right")}
     cyc = build_cycle_table(res, prep.t, v, a, app.g_eff, meta, eye=eye, gaze_metrics=gm,
                             rest_velocity_dps=cfg.metrics.rest_velocity_dps,
-                            rest_acceleration_dps2=cfg.metrics.rest_acceleration_dps2)
+                            rest_acceleration_dps2=cfg.metrics.rest_acceleration_dps2,
+                            activity_v_dps=av, activity_a_dps2=aa,
+                            activity_min_burst_samples=int(round(cfg.metrics.activity_min_burst_s * prep.rate_hz)))
     tempo = sc.get("tempo_ms")
     if tempo is None:
         raise ValueError("juggling sidecar has no tempo_ms")
@@ -292,8 +378,10 @@ def analyze_recording(recording, session_context: SessionContext, config: Analys
 
     Raises ``NoPuckError`` (a ValueError) when the recording has no usable puck marker.
     """
-    markers = recording.load_markers()
-    eye = recording.load_eye()
+    if hasattr(recording, "load_all"):      # io.Recording: also checks the Optotrak / eye lengths
+        markers, eye, _ = recording.load_all()
+    else:
+        markers, eye = recording.load_markers(), recording.load_eye()
     prep = prepare_recording(markers, eye, recording.sidecar, session_context, config)
     return analyze_prepared(prep, session_context, config, gaze=gaze)
 
@@ -306,6 +394,7 @@ def recording_timeseries(recording, session_context: SessionContext, config: Ana
     Columns: time_s, arm_left_deg, arm_right_deg, puck_theta_deg, gaze_table_theta_deg (θ of the
     gaze–table intersection; NaN unless given, e.g. from the gaze stage), arm_left_dps,
     arm_right_dps, rest_left, rest_right (True when the arm is at rest by the activity criterion).
+    The gaze column comes from ``recording_gaze`` when the context has a calibration, else NaN.
     """
     cfg = config or AnalysisConfig()
     if prepared is None:
@@ -316,7 +405,11 @@ def recording_timeseries(recording, session_context: SessionContext, config: Ana
         raise ValueError("recording lacks the arm tip markers")
     sel = (p.t >= t0) & (p.t < t0 + duration_s)
     th = polar(p.puck_xy)[0] if p.puck_xy is not None else np.full(p.t.size, np.nan)
-    gz = np.full(p.t.size, np.nan) if gaze_table_theta_deg is None else np.asarray(gaze_table_theta_deg, float)
+    if gaze_table_theta_deg is None:
+        gdf = recording_gaze(p, session_context, cfg)
+        gz = np.full(p.t.size, np.nan) if gdf is None else gdf["gaze_table_theta_deg"].to_numpy(float)
+    else:
+        gz = np.asarray(gaze_table_theta_deg, float)
     out = {"time_s": p.t[sel]}
     for s in ("left", "right"):
         out[f"arm_{s}_deg"] = np.rad2deg(p.mu[s][sel])
@@ -325,8 +418,9 @@ def recording_timeseries(recording, session_context: SessionContext, config: Ana
     for s in ("left", "right"):
         out[f"arm_{s}_dps"] = np.rad2deg(p.dmu[s][sel])
     mc = cfg.metrics
+    ak = p.arm_kin[cfg.filter.arm_activity_cutoff_hz]
     for s in ("left", "right"):
-        act = activity_mask(np.rad2deg(p.dmu[s]), np.rad2deg(p.ddmu[s]), mc.rest_velocity_dps,
-                            mc.rest_acceleration_dps2)
+        act = activity_mask(np.rad2deg(ak[s][1]), np.rad2deg(ak[s][2]), mc.rest_velocity_dps,
+                            mc.rest_acceleration_dps2, int(round(mc.activity_min_burst_s * p.rate_hz)))
         out[f"rest_{s}"] = (act == 0.0)[sel]
     return pd.DataFrame(out)

@@ -8,7 +8,7 @@ and backward (``scipy.signal.sosfiltfilt``); the effective order doubles and the
 cut-off is the −6 dB point (−3 dB of each pass).
 
 Missing data (NaN): gaps of at most ``max_gap_samples`` consecutive samples are
-bridged by linear interpolation before filtering and set back to NaN after;
+bridged by cubic Hermite interpolation (end slopes from the neighbouring samples) before filtering and set back to NaN after;
 longer gaps split the signal into segments that are filtered separately (no
 filter ever runs across a long gap). Segments too short for the filter's
 default padding use a shorter padding; segments shorter than
@@ -22,12 +22,36 @@ from functools import lru_cache
 import numpy as np
 from scipy import signal as _sig
 
-__all__ = ["butter_sos", "lowpass_zero_phase", "central_difference", "second_difference", "nan_runs"]
+__all__ = ["butter_sos", "sosfiltfilt_fast", "lowpass_zero_phase", "central_difference", "second_difference", "nan_runs"]
 
 
 @lru_cache(maxsize=64)
 def _butter_sos_cached(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
     return _sig.butter(order, cutoff_hz, btype="low", fs=rate_hz, output="sos")
+
+
+@lru_cache(maxsize=64)
+def _sos_zi_cached(key: bytes, n_sections: int) -> np.ndarray:
+    return _sig.sosfilt_zi(np.frombuffer(key).reshape(n_sections, 6))
+
+
+def sosfiltfilt_fast(sos: np.ndarray, x: np.ndarray, padlen: int) -> np.ndarray:
+    """Forward–backward ``sosfilt`` along axis 0 with odd extension of ``padlen`` samples —
+    the same computation as ``scipy.signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)``
+    (tested equal), with the initial-condition matrix cached (segments are many and short)."""
+    zi = _sos_zi_cached(np.ascontiguousarray(sos).tobytes(), sos.shape[0])
+    zi = zi.reshape(zi.shape + (1,) * (x.ndim - 1))
+    if padlen > 0:
+        left = 2 * x[0] - x[padlen:0:-1]
+        right = 2 * x[-1] - x[-2:-padlen - 2:-1]
+        ext = np.concatenate([left, x, right], axis=0)
+    else:
+        ext = x
+    y, _ = _sig.sosfilt(sos, ext, axis=0, zi=zi * ext[0])
+    y = y[::-1]
+    y, _ = _sig.sosfilt(sos, y, axis=0, zi=zi * y[0])
+    y = y[::-1]
+    return y[padlen:ext.shape[0] - padlen] if padlen > 0 else y
 
 
 def butter_sos(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
@@ -51,21 +75,27 @@ def nan_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
-def _filter_column(x: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) -> np.ndarray:
-    """Filter one 1-D column with NaN handling (see module docstring)."""
-    nan = ~np.isfinite(x)
-    out = np.full_like(x, np.nan)
+def _filter_group(X: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) -> np.ndarray:
+    """Filter columns (N, k) that share one NaN pattern (see module docstring)."""
+    N = X.shape[0]
+    nan = ~np.isfinite(X[:, 0])
+    out = np.full_like(X, np.nan)
     if nan.all():
         return out
     starts, stops = nan_runs(nan)
-    y = x.copy()
-    long_gap = np.zeros(x.shape[0], dtype=bool)
-    idx = np.arange(x.shape[0])
-    good = ~nan
+    Y = X.copy()
+    long_gap = np.zeros(N, dtype=bool)
     for s, e in zip(starts, stops):
-        interior = s > 0 and e < x.shape[0]
-        if interior and (e - s) <= max_gap:
-            y[s:e] = np.interp(idx[s:e], idx[good], x[good])
+        if s > 0 and e < N and (e - s) <= max_gap:
+            # cubic Hermite bridge between the neighbours of the gap, with their one-sided
+            # slopes (a linear bridge would put kinks, i.e. acceleration spikes, at its ends)
+            h = e - s + 1.0
+            x0, x1 = X[s - 1], X[e]
+            v0 = X[s - 1] - X[s - 2] if s >= 2 and np.isfinite(X[s - 2, 0]) else (x1 - x0) / h
+            v1 = X[e + 1] - X[e] if e + 1 < N and np.isfinite(X[e + 1, 0]) else (x1 - x0) / h
+            u = ((np.arange(s, e) - (s - 1)) / h)[:, None]
+            h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+            Y[s:e] = h00 * x0 + h10 * h * v0 + h01 * x1 + h11 * h * v1
         else:
             long_gap[s:e] = True
     seg_s, seg_e = nan_runs(~long_gap)
@@ -74,7 +104,7 @@ def _filter_column(x: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) -
         n = e - s
         if n < min_seg:
             continue
-        out[s:e] = _sig.sosfiltfilt(sos, y[s:e], padlen=min(padlen_default, n - 1))
+        out[s:e] = sosfiltfilt_fast(sos, Y[s:e], min(padlen_default, n - 1))
     out[nan] = np.nan
     return out
 
@@ -84,7 +114,8 @@ def lowpass_zero_phase(x: np.ndarray, rate_hz: float, cutoff_hz: float | None, o
     """Zero-phase low-pass along axis 0 (time), NaN-aware (module docstring).
 
     x : (N,) or (N, ...) array. ``cutoff_hz=None`` returns a copy unfiltered.
-    Columns without NaN are filtered in one vectorised call.
+    Columns are grouped by their NaN pattern (e.g. the x, y, z of one marker) and each group is
+    filtered in one vectorised call per segment.
     """
     x = np.asarray(x, dtype=float)
     if cutoff_hz is None:
@@ -94,15 +125,11 @@ def lowpass_zero_phase(x: np.ndarray, rate_hz: float, cutoff_hz: float | None, o
     X = x.reshape(shape[0], -1)
     out = np.empty_like(X)
     finite = np.isfinite(X)
-    full = finite.all(axis=0)
-    padlen_default = 3 * (2 * sos.shape[0] + 1)
-    if full.any():
-        if shape[0] >= min_segment_samples:
-            out[:, full] = _sig.sosfiltfilt(sos, X[:, full], axis=0, padlen=min(padlen_default, shape[0] - 1))
-        else:
-            out[:, full] = np.nan
-    for j in np.flatnonzero(~full):
-        out[:, j] = _filter_column(X[:, j], sos, int(max_gap_samples), int(min_segment_samples))
+    groups: dict = {}
+    for j in range(X.shape[1]):
+        groups.setdefault(finite[:, j].tobytes(), []).append(j)
+    for cols in groups.values():
+        out[:, cols] = _filter_group(X[:, cols], sos, int(max_gap_samples), int(min_segment_samples))
     return out.reshape(shape)
 
 

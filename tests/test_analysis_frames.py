@@ -34,6 +34,15 @@ def test_transform_recovers_known_rigid_motion():
     assert np.isclose(np.linalg.det(tr.rotation), 1.0)
 
 
+def test_asymmetric_pivots_and_spacing_check():
+    pl, pr, top = np.array([-0.03, 0, 0]), np.array([0.06, 0, 0]), np.array([0.0, 1.0, 0])
+    tr = table_transform_from_points(pl, pr, top, pivot_x_m=[-0.03, 0.06])
+    assert np.allclose(tr.apply(np.stack([pl, pr, top])), np.stack([pl, pr, top]), atol=1e-12)
+    assert np.allclose(table_transform_from_points(pl, pr, top).apply(pl), [-0.045, 0, 0])
+    with pytest.raises(ValueError, match="apart"):
+        table_transform_from_points(pl, pr, top, pivot_x_m=[-0.05, 0.05])
+
+
 def test_transform_errors():
     with pytest.raises(ValueError, match="coincide"):
         table_transform_from_points([0, 0, 0], [0, 0, 0], [0, 1, 0])
@@ -90,8 +99,11 @@ def read_ndi_export(path):
 def test_real_ndi_export_frames_and_filtering():
     from juggle_analysis.recording import (AnalysisConfig, FilterConfig, NoPuckError, SessionContext,
                                            analyze_prepared, prepare_recording)
-    md = read_ndi_export(NDI)
-    assert md.xyz.shape == (500, 12, 3)
+    from juggle_analysis.io import read_markers
+    md = read_markers(NDI)
+    ind = read_ndi_export(NDI)      # an independent pandas parse agrees with the io reader
+    assert md.labels == ind.labels and np.allclose(md.xyz, ind.xyz, equal_nan=True)
+    assert md.xyz.shape == (500, 12, 3) and md.rate_hz == 50.0
     assert np.allclose(md["Beam2"][6], [0.349382965088, -0.561469482422, -2.551994140625])
     tr = table_transform_from_points(md["Beam1"], md["Beam2"], md["Column1"])
     ctx = SessionContext(transform=tr, apparatus=Apparatus(optotrak_rate_hz=50.0))

@@ -51,11 +51,7 @@ def test_short_gaps_bridged_and_restored_long_gaps_not_crossed():
     ref = np.sin(2 * np.pi * 1.0 * t)
     assert np.nanmax(np.abs(y[250:350] - ref[250:350])) < 1e-3      # bridged gap: no artefact
     # each side of the long gap is filtered on its own: nothing leaks across it
-    before = x[:600].copy()
-    before[300:305] = np.interp(np.arange(300, 305), [299, 305], before[[299, 305]])
-    yb = lowpass_zero_phase(before, FS, 10.0)
-    yb[300:305] = np.nan
-    assert np.allclose(y[:600], yb, equal_nan=True, atol=1e-12)
+    assert np.allclose(y[:600], lowpass_zero_phase(x[:600], FS, 10.0), equal_nan=True, atol=1e-12)
     assert np.allclose(y[700:], lowpass_zero_phase(x[700:], FS, 10.0), atol=1e-12)
     # multi-column input: NaN columns and full columns together
     X = np.stack([x, ref], 1)
@@ -90,3 +86,13 @@ def test_central_differences_against_analytic_derivatives():
     # vector-valued along axis 0
     X = np.stack([x, p], 1)
     assert np.allclose(central_difference(X, dt)[:, 0], v)
+
+
+def test_fast_filtfilt_equals_scipy():
+    from juggle_analysis.signals import sosfiltfilt_fast
+    rng = np.random.default_rng(3)
+    sos = butter_sos(4, 10.0, FS)
+    for n, pad in ((500, 27), (20, 19), (9, 8)):
+        x = rng.standard_normal((n, 3))
+        assert np.allclose(sosfiltfilt_fast(sos, x, pad), signal.sosfiltfilt(sos, x, axis=0, padlen=pad),
+                           atol=1e-12)
