@@ -50,6 +50,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "head_cutoff_hz": Key(float, "low-pass cut-off for the helmet markers (Hz), §8.2.2", min=0, min_exclusive=True),
         "eye_cutoff_hz": Key(float, "low-pass cut-off for the pupil signals (Hz), §8.2.2", min=0, min_exclusive=True),
         "arm_cutoff_hz": Key(float, "low-pass cut-off for the arm-tip markers (Hz), §8.2.2", min=0, min_exclusive=True),
+        "arm_impact_cutoff_hz": Key(float, "cut-off (Hz) of the arm signals used for the arm speed at impact (not in the thesis; 10 reproduces it)", min=0, min_exclusive=True),
+        "arm_activity_cutoff_hz": Key(float, "cut-off (Hz) of the arm signals used for the activity period and rest flags (not in the thesis; 10 reproduces it)", min=0, min_exclusive=True),
         "puck_cutoff_hz": Key(float, "low-pass cut-off for the puck (Hz); 0 = not filtered (§8.2.2: the puck is not filtered)", min=0),
         "other_cutoff_hz": Key(float, "cut-off for markers with no role (target, unknown labels); 0 = not filtered", min=0),
         "order": Key(int, "Butterworth order per pass (forward–backward doubles it), second-order sections", min=1, max=8),
@@ -60,7 +62,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "min_dv_m_s": Key(float, "smallest puck velocity jump taken as an event (m/s)", min=0, min_exclusive=True),
         "z_threshold": Key(float, "velocity jump / its standard error needed for an event", min=0, min_exclusive=True),
         "min_fit_samples": Key(int, "fewer samples than this in a flight: coarse timing", min=2),
-        "lost_gap_samples": Key(int, "a puck gap longer than this (samples) breaks the flight (puck lost)", min=1),
+        "lost_gap_s": Key(float, "a puck gap longer than this (s) breaks the flight (puck lost)", min=0, min_exclusive=True),
+        "gap_min_samples": Key(int, "shorter tracking gaps (samples) are left to the kink detector", min=1),
         "contact_tol_m": Key(float, "|puck-to-arm distance − puck radius| for arm attribution (m)", min=0, min_exclusive=True),
         "accel_tol_frac": Key(float, "bad_acceleration when |fitted a − (0, −g_eff)| > this × g_eff …", min=0, min_exclusive=True),
         "accel_z": Key(float, "… and > this many standard errors", min=0),
@@ -72,6 +75,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "metrics": {
         "rest_velocity_dps": Key(float, "the arm is active when |v| > this (°/s) … (§8.2.2, SPEC §4.7)", min=0),
         "rest_acceleration_dps2": Key(float, "… or when |a| > this (°/s²)", min=0),
+        "activity_min_burst_s": Key(float, "active bursts shorter than this (s) are noise; 0 = sample by sample (not in the thesis)", min=0),
     },
     "selection": {
         "min_run": Key(int, "runs of successive normal impacts shorter than this are dropped (4, §8.2.2)", min=1),
@@ -79,6 +83,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "drop_last": Key(int, "impacts dropped at the end of each run (1, §8.2.2)", min=0),
         "eyes_closed_min_frac": Key(float, "without vision, keep flights with the eyes closed for more than this fraction (0.8, §8.2.2)", min=0, max=1),
         "flight_time_tol_frac": Key(float, "abnormal flight when |Δt − Δt*| > this × Δt* (not in the thesis)", min=0, min_exclusive=True),
+        "weak_stroke_frac": Key(float, "abnormal impact when the arm speed is below this × the block's median (not in the thesis)", min=0),
         "require_eye_data_without_vision": Key(bool, "without vision, a recording without eye data cannot show closed eyes: its cycles are excluded"),
     },
     # [gaze]: the session's calibration (juggle_analysis.gaze.fit_calibration keywords) and its use

@@ -154,5 +154,6 @@ def test_run_never_writes_study_and_refuses_out_inside(tmp_path):
     # a second run recomputes nothing and says so
     r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress", "--skip", "stats", "--skip", "report"])
     assert "0 computed" in r.output and "up to date" in r.output
-    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--dry-run"])
+    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--dry-run", "--skip", "stats",
+                                  "--skip", "report"])
     assert r.exit_code == 0 and "0 of" in r.output
