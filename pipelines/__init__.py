@@ -1,1 +1,21 @@
-"""pipelines package."""
+"""The pipeline: stages, cache, executors, configuration and the ``juggle`` command line.
+
+Modules
+-------
+``runner``   generic task runner: content-hash cache under ``DERIV/cache``, atomic writes
+             (temp file + ``os.replace``), serial / local process pool / Dask executors with
+             identical outputs, failure capture, resume, ``--dry-run`` reasons.
+``stages``   the Chapter 8 task graph (session, calibration, validation, recording, database,
+             examples, stats, report) wired to ``juggle_analysis`` and ``reports``.
+``config``   the TOML configuration (``chapter8.toml`` is the default), validated key by key.
+``validate`` ``juggle validate``: derivatives against ``STUDY/truth`` with the issue-4/5 tolerances.
+``demo``     ``juggle demo``: synth → run → report → validate.
+``cli``      the ``juggle`` click group (entry point ``pipelines.cli:main``).
+
+Python use::
+
+    from pipelines.config import load_config
+    from pipelines.stages import build_pipeline, run_pipeline
+    pipe = build_pipeline("STUDY", "DERIV", load_config())       # or load_config("my.toml")
+    summary = run_pipeline(pipe, jobs=4)                          # or scheduler="tcp://host:8786"
+"""

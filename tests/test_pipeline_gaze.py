@@ -77,7 +77,7 @@ def gaze_study(tmp_path_factory):
                                   "--seed", "4"])
     assert r.exit_code == 0, r.output
     if list(root.rglob("*task-calib*")):
-        pytest.skip("the generator now writes calibration recordings itself")  # then test_pipeline_e2e covers it
+        return root  # the generator writes calibration recordings itself (planted A in truth/subjects.json)
     return add_calibration_recordings(root)
 
 
@@ -93,15 +93,18 @@ def gaze_deriv(gaze_study, tmp_path_factory):
 def test_calibration_and_validation_stages(gaze_study, gaze_deriv, tmp_path):
     deriv = gaze_deriv
     rec = pd.read_csv(deriv / "recordings.csv", dtype={"subject": str, "session": str})
+    sidecars = [json.loads(p.read_text()) for p in sorted(gaze_study.rglob("*task-calib*.json"))]
+    n_cal = sum(1 for sc in sidecars if sc["purpose"] == "calibration")
+    valid = sorted((sc["position"], sc["pattern"]) for sc in sidecars if sc["purpose"] == "validation")
+    assert n_cal == 3 and valid
     calib_rows = rec[rec["task"] == "calib"]
-    assert len(calib_rows) == 3 + 3 + 1  # 3 calibrations, 3 validations, the "end" check
+    assert len(calib_rows) == n_cal + len(valid) + 1  # + the "end" check of the last calibration
     assert (calib_rows["status"] == "ok").all(), calib_rows[["stem", "error"]].to_string()
     cal = pd.read_csv(deriv / "calibration.csv", dtype={"subject": str, "session": str})
     assert sorted(cal["run"].unique()) == [1, 2, 3] and set(cal["eye"]) == {"left", "right"}
     val = pd.read_csv(deriv / "gaze_validation.csv")
     assert sorted(zip(val["position"], val["pattern"], val["check"])) == sorted(
-        [("A", 1, "validation"), ("A", 2, "validation"), ("A", 3, "validation"), ("B", 1, "validation"),
-         ("A", 1, "end")])
+        [("A", 1, "validation"), ("A", 1, "end")] + [(a, p, "validation") for a, p in valid])
     c4 = pd.read_parquet(deriv / "examples" / "fig_c_4.parquet")
     assert list(c4.columns) == ["eye", "x_px", "y_px", "target_h", "target_v", "fitted_h", "fitted_v", "used"]
     c5 = pd.read_parquet(deriv / "examples" / "fig_c_5.parquet")
