@@ -181,17 +181,20 @@ def _gaze_kwargs(values: dict) -> dict:
     return {k: values[f"gaze.{k}"] for k in keys if f"gaze.{k}" in values}
 
 
-def _pupils_on_markers(prep):
-    """Pupil pixels and validity onto the Optotrak samples (as juggle_analysis.recording does for gaze)."""
+def _pupils_on_markers(prep, acfg):
+    """Filtered pupil pixels and validity on the Optotrak samples — exactly as
+    ``juggle_analysis.recording.recording_gaze`` feeds ``compute_gaze``."""
+    ra = _analysis()
     e = prep.eye
+    left_xy, right_xy = ra.filtered_pupils(prep, acfg)
 
     def on_t(x):
         return np.interp(prep.t, e["t"], x, left=np.nan, right=np.nan)
 
-    pl = np.stack([on_t(e["left_xy"][:, 0]), on_t(e["left_xy"][:, 1])], -1)
-    pr = np.stack([on_t(e["right_xy"][:, 0]), on_t(e["right_xy"][:, 1])], -1)
-    vl = np.interp(prep.t, e["t"], e["valid_left"].astype(float), left=0, right=0) > 0.5
-    vr = np.interp(prep.t, e["t"], e["valid_right"].astype(float), left=0, right=0) > 0.5
+    pl = np.stack([on_t(left_xy[:, 0]), on_t(left_xy[:, 1])], -1)
+    pr = np.stack([on_t(right_xy[:, 0]), on_t(right_xy[:, 1])], -1)
+    vl = (np.interp(prep.t, e["t"], e["valid_left"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pl).all(1)
+    vr = (np.interp(prep.t, e["t"], e["valid_right"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pr).all(1)
     return pl, pr, vl, vr
 
 
@@ -221,7 +224,7 @@ def task_calibration(spec: dict, upstream: dict):
     values = spec["config"]
     prep, (ta, tb, tc), target = _prepare_gaze_recording(rec, ctx, values)
     anth, centres = _anthropometry(ctx, rec.subject, values)
-    pl, pr, vl, vr = _pupils_on_markers(prep)
+    pl, pr, vl, vr = _pupils_on_markers(prep, analysis_config(values))
     t_mid = spec["session_time_s"] + 0.5 * prep.t.size / prep.rate_hz
     cal = g.fit_calibration(ta, tb, tc, target, pl, pr, vl, vr, prep.rate_hz, ctx.apparatus.tilt_deg,
                             float(rec.sidecar.get("primary_hold_s", 0.0)), anth, centres, time_s=t_mid,
@@ -237,7 +240,8 @@ def task_calibration(spec: dict, upstream: dict):
              "fig_c_4.parquet": _parquet(pd.concat(c4, ignore_index=True))}
     # its own Table C.2 row: the A/P1 cell for the beginning calibration (evaluated with itself)
     if spec.get("check"):
-        gdf = g.compute_gaze(ta, tb, tc, pl, pr, vl, vr, cal, ctx.apparatus.tilt_deg, anth)
+        gdf = _analysis().recording_gaze(prep, replace(ctx, calibration=cal, anthropometry=anth),
+                                         analysis_config(values))
         row = g.validate_gaze(gdf, target, ctx.apparatus.tilt_deg, prep.rate_hz, subject=rec.subject,
                               session=rec.session, run=rec.run, position=rec.sidecar["position"],
                               pattern=rec.sidecar["pattern"], check=spec["check"])
@@ -278,12 +282,11 @@ def task_validation(spec: dict, upstream: dict):
     cals = _session_calibrations(upstream, spec["calibration_tasks"])
     if not cals:
         raise RuntimeError("no successful calibration in this session: the validation cannot be computed")
-    prep, (ta, tb, tc), target = _prepare_gaze_recording(rec, ctx, values)
+    prep, _, target = _prepare_gaze_recording(rec, ctx, values)
     anth, _ = _anthropometry(ctx, rec.subject, values)
-    pl, pr, vl, vr = _pupils_on_markers(prep)
     t_mid = spec["session_time_s"] + 0.5 * prep.t.size / prep.rate_hz
     cal = g.calibration_for_time(cals, t_mid, method="nearest")
-    gdf = g.compute_gaze(ta, tb, tc, pl, pr, vl, vr, cal, ctx.apparatus.tilt_deg, anth)
+    gdf = _analysis().recording_gaze(prep, replace(ctx, calibration=cal, anthropometry=anth), analysis_config(values))
     row = g.validate_gaze(gdf, target, ctx.apparatus.tilt_deg, prep.rate_hz, subject=rec.subject,
                           session=rec.session, run=rec.run, position=rec.sidecar["position"],
                           pattern=rec.sidecar["pattern"], check=spec["check"])
@@ -382,18 +385,10 @@ def task_examples(spec: dict, upstream: dict):
         ctx, _ = _recording_context({**rspec, "config": values}, upstream)
         acfg = analysis_config(values)
         prep = ra.prepare_recording(rec.load_markers(), rec.load_eye(), rec.sidecar, ctx, acfg)
-        gaze_theta = None
-        if ctx.calibration is not None and prep.eye is not None:
-            g = _gaze()
-            hm = ctx.markers["head"]
-            pl, pr, vl, vr = _pupils_on_markers(prep)
-            gdf = g.compute_gaze(*(prep.markers[h] for h in hm), pl, pr, vl, vr, ctx.calibration,
-                                 ctx.apparatus.tilt_deg, ctx.anthropometry)
-            gaze_theta = gdf["gaze_table_theta_deg"].to_numpy()
         dur = float(values["examples.excerpt_s"])
         t0 = min(float(values["examples.start_s"]), max(0.0, prep.t[-1] - dur)) if prep.t.size else 0.0
-        df = ra.recording_timeseries(rec, ctx, acfg, t0=t0, duration_s=dur, prepared=prep,
-                                     gaze_table_theta_deg=gaze_theta)
+        # the gaze–table angle comes from recording_gaze when the block has a calibration
+        df = ra.recording_timeseries(rec, ctx, acfg, t0=t0, duration_s=dur, prepared=prep)
         files[f"examples/fig_8_2_{name}.parquet"] = _parquet(_with_keys(df, {
             "subject": rec.subject, "session": rec.session, "run": rec.run}))
     c4 = spec.get("fig_c_4")

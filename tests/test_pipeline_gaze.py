@@ -123,9 +123,6 @@ def test_calibration_and_validation_stages(gaze_study, gaze_deriv, tmp_path):
     assert {ln.split("/")[0] for ln in lines} == {"calibration", "validation", "recording", "database", "examples"}
 
 
-@pytest.mark.xfail(reason="analysis↔gaze contract: gaze.flight_gaze_metrics returns one row per flight, "
-                          "cycles.build_cycle_table expects one per event (ValueError 'gaze metrics have n−1 "
-                          "rows for n events'); to be fixed on the analysis/gaze branches", strict=False)
 def test_blocks_get_gaze_columns_from_the_session_calibration(gaze_deriv):
     rec = pd.read_csv(gaze_deriv / "recordings.csv", dtype={"subject": str, "session": str})
     juggle = rec[rec["task"] == "juggle"]
