@@ -200,7 +200,9 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
                    err=True)
         sys.exit(130)
     wall = time.perf_counter() - t0
-    click.echo(pipe.format_summary(summary, wall, logfile))
+    text = pipe.format_summary(summary, wall, logfile)
+    log.info("summary\n%s", text)
+    click.echo(text)
     if summary["failed"] or summary.get("problems"):
         sys.exit(1)
 
