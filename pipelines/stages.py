@@ -270,10 +270,9 @@ def _session_calibrations(upstream: dict, ids: list[str]) -> list:
 
 
 def task_validation(spec: dict, upstream: dict):
-    """One validation recording (C.2.3) → its Table C.2 row with the session's calibration nearest in time.
-
-    ``spec["evaluate_with"]`` names the calibration task to use instead (the
-    end-of-session calibration checked with the beginning one: ``check = "end"``).
+    """One validation recording (C.2.3) → its Table C.2 row, with the calibration nearest in time among
+    ``spec["calibration_tasks"]`` (all the session's; only the first one for the ``check = "end"`` row,
+    the end-of-session calibration recording evaluated with the beginning calibration).
     """
     rec = rebuild_recording(spec["recording"])
     g = _gaze()
