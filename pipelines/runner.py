@@ -680,6 +680,28 @@ class Runner:
         Remote tasks (``task.remote``) go to ``executor`` (default serial) in
         dependency waves; the others run here, in dependency order.
         """
+        lock = self._lock()
+        try:
+            return self._run(executor, on_event)
+        finally:
+            lock.close()
+
+    def _lock(self):
+        """An exclusive lock on DERIV/cache (two runs must not write the same derivatives)."""
+        import fcntl
+
+        self.cache.mkdir(parents=True, exist_ok=True)
+        fh = open(self.cache / ".lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            raise RuntimeError(f"another `juggle run` is writing {self.deriv} (lock {self.cache / '.lock'})") from None
+        fh.write(str(os.getpid()))
+        fh.flush()
+        return fh
+
+    def _run(self, executor, on_event):
         self.plan()
         executor = executor or SerialExecutor()
         t0 = time.perf_counter()

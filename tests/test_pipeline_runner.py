@@ -294,3 +294,15 @@ def test_published_files_follow_the_result(tmp_path):
         Runner([Task("pub", "study", toy_publish, spec={"names": names}, publish=True)], deriv,
                progress=False).run()
         assert sorted(p.name for p in (deriv / "out").iterdir()) == [f"{n}.txt" for n in names]
+
+
+def test_two_runs_on_one_deriv_are_refused(tmp_path):
+    import fcntl
+
+    root = make_study(tmp_path / "study", n_sessions=1, n_rec=1)
+    (tmp_path / "deriv" / "cache").mkdir(parents=True)
+    with open(tmp_path / "deriv" / "cache" / ".lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(RuntimeError, match="another `juggle run`"):
+            run(root, tmp_path / "deriv")
+    run(root, tmp_path / "deriv")  # released: fine
