@@ -56,8 +56,13 @@ HASH_INDEX = "file_hashes.json"
 # --------------------------------------------------------------------------- helpers
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same directory + ``os.replace``)."""
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = True) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same directory + ``os.replace``).
+
+    An interrupted process leaves either the old file or the new one, never a
+    partial one. ``durable`` also fsyncs the data before the rename (survives a
+    power cut); the cache entries skip it (a lost entry is only recomputed).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -65,7 +70,8 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -75,8 +81,8 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
+def atomic_write_text(path: str | os.PathLike, text: str, durable: bool = True) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"), durable=durable)
 
 
 def canonical_json(obj: Any) -> str:
@@ -140,6 +146,21 @@ class FileHasher:
         self.memo[p] = sig + [digest]
         self.dirty = True
         return digest
+
+    def digest_only(self, path):
+        """(resolved path, memo entry) without touching the memo (thread-safe part of ``__call__``)."""
+        p = os.fspath(Path(path).resolve())
+        st = os.stat(p)
+        sig = [st.st_size, st.st_mtime_ns, st.st_ino]
+        hit = self.memo.get(p)
+        if hit is not None and hit[:3] == sig:
+            return p, hit
+        return p, sig + [sha256_file(p)]
+
+    def record(self, p, entry):
+        if self.memo.get(p) != entry:
+            self.memo[p] = entry
+            self.dirty = True
 
     def save(self):
         if self.index_path is not None and self.dirty:
@@ -533,6 +554,7 @@ class Runner:
     def plan(self) -> list[TaskState]:
         """Compute every task's key and decide cached vs to-compute (with the reason)."""
         will_run: set[str] = set()
+        self._prehash()
         for tid in self.order:
             st = self.states[tid]
             t = st.task
@@ -577,6 +599,23 @@ class Runner:
                 will_run.add(tid)
         self.hasher.save()
         return [self.states[t] for t in self.order]
+
+    def _prehash(self, threads: int = 4):
+        """Hash every input file once, in a few threads (hashlib releases the GIL on large buffers)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        paths = sorted({str(Path(p)) for st in self.states.values() for p in st.task.inputs})
+
+        def one(p):
+            try:
+                return p, self.hasher.digest_only(p)
+            except FileNotFoundError:
+                return p, None
+
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            for p, res in pool.map(one, paths):
+                if res is not None:
+                    self.hasher.record(*res)
 
     def _entry_complete(self, task: Task, manifest: dict) -> bool:
         d = self._entry_dir(task)
@@ -623,7 +662,7 @@ class Runner:
         if outcome["status"] == "ok":
             for rel, data in sorted(outcome["result"].items()):
                 _check_rel(rel)
-                atomic_write_bytes(d / "files" / rel, data)
+                atomic_write_bytes(d / "files" / rel, data, durable=False)
                 files[rel] = sha256_bytes(data)
         manifest = {
             "key": st.key, "status": outcome["status"], "task": t.id,
@@ -631,7 +670,8 @@ class Runner:
             "elapsed_s": round(float(outcome.get("elapsed_s", 0.0)), 4), "files": files,
             **{k: st.components[k] for k in ("code", "config", "inputs", "deps", "spec")},
         }
-        atomic_write_text(d / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True, default=_json_default))
+        atomic_write_text(d / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True, default=_json_default),
+                          durable=False)
         st.status = outcome["status"]
         st.error = outcome.get("error", "")
         st.summary = outcome.get("summary", {})

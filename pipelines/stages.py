@@ -128,6 +128,22 @@ def _read_parquet(b: bytes) -> pd.DataFrame:
     return pd.read_parquet(io.BytesIO(b))
 
 
+def _concat_parquet(parts: list[bytes]) -> bytes:
+    """Concatenate per-recording parquet tables (pyarrow, schemas unified) → one parquet file's bytes."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = [pq.read_table(io.BytesIO(b)) for b in parts]
+    tables = [t.replace_schema_metadata(None) for t in tables]
+    try:
+        table = pa.concat_tables(tables, promote_options="permissive")
+    except (pa.ArrowInvalid, pa.ArrowTypeError):  # incompatible column types: let pandas unify them
+        return _parquet(pd.concat([t.to_pandas() for t in tables], ignore_index=True))
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    return buf.getvalue()
+
+
 def _csv(df: pd.DataFrame) -> bytes:
     return df.to_csv(index=False, lineterminator="\n").encode()
 
@@ -343,12 +359,12 @@ def task_database(spec: dict, upstream: dict):
             r = u["result"]
             if stage == "recording":
                 row.update({k: u["summary"].get(k, 0) for k in ("n_impacts", "n_cycles", "n_selected")})
-                cyc.append(_read_parquet(r["cycles.parquet"]))
-                imp.append(_read_parquet(r["impacts.parquet"]))
+                cyc.append(r["cycles.parquet"])
+                imp.append(r["impacts.parquet"])
             if "calibration_rows.parquet" in r:
-                cal.append(_read_parquet(r["calibration_rows.parquet"]))
+                cal.append(r["calibration_rows.parquet"])
             if "validation_row.parquet" in r:
-                val.append(_read_parquet(r["validation_row.parquet"]))
+                val.append(r["validation_row.parquet"])
             if stage == "session":
                 continue  # a session that worked is not a recording row (its table recording is listed below)
         rows.append(row)
@@ -365,12 +381,12 @@ def task_database(spec: dict, upstream: dict):
     rec = rec.sort_values(["subject", "session", "task", "stem"], kind="stable").reset_index(drop=True)
     files = {"recordings.csv": _csv(rec)}
     if cyc:
-        files["cycles.parquet"] = _parquet(pd.concat(cyc, ignore_index=True))
-        files["impacts.parquet"] = _parquet(pd.concat(imp, ignore_index=True))
+        files["cycles.parquet"] = _concat_parquet(cyc)
+        files["impacts.parquet"] = _concat_parquet(imp)
     if cal:
-        files["calibration.csv"] = _csv(pd.concat(cal, ignore_index=True))
+        files["calibration.csv"] = _csv(_read_parquet(_concat_parquet(cal)))
     if val:
-        files["gaze_validation.csv"] = _csv(pd.concat(val, ignore_index=True))
+        files["gaze_validation.csv"] = _csv(_read_parquet(_concat_parquet(val)))
     return files, {"n_ok": int((rec["status"] == "ok").sum()), "n_failed": int((rec["status"] != "ok").sum())}
 
 

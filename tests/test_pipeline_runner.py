@@ -243,12 +243,12 @@ def test_interrupted_run_resumes(tmp_path, monkeypatch):
 
     real = R.atomic_write_bytes
 
-    def flaky(path, data):
+    def flaky(path, data, durable=True):
         n["k"] += 1
         if n["k"] == 7:  # die in the middle of writing the 7th file
             Path(str(path) + ".partial").write_bytes(data[: len(data) // 2])
             raise Interrupt()
-        real(path, data)
+        real(path, data, durable)
 
     monkeypatch.setattr(R, "atomic_write_bytes", flaky)
     with pytest.raises(Interrupt):
