@@ -40,9 +40,9 @@ Method
    ``bad_fit`` (its residuals are far above the noise: e.g. an impact hidden in
    a gap), ``short_flight``, ``unattributed`` (arm angles missing).
 
-Signs (SPEC §2, §4.7): ``arm_speed_dps`` is the angular speed of the impacting
+Signs (SPEC §2, §4.7): ``arm_velocity_dps`` is the angular speed of the impacting
 arm towards the puck (left arm: −μ̇, right arm: +μ̇), positive when pushing;
-``arm_speed_rate_dps2`` is its time derivative (negative = decelerating).
+``arm_acceleration_dps2`` is its time derivative (negative = decelerating).
 The coefficient of restitution is estimated from the normal relative
 velocities before and after the impact (Newton's law, eq. 5.2), using the
 arm's velocity at the contact point.
@@ -528,8 +528,8 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
         "y_m": pos[:, 1],
         "arm_angle_deg": np.rad2deg(mu),
         "arm_angular_velocity_dps": np.rad2deg(dmu),
-        "arm_speed_dps": np.rad2deg(speed),
-        "arm_speed_rate_dps2": np.rad2deg(speed_rate),
+        "arm_velocity_dps": np.rad2deg(speed),
+        "arm_acceleration_dps2": np.rad2deg(speed_rate),
         "restitution": rest,
         "contact_gap_m": np.where(is_left, gaps["left"], gaps["right"]),
         "dv_m_s": np.linalg.norm(v_a - v_b, axis=1),

@@ -70,7 +70,7 @@ def test_attribution_and_geometry(pooled):
         assert np.percentile(np.abs(m["r_m"] - tr["r_m"]), 95) <= 0.005
         ft_err = np.abs(np.diff(m["time_s"].to_numpy()) - np.diff(tr["time_s"].to_numpy()))
         assert np.percentile(ft_err, 95) <= 0.002
-        rel = np.abs(m["arm_speed_dps"] / tr["arm_velocity_dps"] - 1)
+        rel = np.abs(m["arm_velocity_dps"] / tr["arm_velocity_dps"] - 1)
         assert np.percentile(rel, 95) <= 0.03
         assert np.percentile(np.abs(m["restitution"] - tr["restitution"]), 95) <= 0.05
         assert (m["abnormal"] == "").all()
@@ -80,7 +80,7 @@ def test_sustained_acceleration(pooled):
     for r in pooled:
         if r["mode"] != "sustained":
             continue
-        est = r["m"]["arm_speed_rate_dps2"].to_numpy()
+        est = r["m"]["arm_acceleration_dps2"].to_numpy()
         true = r["tr"]["arm_acceleration_dps2"].to_numpy()
         assert np.mean(np.sign(est) == np.sign(true)) >= 0.95
         assert abs(est.mean() / true.mean() - 1) <= 0.15
