@@ -10,8 +10,9 @@ Method
    velocity of q is estimated by least squares over the ``window`` samples on
    each side (missing samples get zero weight); the jump |Δv| divided by its
    standard error (noise σ estimated robustly from second differences) is the
-   kink statistic. Local maxima with |Δv| ≥ ``min_dv_m_s`` and statistic ≥
-   ``z_threshold`` are candidate impacts.
+   kink statistic. Local maxima with |Δv| ≥ ``min_dv_m_s`` and a statistic and a
+   prominence ≥ ``z_threshold`` are candidate impacts (the prominence rejects the
+   plateau that a flight with another acceleration, e.g. a held puck, produces).
 2. *Flights.* Candidates and long tracking gaps (> ``lost_gap_s``) cut
    the samples into flights. Each flight gets (a) a fit with the known
    gravity (position, velocity; used for the impact times and the energy) and
@@ -339,7 +340,10 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
         stat[gi[good]] = z[good]
         dv[gi[good]] = mag[good]
     score = np.where(dv >= cfg.min_dv_m_s, stat, 0.0)
-    peaks, _ = find_peaks(np.concatenate([[0.0], score, [0.0]]), height=cfg.z_threshold, distance=n)
+    # prominence (within ±4 windows), not only height: a flight with the wrong acceleration (a held
+    # puck, an abnormal flight) gives a plateau of the statistic, a kink gives a peak
+    peaks, _ = find_peaks(np.concatenate([[0.0], score, [0.0]]), height=cfg.z_threshold, distance=n,
+                          prominence=cfg.z_threshold, wlen=8 * n + 1)
     cuts = peaks - 1
     del M
 
@@ -370,7 +374,7 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     # (a gap with no impact in it; a flight flown with the wrong acceleration, which looks curved
     # after the gravity correction)
     fits = None
-    for _ in range(4):
+    for _ in range(12):
         fid = _cuts_to_fid(N, ok, cuts, lost)
         nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
         fb = _flight_at_or_before(fid, cuts)

@@ -226,3 +226,14 @@ def test_merged_fit_by_shifted_moments_equals_direct_fit():
         res += np.sum((np.polyval(coef, t - t.mean()) - xy[:, c]) ** 2)
     assert n[0] == t.size
     assert rms[0] == pytest.approx(np.sqrt(res / (2 * t.size - 6)), rel=1e-6)
+
+
+def test_held_puck_gives_no_events():
+    """A puck held still on the slope (acceleration 0, not -g_eff) is one abnormal segment, not
+    a train of kinks."""
+    app = Apparatus()
+    t = np.arange(0, 3, 1 / FS)
+    xy = np.array([0.0, 0.3]) + 1e-4 * np.random.default_rng(2).standard_normal((t.size, 2))
+    res = detect_impacts(t, xy, static_kin(t, 0.6, -0.6), app)
+    assert len(res.events) == 0
+    assert res.flights["acc_dev_m_s2"].iloc[0] == pytest.approx(app.g_eff, rel=0.05)
