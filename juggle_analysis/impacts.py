@@ -47,6 +47,12 @@ arm towards the puck (left arm: −μ̇, right arm: +μ̇), positive when pushin
 The coefficient of restitution is estimated from the normal relative
 velocities before and after the impact (Newton's law, eq. 5.2), using the
 arm's velocity at the contact point.
+
+Event table columns: event_index, time_s, kind ('arm' | 'frame'), arm ('left' | 'right' | ''),
+theta_deg (signed, SPEC §2), r_m, x_m, y_m (puck centre at impact, table frame), arm_angle_deg,
+arm_angular_velocity_dps (signed μ̇), arm_velocity_dps, arm_acceleration_dps2 (towards the puck),
+restitution, contact_gap_m, dv_m_s, vx/vy_in/out_m_s, flight_before_s, flight_before,
+timing ('fit' | 'coarse'), abnormal.
 """
 
 from __future__ import annotations

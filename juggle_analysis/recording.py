@@ -15,6 +15,23 @@ Stages: markers → table frame (SPEC §2) → filtering (head 48 Hz, arms 10 Hz
 puck unfiltered; eye pupils 48 Hz) → arm angles and their derivatives →
 impacts (``juggle_analysis.impacts``) → cycle table (``cycles``) → gaze
 metrics (``juggle_analysis.gaze`` when a calibration is given) → selection.
+
+Choices not fixed by the thesis or SPEC (all configurable, defaults below):
+* Butterworth order 4 per pass (forward–backward: order 8, cut-off at −6 dB);
+  gaps ≤ 50 ms bridged (cubic Hermite), longer gaps split the filtering.
+* Arm speed at impact and the activity criterion use the arm angle low-passed
+  at 15 Hz (``FilterConfig.arm_impact_cutoff_hz``, ``arm_activity_cutoff_hz``),
+  active bursts < 40 ms ignored (``MetricsConfig.activity_min_burst_s``): the
+  10-Hz signals measurably bias both against noise-free truth (see
+  ``FilterConfig``). Everything else on the arms uses 10 Hz.
+* Eye samples are put on the Optotrak clock with the sidecar's ``eye_offset_s``;
+  the eyes-closed fraction counts the eye samples in [t_{k−1}, t_k).
+* The gaze stage runs only when ``SessionContext.calibration`` is set (which
+  calibration serves which block is the caller's choice); otherwise the gaze
+  columns are NaN. Pupils are filtered only when gaze is computed.
+* Impact detection and selection thresholds: ``impacts.ImpactConfig`` and
+  ``selection.SelectionConfig`` (flight time within 40 % of the tempo, arm speed
+  at impact ≥ 50 % of the recording's median).
 """
 
 from __future__ import annotations
