@@ -52,7 +52,7 @@ from .signals import butter_sos, central_difference, lowpass_zero_phase, second_
 __all__ = [
     "FilterConfig", "MetricsConfig", "AnalysisConfig", "SessionContext", "PreparedRecording",
     "NoPuckError", "prepare_recording", "analyze_prepared", "analyze_recording", "recording_timeseries",
-    "recording_gaze", "filtered_pupils",
+    "recording_gaze", "filtered_pupils", "LazyMarkers", "EyeSignals",
     "DEFAULT_MARKERS",
 ]
 
@@ -173,9 +173,10 @@ class PreparedRecording:
     mapping: computed on first access);
     ``puck_xy``: (N, 2) unfiltered puck or None; ``mu``/``dmu``/``ddmu``: arm
     angle (rad) and its central-difference derivatives, per side, or None;
-    ``eye``: None or dict with ``t`` (Optotrak clock), ``left_xy_raw``, ``right_xy_raw``
-    (pixels, on the eye samples), ``valid_left``, ``valid_right``; the pupils are
-    filtered (``filter.eye_cutoff_hz``) by ``filtered_pupils`` when the gaze stage needs them.
+    ``eye``: None or an ``EyeSignals`` mapping with ``t`` (Optotrak clock), ``left_xy_raw``,
+    ``right_xy_raw`` (pixels, on the eye samples), ``valid_left``, ``valid_right``, and
+    ``left_xy``, ``right_xy``: the pupils low-passed at ``filter.eye_cutoff_hz``, computed on
+    first access (only the gaze stage needs them).
     """
 
     t: np.ndarray
@@ -283,22 +284,45 @@ def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionCont
     if eye_data is not None:
         off = float(sidecar.get("eye_offset_s", 0.0) or 0.0)
         te = eye_data.time_s - off
-        eye = {"t": te, "left_xy_raw": np.stack([eye_data.left.x, eye_data.left.y], -1),
-               "right_xy_raw": np.stack([eye_data.right.x, eye_data.right.y], -1),
-               "valid_left": eye_data.left.valid.copy(), "valid_right": eye_data.right.valid.copy()}
+        eye = EyeSignals({"t": te, "left_xy_raw": np.stack([eye_data.left.x, eye_data.left.y], -1),
+                          "right_xy_raw": np.stack([eye_data.right.x, eye_data.right.y], -1),
+                          "valid_left": eye_data.left.valid.copy(), "valid_right": eye_data.right.valid.copy()},
+                         fc, rate)
     return PreparedRecording(t, rate, markers, puck_xy, mu, dmu, ddmu, eye, dict(sidecar), arm_kin)
+
+
+class EyeSignals(Mapping):
+    """Eye-tracker signals of a prepared recording; ``left_xy`` / ``right_xy`` (pupils low-passed
+    at the eye cut-off, zero-phase, NaN-aware) are computed on first access and cached."""
+
+    def __init__(self, base: dict, filter_config: FilterConfig, fallback_rate_hz: float):
+        self._d = dict(base)
+        self._fc = filter_config
+        self._rate = fallback_rate_hz
+
+    def _filter(self):
+        fc, te = self._fc, self._d["t"]
+        erate = 1.0 / np.median(np.diff(te)) if te.size > 1 else self._rate
+        egap = int(round(fc.max_gap_s * erate))
+        both = lowpass_zero_phase(np.concatenate([self._d["left_xy_raw"], self._d["right_xy_raw"]], 1), erate,
+                                  fc.eye_cutoff_hz, fc.order, egap)
+        self._d["left_xy"], self._d["right_xy"] = both[:, :2], both[:, 2:]
+
+    def __getitem__(self, key):
+        if key in ("left_xy", "right_xy") and key not in self._d:
+            self._filter()
+        return self._d[key]
+
+    def __iter__(self):
+        return iter(list(self._d) + [k for k in ("left_xy", "right_xy") if k not in self._d])
+
+    def __len__(self):
+        return len(list(iter(self)))
 
 
 def filtered_pupils(prep: PreparedRecording, config: AnalysisConfig | None = None):
     """Zero-phase low-passed pupil centres (eye cut-off, default 48 Hz), left and right (n, 2) each."""
-    fc = (config or AnalysisConfig()).filter
-    e = prep.eye
-    te = e["t"]
-    erate = 1.0 / np.median(np.diff(te)) if te.size > 1 else prep.rate_hz
-    egap = int(round(fc.max_gap_s * erate))
-    both = lowpass_zero_phase(np.concatenate([e["left_xy_raw"], e["right_xy_raw"]], 1), erate,
-                              fc.eye_cutoff_hz, fc.order, egap)
-    return both[:, :2], both[:, 2:]
+    return prep.eye["left_xy"], prep.eye["right_xy"]
 
 
 def recording_gaze(prep: PreparedRecording, context: SessionContext, config: AnalysisConfig | None = None):

@@ -143,3 +143,21 @@ def test_gaze_stage_is_wired_when_a_calibration_is_given():
     ctx.calibration = None
     _, cyc2 = analyze_recording(rec, ctx)
     assert cyc2["gaze_error_lt5_frac"].isna().all() and (cyc2["eyes_closed_frac"].iloc[1:] == 0).all()
+
+
+def test_prepared_signals_are_lazy_and_filtered_per_role():
+    from juggle_analysis.signals import lowpass_zero_phase
+    app = Apparatus()
+    sim = simulate(app, tempo_s=0.6, n_impacts=8, seed=41)
+    rec, ctx = make_recording(sim, app, 600, seed=41)
+    ed = rec.load_eye()
+    ed.left.x[100:104] = np.nan          # a blink
+    ed.left.valid[100:104] = False
+    prep = prepare_recording(rec.load_markers(), ed, rec.sidecar, ctx)
+    raw = ctx.transform.apply(rec.load_markers()["head_a"])
+    assert np.allclose(prep.markers["head_a"], lowpass_zero_phase(raw, 200.0, 48.0), equal_nan=True)
+    assert np.allclose(prep.markers["puck"], ctx.transform.apply(rec.load_markers()["puck"]))   # unfiltered
+    lx = prep.eye["left_xy"]
+    assert np.isnan(lx[100:104, 0]).all() and np.isfinite(lx[:100]).all()
+    assert np.allclose(lx, lowpass_zero_phase(np.stack([ed.left.x, ed.left.y], -1), 200.0, 48.0,
+                                              max_gap_samples=10), equal_nan=True)
