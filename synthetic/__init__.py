@@ -1,1 +1,25 @@
-"""synthetic package."""
+"""Synthetic human-model generator of juggling studies (SPEC §9).
+
+A model of a person doing the task — physics, a controller, sensors — whose
+outputs show the Chapter 8 findings because of its mechanisms:
+
+* :mod:`synthetic.physics` — exact, event-driven Wiper physics (eq. 5.1, 5.2):
+  :class:`~synthetic.physics.Apparatus`, :class:`~synthetic.physics.Wiper`
+  (``next_event``), kernels ``flight``, ``newton_impact``;
+  :mod:`synthetic.bouncing_ball` — the 1-D bouncing ball (eq. 3.4–3.17).
+* :mod:`synthetic.trajectories` — minimum-jerk stroke chains (discrete
+  generator) and blended sinusoids (CPG), §9.3 Fig. 9.2.
+* :mod:`synthetic.controller` — ``steady_state``, the subject's
+  ``Controller`` (energy loop, aiming, timing, metronome, modes, lapses) and
+  ``simulate_recording``.
+* :mod:`synthetic.subject` — ``SubjectParams`` and ``draw_population``.
+* :mod:`synthetic.sensors` — Optotrak lab frame, noise, drop-outs.
+* :mod:`synthetic.headeye` (gaze helper) / :mod:`synthetic.headeye_simple`.
+* :mod:`synthetic.truth` — true impacts and SPEC §4.7 cycles;
+  :mod:`synthetic.summary` — Chapter 8 tables on the truth.
+* :mod:`synthetic.study` — ``write_study(path, config, seed, jobs=None)``;
+  :mod:`synthetic.config` — ``load_config`` (defaults.toml + TOML + flags);
+  :mod:`synthetic.cli` — the click command ``synth`` (``juggle synth``).
+"""
+
+from .study import write_study  # noqa: F401

@@ -113,33 +113,41 @@ def _write_gaze_truth(path, t, gaze):
         pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False, delimiter="\t", quoting_style="none"))
 
 
-def _gaze_metrics(t, tk, gaze_dirs_t, eye_centre_t, puck_xyz):
-    """Per impact k (flight k-1 -> k): fraction of samples with gaze-to-puck
-    angle < 5 deg, and the pursuit gain (gaze / target angular speed) over
-    the middle fifth of the flight."""
+def _gaze_metrics(t, tk, gaze_dirs_t, eye_centre_t, puck_xyz, saccade_dps=50.0):
+    """True gaze columns of SPEC §4.7 per impact k (flight k-1 -> k), from the
+    noise-free line of sight: fraction of the flight's samples with the
+    gaze-to-puck angle < 5 deg (NaN under half valid), and the pursuit gain
+    in the middle fifth: sum(w_g . w_t) / sum(|w_t|^2), w = u x du/dt of the
+    unit gaze and eye -> puck directions (ground-fixed, eye-centred frame),
+    saccade samples (|w_g - w_t| > 50 deg/s, dilated by 20 ms) removed."""
     tgt = puck_xyz - eye_centre_t
     tgt = tgt / np.linalg.norm(tgt, axis=1, keepdims=True)
-    cosang = np.clip(np.sum(tgt * gaze_dirs_t, axis=1), -1, 1)
+    g = gaze_dirs_t / np.linalg.norm(gaze_dirs_t, axis=1, keepdims=True)
+    cosang = np.clip(np.sum(tgt * g, axis=1), -1, 1)
     ang = np.degrees(np.arccos(cosang))
     dt = t[1] - t[0]
-    wg = np.linalg.norm(np.gradient(gaze_dirs_t, dt, axis=0), axis=1)
-    wt = np.linalg.norm(np.gradient(tgt, dt, axis=0), axis=1)
+    wg = np.cross(g, np.gradient(g, dt, axis=0))
+    wt = np.cross(tgt, np.gradient(tgt, dt, axis=0))
+    sacc = np.degrees(np.linalg.norm(wg - wt, axis=1)) > saccade_dps
+    k_d = int(round(0.02 / dt))
+    if k_d > 0:
+        sacc = np.convolve(sacc.astype(float), np.ones(2 * k_d + 1), mode="same") > 0
+    ok = np.isfinite(wg).all(axis=1) & np.isfinite(wt).all(axis=1) & ~sacc
+    dotp = np.where(ok, np.sum(np.nan_to_num(wg) * np.nan_to_num(wt), axis=1), 0.0)
+    tt = np.where(ok, np.sum(np.nan_to_num(wt) ** 2, axis=1), 0.0)
     n = tk.size
-    wt[~np.isfinite(wt)] = np.nan
     err = np.full(n, np.nan)
     gain = np.full(n, np.nan)
     for k in range(1, n):
         a, b = np.searchsorted(t, [tk[k - 1], tk[k]])
         seg = ang[a:b]
-        ok = np.isfinite(seg)
-        if ok.sum() >= 2:
-            err[k] = float(np.mean(seg[ok] < 5.0))
+        fin = np.isfinite(seg)
+        if b > a and fin.sum() >= 0.5 * (b - a):
+            err[k] = float(np.mean(seg[fin] < 5.0))
         L = tk[k] - tk[k - 1]
         a2, b2 = np.searchsorted(t, [tk[k - 1] + 0.4 * L, tk[k - 1] + 0.6 * L])
-        seg_t, seg_g = wt[a2:b2], wg[a2:b2]
-        ok = np.isfinite(seg_t) & np.isfinite(seg_g)
-        if ok.sum() >= 2 and seg_t[ok].mean() > 0:
-            gain[k] = float(seg_g[ok].mean() / seg_t[ok].mean())
+        if b2 > a2 and ok[a2:b2].sum() >= 0.5 * (b2 - a2) and tt[a2:b2].sum() > 0:
+            gain[k] = float(dotp[a2:b2].sum() / tt[a2:b2].sum())
     return err, gain
 
 
