@@ -40,7 +40,7 @@ class SubjectParams:
     energy_noise_novision: float = 0.25
     timing_noise_vision_s: float = 0.010
     timing_noise_novision_s: float = 0.022
-    motor_noise: float = 0.10           # SD of the relative arm-speed execution error (with vision)
+    motor_noise: float = 0.13           # SD of the relative arm-speed execution error (with vision)
     motor_noise_novision: float = 0.14  # the same without vision (no visual guidance of the stroke)
     aim_noise_deg: float = 0.6
     aim_gain: float = 0.5
