@@ -228,8 +228,13 @@ class Controller:
         for sgn in (1, -1):
             vv = v * math.sqrt((K + sgn * d * ss.energy) / K)
             plan = self._aim(p, vv, "right", self.T)
+            if plan is None:
+                raise ValueError(f"no deadbeat plan on the steady orbit of tempo {self.T} s (geometry?)")
             out.append(plan[1])
-        return (out[0] - out[1]) / ss.mu_dot / (2 * d)
+        S = (out[0] - out[1]) / ss.mu_dot / (2 * d)
+        if not S < 0:
+            raise ValueError(f"deadbeat arm speed does not decrease with the puck energy (S = {S})")
+        return S
 
     # ------------------------------------------------------------ helpers
     def _contact_fixed(self, p, v, mu, side):

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from juggle_analysis.io import read_eye, read_events, read_markers, read_sidecar, scan_study
+from juggle_analysis.io import read_eye, read_events, read_sidecar, scan_study
 from synthetic.cli import synth
 from synthetic.study import write_study
 from synthetic.summary import load_truth_cycles, table_8_1, energy_loop
