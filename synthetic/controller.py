@@ -9,15 +9,25 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
   aperture theta*, arm angle mu*, impact speed |v*|. The arm's local normal
   speed at impact is (1 - e)/(1 + e) |v*| (eq. 6.9), giving the angular
   speed mu_dot* at the contact distance.
-* **Each impact k**, the subject plans the next impact on the other arm from
-  its estimate of the puck during flight k (noise larger with the eyes
-  closed): the predicted contact time (timing noise), the arm angle at impact
-  (aiming: the normal that would send the puck to the steady impact point of
-  the opposite arm in dt_des, partial gain ``aim_gain``), and the arm speed
-  from the **energy loop** mu_dot = mu_dot* (1 + G (E_hat - E_ref)/E_ref)
-  (1 + motor noise), G < 0 (``gain_vision``/``gain_novision``). The
-  metronome loop shifts E_ref by the phase error of the predicted impact to
-  the nearest beep (dt ~ sqrt(E), eq. 6.12).
+* **Each impact k**, the subject plans the next impact on the other arm
+  (predictive control from the puck tracked during flight k):
+  - *where*: the deadbeat plan (:meth:`Controller._aim`) gives the arm angle
+    whose normal turns the incoming velocity into the one that reaches the
+    opposite steady impact point in dt_des; the subject applies a fraction
+    ``aim_gain`` of the correction, plus aiming noise;
+  - *when*: the predicted contact time of the tracked puck with the arm at
+    that angle, plus timing noise (larger with the eyes closed);
+  - *how fast* (**energy loop**): the deadbeat arm speed, with the energy
+    replaced by the subject's estimate E_hat = E (1 + eps) (eps larger when
+    the eyes were closed during the flight), applied with the fraction
+    kappa = G / S around the learned steady speed (eq. 7.9); G < 0 is the
+    subject's relative gain (``gain_vision`` / ``gain_novision``) and S the
+    relative sensitivity of the deadbeat speed to the energy at this tempo
+    (the subject's internal model), so that the energy-to-arm-speed gain is
+    the subject's, not the tempo's; then motor noise (larger without vision);
+  - the *metronome loop* sets dt_des from the phase error of the following
+    impact to the nearest beep; the steady speed itself is slowly re-learned
+    (``tempo_adapt_gain``: low-pass of the deadbeat speed).
 * **Intermittent mode** (discrete generator): one minimum-jerk stroke whose
   bell-shaped velocity peaks at the predicted impact with the planned speed,
   then a pause and a return to the ready position, then rest.
@@ -205,6 +215,7 @@ class Controller:
         self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
         self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
         self.S_db = self._deadbeat_sensitivity()
+        self.base_scale = 1.0
 
     def _deadbeat_sensitivity(self, d=0.02):
         """Relative sensitivity (dV/V*)/(dE/E*) of the deadbeat arm speed to
@@ -217,8 +228,13 @@ class Controller:
         for sgn in (1, -1):
             vv = v * math.sqrt((K + sgn * d * ss.energy) / K)
             plan = self._aim(p, vv, "right", self.T)
+            if plan is None:
+                raise ValueError(f"no deadbeat plan on the steady orbit of tempo {self.T} s (geometry?)")
             out.append(plan[1])
-        return (out[0] - out[1]) / ss.mu_dot / (2 * d)
+        S = (out[0] - out[1]) / ss.mu_dot / (2 * d)
+        if not S < 0:
+            raise ValueError(f"deadbeat arm speed does not decrease with the puck energy (S = {S})")
+        return S
 
     # ------------------------------------------------------------ helpers
     def _contact_fixed(self, p, v, mu, side):
@@ -334,13 +350,24 @@ class Controller:
         t_u = t_now + tau + t_sd * rng.standard_normal()
         # how fast: energy loop. The deadbeat speed computed for the
         # *estimated* energy (dV/dE linearised from eq. 5.2) is applied with
-        # the fraction kappa (the subject's loop gain, lower without vision),
-        # around the steady speed (eq. 7.9)
-        kappa = subj.gain_vision if self.vision else subj.gain_novision
+        # the fraction kappa = G / S around the learned steady speed (eq. 7.9),
+        # G < 0 the subject's relative gain (lower without vision) and S < 0
+        # the relative deadbeat sensitivity of the tempo (the subject's
+        # internal model), so that the gain is the subject's, not the tempo's
+        G = subj.gain_vision if self.vision else subj.gain_novision
+        kappa = min(max(G / self.S_db, 0.0), 1.0)
+        # learning the steady state: the speed the subject uses as its steady
+        # value tracks, slowly, the speed the tracked puck actually required
+        # (low-pass of the deadbeat speed; removes the bias of the planning
+        # model without changing the fast loop)
+        if plan is not None:
+            self.base_scale += subj.tempo_adapt_gain * (V_d / ss.mu_dot - self.base_scale)
+            self.base_scale = min(max(self.base_scale, 0.7), 1.4)
+        base = ss.mu_dot * self.base_scale
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
         V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
-        V = ss.mu_dot + kappa * (V_d - ss.mu_dot)
-        V *= 1 + subj.motor_noise * rng.standard_normal()
+        V = base + kappa * (V_d - base)
+        V *= 1 + (subj.motor_noise if self.vision else subj.motor_noise_novision) * rng.standard_normal()
         lapse = ""
         rate = subj.lapse_rate_vision if self.vision else subj.lapse_rate_novision
         if rng.uniform() < rate:
@@ -400,7 +427,7 @@ class Controller:
         w, phi = self.omega, self.phi
         a = V / (w * math.cos(phi))
         t_from = t_now + 0.02
-        width = max(0.7 * (t_u - t_from), 0.02)
+        width = max(0.85 * (t_u - t_from), 0.02)
         c = mu_imp - PUSH[side] * a * math.sin(phi)
         self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi)
         c_o = self.ss.arm_angle(other) - PUSH[other] * a * math.sin(phi)
@@ -434,7 +461,7 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
         eyes_open = _intervals(rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s,
                                1.5 * subj.peek_duration_s)
     ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng)
-    sim = Wiper(app)
+    sim = Wiper(app, scan_dt=3e-3, scan_chunk_s=1.3 * T)
     e_mean = app.restitution
 
     def e_draw():
@@ -453,7 +480,7 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
             c, s_ = math.cos(ang), math.sin(ang)
             v = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]]) * (1 + rng.normal(0, 0.08))
             events.append({"t": t, "kind": "launch", "side": "left"})
-            ctl.plan(t, p, v, "right", "left")
+            ctl.plan(t, p, v, "right", None)
             pending_launch = False
             last_side = "left"
         t_max = min(t + 3.0 * T + 0.5, duration_s)
