@@ -79,16 +79,18 @@ def read_eye(path: str | os.PathLike, rate_hz: float | None = None) -> EyeData:
 
 
 def write_eye(path: str | os.PathLike, data: EyeData) -> None:
-    """Write ``*_eye.tsv`` (pixels with 4 decimals; x, y empty where invalid)."""
-    cols = {"frame": data.frame, "time_s": data.time_s}
+    """Write ``*_eye.tsv`` (pixels rounded to 4 decimals, times to 1 µs; x, y empty where invalid).
+
+    Values are rounded in numpy and printed by pandas' shortest round-trip
+    formatting, which is twice as fast as a per-value ``float_format``.
+    """
+    cols = {"frame": data.frame, "time_s": np.round(data.time_s, 6)}
     for side in ("left", "right"):
         s = data.eye(side)
-        cols[f"{side}_x"] = np.where(s.valid, s.x, np.nan)
-        cols[f"{side}_y"] = np.where(s.valid, s.y, np.nan)
+        cols[f"{side}_x"] = np.where(s.valid, np.round(s.x, 4), np.nan)
+        cols[f"{side}_y"] = np.where(s.valid, np.round(s.y, 4), np.nan)
         cols[f"{side}_valid"] = s.valid.astype(np.int64)
-    df = pd.DataFrame(cols)
-    df["time_s"] = df["time_s"].map("{:.6f}".format)
-    df.to_csv(path, sep="\t", index=False, float_format="%.4f", na_rep="", lineterminator="\n")
+    pd.DataFrame(cols).to_csv(path, sep="\t", index=False, na_rep="", lineterminator="\n")
 
 
 def read_events(path: str | os.PathLike) -> pd.DataFrame:
