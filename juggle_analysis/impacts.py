@@ -10,8 +10,9 @@ Method
    velocity of q is estimated by least squares over the ``window`` samples on
    each side (missing samples get zero weight); the jump |Δv| divided by its
    standard error (noise σ estimated robustly from second differences) is the
-   kink statistic. Local maxima with |Δv| ≥ ``min_dv_m_s`` and statistic ≥
-   ``z_threshold`` are candidate impacts.
+   kink statistic. Local maxima with |Δv| ≥ ``min_dv_m_s`` and a statistic and a
+   prominence ≥ ``z_threshold`` are candidate impacts (the prominence rejects the
+   plateau that a flight with another acceleration, e.g. a held puck, produces).
 2. *Flights.* Candidates and long tracking gaps (> ``lost_gap_s``) cut
    the samples into flights. Each flight gets (a) a fit with the known
    gravity (position, velocity; used for the impact times and the energy) and
@@ -40,12 +41,18 @@ Method
    ``bad_fit`` (its residuals are far above the noise: e.g. an impact hidden in
    a gap), ``short_flight``, ``unattributed`` (arm angles missing).
 
-Signs (SPEC §2, §4.7): ``arm_speed_dps`` is the angular speed of the impacting
+Signs (SPEC §2, §4.7): ``arm_velocity_dps`` is the angular speed of the impacting
 arm towards the puck (left arm: −μ̇, right arm: +μ̇), positive when pushing;
-``arm_speed_rate_dps2`` is its time derivative (negative = decelerating).
+``arm_acceleration_dps2`` is its time derivative (negative = decelerating).
 The coefficient of restitution is estimated from the normal relative
 velocities before and after the impact (Newton's law, eq. 5.2), using the
 arm's velocity at the contact point.
+
+Event table columns: event_index, time_s, kind ('arm' | 'frame'), arm ('left' | 'right' | ''),
+theta_deg (signed, SPEC §2), r_m, x_m, y_m (puck centre at impact, table frame), arm_angle_deg,
+arm_angular_velocity_dps (signed μ̇), arm_velocity_dps, arm_acceleration_dps2 (towards the puck),
+restitution, contact_gap_m, dv_m_s, vx/vy_in/out_m_s, flight_before_s, flight_before,
+timing ('fit' | 'coarse'), abnormal.
 """
 
 from __future__ import annotations
@@ -339,7 +346,10 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
         stat[gi[good]] = z[good]
         dv[gi[good]] = mag[good]
     score = np.where(dv >= cfg.min_dv_m_s, stat, 0.0)
-    peaks, _ = find_peaks(np.concatenate([[0.0], score, [0.0]]), height=cfg.z_threshold, distance=n)
+    # prominence (within ±4 windows), not only height: a flight with the wrong acceleration (a held
+    # puck, an abnormal flight) gives a plateau of the statistic, a kink gives a peak
+    peaks, _ = find_peaks(np.concatenate([[0.0], score, [0.0]]), height=cfg.z_threshold, distance=n,
+                          prominence=cfg.z_threshold, wlen=8 * n + 1)
     cuts = peaks - 1
     del M
 
@@ -370,7 +380,7 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     # (a gap with no impact in it; a flight flown with the wrong acceleration, which looks curved
     # after the gravity correction)
     fits = None
-    for _ in range(4):
+    for _ in range(12):
         fid = _cuts_to_fid(N, ok, cuts, lost)
         nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
         fb = _flight_at_or_before(fid, cuts)
@@ -528,8 +538,8 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
         "y_m": pos[:, 1],
         "arm_angle_deg": np.rad2deg(mu),
         "arm_angular_velocity_dps": np.rad2deg(dmu),
-        "arm_speed_dps": np.rad2deg(speed),
-        "arm_speed_rate_dps2": np.rad2deg(speed_rate),
+        "arm_velocity_dps": np.rad2deg(speed),
+        "arm_acceleration_dps2": np.rad2deg(speed_rate),
         "restitution": rest,
         "contact_gap_m": np.where(is_left, gaps["left"], gaps["right"]),
         "dv_m_s": np.linalg.norm(v_a - v_b, axis=1),

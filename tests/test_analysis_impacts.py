@@ -70,7 +70,7 @@ def test_attribution_and_geometry(pooled):
         assert np.percentile(np.abs(m["r_m"] - tr["r_m"]), 95) <= 0.005
         ft_err = np.abs(np.diff(m["time_s"].to_numpy()) - np.diff(tr["time_s"].to_numpy()))
         assert np.percentile(ft_err, 95) <= 0.002
-        rel = np.abs(m["arm_speed_dps"] / tr["arm_velocity_dps"] - 1)
+        rel = np.abs(m["arm_velocity_dps"] / tr["arm_velocity_dps"] - 1)
         assert np.percentile(rel, 95) <= 0.03
         assert np.percentile(np.abs(m["restitution"] - tr["restitution"]), 95) <= 0.05
         assert (m["abnormal"] == "").all()
@@ -80,7 +80,7 @@ def test_sustained_acceleration(pooled):
     for r in pooled:
         if r["mode"] != "sustained":
             continue
-        est = r["m"]["arm_speed_rate_dps2"].to_numpy()
+        est = r["m"]["arm_acceleration_dps2"].to_numpy()
         true = r["tr"]["arm_acceleration_dps2"].to_numpy()
         assert np.mean(np.sign(est) == np.sign(true)) >= 0.95
         assert abs(est.mean() / true.mean() - 1) <= 0.15
@@ -226,3 +226,14 @@ def test_merged_fit_by_shifted_moments_equals_direct_fit():
         res += np.sum((np.polyval(coef, t - t.mean()) - xy[:, c]) ** 2)
     assert n[0] == t.size
     assert rms[0] == pytest.approx(np.sqrt(res / (2 * t.size - 6)), rel=1e-6)
+
+
+def test_held_puck_gives_no_events():
+    """A puck held still on the slope (acceleration 0, not -g_eff) is one abnormal segment, not
+    a train of kinks."""
+    app = Apparatus()
+    t = np.arange(0, 3, 1 / FS)
+    xy = np.array([0.0, 0.3]) + 1e-4 * np.random.default_rng(2).standard_normal((t.size, 2))
+    res = detect_impacts(t, xy, static_kin(t, 0.6, -0.6), app)
+    assert len(res.events) == 0
+    assert res.flights["acc_dev_m_s2"].iloc[0] == pytest.approx(app.g_eff, rel=0.05)
