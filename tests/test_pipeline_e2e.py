@@ -145,7 +145,7 @@ def _fast_stats(tmp_path) -> Path:
 
 def test_demo_end_to_end_tiny(tmp_path):
     out = tmp_path / "demo"
-    r = CliRunner().invoke(main, ["demo", "--out", str(out), "--subjects", "2", "--block-s", "6", "--no-progress",
+    r = CliRunner().invoke(main, ["demo", "--out", str(out), "--subjects", "3", "--block-s", "5", "--no-progress",
                                   "--jobs", "2", "--config", str(_fast_stats(tmp_path))])
     assert "report: " in r.output and "verdict:" in r.output, r.output
     deriv = out / "derivatives"
@@ -164,6 +164,6 @@ def test_demo_end_to_end_tiny(tmp_path):
     assert r.exit_code == (0 if val["pass"].all() else 1)
     assert ("verdict: PASS" in r.output) == bool(val["pass"].all())
     # a second demo reuses the study and the cache
-    r2 = CliRunner().invoke(main, ["demo", "--out", str(out), "--subjects", "2", "--block-s", "6", "--no-progress",
+    r2 = CliRunner().invoke(main, ["demo", "--out", str(out), "--subjects", "3", "--block-s", "5", "--no-progress",
                                    "--config", str(_fast_stats(tmp_path))])
     assert "reused (same settings)" in r2.output and "nothing to recompute" in r2.output
