@@ -157,3 +157,13 @@ def test_run_never_writes_study_and_refuses_out_inside(tmp_path):
     r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--dry-run", "--skip", "stats",
                                   "--skip", "report"])
     assert r.exit_code == 0 and "0 of" in r.output
+
+
+def test_missing_subcommand_module_says_not_available(monkeypatch):
+    import pipelines.cli as C
+
+    monkeypatch.setitem(C.LAZY, "synth", ("synthetic.no_such_cli", "synth", "writes a synthetic study"))
+    r = CliRunner().invoke(main, ["synth", "x", "--subjects", "2"])
+    assert r.exit_code == 2 and "not available yet" in r.output and "synthetic.no_such_cli" in r.output
+    r = CliRunner().invoke(main, ["--help"])
+    assert "NOT AVAILABLE YET" in r.output
