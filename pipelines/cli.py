@@ -8,7 +8,6 @@ one says clearly that it is not available yet.
 from __future__ import annotations
 
 import logging
-import os
 import sys
 import time
 from pathlib import Path
