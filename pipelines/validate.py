@@ -175,23 +175,35 @@ def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
         order = np.argsort(t_true)
         ts, ss = t_true[order], steady[order]
         stretches = [(ts[i], ts[i + 1]) for i in range(len(ts) - 1) if ss[i] and ss[i + 1]]
-        for i, j in pairs:
-            if steady[j]:
-                ss_matched += 1
-                dt.append(abs(t_det[i] - t_true[j]) * 1000.0)
-                arm_ok.append(str(g.at[i, "arm"]) == str(tc.at[j, "arm"]))
-                for m, col, kind, scale in _PER_IMPACT:
-                    a, b = float(g.at[i, col]), float(tc.at[j, col])
-                    errs[m].append(abs(a - b) * scale if kind == "abs" else abs(a - b) / abs(b) * scale if b else np.nan)
-                if bool(g.at[i, "selected"]):
-                    for m, col, kind, scale in _PER_CYCLE:
-                        a, b = float(g.at[i, col]), float(tc.at[j, col])
-                        errs[m].append(abs(a - b) * scale if kind == "abs" else abs(a - b) / abs(b) * scale if b else np.nan)
-            if ref[j] and bool(g.at[i, "selected"]):
-                kept += 1
-        for i in range(len(t_det)):
-            if i not in det_to_true and any(lo < t_det[i] < hi for lo, hi in stretches):
-                fp += 1
+        pi = np.array([i for i, _ in pairs], dtype=int)
+        pj = np.array([j for _, j in pairs], dtype=int)
+        sel_det = g["selected"].to_numpy(bool)
+        m_ss = steady[pj] if pj.size else np.zeros(0, bool)
+        i_ss, j_ss = pi[m_ss], pj[m_ss]
+        ss_matched += int(m_ss.sum())
+        dt.extend((np.abs(t_det[i_ss] - t_true[j_ss]) * 1000.0).tolist())
+        arm_ok.extend((g["arm"].astype(str).to_numpy()[i_ss] == tc["arm"].astype(str).to_numpy()[j_ss]).tolist())
+
+        def err(col, kind, scale, ii, jj):
+            a = g[col].to_numpy(float)[ii]
+            b = tc[col].to_numpy(float)[jj]
+            if kind == "abs":
+                return (np.abs(a - b) * scale).tolist()
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.where(b != 0, np.abs(a - b) / np.abs(b) * scale, np.nan).tolist()
+
+        for m, col, kind, scale in _PER_IMPACT:
+            errs[m].extend(err(col, kind, scale, i_ss, j_ss))
+        m_cyc = sel_det[i_ss]
+        for m, col, kind, scale in _PER_CYCLE:
+            errs[m].extend(err(col, kind, scale, i_ss[m_cyc], j_ss[m_cyc]))
+        kept += int((ref[pj] & sel_det[pi]).sum()) if pj.size else 0
+        unmatched = np.setdiff1d(np.arange(len(t_det)), pi)
+        if stretches and unmatched.size:
+            lo = np.array([x for x, _ in stretches])
+            hi = np.array([y for _, y in stretches])
+            td = t_det[unmatched][:, None]
+            fp += int(((td > lo) & (td < hi)).any(axis=1).sum())
         sel = g["selected"].to_numpy(bool)
         sel_total += int(sel.sum())
         for i in np.flatnonzero(sel):
