@@ -239,14 +239,19 @@ def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_lef
 
 
 def calibration_rows(result: CalibrationResult, **keys) -> pd.DataFrame:
-    """calibration.csv rows (SPEC §6): one per eye, with ``keys`` (subject, session, run…)."""
+    """calibration.csv rows (SPEC §6): one per eye, with ``keys`` (subject, session, run…).
+
+    Columns: keys, ``eye``, ``a11 … a23`` (C.17), ``theta_res_mean_deg``,
+    ``theta_res_sd_deg``, ``phi_res_mean_deg``, ``phi_res_sd_deg`` (residuals of
+    the fit, degrees), ``n_used``.
+    """
     rows = []
     for eye, c in result.eyes.items():
         A = np.asarray(c.A)
         r = dict(keys)
         r.update(eye=eye, a11=A[0, 0], a12=A[0, 1], a13=A[0, 2], a21=A[1, 0], a22=A[1, 1], a23=A[1, 2],
-                 resid_mean_theta_deg=c.resid_mean_theta_deg, resid_sd_theta_deg=c.resid_sd_theta_deg,
-                 resid_mean_phi_deg=c.resid_mean_phi_deg, resid_sd_phi_deg=c.resid_sd_phi_deg,
+                 theta_res_mean_deg=c.resid_mean_theta_deg, theta_res_sd_deg=c.resid_sd_theta_deg,
+                 phi_res_mean_deg=c.resid_mean_phi_deg, phi_res_sd_deg=c.resid_sd_phi_deg,
                  n_used=c.n_used)
         rows.append(r)
     return pd.DataFrame(rows)

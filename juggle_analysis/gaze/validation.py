@@ -175,8 +175,8 @@ def table_c1(calib_rows: pd.DataFrame, order=None) -> pd.DataFrame:
                     if g.empty:
                         r += [np.nan, np.nan]
                     else:
-                        r += [round(float(g[f"resid_mean_{ang}_deg"].mean()), 2),
-                              round(float(np.sqrt((g[f"resid_sd_{ang}_deg"] ** 2).mean())), 2)]
+                        r += [round(float(g[f"{ang}_res_mean_deg"].mean()), 2),
+                              round(float(np.sqrt((g[f"{ang}_res_sd_deg"] ** 2).mean())), 2)]
             data.append(r)
             index.append((sub, name))
     return pd.DataFrame(data, index=pd.MultiIndex.from_tuples(index, names=["subject", "angle"]),

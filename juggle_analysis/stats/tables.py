@@ -160,6 +160,27 @@ def _pooled(means: np.ndarray, sds: np.ndarray, ns: np.ndarray) -> tuple[float, 
     return mu, float(np.sqrt(ss / (N - 1)))
 
 
+def validation_long(wide: pd.DataFrame) -> pd.DataFrame:
+    """gaze_validation.csv as written by the pipeline (one row per recording, ``gaze.validate_gaze``:
+    ``left_dtheta_mean_deg`` …, ``head_theta_min_deg`` …) → one row per recording × eye with the
+    columns :func:`table_c_2` reads (``eye``, ``dtheta_mean_deg`` …, ``n``, ``theta_h_min_deg`` …)."""
+    keys = [c for c in ("subject", "session", "run", "position", "pattern", "check") if c in wide.columns]
+    rows = []
+    for eye in ("left", "right"):
+        part = wide[keys].copy()
+        part["eye"] = eye
+        for q in ("dtheta", "dphi", "dalpha"):
+            part[f"{q}_mean_deg"] = wide[f"{eye}_{q}_mean_deg"].to_numpy()
+            part[f"{q}_sd_deg"] = wide[f"{eye}_{q}_sd_deg"].to_numpy()
+        part["n"] = wide[f"{eye}_dalpha_n"].to_numpy()
+        for a in ("theta", "phi", "psi"):
+            for b in ("min", "max"):
+                if f"head_{a}_{b}_deg" in wide.columns:
+                    part[f"{a}_h_{b}_deg"] = wide[f"head_{a}_{b}_deg"].to_numpy()
+        rows.append(part)
+    return pd.concat(rows, ignore_index=True)
+
+
 def table_c_2(validation: pd.DataFrame) -> pd.DataFrame:
     """Table C.2: gaze errors [deg] per standing position x head pattern, averaged across subjects.
 
@@ -168,15 +189,21 @@ def table_c_2(validation: pd.DataFrame) -> pd.DataFrame:
     SD of the pooled samples (exact from the group means, SDs and n).  Optional
     head-angle range columns ``theta_h_min_deg``/``theta_h_max_deg`` (and phi_h,
     psi_h) are shown as min/max when present.
-    Rows (position, "P<k>"); columns (quantity, "mean"/"SD"), e.g. ("Δθ_left", "mean").
+    Rows (position, "P<k>"), plus ("A", "P1 (end)") for rows whose ``check`` is
+    "end" (the end-of-session calibration evaluated with the beginning one, as in
+    the thesis); columns (quantity, "mean"/"SD"), e.g. ("Δθ_left", "mean").  The
+    pipeline's wide per-recording rows are accepted too (:func:`validation_long`).
     """
+    if "left_dtheta_mean_deg" in validation.columns and "eye" not in validation.columns:
+        validation = validation_long(validation)
     need = {"position", "pattern", "eye", "dtheta_mean_deg", "dtheta_sd_deg", "dphi_mean_deg",
             "dphi_sd_deg", "dalpha_mean_deg", "dalpha_sd_deg", "n"}
     missing = sorted(need - set(validation.columns))
     if missing:
         raise ValueError(f"validation table lacks column(s) {missing} (SPEC §6, Table C.2)")
     v = validation.copy()
-    v["pattern_label"] = ["P" + str(int(p)) for p in v["pattern"]]
+    end = v["check"].astype(str).eq("end") if "check" in v.columns else pd.Series(False, index=v.index)
+    v["pattern_label"] = ["P" + str(int(p)) + (" (end)" if e else "") for p, e in zip(v["pattern"], end)]
     data: dict = {}
     for (pos, pat), g in v.groupby(["position", "pattern_label"], sort=True):
         key = (str(pos), pat)
@@ -196,6 +223,7 @@ def table_c_2(validation: pd.DataFrame) -> pd.DataFrame:
                 data.setdefault((f"{sym}_{eye}", "mean"), {})[key] = m
                 data.setdefault((f"{sym}_{eye}", "SD"), {})[key] = s
     out = pd.DataFrame(data)
+    out = out.loc[sorted(out.index, key=lambda k: ("(end)" in k[1], k))]  # the thesis's end row comes last
     out.columns = pd.MultiIndex.from_tuples(out.columns, names=["", ""])
     out.index = pd.MultiIndex.from_tuples(out.index, names=["position", "pattern"])
     return out
