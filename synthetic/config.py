@@ -8,7 +8,7 @@ import tomllib
 from pathlib import Path
 
 DEFAULTS_PATH = Path(__file__).with_name("defaults.toml")
-SECTIONS = ("apparatus", "design", "physics", "sensors", "population")
+SECTIONS = ("apparatus", "design", "physics", "sensors", "population", "truth")
 
 
 def load_defaults() -> dict:
@@ -24,7 +24,7 @@ def merge(base: dict, over: dict, path: str = "") -> dict:
         where = f"{path}{k}"
         if not path and k not in SECTIONS:
             raise ValueError(f"config: unknown table [{k}] (known: {', '.join(SECTIONS)})")
-        if path and path.rstrip(".") in ("apparatus", "design", "physics", "sensors") and k not in base:
+        if path and path.rstrip(".") in ("apparatus", "design", "physics", "sensors", "truth") and k not in base:
             raise ValueError(f"config: unknown key {where}")
         if isinstance(v, dict) and isinstance(out.get(k), dict) and path.rstrip(".") != "population":
             out[k] = merge(out[k], v, where + ".")
@@ -60,3 +60,10 @@ def validate(cfg: dict) -> None:
         raise ValueError("design.block_s must be positive")
     if float(cfg["physics"]["restitution_sd"]) < 0:
         raise ValueError("physics.restitution_sd must be >= 0")
+    tr = cfg["truth"]
+    for k in ("min_run", "drop_first", "drop_last"):
+        if int(tr[k]) < 0:
+            raise ValueError(f"truth.{k} must be >= 0")
+    for k in ("eyes_closed_min_frac", "flight_time_tol_frac", "weak_stroke_frac"):
+        if not 0 <= float(tr[k]) <= 1:
+            raise ValueError(f"truth.{k} must be in [0, 1]")

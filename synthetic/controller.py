@@ -426,8 +426,14 @@ class Controller:
     def _plan_sine(self, side, other, t_now, t_u, mu_imp, V):
         w, phi = self.omega, self.phi
         a = V / (w * math.cos(phi))
-        t_from = t_now + 0.02
-        width = max(0.85 * (t_u - t_from), 0.02)
+        # the new sinusoid takes over after the sensorimotor delay (not within
+        # the impact's neighbourhood: the arm just hit keeps its old plan through
+        # the impact, so its acceleration at impact is the planned one)
+        # and the blend is over a margin before the coming impact (the 10-Hz
+        # content of the arm around each impact is the sinusoid's)
+        dt_u = max(t_u - t_now, 0.0)
+        t_from = t_now + min(self.subj.replan_delay_s, 0.25 * dt_u)
+        width = max(t_u - min(self.subj.replan_delay_s, 0.25 * dt_u) - t_from, 0.02)
         c = mu_imp - PUSH[side] * a * math.sin(phi)
         self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi)
         c_o = self.ss.arm_angle(other) - PUSH[other] * a * math.sin(phi)

@@ -256,7 +256,8 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
             gain[:] = np.nan
         return err, gain
 
-    cyc = cycles_table(sim, meta, gaze=gaze if tk.size else None, eyes_valid=(t, valid_l | valid_r))
+    cyc = cycles_table(sim, meta, gaze=gaze if tk.size else None, eyes_valid=(t, valid_l | valid_r),
+                       rules=cfg["truth"])
     imp = impacts_table(sim)
     imp.to_csv(tdir / f"{stem}_impacts.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
     cyc.to_csv(tdir / f"{stem}_cycles.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")

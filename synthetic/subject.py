@@ -46,6 +46,7 @@ class SubjectParams:
     aim_gain: float = 0.5
     metronome_gain: float = 0.25
     tempo_adapt_gain: float = 0.08      # per-impact learning rate of the steady arm speed
+    replan_delay_s: float = 0.08        # sensorimotor delay before a re-planned sinusoid takes over
     stroke_duration_s: float = 0.30     # discrete stroke (minimum-jerk) duration
     return_duration_s: float = 0.40
     return_pause_s: float = 0.06

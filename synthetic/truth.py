@@ -18,13 +18,19 @@ per-cycle values of SPEC §4.7 with the same names and definitions:
   eyes closed (no valid pupil in either eye).
 
 Integrals use a 500 Hz grid of the analytic arm trajectories (trapezoid).
-``steady_state``: impact k and the flight before it are normal (alternating
-arms, the previous event was an arm impact, no lapse planned for this
-stroke, flight time within 40 % of the tempo), in runs of >= 4 successive
-normal impacts, without the first two and the last one of each run (SPEC
-§4.8 without the eyes-closed rule). ``selected`` adds the eyes-closed rule
-(> 80 % of the flight) for blocks without vision, ``exclusion_reason`` says
-why a row is not selected.
+``steady_state`` describes what happened physically, so that an ideal analyst
+with perfect data reproduces it: SPEC §4.8's rules applied to the TRUE events,
+with the thresholds of the config's [truth] table (the values of
+``juggle_analysis.selection.SelectionConfig``'s defaults). Impact k is normal
+when the flight k-1 -> k started at an arm impact (not a frame contact,
+relaunch throw or the recording start), on the other arm, the puck is not lost
+after it (drop), its arm speed is >= 50 % of the recording's median (a failed
+stroke otherwise) and |dt - dt*| <= 40 % dt*. A planned lapse that leaves a
+physically normal impact and flight is a normal impact. Runs of >= 4 normal
+impacts, minus the first two and the last one, are steady. ``selected`` adds
+the eyes-closed rule (> 80 % of the flight) for blocks without vision;
+``exclusion_reason`` gives the first rule that excluded the row (names as in
+juggle_analysis.selection).
 """
 
 from __future__ import annotations
@@ -44,6 +50,24 @@ CYCLE_COLUMNS = [
     "arm_sq_velocity_dps2", "gaze_error_lt5_frac", "pursuit_gain_mid", "eyes_closed_frac",
     "selected", "exclusion_reason", "mode", "steady_state",
 ]
+
+
+#: SPEC §4.8 thresholds; the [truth] table of defaults.toml (same values as
+#: juggle_analysis.selection.SelectionConfig's defaults)
+TRUTH_RULES_DEFAULT = {"min_run": 4, "drop_first": 2, "drop_last": 1, "eyes_closed_min_frac": 0.8,
+                       "flight_time_tol_frac": 0.4, "weak_stroke_frac": 0.5}
+
+
+def _next_event_kinds(sim) -> list:
+    """Kind of the event after each arm impact ('impact', 'frame', 'lost',
+    'launch' or 'none' at the end of the recording)."""
+    out = []
+    ev = sim.events
+    idx = {id(e): m for m, e in enumerate(ev)}
+    for imp in sim.impacts:
+        m = idx.get(id(imp))
+        out.append(ev[m + 1]["kind"] if m is not None and m + 1 < len(ev) else "none")
+    return out
 
 
 def sample_puck(sim, t):
@@ -76,9 +100,10 @@ def puck_state_at(sim, t):
 
 def impacts_table(sim) -> pd.DataFrame:
     """True arm impacts: SPEC §9 columns plus ``arm_angle_deg``, ``lapse``
-    (planned lapse of that stroke), ``after`` (kind of the previous event:
-    impact, launch, frame) and ``abnormal`` (same arm twice in a row, a
-    lapse, or not preceded by an arm impact)."""
+    (the lapse planned at this impact for the following stroke; it may leave
+    no physical trace), ``after`` (kind of the previous event: impact,
+    launch, frame) and ``abnormal`` (same arm twice in a row, or not preceded
+    by an arm impact; the full physical rules are in cycles_table)."""
     rows = []
     prev = "none"
     kinds = [(e["t"], e["kind"]) for e in sim.events]
@@ -90,7 +115,7 @@ def impacts_table(sim) -> pd.DataFrame:
         after = prev
         prev = "impact"
         j += 1
-        i["abnormal"] = bool(i.get("same_arm") or i.get("lapse") or after != "impact")
+        i["abnormal"] = bool(i.get("same_arm") or after != "impact")
         i["after"] = after
         p = i["p"]
         rows.append({
@@ -116,14 +141,15 @@ def _cum(t, y):
     return c
 
 
-def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None) -> pd.DataFrame:
+def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None = None) -> pd.DataFrame:
     """SPEC §4.7 rows, one per true arm impact (see module doc).
 
     ``meta``: subject, session, run, tempo_ms, vision (bool). ``gaze`` is an
     optional callable (t_array) -> (err_deg, gain) arrays used for the gaze
     columns (NaN without it). ``eyes_valid`` = (t, mask): samples at which
     a pupil is valid in either eye (default: the simulation's eyes-open
-    intervals)."""
+    intervals). ``rules``: the [truth] table of the generator config
+    (default :data:`TRUTH_RULES_DEFAULT`)."""
     imps = sim.impacts
     n = len(imps)
     T = sim.tempo_ms / 1000.0
@@ -208,16 +234,34 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None) -> pd.DataFrame:
     else:
         df["gaze_error_lt5_frac"] = np.nan
         df["pursuit_gain_mid"] = np.nan
-    # normal impacts and steady state
-    normal = np.ones(n, bool)
+    # normal impacts and steady state: SPEC §4.8 on the TRUE events (module doc)
+    rules = dict(TRUTH_RULES_DEFAULT if rules is None else rules)
+    tol = float(rules["flight_time_tol_frac"])
+    next_kind = _next_event_kinds(sim)
+    speed = df["arm_velocity_impact_dps"].to_numpy(float)
+    med = float(np.nanmedian(speed)) if np.isfinite(speed).any() else np.nan
+    weak = np.isfinite(speed) & (speed < float(rules["weak_stroke_frac"]) * med)
+    ft_all = df["flight_time_s"].to_numpy(float)
+    reason = np.full(n, "", dtype=object)
     for k, imp in enumerate(imps):
-        if k == 0 or imp.get("same_arm") or prev_kind[k] != "impact" or imp.get("lapse"):
-            normal[k] = False
-        ft = df["flight_time_s"].iat[k]
-        if not (0.6 * T <= ft <= 1.4 * T):
-            normal[k] = False
+        if k == 0 or prev_kind[k] == "none":
+            reason[k] = "no_previous_impact"
+        elif next_kind[k] == "lost":
+            reason[k] = "drop"
+        elif prev_kind[k] == "launch":
+            reason[k] = "relaunch"
+        elif prev_kind[k] != "impact":
+            reason[k] = "previous_not_arm"
+        elif imp.get("same_arm"):
+            reason[k] = "same_arm"
+        elif weak[k]:
+            reason[k] = "weak_stroke"
+        elif not (np.isfinite(ft_all[k]) and abs(ft_all[k] - T) <= tol * T):
+            reason[k] = "flight_time"
+    normal = reason == ""
     steady = np.zeros(n, bool)
     k = 0
+    n_first, n_last, min_run = int(rules["drop_first"]), int(rules["drop_last"]), int(rules["min_run"])
     while k < n:
         if not normal[k]:
             k += 1
@@ -225,14 +269,20 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None) -> pd.DataFrame:
         j = k
         while j < n and normal[j]:
             j += 1
-        if j - k >= 4:
-            steady[k + 2:j - 1] = True
+        if j - k < min_run:
+            reason[k:j] = "short_run"
+        else:
+            reason[k:k + n_first] = "run_start"
+            if n_last > 0:
+                reason[j - n_last:j] = "run_end"
+            steady[k + n_first:j - n_last] = True
         k = j
     df["steady_state"] = steady
     vision = bool(meta["vision"])
-    closed_ok = df["eyes_closed_frac"].to_numpy() > 0.8
+    closed_ok = df["eyes_closed_frac"].to_numpy() > float(rules["eyes_closed_min_frac"])
     sel = steady & (vision | closed_ok)
-    reason = np.where(~normal, "abnormal", np.where(~steady, "run_edge_or_short", np.where(sel, "", "eyes_open")))
+    reason[steady & ~sel] = "eyes_open"
+    reason = reason.astype(str)
     df["selected"] = sel
     df["exclusion_reason"] = reason
     df["mode"] = sim.mode
