@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from .physics import NSIGN, PUSH, Apparatus, Wiper, arm_frame, newton_impact
+from .physics import NSIGN, PUSH, Apparatus, Wiper, arm_frame, arm_point_velocity, newton_impact
 from .subject import SubjectParams
 from .trajectories import MixedArm, SineChain, StrokeChain
 
@@ -193,7 +193,8 @@ class Controller:
     """The subject's planner for one recording (see module doc)."""
 
     def __init__(self, app: Apparatus, subj: SubjectParams, ss: SteadyState, vision: bool,
-                 weight: float, beeps: np.ndarray, eyes_open: list, rng: np.random.Generator):
+                 weight: float, beeps: np.ndarray, eyes_open: list, rng: np.random.Generator,
+                 base_scale0: float | None = None):
         self.app, self.subj, self.ss, self.vision = app, subj, ss, vision
         self.w = weight
         self.beeps = beeps
@@ -215,7 +216,9 @@ class Controller:
         self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
         self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
         self.S_db = self._deadbeat_sensitivity()
-        self.base_scale = 1.0
+        # the steady speed learned in the previous recording of this tempo
+        # (the with-vision half of the block), or the model's at a fresh start
+        self.base_scale = 1.0 if base_scale0 is None else float(base_scale0)
 
     def _deadbeat_sensitivity(self, d=0.02):
         """Relative sensitivity (dV/V*)/(dE/E*) of the deadbeat arm speed to
@@ -321,13 +324,23 @@ class Controller:
         return float(d[np.argmin(np.abs(d))])
 
     # ------------------------------------------------------------ planning
-    def plan(self, t_now, p, v, side, hit_side):
+    def plan(self, t_now, p, v, side, hit_side, v_pred=None):
         """Plan the next impact of ``side`` after an event at t_now leaving the
-        puck at (p, v). Returns a dict describing the plan (for the truth)."""
+        puck at (p, v). ``v_pred``: the post-impact velocity the subject's
+        internal model predicts (Newton's law with the mean restitution, the
+        incoming puck and its own arm speed: efference copy and the heard /
+        felt impact, thesis §8.4); used instead of the seen velocity when the
+        eyes are closed during the flight. Returns a dict describing the plan
+        (for the truth)."""
         subj, ss, rng = self.subj, self.ss, self.rng
         other = "right" if side == "left" else "left"
         eyes = _open_fraction(self.eyes_open, t_now, t_now + 0.5 * self.T) > 0.5
         vis = eyes  # the estimate is good when the eyes were open during the flight
+        if not vis and v_pred is not None:
+            # eyes closed: the subject plans from its prediction of the puck,
+            # whose error is the restitution's variation (a noisy estimate of the
+            # energy whose reliability dilutes the observed energy-loop slope)
+            v = np.asarray(v_pred, float)
         en_sd = subj.energy_noise_vision if vis else subj.energy_noise_novision
         t_sd = subj.timing_noise_vision_s if vis else subj.timing_noise_novision_s
         # noisy estimate of the puck state: relative energy error on the kinetic part
@@ -357,11 +370,17 @@ class Controller:
         G = subj.gain_vision if self.vision else subj.gain_novision
         kappa = min(max(G / self.S_db, 0.0), 1.0)
         # learning the steady state: the speed the subject uses as its steady
-        # value tracks, slowly, the speed the tracked puck actually required
-        # (low-pass of the deadbeat speed; removes the bias of the planning
-        # model without changing the fast loop)
+        # value tracks, slowly, the speed the puck actually required (low-pass
+        # of the deadbeat speed, clipped against wild plans; removes the bias
+        # of the planning model). Eyes closed, the deadbeat speed comes from the
+        # predicted puck, a poorer teacher: the slower rate
+        # ``tempo_adapt_gain_novision`` (the steady speed learned with vision
+        # carries over, ``base_scale0``), so the learned speed does not follow
+        # the cycle-to-cycle energy (which would add to the loop's gain)
         if plan is not None:
-            self.base_scale += subj.tempo_adapt_gain * (V_d / ss.mu_dot - self.base_scale)
+            rate = subj.tempo_adapt_gain if vis else subj.tempo_adapt_gain_novision
+            target = min(max(V_d / ss.mu_dot, 0.5), 2.0)
+            self.base_scale += rate * (target - self.base_scale)
             self.base_scale = min(max(self.base_scale, 0.7), 1.4)
         base = ss.mu_dot * self.base_scale
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
@@ -384,7 +403,8 @@ class Controller:
             if self.w > 0.0:
                 self._plan_sine(side, other, t_now, t_u, mu_imp, V)
         return {"t_pred": t_u, "mu_plan": mu_imp, "v_plan": V, "lapse": lapse,
-                "energy_est": E_hat, "t_des": t_des}
+                "energy_est": E_hat, "t_des": t_des, "base_scale": self.base_scale,
+                "vd_scale": V_d / ss.mu_dot}
 
     def _plan_stroke(self, side, t_now, t_u, mu_imp, V):
         ch = self.chain[side]
@@ -452,8 +472,11 @@ class Controller:
 
 def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vision: bool,
                        duration_s: float, rng: np.random.Generator, restitution_sd: float = 0.04,
-                       beep_start_s: float | None = None) -> RecordingSim:
-    """Simulate one recording (one half-block) of ``duration_s`` seconds."""
+                       beep_start_s: float | None = None, base_scale0: float | None = None) -> RecordingSim:
+    """Simulate one recording (one half-block) of ``duration_s`` seconds.
+    ``base_scale0``: the learned steady-speed scale carried over from the
+    previous recording of the block (``sim.extra['base_scale']``), None for a
+    fresh start."""
     T = tempo_ms / 1000.0
     ss = steady_state(app, subj.r_star_m, T)
     w = subj.sustained_weight(tempo_ms, vision)
@@ -466,7 +489,7 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
     else:
         eyes_open = _intervals(rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s,
                                1.5 * subj.peek_duration_s)
-    ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng)
+    ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng, base_scale0=base_scale0)
     sim = Wiper(app, scan_dt=3e-3, scan_chunk_s=1.3 * T)
     e_mean = app.restitution
 
@@ -507,7 +530,10 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
                 ev.kind, ev.reason = "lost", "stall"
             else:
                 nxt = "left" if v[0] < 0 else "right"
-                info = ctl.plan(t, p, v, nxt, ev.side)
+                u_a, n_a = arm_frame(ev.mu, ev.side)
+                sv = arm_point_velocity(p - app.radius * n_a, app.pivot(ev.side), ev.mu_dot)
+                v_pred = newton_impact(ev.v_minus, n_a, sv, e_mean)
+                info = ctl.plan(t, p, v, nxt, ev.side, v_pred=v_pred)
                 rec.update(info)
                 continue
         if ev.kind == "frame":
@@ -526,4 +552,4 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
         segments.append(Segment(hidden[0], hidden[1], None, None))
         pending_launch = True
     return RecordingSim(duration_s, tempo_ms, vision, w, mode_label(w), segments, impacts, events,
-                        ctl.arms, beeps, eyes_open, ss, app)
+                        ctl.arms, beeps, eyes_open, ss, app, extra={"base_scale": ctl.base_scale})

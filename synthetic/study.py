@@ -190,11 +190,12 @@ def _write_calib(sdir, tdir, stem, subj_id, ses, entry, cfg, eye_par, app, R, o,
 
 
 def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg, subj: SubjectParams,
-                  eye_par, app: Apparatus, R, o, start, seed_key, seed, clock_s=0.0):
+                  eye_par, app: Apparatus, R, o, start, seed_key, seed, clock_s=0.0, base_scale0=None):
     rng = _rng(seed, *seed_key)
     rate = float(cfg["apparatus"]["optotrak_rate_hz"])
     dur = float(cfg["design"]["block_s"])
-    sim = simulate_recording(app, subj, tempo, vision, dur, rng, cfg["physics"]["restitution_sd"])
+    sim = simulate_recording(app, subj, tempo, vision, dur, rng, cfg["physics"]["restitution_sd"],
+                             base_scale0=base_scale0)
     n = int(round(dur * rate))
     t = np.arange(n) / rate
     sens = cfg["sensors"]
@@ -263,7 +264,8 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
     cyc.to_csv(tdir / f"{stem}_cycles.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
     _write_gaze_truth(tdir / f"{stem}_gaze.tsv", t, gaze_truth)
     return {"stem": stem, "impacts": len(sim.impacts),
-            "drops": sum(e["kind"] == "lost" for e in sim.events), "mode": sim.mode, "weight": sim.weight}
+            "drops": sum(e["kind"] == "lost" for e in sim.events), "mode": sim.mode, "weight": sim.weight,
+            "base_scale": sim.extra["base_scale"]}
 
 
 def _session_job(args):
@@ -309,12 +311,14 @@ def _session_job(args):
 
     do_calib(0)
     for b, tempo in enumerate(order, start=1):
+        learned = None   # the steady speed learned with vision carries over to the eyes-closed half
         for half, vision in ((0, True), (1, False)):
             run = 2 * b - 1 + half
             stem = f"{pre}_task-juggle_run-{run:02d}"
             clock = (t_clock - t0_clock).total_seconds()
             out.append(_write_juggle(sdir, tdir, stem, subj_id, ses, run, b, tempo, vision, cfg, subj, eye_par,
-                                     app, R, o, t_clock, (2, i, j, run), seed, clock))
+                                     app, R, o, t_clock, (2, i, j, run), seed, clock, base_scale0=learned))
+            learned = out[-1]["base_scale"]
             t_clock += timedelta(seconds=float(d["block_s"]) + GAP_BETWEEN_RECORDINGS_S)
         do_calib(b)
     return {"subject": subj_id, "session": ses, "block_order_ms": order,

@@ -37,7 +37,7 @@ class SubjectParams:
     gain_vision: float = -1.5           # energy loop: relative gain (d speed/speed per dE/E of the deadbeat plan)
     gain_novision: float = -0.75
     energy_noise_vision: float = 0.10   # SD of the relative energy estimate error
-    energy_noise_novision: float = 0.25
+    energy_noise_novision: float = 0.08
     timing_noise_vision_s: float = 0.010
     timing_noise_novision_s: float = 0.022
     motor_noise: float = 0.13           # SD of the relative arm-speed execution error (with vision)
@@ -45,7 +45,8 @@ class SubjectParams:
     aim_noise_deg: float = 0.6
     aim_gain: float = 0.5
     metronome_gain: float = 0.25
-    tempo_adapt_gain: float = 0.08      # per-impact learning rate of the steady arm speed
+    tempo_adapt_gain: float = 0.08      # learning rate (per impact) of the steady arm speed
+    tempo_adapt_gain_novision: float = 0.02  # the same when the eyes were closed during the flight
     replan_delay_s: float = 0.08        # sensorimotor delay before a re-planned sinusoid takes over
     stroke_duration_s: float = 0.30     # discrete stroke (minimum-jerk) duration
     return_duration_s: float = 0.40
