@@ -96,6 +96,8 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 import pandas as pd
 from scipy.signal import lfilter, lfilter_zi
@@ -558,39 +560,50 @@ def _pursuit(target_ang, dt, pp, rng, noise):
     anti = pp.get("anticipation", 0.0)
     thr = np.deg2rad(pp["saccade_threshold_deg"])
     refr = int(round(pp["refractory_s"] / dt))
-    g = np.empty((n, 2))
-    g[0] = target_ang[0]
+    # the loop runs on Python floats (x and y separately): same arithmetic as the
+    # vector form, without the per-sample numpy overhead
+    tx, ty = target_ang[:, 0].tolist(), target_ang[:, 1].tolist()
+    dx, dy = drive[:, 0].tolist(), drive[:, 1].tolist()
+    vx, vy = vel[:, 0].tolist(), vel[:, 1].tolist()
+    gx, gy = [0.0] * n, [0.0] * n
+    gx[0], gy[0] = tx[0], ty[0]
     sacc = np.zeros(n, bool)
     s_left = 0
-    s_prof = s_start = s_vec = None
+    s_prof = None
+    s0x = s0y = svx = svy = 0.0
     since = refr
     k = 0
+    hyp = math.hypot
     for i in range(1, n):
         if s_left > 0:
-            g[i] = s_start + s_vec * s_prof[k]
+            gx[i] = s0x + svx * s_prof[k]
+            gy[i] = s0y + svy * s_prof[k]
             k += 1
             s_left -= 1
             sacc[i] = True
             since = 0
             continue
         m = max(i - 1 - lag, 0)
-        e = target_ang[m] - g[m]
-        g[i] = g[i - 1] + dt * (gain * ((1 - anti) * drive[m] + anti * vel[i - 1]) + kp * e)
+        ex, ey = tx[m] - gx[m], ty[m] - gy[m]
+        gx[i] = gx[i - 1] + dt * (gain * ((1 - anti) * dx[m] + anti * vx[i - 1]) + kp * ex)
+        gy[i] = gy[i - 1] + dt * (gain * ((1 - anti) * dy[m] + anti * vy[i - 1]) + kp * ey)
         since += 1
         ms = max(i - 1 - slat, 0)
-        es = target_ang[ms] - g[ms]
-        if since > refr + slat and np.hypot(es[0], es[1]) > thr:
-            est = target_ang[m] + drive[m] * (i - m) * dt          # delayed estimate, extrapolated to now
-            amp0 = np.hypot(*(est - g[i]))
-            dur = 0.021 + 0.0022 * np.rad2deg(amp0)
-            land = est + drive[m] * dur
+        if since > refr + slat and hyp(tx[ms] - gx[ms], ty[ms] - gy[ms]) > thr:
+            estx = tx[m] + dx[m] * (i - m) * dt          # delayed estimate, extrapolated to now
+            esty = ty[m] + dy[m] * (i - m) * dt
+            amp0 = hyp(estx - gx[i], esty - gy[i])
+            dur = 0.021 + 0.0022 * math.degrees(amp0)
+            landx, landy = estx + dx[m] * dur, esty + dy[m] * dur
             if noise:
-                land = land + rng.normal(0, pp["landing_sd_frac"] * amp0, 2)
+                ln = rng.normal(0, pp["landing_sd_frac"] * amp0, 2)
+                landx, landy = landx + float(ln[0]), landy + float(ln[1])
             nd = max(int(round(dur / dt)), 2)
             pr = np.linspace(0, 1, nd + 1)[1:]
-            s_prof = 10 * pr ** 3 - 15 * pr ** 4 + 6 * pr ** 5
-            s_start, s_vec = g[i].copy(), land - g[i]
+            s_prof = (10 * pr ** 3 - 15 * pr ** 4 + 6 * pr ** 5).tolist()
+            s0x, s0y, svx, svy = gx[i], gy[i], landx - gx[i], landy - gy[i]
             s_left, k = nd, 0
+    g = np.column_stack([np.asarray(gx), np.asarray(gy)])
     return g, sacc
 
 
