@@ -26,8 +26,23 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     (the subject's internal model), so that the energy-to-arm-speed gain is
     the subject's, not the tempo's; then motor noise (larger without vision);
   - the *metronome loop* sets dt_des from the phase error of the following
-    impact to the nearest beep; the steady speed itself is slowly re-learned
-    (``tempo_adapt_gain``: low-pass of the deadbeat speed).
+    impact to the nearest beep;
+  - *learning*: the steady speed is re-learned as a low-pass of the deadbeat
+    speed (clipped against wild plans) with the time constant
+    ``steady_learn_tau_s`` in seconds (the same per second at every tempo);
+    with the eyes closed the longer ``steady_learn_tau_novision_s``, starting
+    from the value learned in the block's with-vision half (``base_scale0``);
+  - *eyes closed* (thesis §8.4, §8.5): the subject plans from its internal
+    model's prediction of the puck after the impact (Newton's law with the
+    mean restitution, the incoming puck and its own arm speed), not from the
+    seen puck, so its energy estimate errs by the restitution's variation
+    (plus ``energy_noise_novision``); the heard/felt flight times are
+    integrated into a speed offset (``timing_adapt_gain``) in the direction
+    the internal model's timing sensitivity S_t says brings the flight back
+    to the tempo;
+  - the sinusoid re-planned at an impact takes over after the sensorimotor
+    delay ``replan_delay_s`` and its blend is over the same margin before the
+    next impact, so the arm's acceleration at impact is the planned one.
 * **Intermittent mode** (discrete generator): one minimum-jerk stroke whose
   bell-shaped velocity peaks at the predicted impact with the planned speed,
   then a pause and a return to the ready position, then rest.
@@ -194,7 +209,7 @@ class Controller:
 
     def __init__(self, app: Apparatus, subj: SubjectParams, ss: SteadyState, vision: bool,
                  weight: float, beeps: np.ndarray, eyes_open: list, rng: np.random.Generator,
-                 base_scale0: float | None = None):
+                 base_scale0: float | None = None, timing_bias0: float | None = None):
         self.app, self.subj, self.ss, self.vision = app, subj, ss, vision
         self.w = weight
         self.beeps = beeps
@@ -216,6 +231,12 @@ class Controller:
         self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
         self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
         self.S_db = self._deadbeat_sensitivity()
+        self.S_t = self._timing_sensitivity()
+        self.timing_bias = 0.0     # rad/s, integral of the flight-time errors
+        if timing_bias0 is not None:
+            self.timing_bias = float(timing_bias0)
+        self.last_t = None
+        self.closed_last = False
         # the steady speed learned in the previous recording of this tempo
         # (the with-vision half of the block), or the model's at a fresh start
         self.base_scale = 1.0 if base_scale0 is None else float(base_scale0)
@@ -238,6 +259,21 @@ class Controller:
         if not S < 0:
             raise ValueError(f"deadbeat arm speed does not decrease with the puck energy (S = {S})")
         return S
+
+    def _timing_sensitivity(self, d=0.01):
+        """d mu_dot / d t_des (rad/s per s) of the deadbeat plan on the steady
+        orbit (central difference): the subject's internal model of how the
+        stroke speed changes the next flight time (its sign depends on the
+        tempo: a flat fast orbit ends sooner with more speed)."""
+        ss = self.ss
+        p, v = ss.point("left"), ss.out_velocity("left")
+        out = []
+        for sgn in (1, -1):
+            plan = self._aim(p, v, "right", self.T * (1 + sgn * d))
+            if plan is None:
+                raise ValueError(f"no deadbeat plan on the steady orbit of tempo {self.T} s (geometry?)")
+            out.append(plan[1])
+        return (out[0] - out[1]) / (2 * d * self.T)
 
     # ------------------------------------------------------------ helpers
     def _contact_fixed(self, p, v, mu, side):
@@ -373,16 +409,33 @@ class Controller:
         # value tracks, slowly, the speed the puck actually required (low-pass
         # of the deadbeat speed, clipped against wild plans; removes the bias
         # of the planning model). Eyes closed, the deadbeat speed comes from the
-        # predicted puck, a poorer teacher: the slower rate
-        # ``tempo_adapt_gain_novision`` (the steady speed learned with vision
+        # predicted puck, a poorer teacher: the longer time constant
+        # ``steady_learn_tau_novision_s`` (the steady speed learned with vision
         # carries over, ``base_scale0``), so the learned speed does not follow
         # the cycle-to-cycle energy (which would add to the loop's gain)
         if plan is not None:
-            rate = subj.tempo_adapt_gain if vis else subj.tempo_adapt_gain_novision
+            tau_l = subj.steady_learn_tau_s if vis else subj.steady_learn_tau_novision_s
+            rate = min(self.T / max(tau_l, 1e-6), 1.0)   # per impact, from a time constant in s
             target = min(max(V_d / ss.mu_dot, 0.5), 2.0)
             self.base_scale += rate * (target - self.base_scale)
             self.base_scale = min(max(self.base_scale, 0.7), 1.4)
-        base = ss.mu_dot * self.base_scale
+        # impact-timing loop (auditory / haptic, also with the eyes closed,
+        # thesis §8.4): the flight times heard are integrated into a speed
+        # offset, in the direction the internal model (S_t) says brings the
+        # flight back to the tempo
+        # (only for the flights flown with the eyes closed: with vision the
+        # deadbeat plan from the seen puck has the timing)
+        if hit_side is not None and self.last_t is not None and not self.closed_last:
+            pass
+        elif hit_side is not None and self.last_t is not None:
+            ft = t_now - self.last_t
+            if abs(ft - self.T) < 0.4 * self.T:
+                self.timing_bias += subj.timing_adapt_gain * self.S_t * (self.T - ft)
+                lim_b = 0.15 * ss.mu_dot
+                self.timing_bias = min(max(self.timing_bias, -lim_b), lim_b)
+        self.last_t = t_now if hit_side is not None else None
+        self.closed_last = not vis
+        base = ss.mu_dot * self.base_scale + self.timing_bias
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
         V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
         V = base + kappa * (V_d - base)
@@ -472,11 +525,12 @@ class Controller:
 
 def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vision: bool,
                        duration_s: float, rng: np.random.Generator, restitution_sd: float = 0.04,
-                       beep_start_s: float | None = None, base_scale0: float | None = None) -> RecordingSim:
+                       beep_start_s: float | None = None, base_scale0: float | None = None,
+                       timing_bias0: float | None = None) -> RecordingSim:
     """Simulate one recording (one half-block) of ``duration_s`` seconds.
-    ``base_scale0``: the learned steady-speed scale carried over from the
-    previous recording of the block (``sim.extra['base_scale']``), None for a
-    fresh start."""
+    ``base_scale0``, ``timing_bias0``: the learned steady-speed scale and
+    impact-timing offset carried over from the previous recording of the
+    block (``sim.extra``), None for a fresh start."""
     T = tempo_ms / 1000.0
     ss = steady_state(app, subj.r_star_m, T)
     w = subj.sustained_weight(tempo_ms, vision)
@@ -489,7 +543,8 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
     else:
         eyes_open = _intervals(rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s,
                                1.5 * subj.peek_duration_s)
-    ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng, base_scale0=base_scale0)
+    ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng, base_scale0=base_scale0,
+                     timing_bias0=timing_bias0)
     sim = Wiper(app, scan_dt=3e-3, scan_chunk_s=1.3 * T)
     e_mean = app.restitution
 
@@ -552,4 +607,5 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
         segments.append(Segment(hidden[0], hidden[1], None, None))
         pending_launch = True
     return RecordingSim(duration_s, tempo_ms, vision, w, mode_label(w), segments, impacts, events,
-                        ctl.arms, beeps, eyes_open, ss, app, extra={"base_scale": ctl.base_scale})
+                        ctl.arms, beeps, eyes_open, ss, app, extra={"base_scale": ctl.base_scale,
+                                                                   "timing_bias": ctl.timing_bias})

@@ -190,12 +190,12 @@ def _write_calib(sdir, tdir, stem, subj_id, ses, entry, cfg, eye_par, app, R, o,
 
 
 def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg, subj: SubjectParams,
-                  eye_par, app: Apparatus, R, o, start, seed_key, seed, clock_s=0.0, base_scale0=None):
+                  eye_par, app: Apparatus, R, o, start, seed_key, seed, clock_s=0.0, learned=None):
     rng = _rng(seed, *seed_key)
     rate = float(cfg["apparatus"]["optotrak_rate_hz"])
     dur = float(cfg["design"]["block_s"])
     sim = simulate_recording(app, subj, tempo, vision, dur, rng, cfg["physics"]["restitution_sd"],
-                             base_scale0=base_scale0)
+                             **(learned or {}))
     n = int(round(dur * rate))
     t = np.arange(n) / rate
     sens = cfg["sensors"]
@@ -265,7 +265,7 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
     _write_gaze_truth(tdir / f"{stem}_gaze.tsv", t, gaze_truth)
     return {"stem": stem, "impacts": len(sim.impacts),
             "drops": sum(e["kind"] == "lost" for e in sim.events), "mode": sim.mode, "weight": sim.weight,
-            "base_scale": sim.extra["base_scale"]}
+            "learned": {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]}}
 
 
 def _session_job(args):
@@ -317,8 +317,8 @@ def _session_job(args):
             stem = f"{pre}_task-juggle_run-{run:02d}"
             clock = (t_clock - t0_clock).total_seconds()
             out.append(_write_juggle(sdir, tdir, stem, subj_id, ses, run, b, tempo, vision, cfg, subj, eye_par,
-                                     app, R, o, t_clock, (2, i, j, run), seed, clock, base_scale0=learned))
-            learned = out[-1]["base_scale"]
+                                     app, R, o, t_clock, (2, i, j, run), seed, clock, learned=learned))
+            learned = out[-1]["learned"]
             t_clock += timedelta(seconds=float(d["block_s"]) + GAP_BETWEEN_RECORDINGS_S)
         do_calib(b)
     return {"subject": subj_id, "session": ses, "block_order_ms": order,

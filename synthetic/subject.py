@@ -35,7 +35,7 @@ class SubjectParams:
     switch_shift_novision_ms: float = 250.0
     switch_band_ms: float = 35.0
     gain_vision: float = -1.5           # energy loop: relative gain (d speed/speed per dE/E of the deadbeat plan)
-    gain_novision: float = -0.75
+    gain_novision: float = -0.6
     energy_noise_vision: float = 0.10   # SD of the relative energy estimate error
     energy_noise_novision: float = 0.08
     timing_noise_vision_s: float = 0.010
@@ -45,8 +45,9 @@ class SubjectParams:
     aim_noise_deg: float = 0.6
     aim_gain: float = 0.5
     metronome_gain: float = 0.25
-    tempo_adapt_gain: float = 0.08      # learning rate (per impact) of the steady arm speed
-    tempo_adapt_gain_novision: float = 0.02  # the same when the eyes were closed during the flight
+    steady_learn_tau_s: float = 10.0    # time constant of the steady-arm-speed learning (s)
+    steady_learn_tau_novision_s: float = 40.0  # the same when the eyes were closed during the flight
+    timing_adapt_gain: float = 0.3      # impact-timing loop: integral gain on the flight-time error
     replan_delay_s: float = 0.08        # sensorimotor delay before a re-planned sinusoid takes over
     stroke_duration_s: float = 0.30     # discrete stroke (minimum-jerk) duration
     return_duration_s: float = 0.40

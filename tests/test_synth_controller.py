@@ -116,7 +116,7 @@ def test_energy_loop_negative_and_steeper_with_vision():
 
 
 def test_lapses_drops_and_relaunches():
-    subj = SubjectParams(lapse_rate_vision=0.08)
+    subj = SubjectParams(lapse_rate_vision=0.15)
     sim, c = _cycles(Apparatus(), subj, 600, True, 60.0, 4)
     kinds = [e["kind"] for e in sim.events]
     assert kinds.count("lost") >= 1

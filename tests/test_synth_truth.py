@@ -1,0 +1,74 @@
+"""Truth steady_state / selected = SPEC §4.8 applied to the TRUE physical events (issue 3)."""
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from juggle_analysis.selection import SelectionConfig, select_cycles
+from synthetic.config import load_defaults
+from synthetic.controller import simulate_recording
+from synthetic.physics import Apparatus
+from synthetic.subject import SubjectParams
+from synthetic.truth import TRUTH_RULES_DEFAULT, cycles_table
+
+
+def test_truth_thresholds_are_the_analysis_defaults():
+    cfg = load_defaults()["truth"]
+    ana = dataclasses.asdict(SelectionConfig())
+    for k, v in cfg.items():
+        assert ana[k] == v, k
+        assert TRUTH_RULES_DEFAULT[k] == v, k
+
+
+def _ideal_analyst_table(sim, cyc):
+    """What an analyst with perfect data sees: every true arm impact with the
+    label of the physical event (not the planned lapses)."""
+    ev = sim.events
+    pos = {id(e): m for m, e in enumerate(ev)}
+    rows = []
+    for k, imp in enumerate(sim.impacts):
+        m = pos[id(imp)]
+        prev = ev[m - 1]["kind"] if m > 0 else "none"
+        nxt = ev[m + 1]["kind"] if m + 1 < len(ev) else "none"
+        lab = []
+        if prev == "launch":
+            lab.append("relaunch")
+        if imp["same_arm"] and prev == "impact":
+            lab.append("same_arm")
+        if nxt == "lost":
+            lab.append("drop")
+        rows.append({"previous_event": {"impact": "arm", "frame": "frame", "launch": "frame"}.get(prev, "")
+                     if k > 0 else "", "abnormal": ";".join(lab)})
+    df = pd.DataFrame(rows)
+    for c in ("flight_time_s", "arm_velocity_impact_dps", "eyes_closed_frac"):
+        df[c] = cyc[c].to_numpy()
+    return df
+
+
+@pytest.mark.parametrize("tempo,vision,seed", [(400, True, 1), (600, False, 2), (1000, False, 3), (800, True, 4)])
+def test_ideal_analyst_reproduces_truth_selection(tempo, vision, seed):
+    subj = SubjectParams(lapse_rate_vision=0.08, lapse_rate_novision=0.08)
+    sim = simulate_recording(Apparatus(), subj, tempo, vision, 60.0, np.random.default_rng(seed))
+    cyc = cycles_table(sim, dict(subject="01", session="1", run=1, tempo_ms=tempo, vision=vision))
+    sel = select_cycles(_ideal_analyst_table(sim, cyc), tempo, vision)
+    assert cyc["selected"].sum() > 2
+    np.testing.assert_array_equal(sel["selected"].to_numpy(), cyc["selected"].to_numpy())
+
+
+def test_truth_exclusion_reasons_are_physical():
+    sim = simulate_recording(Apparatus(), SubjectParams(lapse_rate_vision=0.1), 600, True, 60.0,
+                             np.random.default_rng(7))
+    cyc = cycles_table(sim, dict(subject="01", session="1", run=1, tempo_ms=600, vision=True))
+    allowed = {"", "no_previous_impact", "drop", "relaunch", "previous_not_arm", "same_arm", "weak_stroke",
+               "flight_time", "short_run", "run_start", "run_end"}
+    assert set(cyc["exclusion_reason"]) <= allowed
+    s = cyc[cyc["steady_state"]]
+    assert ((s.flight_time_s - 0.6).abs() <= 0.4 * 0.6).all()
+    assert (s.arm_velocity_impact_dps >= 0.5 * cyc.arm_velocity_impact_dps.median()).all()
+    # a planned lapse (recorded at the impact where the next stroke was planned)
+    # that left a physically normal stroke is a normal, steady impact
+    lapse = np.flatnonzero([bool(i.get("lapse")) for i in sim.impacts])
+    nxt = lapse[lapse + 1 < len(cyc)] + 1
+    assert nxt.size and cyc["steady_state"].to_numpy()[nxt].any()
