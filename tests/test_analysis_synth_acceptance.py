@@ -123,5 +123,7 @@ def test_selection(pooled):
     print(f"\n[synth] selection: kept {kept_sel:.3f} of truth-selected ({kept_steady:.3f} of steady-state); "
           f"kept {kept_non:.3f} of the non-selected, {kept_non_visible:.3f} of those not within two impacts "
           f"of a planned lapse (invisible in the data)")
-    assert kept_sel >= 0.95
-    assert kept_non_visible <= 0.01
+    assert kept_sel >= 0.95 and kept_steady >= 0.95
+    # the truth's steady state is defined on the physical events (synthetic.truth), so
+    # every non-selected truth row must be visible: none may be kept
+    assert kept_non <= 0.01 and kept_non_visible <= 0.01
