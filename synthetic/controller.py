@@ -431,7 +431,7 @@ class Controller:
             ft = t_now - self.last_t
             if abs(ft - self.T) < 0.4 * self.T:
                 self.timing_bias += subj.timing_adapt_gain * self.S_t * (self.T - ft)
-                lim_b = 0.3 * ss.mu_dot
+                lim_b = 0.2 * ss.mu_dot
                 self.timing_bias = min(max(self.timing_bias, -lim_b), lim_b)
         self.last_t = t_now if hit_side is not None else None
         self.closed_last = not vis
