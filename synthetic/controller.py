@@ -26,8 +26,23 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     (the subject's internal model), so that the energy-to-arm-speed gain is
     the subject's, not the tempo's; then motor noise (larger without vision);
   - the *metronome loop* sets dt_des from the phase error of the following
-    impact to the nearest beep; the steady speed itself is slowly re-learned
-    (``tempo_adapt_gain``: low-pass of the deadbeat speed).
+    impact to the nearest beep;
+  - *learning*: the steady speed is re-learned as a low-pass of the deadbeat
+    speed (clipped against wild plans) with the time constant
+    ``steady_learn_tau_s`` in seconds (the same per second at every tempo);
+    with the eyes closed the longer ``steady_learn_tau_novision_s``, starting
+    from the value learned in the block's with-vision half (``base_scale0``);
+  - *eyes closed* (thesis §8.4, §8.5): the subject plans from its internal
+    model's prediction of the puck after the impact (Newton's law with the
+    mean restitution, the incoming puck and its own arm speed), not from the
+    seen puck, so its energy estimate errs by the restitution's variation
+    (plus ``energy_noise_novision``); the heard/felt flight times are
+    integrated into a speed offset (``timing_adapt_gain``) in the direction
+    the internal model's timing sensitivity S_t says brings the flight back
+    to the tempo;
+  - the sinusoid re-planned at an impact takes over after the sensorimotor
+    delay ``replan_delay_s`` and its blend is over the same margin before the
+    next impact, so the arm's acceleration at impact is the planned one.
 * **Intermittent mode** (discrete generator): one minimum-jerk stroke whose
   bell-shaped velocity peaks at the predicted impact with the planned speed,
   then a pause and a return to the ready position, then rest.
@@ -53,7 +68,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from .physics import NSIGN, PUSH, Apparatus, Wiper, arm_frame, newton_impact
+from .physics import NSIGN, PUSH, Apparatus, Wiper, arm_frame, arm_point_velocity, newton_impact
 from .subject import SubjectParams
 from .trajectories import MixedArm, SineChain, StrokeChain
 
@@ -193,7 +208,8 @@ class Controller:
     """The subject's planner for one recording (see module doc)."""
 
     def __init__(self, app: Apparatus, subj: SubjectParams, ss: SteadyState, vision: bool,
-                 weight: float, beeps: np.ndarray, eyes_open: list, rng: np.random.Generator):
+                 weight: float, beeps: np.ndarray, eyes_open: list, rng: np.random.Generator,
+                 base_scale0: float | None = None, timing_bias0: float | None = None):
         self.app, self.subj, self.ss, self.vision = app, subj, ss, vision
         self.w = weight
         self.beeps = beeps
@@ -215,7 +231,15 @@ class Controller:
         self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
         self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
         self.S_db = self._deadbeat_sensitivity()
-        self.base_scale = 1.0
+        self.S_t = self._timing_sensitivity()
+        self.timing_bias = 0.0     # rad/s, integral of the flight-time errors
+        if timing_bias0 is not None:
+            self.timing_bias = float(timing_bias0)
+        self.last_t = None
+        self.closed_last = False
+        # the steady speed learned in the previous recording of this tempo
+        # (the with-vision half of the block), or the model's at a fresh start
+        self.base_scale = 1.0 if base_scale0 is None else float(base_scale0)
 
     def _deadbeat_sensitivity(self, d=0.02):
         """Relative sensitivity (dV/V*)/(dE/E*) of the deadbeat arm speed to
@@ -235,6 +259,21 @@ class Controller:
         if not S < 0:
             raise ValueError(f"deadbeat arm speed does not decrease with the puck energy (S = {S})")
         return S
+
+    def _timing_sensitivity(self, d=0.01):
+        """d mu_dot / d t_des (rad/s per s) of the deadbeat plan on the steady
+        orbit (central difference): the subject's internal model of how the
+        stroke speed changes the next flight time (its sign depends on the
+        tempo: a flat fast orbit ends sooner with more speed)."""
+        ss = self.ss
+        p, v = ss.point("left"), ss.out_velocity("left")
+        out = []
+        for sgn in (1, -1):
+            plan = self._aim(p, v, "right", self.T * (1 + sgn * d))
+            if plan is None:
+                raise ValueError(f"no deadbeat plan on the steady orbit of tempo {self.T} s (geometry?)")
+            out.append(plan[1])
+        return (out[0] - out[1]) / (2 * d * self.T)
 
     # ------------------------------------------------------------ helpers
     def _contact_fixed(self, p, v, mu, side):
@@ -321,13 +360,23 @@ class Controller:
         return float(d[np.argmin(np.abs(d))])
 
     # ------------------------------------------------------------ planning
-    def plan(self, t_now, p, v, side, hit_side):
+    def plan(self, t_now, p, v, side, hit_side, v_pred=None):
         """Plan the next impact of ``side`` after an event at t_now leaving the
-        puck at (p, v). Returns a dict describing the plan (for the truth)."""
+        puck at (p, v). ``v_pred``: the post-impact velocity the subject's
+        internal model predicts (Newton's law with the mean restitution, the
+        incoming puck and its own arm speed: efference copy and the heard /
+        felt impact, thesis §8.4); used instead of the seen velocity when the
+        eyes are closed during the flight. Returns a dict describing the plan
+        (for the truth)."""
         subj, ss, rng = self.subj, self.ss, self.rng
         other = "right" if side == "left" else "left"
         eyes = _open_fraction(self.eyes_open, t_now, t_now + 0.5 * self.T) > 0.5
         vis = eyes  # the estimate is good when the eyes were open during the flight
+        if not vis and v_pred is not None:
+            # eyes closed: the subject plans from its prediction of the puck,
+            # whose error is the restitution's variation (a noisy estimate of the
+            # energy whose reliability dilutes the observed energy-loop slope)
+            v = np.asarray(v_pred, float)
         en_sd = subj.energy_noise_vision if vis else subj.energy_noise_novision
         t_sd = subj.timing_noise_vision_s if vis else subj.timing_noise_novision_s
         # noisy estimate of the puck state: relative energy error on the kinetic part
@@ -357,13 +406,36 @@ class Controller:
         G = subj.gain_vision if self.vision else subj.gain_novision
         kappa = min(max(G / self.S_db, 0.0), 1.0)
         # learning the steady state: the speed the subject uses as its steady
-        # value tracks, slowly, the speed the tracked puck actually required
-        # (low-pass of the deadbeat speed; removes the bias of the planning
-        # model without changing the fast loop)
+        # value tracks, slowly, the speed the puck actually required (low-pass
+        # of the deadbeat speed, clipped against wild plans; removes the bias
+        # of the planning model). Eyes closed, the deadbeat speed comes from the
+        # predicted puck, a poorer teacher: the longer time constant
+        # ``steady_learn_tau_novision_s`` (the steady speed learned with vision
+        # carries over, ``base_scale0``), so the learned speed does not follow
+        # the cycle-to-cycle energy (which would add to the loop's gain)
         if plan is not None:
-            self.base_scale += subj.tempo_adapt_gain * (V_d / ss.mu_dot - self.base_scale)
+            tau_l = subj.steady_learn_tau_s if vis else subj.steady_learn_tau_novision_s
+            rate = min(self.T / max(tau_l, 1e-6), 1.0)   # per impact, from a time constant in s
+            target = min(max(V_d / ss.mu_dot, 0.5), 2.0)
+            self.base_scale += rate * (target - self.base_scale)
             self.base_scale = min(max(self.base_scale, 0.7), 1.4)
-        base = ss.mu_dot * self.base_scale
+        # impact-timing loop (auditory / haptic, also with the eyes closed,
+        # thesis §8.4): the flight times heard are integrated into a speed
+        # offset, in the direction the internal model (S_t) says brings the
+        # flight back to the tempo
+        # (only for the flights flown with the eyes closed: with vision the
+        # deadbeat plan from the seen puck has the timing)
+        if hit_side is not None and self.last_t is not None and not self.closed_last:
+            pass
+        elif hit_side is not None and self.last_t is not None:
+            ft = t_now - self.last_t
+            if abs(ft - self.T) < 0.4 * self.T:
+                self.timing_bias += subj.timing_adapt_gain * self.S_t * (self.T - ft)
+                lim_b = 0.2 * ss.mu_dot
+                self.timing_bias = min(max(self.timing_bias, -lim_b), lim_b)
+        self.last_t = t_now if hit_side is not None else None
+        self.closed_last = not vis
+        base = ss.mu_dot * self.base_scale + self.timing_bias
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
         V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
         V = base + kappa * (V_d - base)
@@ -384,7 +456,8 @@ class Controller:
             if self.w > 0.0:
                 self._plan_sine(side, other, t_now, t_u, mu_imp, V)
         return {"t_pred": t_u, "mu_plan": mu_imp, "v_plan": V, "lapse": lapse,
-                "energy_est": E_hat, "t_des": t_des}
+                "energy_est": E_hat, "t_des": t_des, "base_scale": self.base_scale,
+                "vd_scale": V_d / ss.mu_dot}
 
     def _plan_stroke(self, side, t_now, t_u, mu_imp, V):
         ch = self.chain[side]
@@ -426,8 +499,14 @@ class Controller:
     def _plan_sine(self, side, other, t_now, t_u, mu_imp, V):
         w, phi = self.omega, self.phi
         a = V / (w * math.cos(phi))
-        t_from = t_now + 0.02
-        width = max(0.85 * (t_u - t_from), 0.02)
+        # the new sinusoid takes over after the sensorimotor delay (not within
+        # the impact's neighbourhood: the arm just hit keeps its old plan through
+        # the impact, so its acceleration at impact is the planned one)
+        # and the blend is over a margin before the coming impact (the 10-Hz
+        # content of the arm around each impact is the sinusoid's)
+        dt_u = max(t_u - t_now, 0.0)
+        t_from = t_now + min(self.subj.replan_delay_s, 0.25 * dt_u)
+        width = max(t_u - min(self.subj.replan_delay_s, 0.25 * dt_u) - t_from, 0.02)
         c = mu_imp - PUSH[side] * a * math.sin(phi)
         self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi)
         c_o = self.ss.arm_angle(other) - PUSH[other] * a * math.sin(phi)
@@ -446,8 +525,12 @@ class Controller:
 
 def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vision: bool,
                        duration_s: float, rng: np.random.Generator, restitution_sd: float = 0.04,
-                       beep_start_s: float | None = None) -> RecordingSim:
-    """Simulate one recording (one half-block) of ``duration_s`` seconds."""
+                       beep_start_s: float | None = None, base_scale0: float | None = None,
+                       timing_bias0: float | None = None) -> RecordingSim:
+    """Simulate one recording (one half-block) of ``duration_s`` seconds.
+    ``base_scale0``, ``timing_bias0``: the learned steady-speed scale and
+    impact-timing offset carried over from the previous recording of the
+    block (``sim.extra``), None for a fresh start."""
     T = tempo_ms / 1000.0
     ss = steady_state(app, subj.r_star_m, T)
     w = subj.sustained_weight(tempo_ms, vision)
@@ -460,7 +543,8 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
     else:
         eyes_open = _intervals(rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s,
                                1.5 * subj.peek_duration_s)
-    ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng)
+    ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng, base_scale0=base_scale0,
+                     timing_bias0=timing_bias0)
     sim = Wiper(app, scan_dt=3e-3, scan_chunk_s=1.3 * T)
     e_mean = app.restitution
 
@@ -501,7 +585,10 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
                 ev.kind, ev.reason = "lost", "stall"
             else:
                 nxt = "left" if v[0] < 0 else "right"
-                info = ctl.plan(t, p, v, nxt, ev.side)
+                u_a, n_a = arm_frame(ev.mu, ev.side)
+                sv = arm_point_velocity(p - app.radius * n_a, app.pivot(ev.side), ev.mu_dot)
+                v_pred = newton_impact(ev.v_minus, n_a, sv, e_mean)
+                info = ctl.plan(t, p, v, nxt, ev.side, v_pred=v_pred)
                 rec.update(info)
                 continue
         if ev.kind == "frame":
@@ -520,4 +607,5 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
         segments.append(Segment(hidden[0], hidden[1], None, None))
         pending_launch = True
     return RecordingSim(duration_s, tempo_ms, vision, w, mode_label(w), segments, impacts, events,
-                        ctl.arms, beeps, eyes_open, ss, app)
+                        ctl.arms, beeps, eyes_open, ss, app, extra={"base_scale": ctl.base_scale,
+                                                                   "timing_bias": ctl.timing_bias})

@@ -190,11 +190,12 @@ def _write_calib(sdir, tdir, stem, subj_id, ses, entry, cfg, eye_par, app, R, o,
 
 
 def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg, subj: SubjectParams,
-                  eye_par, app: Apparatus, R, o, start, seed_key, seed, clock_s=0.0):
+                  eye_par, app: Apparatus, R, o, start, seed_key, seed, clock_s=0.0, learned=None):
     rng = _rng(seed, *seed_key)
     rate = float(cfg["apparatus"]["optotrak_rate_hz"])
     dur = float(cfg["design"]["block_s"])
-    sim = simulate_recording(app, subj, tempo, vision, dur, rng, cfg["physics"]["restitution_sd"])
+    sim = simulate_recording(app, subj, tempo, vision, dur, rng, cfg["physics"]["restitution_sd"],
+                             **(learned or {}))
     n = int(round(dur * rate))
     t = np.arange(n) / rate
     sens = cfg["sensors"]
@@ -256,13 +257,15 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
             gain[:] = np.nan
         return err, gain
 
-    cyc = cycles_table(sim, meta, gaze=gaze if tk.size else None, eyes_valid=(t, valid_l | valid_r))
+    cyc = cycles_table(sim, meta, gaze=gaze if tk.size else None, eyes_valid=(t, valid_l | valid_r),
+                       rules=cfg["truth"])
     imp = impacts_table(sim)
     imp.to_csv(tdir / f"{stem}_impacts.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
     cyc.to_csv(tdir / f"{stem}_cycles.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
     _write_gaze_truth(tdir / f"{stem}_gaze.tsv", t, gaze_truth)
     return {"stem": stem, "impacts": len(sim.impacts),
-            "drops": sum(e["kind"] == "lost" for e in sim.events), "mode": sim.mode, "weight": sim.weight}
+            "drops": sum(e["kind"] == "lost" for e in sim.events), "mode": sim.mode, "weight": sim.weight,
+            "learned": {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]}}
 
 
 def _session_job(args):
@@ -308,12 +311,14 @@ def _session_job(args):
 
     do_calib(0)
     for b, tempo in enumerate(order, start=1):
+        learned = None   # the steady speed learned with vision carries over to the eyes-closed half
         for half, vision in ((0, True), (1, False)):
             run = 2 * b - 1 + half
             stem = f"{pre}_task-juggle_run-{run:02d}"
             clock = (t_clock - t0_clock).total_seconds()
             out.append(_write_juggle(sdir, tdir, stem, subj_id, ses, run, b, tempo, vision, cfg, subj, eye_par,
-                                     app, R, o, t_clock, (2, i, j, run), seed, clock))
+                                     app, R, o, t_clock, (2, i, j, run), seed, clock, learned=learned))
+            learned = out[-1]["learned"]
             t_clock += timedelta(seconds=float(d["block_s"]) + GAP_BETWEEN_RECORDINGS_S)
         do_calib(b)
     return {"subject": subj_id, "session": ses, "block_order_ms": order,
