@@ -853,8 +853,10 @@ class _Progress:
         self.unit_stage = unit_stage
         self.rec_total = sum(1 for s in todo if s.task.stage == unit_stage)
         self.rec_ok = self.rec_failed = 0
+        tty = getattr(sys.stderr, "isatty", lambda: False)()
+        # on a terminal the bar redraws in place; in a log file, one line every 10 s is enough
         self.bar = tqdm(total=len(todo), file=sys.stderr, unit="task", dynamic_ncols=True,
-                        desc="juggle run", disable=not todo, leave=True)
+                        desc="juggle run", disable=not todo, leave=True, mininterval=0.1 if tty else 10.0)
         self.cur = ""
 
     def stage(self, name):

@@ -154,3 +154,11 @@ def test_energy_loop_points_reproduce_the_regression_slopes():
     r = el[(el.level == "pooled_cycles") & (el.tempo_ms == 600) & (el.vision == "without")].iloc[0]
     g = pts[(pts.tempo_ms == 600) & (pts.vision == "without")]
     assert np.polyfit(g.d_energy_pct, g.d_velocity_pct, 1)[0] == pytest.approx(r.statistic, rel=1e-9)
+
+
+def test_to_markdown_never_rounds_a_p_value_to_zero():
+    df = pd.DataFrame({("400ms", "F-r."): [1.67], ("400ms", "p"): [1e-40], ("600ms", "p"): [0.0123]},
+                      index=["with vFB"])
+    md = to_markdown(df)
+    assert "< 0.001" in md and "0.012" in md
+    assert "| 0 |" not in md and "| 0.0 |" not in md

@@ -248,13 +248,25 @@ def _fmt(x: Any, digits: int) -> str:
     return str(x).replace("|", "\\|")
 
 
+def _is_p_column(c) -> bool:
+    return (c[-1] if isinstance(c, tuple) else c) == "p"
+
+
+def _fmt_p(p) -> str:
+    """A p-value cell: "< 0.001" below 0.001 (never a rounded 0), else three decimals."""
+    if p is None or not np.isfinite(p):
+        return ""
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
+
+
 def to_markdown(df: pd.DataFrame, digits: int = 2, index: bool = True) -> str:
     """GitHub-flavoured Markdown table of ``df`` (no tabulate dependency).
 
     MultiIndex columns are joined with a space ("400ms with"); MultiIndex rows
     become one column per level with repeated labels blanked (as the thesis
     prints grouped rows).  Floats are rounded to ``digits`` decimals, trailing
-    zeros dropped; NaN prints empty.
+    zeros dropped; NaN prints empty. Columns named ``p`` print "< 0.001" or three
+    decimals, never a p rounded to 0.
     """
     def colname(c):
         if isinstance(c, tuple):
@@ -278,7 +290,7 @@ def to_markdown(df: pd.DataFrame, digits: int = 2, index: bool = True) -> str:
                 shown.append("" if same else _fmt(x, digits))
             prev = lab
             cells += shown
-        cells += [_fmt(x, digits) for x in r.tolist()]
+        cells += [_fmt_p(x) if _is_p_column(c) else _fmt(x, digits) for c, x in zip(df.columns, r.tolist())]
         body.append(cells)
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     lines += ["| " + " | ".join(c) + " |" for c in body]
