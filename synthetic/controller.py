@@ -237,6 +237,8 @@ class Controller:
             self.timing_bias = float(timing_bias0)
         self.last_t = None
         self.closed_last = False
+        # weight of the sensorless (rhythm-timed) sustained plan, eyes-closed blocks only
+        self.rhythm_w = 0.0 if vision else min(max(subj.rhythm_weight_novision, 0.0), 1.0) * weight
         # the steady speed learned in the previous recording of this tempo
         # (the with-vision half of the block), or the model's at a fresh start
         self.base_scale = 1.0 if base_scale0 is None else float(base_scale0)
@@ -396,7 +398,20 @@ class Controller:
         lim = math.radians(8.0)
         mu_imp = min(max(mu_imp, mu_s - lim), mu_s + lim)
         tau = self._contact_fixed(p, v, mu_imp, side) or tau_d
-        t_u = t_now + tau + t_sd * rng.standard_normal()
+        t_pred = t_now + tau
+        # sensorless sustained control, eyes-closed blocks (thesis §3.4, §4.3
+        # eq. 3.19, §8.4): the sustained (CPG) part of the plan is timed by the
+        # rhythm -- one period after the impact just heard / felt, phase-locked
+        # to the beeps with the metronome gain -- rather than by the predicted
+        # puck, so that a puck arriving off time meets the arm at another phase
+        # of its decelerating stroke (negative acceleration at impact); the
+        # weight of the rhythm is rhythm_weight_novision * w (intermediate
+        # behaviour: a blend; the aim "where" stays the internal model's)
+        rhythm = self.rhythm_w > 0.0 and not vis and hit_side is not None
+        if rhythm:
+            t_rh = t_now + self.T - subj.metronome_gain * self._phase_error(t_now)
+            t_pred += self.rhythm_w * (t_rh - t_pred)
+        t_u = t_pred + t_sd * rng.standard_normal()
         # how fast: energy loop. The deadbeat speed computed for the
         # *estimated* energy (dV/dE linearised from eq. 5.2) is applied with
         # the fraction kappa = G / S around the learned steady speed (eq. 7.9),
@@ -439,6 +454,13 @@ class Controller:
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
         V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
         V = base + kappa * (V_d - base)
+        if rhythm:
+            # the sustained part's speed: a weak proportional energy feedback
+            # from the noisy estimate (relative gain G around the learned
+            # steady speed, eq. 7.9) instead of the deadbeat plan for the
+            # predicted puck (the residual sensory inflow of the impacts)
+            V_lin = base * (1 + G * (E_hat / ss.energy - 1))
+            V += self.w * (V_lin - V)
         V *= 1 + (subj.motor_noise if self.vision else subj.motor_noise_novision) * rng.standard_normal()
         lapse = ""
         rate = subj.lapse_rate_vision if self.vision else subj.lapse_rate_novision

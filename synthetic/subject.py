@@ -60,6 +60,7 @@ class SubjectParams:
     blink_rate_hz: float = 0.3
     peek_rate_hz: float = 0.06
     peek_duration_s: float = 0.5
+    rhythm_weight_novision: float = 0.0  # eyes closed: share of the sustained plan timed by the rhythm (sensorless)
     handedness: str = "R"
     sex: str = "F"
     age: int = 25
