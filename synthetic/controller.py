@@ -220,7 +220,13 @@ class Controller:
         self.omega = math.pi / self.T
         e = ss.e
         # sustained impact phase after the velocity peak (eq. 4.20 in S = s/sin(theta))
-        gamma = subj.accel_factor * (1 + e * e) / (1 + e) ** 2 * self.g   # |S''| m/s^2
+        # eyes closed, the stroke is timed deeper into its deceleration
+        # (``accel_ratio_novision``; negative acceleration at impact is the
+        # condition of sensorless control, §8.4), kept inside the stable range
+        # (0, 2) gamma_stat of eq. 3.19
+        af = subj.accel_factor * (1.0 if vision else subj.accel_ratio_novision)
+        af = min(af, 1.9)
+        gamma = af * (1 + e * e) / (1 + e) ** 2 * self.g   # |S''| m/s^2
         mudd = gamma * math.sin(ss.mu) / ss.s_contact                      # |mu''| rad/s^2
         self.phi = math.atan2(mudd, self.omega * ss.mu_dot)
         self.amp_star = ss.mu_dot / (self.omega * math.cos(self.phi))
