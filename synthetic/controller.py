@@ -40,6 +40,14 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     integrated into a speed offset (``timing_adapt_gain``) in the direction
     the internal model's timing sensitivity S_t says brings the flight back
     to the tempo;
+  - *sensorless sustained mode* (eyes-closed blocks, thesis §3.4, §4.3
+    eq. 3.19, §8.4): a share ``rhythm_weight_novision`` * w of the stroke
+    timing comes from the rhythm (one period after the heard / felt impact,
+    phase-locked to the beeps) instead of the predicted puck, the sustained
+    part's speed is a proportional energy feedback from the noisy estimate,
+    V = base (1 + G (E_hat/E* - 1)), instead of the deadbeat plan, and the
+    impact is placed deeper in the deceleration (``accel_ratio_novision``,
+    bounded inside the stable range);
   - the sinusoid re-planned at an impact takes over after the sensorimotor
     delay ``replan_delay_s`` and its blend is over the same margin before the
     next impact, so the arm's acceleration at impact is the planned one.
