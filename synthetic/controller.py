@@ -47,7 +47,9 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     part's speed is a proportional energy feedback from the noisy estimate,
     V = base (1 + G (E_hat/E* - 1)), instead of the deadbeat plan, and the
     impact is placed deeper in the deceleration (``accel_ratio_novision``,
-    bounded inside the stable range);
+    bounded inside the stable range); eyes closed, the planned speed
+    correction around the steady speed saturates at
+    ``speed_correction_limit_novision`` (relative);
   - the sinusoid re-planned at an impact takes over after the sensorimotor
     delay ``replan_delay_s`` and its blend is over the same margin before the
     next impact, so the arm's acceleration at impact is the planned one.
@@ -475,6 +477,12 @@ class Controller:
             # predicted puck (the residual sensory inflow of the impacts)
             V_lin = base * (1 + G * (E_hat / ss.energy - 1))
             V += self.w * (V_lin - V)
+        if not self.vision:
+            # eyes closed, the planned correction around the learned steady
+            # speed saturates (``speed_correction_limit_novision``, relative):
+            # extreme plans from the predicted puck are not trusted
+            lim_v = max(subj.speed_correction_limit_novision, 0.0) * base
+            V = min(max(V, base - lim_v), base + lim_v)
         V *= 1 + (subj.motor_noise if self.vision else subj.motor_noise_novision) * rng.standard_normal()
         lapse = ""
         rate = subj.lapse_rate_vision if self.vision else subj.lapse_rate_novision

@@ -62,6 +62,7 @@ class SubjectParams:
     peek_duration_s: float = 0.5
     rhythm_weight_novision: float = 0.0  # eyes closed: share of the sustained plan timed by the rhythm (sensorless)
     accel_ratio_novision: float = 1.0    # eyes closed: sustained impact acceleration / the with-vision one
+    speed_correction_limit_novision: float = 10.0  # eyes closed: bound of |V - steady speed| / steady speed
     handedness: str = "R"
     sex: str = "F"
     age: int = 25

@@ -97,3 +97,17 @@ def test_eyes_closed_sustained_impact_is_deeper_in_the_deceleration():
     c3, _, subj3 = _ctl(vision=False, accel_ratio=3.0)
     g_stat = (1 + e * e) / (1 + e) ** 2 * g * math.sin(ss.mu) / ss.s_contact
     assert gam(c3.phi, c3) / g_stat < 2.0
+
+
+@pytest.mark.parametrize("scale", [0.5, 0.6])
+def test_eyes_closed_speed_correction_saturates(scale):
+    """A far-off predicted puck: the eyes-closed plan stays within the bound
+    around the steady speed; the with-vision plan does not."""
+    out = {}
+    for vision in (False, True):
+        ctl, ss, subj = _ctl(vision=vision, rhythm=0.0, speed_correction_limit_novision=0.3)
+        p, v = _perturbed_state(ss, scale)
+        info = ctl.plan(5.0, p, v, "right", "left", v_pred=v)
+        out[vision] = info["v_plan"] / (ss.mu_dot * info["base_scale"]) - 1
+    assert abs(out[False]) == pytest.approx(0.3, rel=1e-9)
+    assert abs(out[True]) > 0.3
