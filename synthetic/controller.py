@@ -229,15 +229,22 @@ class Controller:
         self.T = ss.tempo_s
         self.omega = math.pi / self.T
         e = ss.e
-        # sustained impact phase after the velocity peak (eq. 4.20 in S = s/sin(theta))
-        # eyes closed, the stroke is timed deeper into its deceleration
-        # (``accel_ratio_novision``; negative acceleration at impact is the
-        # condition of sensorless control, §8.4), kept inside the stable range
-        # (0, 2) gamma_stat of eq. 3.19
-        af = subj.accel_factor * (1.0 if vision else subj.accel_ratio_novision)
-        af = min(af, 1.9)
-        gamma = af * (1 + e * e) / (1 + e) ** 2 * self.g   # |S''| m/s^2
-        mudd = gamma * math.sin(ss.mu) / ss.s_contact                      # |mu''| rad/s^2
+        # sustained impact phase after the velocity peak: the CPG places the
+        # impact a fixed phase ``impact_phase_deg`` after its velocity peak, so
+        # the deceleration at impact, |mu''| = omega mu_dot tan(phi), grows with
+        # the frequency: the impact is more robust (more negative acceleration,
+        # eq. 3.19) at fast tempi, where the delays weigh most (§8.3.4, §8.4).
+        # Eyes closed, the impact is deeper into the deceleration (tan(phi) x
+        # ``accel_ratio_novision``; negative acceleration at impact is the
+        # condition of sensorless control, §8.4). Either way the acceleration
+        # is kept inside the stable range (0, 2) gamma_stat of eq. 3.19 (eq.
+        # 4.20 in the local normal coordinate S = s/sin(theta), §7.3.2)
+        tan_phi = math.tan(math.radians(min(max(subj.impact_phase_deg, 0.0), 80.0)))
+        tan_phi *= 1.0 if vision else subj.accel_ratio_novision
+        mudd = self.omega * ss.mu_dot * tan_phi                             # |mu''| rad/s^2
+        g_stat = (1 + e * e) / (1 + e) ** 2 * self.g * math.sin(ss.mu) / ss.s_contact
+        self.accel_factor = min(mudd / g_stat, 1.9)                         # |mu''| / gamma_stat
+        mudd = self.accel_factor * g_stat
         self.phi = math.atan2(mudd, self.omega * ss.mu_dot)
         self.amp_star = ss.mu_dot / (self.omega * math.cos(self.phi))
         self.D = subj.stroke_duration_s
@@ -247,7 +254,7 @@ class Controller:
         self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
         self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
         self.S_db = self._deadbeat_sensitivity()
-        self.S_t = self._timing_sensitivity()
+        self.S_t = self._orbit_timing_sensitivity()
         self.timing_bias = 0.0     # rad/s, integral of the flight-time errors
         if timing_bias0 is not None:
             self.timing_bias = float(timing_bias0)
@@ -278,19 +285,19 @@ class Controller:
             raise ValueError(f"deadbeat arm speed does not decrease with the puck energy (S = {S})")
         return S
 
-    def _timing_sensitivity(self, d=0.01):
-        """d mu_dot / d t_des (rad/s per s) of the deadbeat plan on the steady
-        orbit (central difference): the subject's internal model of how the
-        stroke speed changes the next flight time (its sign depends on the
-        tempo: a flat fast orbit ends sooner with more speed)."""
-        ss = self.ss
-        p, v = ss.point("left"), ss.out_velocity("left")
+    def _orbit_timing_sensitivity(self, d=0.02):
+        """d mu_dot* / d dt* (rad/s per s) along the period-one orbits with
+        the arm angle at impact kept at mu*: a longer flight is the orbit
+        higher in the wedge (larger r), which needs a faster arm. The
+        subject's internal model for the slow impact-timing loop with the eyes
+        closed, when the aim is not re-planned from a seen puck."""
+        ss, app = self.ss, self.app
         out = []
         for sgn in (1, -1):
-            plan = self._aim(p, v, "right", self.T * (1 + sgn * d))
-            if plan is None:
-                raise ValueError(f"no deadbeat plan on the steady orbit of tempo {self.T} s (geometry?)")
-            out.append(plan[1])
+            T = self.T * (1 + sgn * d)
+            f = lambda r: steady_state(app, r, T, ss.e).mu - ss.mu
+            r = brentq(f, 0.3 * ss.r_c, 2.0 * ss.r_c, xtol=1e-12)
+            out.append(steady_state(app, r, T, ss.e).mu_dot)
         return (out[0] - out[1]) / (2 * d * self.T)
 
     # ------------------------------------------------------------ helpers
@@ -369,6 +376,42 @@ class Controller:
             m0, f0, m1, f1 = m1, f1, m2, miss(m2)
         return m1 if f1 is not None else None
 
+    def _speed_through(self, p, v, side, mu, V0):
+        """Arm angular speed (pushing) at which an impact with the arm held at
+        angle mu sends the puck through the opposite steady impact point
+        (secant iterations on the miss distance; eq. 5.2 with the subject's
+        e). The eyes-closed plan: the stroke's angle is not re-aimed from a
+        seen puck, so the speed is what brings the puck back. None if the
+        iterations fail."""
+        q = self.ss.point("right" if side == "left" else "left")
+        e, g = self.ss.e, self.g
+        tau = self._contact_fixed(p, v, mu, side)
+        if tau is None:
+            return None
+        pc = p + v * tau - np.array([0.0, 0.5 * g * tau * tau])
+        vm = v - np.array([0.0, g * tau])
+        u, n = arm_frame(mu, side)
+        s_c = float((pc - self.app.pivot(side)) @ u)
+        d = q - pc
+
+        def miss(V):
+            vp = newton_impact(vm, n, (V * s_c) * n, e)
+            if abs(vp[0]) < 1e-6 or d[0] * vp[0] <= 0:
+                return None
+            tq = d[0] / vp[0]
+            return vp[1] * tq - 0.5 * g * tq * tq - d[1]
+
+        v0, v1 = V0, V0 * 1.05
+        f0, f1 = miss(v0), miss(v1)
+        for _ in range(8):
+            if f0 is None or f1 is None or f1 == f0:
+                return None
+            v2 = v1 - f1 * (v1 - v0) / (f1 - f0)
+            if abs(v2 - v1) < 1e-7:
+                return v2
+            v0, f0, v1, f1 = v1, f1, v2, miss(v2)
+        return v1 if f1 is not None else None
+
     def _phase_error(self, t):
         if self.beeps.size == 0:
             return 0.0
@@ -409,12 +452,19 @@ class Controller:
         # from the tracked puck (partial gain, noise)
         plan = self._aim(p, v, side, t_des)
         mu_d, V_d, tau_d = (mu_s, ss.mu_dot, self.T) if plan is None else plan
-        mu_imp = mu_s + subj.aim_gain * (mu_d - mu_s)
+        mu_imp = mu_s + (subj.aim_gain if vis else subj.aim_gain_novision) * (mu_d - mu_s)
         mu_imp += math.radians(subj.aim_noise_deg) * rng.standard_normal()
         lim = math.radians(8.0)
         mu_imp = min(max(mu_imp, mu_s - lim), mu_s + lim)
         tau = self._contact_fixed(p, v, mu_imp, side) or tau_d
         t_pred = t_now + tau
+        if not vis:
+            # eyes closed: the speed that brings the (predicted) puck back
+            # through the opposite impact point with the arm at the angle it
+            # actually uses, rather than the deadbeat plan's re-aimed one
+            V_t = self._speed_through(p, v, side, mu_imp, ss.mu_dot)
+            if V_t is not None and 0.3 * ss.mu_dot < V_t < 3.0 * ss.mu_dot:
+                V_d = V_t
         # sensorless sustained control, eyes-closed blocks (thesis §3.4, §4.3
         # eq. 3.19, §8.4): the sustained (CPG) part of the plan is timed by the
         # rhythm -- one period after the impact just heard / felt, phase-locked

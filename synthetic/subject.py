@@ -44,6 +44,7 @@ class SubjectParams:
     motor_noise_novision: float = 0.14  # the same without vision (no visual guidance of the stroke)
     aim_noise_deg: float = 0.6
     aim_gain: float = 0.5
+    aim_gain_novision: float = 0.5      # the same when the eyes were closed during the flight
     metronome_gain: float = 0.5
     steady_learn_tau_s: float = 10.0    # time constant of the steady-arm-speed learning (s)
     steady_learn_tau_novision_s: float = 40.0  # the same when the eyes were closed during the flight
@@ -52,7 +53,7 @@ class SubjectParams:
     stroke_duration_s: float = 0.30     # discrete stroke (minimum-jerk) duration
     return_duration_s: float = 0.40
     return_pause_s: float = 0.06
-    accel_factor: float = 1.0           # sustained impact acceleration / gamma_stat (eq. 4.20)
+    impact_phase_deg: float = 12.0      # sustained mode: impact phase after the arm's velocity peak
     lapse_rate_vision: float = 0.02     # lapses per impact
     lapse_rate_novision: float = 0.035
     relaunch_pause_s: float = 3.0
@@ -61,7 +62,7 @@ class SubjectParams:
     peek_rate_hz: float = 0.06
     peek_duration_s: float = 0.5
     rhythm_weight_novision: float = 0.0  # eyes closed: share of the sustained plan timed by the rhythm (sensorless)
-    accel_ratio_novision: float = 1.0    # eyes closed: sustained impact acceleration / the with-vision one
+    accel_ratio_novision: float = 1.0    # eyes closed: tan(impact phase) / the with-vision one
     speed_correction_limit_novision: float = 10.0  # eyes closed: bound of |V - steady speed| / steady speed
     handedness: str = "R"
     sex: str = "F"
