@@ -14,7 +14,10 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
   - *where*: the deadbeat plan (:meth:`Controller._aim`) gives the arm angle
     whose normal turns the incoming velocity into the one that reaches the
     opposite steady impact point in dt_des; the subject applies a fraction
-    ``aim_gain`` of the correction, plus aiming noise;
+    ``aim_gain`` of the correction (``aim_gain_novision``, smaller, when the
+    eyes were closed during the flight: no seen puck to re-aim from; the
+    arms' re-aims are what desynchronise them, so the eyes-closed sync index
+    is higher), plus aiming noise;
   - *when*: the predicted contact time of the tracked puck with the arm at
     that angle, plus timing noise (larger with the eyes closed);
   - *how fast* (**energy loop**): the deadbeat arm speed, with the energy
@@ -36,12 +39,18 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     model's prediction of the puck after the impact (Newton's law with the
     mean restitution, the incoming puck and its own arm speed), not from the
     seen puck, so its energy estimate errs by the restitution's variation
-    (plus ``energy_noise_novision``); the heard/felt flight times are
-    integrated into a speed offset (``timing_adapt_gain``) in the direction
-    the internal model's timing sensitivity S_t says brings the flight back
-    to the tempo;
+    (plus ``energy_noise_novision``); the speed the energy loop works around
+    is the one that sends the predicted puck through the opposite impact
+    point with the arm at the angle it actually uses
+    (:meth:`Controller._speed_through`), not the deadbeat plan's re-aimed
+    one; the heard/felt flight times are integrated into a speed offset
+    (``timing_adapt_gain``) in the direction the internal model S_t (the
+    period-one orbits at the kept aperture, :meth:`_orbit_timing_sensitivity`)
+    says brings the flight back to the tempo;
   - *sensorless sustained mode* (eyes-closed blocks, thesis §3.4, §4.3
-    eq. 3.19, §8.4): a share ``rhythm_weight_novision`` * w of the stroke
+    eq. 3.19, §8.4; off by default, ``rhythm_weight_novision`` = 0, because
+    the rhythm-timed strokes shortened the eyes-closed flights by 3-4 %):
+    a share ``rhythm_weight_novision`` * w of the stroke
     timing comes from the rhythm (one period after the heard / felt impact,
     phase-locked to the beeps) instead of the predicted puck, the sustained
     part's speed is a proportional energy feedback from the noisy estimate,
@@ -57,10 +66,13 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
   bell-shaped velocity peaks at the predicted impact with the planned speed,
   then a pause and a return to the ready position, then rest.
 * **Sustained mode** (CPG): both arms follow sinusoids at w = pi/dt* with
-  the same-sign angular velocities (sync +1); the impact is placed a phase
-  phi* after the velocity peak, phi* such that the impact acceleration
-  equals ``accel_factor`` * gamma_stat (eq. 4.20, the middle of the stable
-  range eq. 3.19) in the local normal coordinate S = s/sin(theta) (§7.3.2);
+  the same-sign angular velocities (sync +1); the impact is placed a fixed
+  phase ``impact_phase_deg`` after the velocity peak, so the impact
+  acceleration |mu''| = omega mu_dot* tan(phase) is more negative at fast
+  tempi (Fig. 8.7; the thesis ties the robust mode to the delays weighing
+  more at fast tempi, §8.3.4, §8.4), bounded below 1.9 gamma_stat (the
+  stable range of eq. 3.19; eq. 4.20 in the local normal coordinate
+  S = s/sin(theta), §7.3.2);
   amplitude and phase are re-planned each half-cycle (the modulation of
   eq. 7.8) and joined by smooth blends.
 * **Mode choice**: weight w on the sustained plan (subject.sustained_weight);
