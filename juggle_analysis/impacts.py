@@ -521,9 +521,13 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
                 labels[j].append("bad_acceleration")
             if bad_fit[f_before]:
                 labels[j].append("bad_fit")
-        # drop: the flight after this event leaves the wedge or ends in a tracking loss
+        # drop: the flight after this event ends in a tracking loss, or leaves
+        # the wedge and never comes back to a tracked event (a flight that
+        # leaves past the arm tips and bounces off the table frame back into
+        # play is a frame contact at its end, not a drop here)
         ends_lost = f_after in lost_before
-        if f_after >= 0 and (outside[f_after] or ends_lost):
+        comes_back = j + 1 < ne and int(fb[j + 1]) == f_after and not ends_lost
+        if f_after >= 0 and (ends_lost or (outside[f_after] and not comes_back)):
             labels[j].append("drop")
 
     tprev = np.concatenate([[np.nan], tstar[:-1]])
