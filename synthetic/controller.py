@@ -61,7 +61,16 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     ``speed_correction_limit_novision`` (relative);
   - the sinusoid re-planned at an impact takes over after the sensorimotor
     delay ``replan_delay_s`` and its blend is over the same margin before the
-    next impact, so the arm's acceleration at impact is the planned one.
+    next impact, so the arm's acceleration at impact is the planned one;
+    with vision the re-plan is a correction superimposed on the rhythm
+    (position blend), eyes closed the oscillator's centre, amplitude and
+    phase are modulated (trajectories.SineChain "oscillator" blend), the
+    phase at most at ``phase_rate_limit_novision`` of the frequency (limited
+    phase resetting; a larger timing error is left to the decelerating
+    impact, §3.4). Superimposed late re-plans briefly bring the arm to a
+    near stop (the activity criterion of SPEC §4.7); the modulated
+    oscillator does not, so the eyes-closed activity period is the higher
+    one even at 400 ms (Fig. 8.4).
 * **Intermittent mode** (discrete generator): one minimum-jerk stroke whose
   bell-shaped velocity peaks at the predicted impact with the planned speed,
   then a pause and a return to the ready position, then rest.
@@ -265,6 +274,16 @@ class Controller:
         self.chain = {s: StrokeChain(self.ready[s]) for s in ("left", "right")}
         self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
         self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
+        # how a re-planned sinusoid takes over (trajectories.SineChain): with
+        # vision, a visually guided correction superimposed on the rhythm
+        # (position blend); eyes closed, with no seen target to correct
+        # towards, the oscillator's own centre, amplitude and phase are
+        # modulated (eq. 7.8, continuously), the phase at most at
+        # ``phase_rate_limit_novision`` of the frequency (limited phase
+        # resetting: a larger timing correction is not made, and the impact
+        # happens at another phase of the decelerating stroke, §3.4, §8.4)
+        self.blend = ({"blend": "position"} if vision else
+                      {"blend": "oscillator", "rate_limit": max(subj.phase_rate_limit_novision, 0.0)})
         self.S_db = self._deadbeat_sensitivity()
         self.S_t = self._orbit_timing_sensitivity()
         self.timing_bias = 0.0     # rad/s, integral of the flight-time errors
@@ -614,9 +633,9 @@ class Controller:
         t_from = t_now + min(self.subj.replan_delay_s, 0.25 * dt_u)
         width = max(t_u - min(self.subj.replan_delay_s, 0.25 * dt_u) - t_from, 0.02)
         c = mu_imp - PUSH[side] * a * math.sin(phi)
-        self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi)
+        self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi, **self.blend)
         c_o = self.ss.arm_angle(other) - PUSH[other] * a * math.sin(phi)
-        self.sine[other].add_plan(t_from, width, c_o, PUSH[other] * a, w, t_u + self.T, phi)
+        self.sine[other].add_plan(t_from, width, c_o, PUSH[other] * a, w, t_u + self.T, phi, **self.blend)
 
     def rest(self, t_now):
         """Bring both arms to rest at their ready positions (after a drop)."""
@@ -626,7 +645,8 @@ class Controller:
                 t0 = max(t_now + 0.1, ch.end_time(), ch.t[-1] if ch.t else -math.inf)
                 ch.add_step(t0, 0.5, self.ready[s] - ch.final_position())
             if self.w > 0.0:
-                self.sine[s].add_plan(t_now + 0.05, 0.6, self.ready[s], 0.0, self.omega, 0.0, 0.0)
+                self.sine[s].add_plan(t_now + 0.05, 0.6, self.ready[s], 0.0, self.omega, 0.0, 0.0,
+                                      **self.blend)
 
 
 def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vision: bool,

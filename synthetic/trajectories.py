@@ -129,22 +129,96 @@ def _smooth(s):
     return _mj(s)
 
 
+MJ_RATE_PEAK = 1.875  # peak of the quintic smooth-step's rate (x 1/W)
+
+
 class SineChain:
     """Sequence of sinusoid plans mu_i(t) = c_i + a_i sin(w_i (t - r_i) + phi_i),
     plan i taking over from plan i-1 at T_i through a quintic blend of width
-    W_i (requires T_{i+1} >= T_i + W_i). A plan with a = 0 is a rest."""
+    W_i (requires T_{i+1} >= T_i + W_i). A plan with a = 0 is a rest.
+
+    Two blends (``add_plan(..., blend=)``):
+
+    * ``"position"``: mu = mu_{i-1} + s (mu_i - mu_{i-1}) -- a correction
+      movement superimposed on the ongoing rhythm (the visually guided
+      re-plan). Two sinusoids out of phase partly cancel mid-blend, and the
+      arm can come to a near stop;
+    * ``"oscillator"``: the oscillator's own state is modulated -- centre,
+      amplitude and phase psi_i = phi_i - w r_i are each interpolated,
+      mu = c(s) + a(s) sin(w t + psi(s)) (the amplitude and phase tuning of
+      eq. 7.8, done continuously as a CPG does). With ``rate_limit`` the
+      phase moves at most at that fraction of the frequency (the oscillator
+      neither stalls nor races) and a larger phase change is not made: the
+      plan's phase is bounded (a CPG's limited phase resetting) and the
+      stored plan is the one actually followed. Needs the same w in both
+      plans and amplitudes of one sign (else the position blend is used).
+
+    Both are C2 and reach the new plan exactly at T_i + W_i."""
 
     def __init__(self, c0: float):
         self.T = [-math.inf]
         self.W = [0.0]
         self.P = [(float(c0), 0.0, 1.0, 0.0, 0.0)]
+        self.K = ["position"]
 
-    def add_plan(self, t_from: float, width: float, c: float, a: float, w: float, t_ref: float, phi: float):
+    def add_plan(self, t_from: float, width: float, c: float, a: float, w: float, t_ref: float, phi: float,
+                 blend: str = "position", rate_limit: float | None = None):
+        if blend not in ("position", "oscillator"):
+            raise ValueError(f"blend must be 'position' or 'oscillator', got {blend!r}")
         t_from = max(float(t_from), self.T[-1] + self.W[-1])
+        P = (float(c), float(a), float(w), float(t_ref), float(phi))
+        if blend == "oscillator":
+            P0 = self.P[-1]
+            if P0[1] != 0.0 and P[1] != 0.0 and (abs(P0[2] - P[2]) > 1e-12 or P0[1] * P[1] < 0):
+                blend = "position"
         self.T.append(t_from)
         self.W.append(max(float(width), 1e-3))
-        self.P.append((float(c), float(a), float(w), float(t_ref), float(phi)))
+        self.P.append(P)
+        self.K.append(blend)
+        if blend == "oscillator" and rate_limit is not None:
+            self.P[-1] = self._osc_params(len(self.P) - 1, rate_limit)[8]
         return t_from
+
+    def _osc_params(self, i, rate_limit=None):
+        """(c0, dc, a0, da, w, psi0, dpsi, P1, P1c) of the oscillator blend of
+        plan i: dpsi is the phase change, bounded by ``rate_limit`` (fraction
+        of the frequency; None: unbounded), P1c the new plan with only that
+        phase change (P1c == P1 within the bound)."""
+        c0, a0, w0, r0, f0 = self.P[i - 1]
+        P1 = self.P[i]
+        c1, a1, w1, r1, f1 = P1
+        if a0 == 0.0 or a1 == 0.0:
+            # from or to a rest: the amplitude grows or fades at the live phase
+            w = w1 if a0 == 0.0 else w0
+            psi = f1 - w1 * r1 if a0 == 0.0 else f0 - w0 * r0
+            return c0, c1 - c0, a0, a1 - a0, w, psi, 0.0, P1, (c1, a1, w, 0.0, psi)
+        psi0 = f0 - w0 * r0
+        dpsi = (f1 - w1 * r1 - psi0 + math.pi) % (2 * math.pi) - math.pi
+        if rate_limit is None:
+            return c0, c1 - c0, a0, a1 - a0, w0, psi0, dpsi, P1, P1
+        # the quintic's peak rate is 1.875 / W: |d psi/dt| <= rate_limit * w
+        cap = rate_limit * w0 * self.W[i] / MJ_RATE_PEAK
+        dpc = min(max(dpsi, -cap), cap)
+        return c0, c1 - c0, a0, a1 - a0, w0, psi0, dpc, P1, (c1, a1, w0, 0.0, psi0 + dpc)
+
+    def _osc_blend(self, q, t, s, sd, sdd, sin, cos, f):
+        c0, dc, a0, da, w, psi0, dpsi, P1, P1c = q
+        A = a0 + s * da
+        x = w * t + psi0 + s * dpsi
+        xt = w + sd * dpsi
+        sx, cx = sin(x), cos(x)
+        m = c0 + s * dc + A * sx
+        v = sd * dc + sd * da * sx + A * xt * cx
+        acc = sdd * dc + sdd * da * sx + 2 * sd * da * xt * cx + A * sdd * dpsi * cx - A * xt * xt * sx
+        if P1c != P1:
+            # the phase change beyond the frequency bound: position blend of the difference
+            m1, v1, a1 = f(P1, t)
+            m2, v2, a2 = f(P1c, t)
+            dm, dv, da_ = m1 - m2, v1 - v2, a1 - a2
+            m = m + s * dm
+            v = v + s * dv + sd * dm
+            acc = acc + s * da_ + 2 * sd * dv + sdd * dm
+        return m, v, acc
 
     @staticmethod
     def _f(P, t):
@@ -163,18 +237,21 @@ class SineChain:
     def eval(self, t: float):
         i = bisect.bisect_right(self.T, t) - 1
         i = max(i, 0)
-        m, v, a = self._f1(self.P[i], t)
         if i > 0 and t < self.T[i] + self.W[i]:
-            m0, v0, a0 = self._f1(self.P[i - 1], t)
             W = self.W[i]
             s, sd, sdd = _smooth((t - self.T[i]) / W)
             sd /= W
             sdd /= W * W
+            if self.K[i] == "oscillator":
+                return self._osc_blend(self._osc_params(i), t, s, sd, sdd, math.sin, math.cos, self._f1)
+            m, v, a = self._f1(self.P[i], t)
+            m0, v0, a0 = self._f1(self.P[i - 1], t)
             dm, dv, da = m - m0, v - v0, a - a0
             m = m0 + s * dm
             v = v0 + s * dv + sd * dm
             a = a0 + s * da + 2 * sd * dv + sdd * dm
-        return m, v, a
+            return m, v, a
+        return self._f1(self.P[i], t)
 
     def eval_array(self, t):
         t = np.asarray(t, float)
@@ -201,7 +278,12 @@ class SineChain:
             if i > 0:
                 W = self.W[i]
                 nb = int(np.searchsorted(ts, self.T[i] + W, "left"))
-                if nb > 0:
+                if nb > 0 and self.K[i] == "oscillator":
+                    tb = ts[:nb]
+                    s, sd, sdd = _smooth((tb - self.T[i]) / W)
+                    mi[:nb], vi[:nb], ai[:nb] = self._osc_blend(
+                        self._osc_params(i), tb, s, sd / W, sdd / (W * W), np.sin, np.cos, self._f)
+                elif nb > 0:
                     tb = ts[:nb]
                     m0, v0, a0 = self._f(self.P[i - 1], tb)
                     s, sd, sdd = _smooth((tb - self.T[i]) / W)
