@@ -237,3 +237,78 @@ def test_held_puck_gives_no_events():
     res = detect_impacts(t, xy, static_kin(t, 0.6, -0.6), app)
     assert len(res.events) == 0
     assert res.flights["acc_dev_m_s2"].iloc[0] == pytest.approx(app.g_eff, rel=0.05)
+
+
+def _wedge_with_tips(app, P0, v0, mu_l, mu_r, n_events, wall_x=None, e_wall=0.8):
+    """Exact bounces in a static wedge whose arms end at their tips
+    (app.arm_length_m): a puck can leave past a tip, and bounce back off an
+    optional vertical frame wall at x = wall_x. Ends early when the puck has
+    no further contact (it falls out)."""
+    g, R, L = app.g_eff, app.puck_radius_m, app.arm_length_m
+    ey = np.array([0.0, 1.0])
+    lines = []
+    for name, q, mu, sgn in (("left", app.pivot_left_xy, mu_l, 1.0), ("right", app.pivot_right_xy, mu_r, -1.0)):
+        lines.append((name, np.asarray(q, float), sgn * np.array([np.cos(mu), np.sin(mu)]),
+                      np.array([-np.sin(mu), np.cos(mu)]), app.restitution))
+    if wall_x is not None:
+        lines.append(("wall", np.array([wall_x, 0.0]), np.array([-1.0, 0.0]), None, e_wall))
+    P, v, t = np.asarray(P0, float), np.asarray(v0, float), 0.0
+    flights, events = [(0.0, P, v)], []
+    for _ in range(n_events):
+        best = None
+        for name, q, nrm, along, e in lines:
+            for x in np.roots([-0.5 * g * nrm[1], v @ nrm, (P - q) @ nrm - R]):
+                if not np.isreal(x) or np.real(x) <= 1e-6:
+                    continue
+                x = float(np.real(x))
+                Pc = P + v * x - 0.5 * g * x * x * ey
+                if along is not None and not 0.0 <= (Pc - q) @ along <= L:
+                    continue      # past the tip: no contact with this arm
+                if best is None or x < best[0]:
+                    best = (x, name, nrm, e)
+        if best is None:
+            break
+        tau, name, nrm, e = best
+        P = P + v * tau - 0.5 * g * tau**2 * ey
+        v = v - g * tau * ey
+        v = v - (1 + e) * (v @ nrm) * nrm
+        t += tau
+        events.append((t, name))
+        flights.append((t, P, v))
+    return flights, events
+
+
+@pytest.mark.parametrize("wall", [True, False])
+def test_flight_past_the_tips_is_a_drop_only_if_it_does_not_come_back(wall):
+    """Short arms (0.5 m): a left impact sends the puck over the right arm's tip.
+    With a frame wall beyond it the puck bounces back into play (frame contact,
+    then normal arm impacts): the left impact is not a drop. Without the wall
+    the puck falls away: it is."""
+    app = Apparatus(arm_length_m=0.5)
+    mu_l, mu_r = np.deg2rad(35), np.deg2rad(-35)
+    e, g = app.restitution, app.g_eff
+    n = np.array([np.cos(mu_l), np.sin(mu_l)])
+    # built backwards from the left impact: contact 0.4 m along the arm, leaving at (1.0, 1.4) m/s
+    Q = np.asarray(app.pivot_left_xy) + 0.4 * np.array([-np.sin(mu_l), np.cos(mu_l)]) + app.puck_radius_m * n
+    vp = np.array([1.0, 1.4])
+    vm = vp - (vp @ n) * n - (vp @ n) / e * n          # eq. 5.2 reversed (static arm)
+    tb = 0.12
+    P0 = Q - vm * tb - 0.5 * g * tb**2 * np.array([0.0, 1.0])
+    v0 = vm + g * tb * np.array([0.0, 1.0])
+    flights, events = _wedge_with_tips(app, P0, v0, mu_l, mu_r, 5, wall_x=0.5 if wall else None)
+    names = [nm for _, nm in events]
+    assert names[0] == "left" and abs(events[0][0] - tb) < 1e-9
+    if wall:
+        assert names == ["left", "wall", "left", "right", "left"]
+    else:
+        assert names == ["left"]
+    t, xy = sample(flights, g, events[-1][0] + (0.15 if wall else 0.8))
+    ev = detect_impacts(t, xy, static_kin(t, mu_l, mu_r), app).events
+    first = ev.iloc[int(np.argmin(np.abs(ev["time_s"] - tb)))]
+    assert abs(first["time_s"] - tb) < 0.002 and first["arm"] == "left"
+    assert ("drop" in first["abnormal"]) == (not wall)
+    if wall:
+        idx, d = match_events(ev["time_s"].to_numpy(), np.array([x for x, _ in events]))
+        assert np.all(d < 0.002) and len(ev) == len(events)
+        assert list(ev["kind"].to_numpy()[idx]) == ["arm", "frame", "arm", "arm", "arm"]
+        assert not any("drop" in a for a in ev["abnormal"])
