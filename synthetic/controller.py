@@ -64,13 +64,23 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     next impact, so the arm's acceleration at impact is the planned one;
     with vision the re-plan is a correction superimposed on the rhythm
     (position blend), eyes closed the oscillator's centre, amplitude and
-    phase are modulated (trajectories.SineChain "oscillator" blend), the
-    phase at most at ``phase_rate_limit_novision`` of the frequency (limited
-    phase resetting; a larger timing error is left to the decelerating
-    impact, §3.4). Superimposed late re-plans briefly bring the arm to a
-    near stop (the activity criterion of SPEC §4.7); the modulated
-    oscillator does not, so the eyes-closed activity period is the higher
-    one even at 400 ms (Fig. 8.4).
+    phase are modulated (trajectories.SineChain "oscillator" blend: the
+    amplitude and phase tuning of eq. 7.8, done continuously). Measured in
+    the closed loop (9 subjects x 2 eyes-closed 400-ms recordings, coupled
+    arms): selected cycles with a near stop of the arm (the activity
+    criterion of SPEC §4.7) are 3.3 % with the oscillator blend against
+    7.9 % with the position blend -- not a property of the blend in
+    isolation (a single late re-plan can stall either), so it is a modelling
+    choice checked on its outcome (the eyes-closed activity period is the
+    higher one at 400 ms too, Fig. 8.4);
+  - *bimanual coupling*: the other arm's sinusoid centre follows the coming
+    impact's re-aim by ``aim_coupling`` (with vision, 0: each arm aimed at
+    the seen puck) or ``aim_coupling_novision`` (eyes closed, 1: the arms
+    move as one unit, intrinsic in-phase coordination, §8.4). Uncoupled
+    re-aims made in the short blends of fast tempi desynchronise the arms
+    most at 400 ms; coupled, the eyes-closed sync index falls with the tempo
+    from 400 ms on, and the coupled arm's extra motion is part of the
+    eyes-closed energy expense (Fig. 8.6).
 * **Intermittent mode** (discrete generator): one minimum-jerk stroke whose
   bell-shaped velocity peaks at the predicted impact with the planned speed,
   then a pause and a return to the ready position, then rest.
@@ -278,12 +288,13 @@ class Controller:
         # vision, a visually guided correction superimposed on the rhythm
         # (position blend); eyes closed, with no seen target to correct
         # towards, the oscillator's own centre, amplitude and phase are
-        # modulated (eq. 7.8, continuously), the phase at most at
-        # ``phase_rate_limit_novision`` of the frequency (limited phase
-        # resetting: a larger timing correction is not made, and the impact
-        # happens at another phase of the decelerating stroke, §3.4, §8.4)
-        self.blend = ({"blend": "position"} if vision else
-                      {"blend": "oscillator", "rate_limit": max(subj.phase_rate_limit_novision, 0.0)})
+        # modulated (eq. 7.8, continuously)
+        self.blend = {"blend": "position" if vision else "oscillator"}
+        # bimanual coupling of the re-aims (sustained plan): with vision each
+        # arm is aimed at the seen puck on its own; eyes closed the arms move
+        # as one coupled unit (intrinsic in-phase coordination, Swinnen 2002,
+        # thesis §8.4), so the other arm's centre follows the aim correction
+        self.coupling = min(max(subj.aim_coupling if vision else subj.aim_coupling_novision, 0.0), 1.0)
         self.S_db = self._deadbeat_sensitivity()
         self.S_t = self._orbit_timing_sensitivity()
         self.timing_bias = 0.0     # rad/s, integral of the flight-time errors
@@ -635,6 +646,11 @@ class Controller:
         c = mu_imp - PUSH[side] * a * math.sin(phi)
         self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi, **self.blend)
         c_o = self.ss.arm_angle(other) - PUSH[other] * a * math.sin(phi)
+        # bimanual coupling: the other arm's centre follows the re-aim of the
+        # coming impact's arm (same-sign shift of the angle: the parallel,
+        # wiper-like motion of the sustained mode), by the fraction
+        # ``aim_coupling`` (eyes closed ``aim_coupling_novision``)
+        c_o += self.coupling * (mu_imp - self.ss.arm_angle(side))
         self.sine[other].add_plan(t_from, width, c_o, PUSH[other] * a, w, t_u + self.T, phi, **self.blend)
 
     def rest(self, t_now):

@@ -64,7 +64,8 @@ class SubjectParams:
     rhythm_weight_novision: float = 0.0  # eyes closed: share of the sustained plan timed by the rhythm (sensorless)
     accel_ratio_novision: float = 1.0    # eyes closed: tan(impact phase) / the with-vision one
     speed_correction_limit_novision: float = 10.0  # eyes closed: bound of |V - steady speed| / steady speed
-    phase_rate_limit_novision: float = 0.5  # eyes closed, sustained: bound of the CPG's phase-change rate / frequency
+    aim_coupling: float = 0.0           # sustained: share of a re-aim the other arm's centre follows (with vision)
+    aim_coupling_novision: float = 0.0  # the same, eyes closed
     handedness: str = "R"
     sex: str = "F"
     age: int = 25

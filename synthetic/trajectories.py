@@ -129,9 +129,6 @@ def _smooth(s):
     return _mj(s)
 
 
-MJ_RATE_PEAK = 1.875  # peak of the quintic smooth-step's rate (x 1/W)
-
-
 class SineChain:
     """Sequence of sinusoid plans mu_i(t) = c_i + a_i sin(w_i (t - r_i) + phi_i),
     plan i taking over from plan i-1 at T_i through a quintic blend of width
@@ -146,12 +143,9 @@ class SineChain:
     * ``"oscillator"``: the oscillator's own state is modulated -- centre,
       amplitude and phase psi_i = phi_i - w r_i are each interpolated,
       mu = c(s) + a(s) sin(w t + psi(s)) (the amplitude and phase tuning of
-      eq. 7.8, done continuously as a CPG does). With ``rate_limit`` the
-      phase moves at most at that fraction of the frequency (the oscillator
-      neither stalls nor races) and a larger phase change is not made: the
-      plan's phase is bounded (a CPG's limited phase resetting) and the
-      stored plan is the one actually followed. Needs the same w in both
-      plans and amplitudes of one sign (else the position blend is used).
+      eq. 7.8, done continuously as a CPG does); the phase takes the
+      shorter way round. Needs the same w in both plans and amplitudes of
+      one sign (else the position blend is used).
 
     Both are C2 and reach the new plan exactly at T_i + W_i."""
 
@@ -162,7 +156,7 @@ class SineChain:
         self.K = ["position"]
 
     def add_plan(self, t_from: float, width: float, c: float, a: float, w: float, t_ref: float, phi: float,
-                 blend: str = "position", rate_limit: float | None = None):
+                 blend: str = "position"):
         if blend not in ("position", "oscillator"):
             raise ValueError(f"blend must be 'position' or 'oscillator', got {blend!r}")
         t_from = max(float(t_from), self.T[-1] + self.W[-1])
@@ -175,34 +169,26 @@ class SineChain:
         self.W.append(max(float(width), 1e-3))
         self.P.append(P)
         self.K.append(blend)
-        if blend == "oscillator" and rate_limit is not None:
-            self.P[-1] = self._osc_params(len(self.P) - 1, rate_limit)[8]
         return t_from
 
-    def _osc_params(self, i, rate_limit=None):
-        """(c0, dc, a0, da, w, psi0, dpsi, P1, P1c) of the oscillator blend of
-        plan i: dpsi is the phase change, bounded by ``rate_limit`` (fraction
-        of the frequency; None: unbounded), P1c the new plan with only that
-        phase change (P1c == P1 within the bound)."""
+    def _osc_params(self, i):
+        """(c0, dc, a0, da, w, psi0, dpsi) of the oscillator blend of plan i
+        (psi_i = phi_i - w r_i, the phase change taken the shorter way)."""
         c0, a0, w0, r0, f0 = self.P[i - 1]
-        P1 = self.P[i]
-        c1, a1, w1, r1, f1 = P1
+        c1, a1, w1, r1, f1 = self.P[i]
         if a0 == 0.0 or a1 == 0.0:
             # from or to a rest: the amplitude grows or fades at the live phase
             w = w1 if a0 == 0.0 else w0
             psi = f1 - w1 * r1 if a0 == 0.0 else f0 - w0 * r0
-            return c0, c1 - c0, a0, a1 - a0, w, psi, 0.0, P1, (c1, a1, w, 0.0, psi)
+            return c0, c1 - c0, a0, a1 - a0, w, psi, 0.0
         psi0 = f0 - w0 * r0
         dpsi = (f1 - w1 * r1 - psi0 + math.pi) % (2 * math.pi) - math.pi
-        if rate_limit is None:
-            return c0, c1 - c0, a0, a1 - a0, w0, psi0, dpsi, P1, P1
-        # the quintic's peak rate is 1.875 / W: |d psi/dt| <= rate_limit * w
-        cap = rate_limit * w0 * self.W[i] / MJ_RATE_PEAK
-        dpc = min(max(dpsi, -cap), cap)
-        return c0, c1 - c0, a0, a1 - a0, w0, psi0, dpc, P1, (c1, a1, w0, 0.0, psi0 + dpc)
+        return c0, c1 - c0, a0, a1 - a0, w0, psi0, dpsi
 
-    def _osc_blend(self, q, t, s, sd, sdd, sin, cos, f):
-        c0, dc, a0, da, w, psi0, dpsi, P1, P1c = q
+    @staticmethod
+    def _osc_blend(q, t, s, sd, sdd, sin, cos):
+        """mu = c(s) + a(s) sin(w t + psi(s)) and its first two time derivatives."""
+        c0, dc, a0, da, w, psi0, dpsi = q
         A = a0 + s * da
         x = w * t + psi0 + s * dpsi
         xt = w + sd * dpsi
@@ -210,14 +196,6 @@ class SineChain:
         m = c0 + s * dc + A * sx
         v = sd * dc + sd * da * sx + A * xt * cx
         acc = sdd * dc + sdd * da * sx + 2 * sd * da * xt * cx + A * sdd * dpsi * cx - A * xt * xt * sx
-        if P1c != P1:
-            # the phase change beyond the frequency bound: position blend of the difference
-            m1, v1, a1 = f(P1, t)
-            m2, v2, a2 = f(P1c, t)
-            dm, dv, da_ = m1 - m2, v1 - v2, a1 - a2
-            m = m + s * dm
-            v = v + s * dv + sd * dm
-            acc = acc + s * da_ + 2 * sd * dv + sdd * dm
         return m, v, acc
 
     @staticmethod
@@ -243,7 +221,7 @@ class SineChain:
             sd /= W
             sdd /= W * W
             if self.K[i] == "oscillator":
-                return self._osc_blend(self._osc_params(i), t, s, sd, sdd, math.sin, math.cos, self._f1)
+                return self._osc_blend(self._osc_params(i), t, s, sd, sdd, math.sin, math.cos)
             m, v, a = self._f1(self.P[i], t)
             m0, v0, a0 = self._f1(self.P[i - 1], t)
             dm, dv, da = m - m0, v - v0, a - a0
@@ -282,7 +260,7 @@ class SineChain:
                     tb = ts[:nb]
                     s, sd, sdd = _smooth((tb - self.T[i]) / W)
                     mi[:nb], vi[:nb], ai[:nb] = self._osc_blend(
-                        self._osc_params(i), tb, s, sd / W, sdd / (W * W), np.sin, np.cos, self._f)
+                        self._osc_params(i), tb, s, sd / W, sdd / (W * W), np.sin, np.cos)
                 elif nb > 0:
                     tb = ts[:nb]
                     m0, v0, a0 = self._f(self.P[i - 1], tb)

@@ -105,9 +105,25 @@ def _slope(c):
     return stats.linregress(dE, dv).slope
 
 
+def _typical_subject(**kw):
+    """The population's central subject (defaults.toml: mean / median / value of each parameter)."""
+    pop = load_defaults()["population"]
+    par = {}
+    for name, spec in pop.items():
+        if not isinstance(spec, dict):
+            continue
+        d = spec["dist"]
+        par[name] = (spec["value"] if d == "const" else spec["mean"] if d == "normal"
+                     else spec.get("offset", 0.0) + spec["median"] if d == "lognormal"
+                     else 0.5 * (spec["low"] + spec["high"]))
+    par.update(kw)
+    return SubjectParams(**par)
+
+
 def test_energy_loop_negative_and_steeper_with_vision():
     app = Apparatus()
-    subj = SubjectParams()
+    # the population's central subject, made sustained at 800 ms in both conditions
+    subj = _typical_subject(switch_tempo_ms=900.0)
     cv = pd.concat([_cycles(app, subj, 800, True, 60.0, k)[1] for k in range(2)])
     cn = pd.concat([_cycles(app, subj, 800, False, 60.0, k)[1] for k in range(2)])
     sv, sn = _slope(cv), _slope(cn)

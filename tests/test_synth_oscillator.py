@@ -1,6 +1,6 @@
 """Eyes-closed CPG re-plans (synthetic.trajectories.SineChain "oscillator"
-blend, eq. 7.8 done continuously): derivatives, end states, the bounded phase
-rate, and the near stop the position blend makes that the oscillator does not."""
+blend, eq. 7.8 done continuously): derivatives, end states, the phase path,
+and the bimanual coupling of the re-aims."""
 
 import math
 
@@ -16,12 +16,12 @@ W = math.pi / 0.4           # 400-ms tempo: omega = pi / dt*
 T_BLEND, WIDTH = 1.0, 0.3
 
 
-def _chain(blend, dphase_deg, a1=0.12, dc=0.0, rate_limit=None):
+def _chain(blend, dphase_deg, a1=0.12, dc=0.0):
     """Two sinusoid plans, the second phase-shifted by dphase (deg), blended over [1.0, 1.3] s."""
     sc = SineChain(0.3)
     sc.add_plan(0.0, 0.01, 0.3, 0.08, W, 0.2, 0.2, blend="position")
     r1 = 0.2 - math.radians(dphase_deg) / W        # psi_1 - psi_0 = dphase
-    sc.add_plan(T_BLEND, WIDTH, 0.3 + dc, a1, W, r1, 0.2, blend=blend, rate_limit=rate_limit)
+    sc.add_plan(T_BLEND, WIDTH, 0.3 + dc, a1, W, r1, 0.2, blend=blend)
     return sc
 
 
@@ -43,40 +43,17 @@ def test_oscillator_blend_derivatives_and_end_states(dphase):
                                              -amp * W * W * math.sin(x)), abs=1e-12)
 
 
-def test_oscillator_phase_moves_at_most_at_the_rate_limit_and_keeps_the_bounded_plan():
-    lim = 0.5
-    sc = _chain("oscillator", -80.0, rate_limit=lim)
-    psi = lambda P: P[4] - P[2] * P[3]
-    dpsi = (psi(sc.P[2]) - psi(sc.P[1]) + math.pi) % (2 * math.pi) - math.pi
-    # bounded to lim * omega * W / 1.875 (the quintic's peak rate), with the sign of the request
-    assert dpsi == pytest.approx(-lim * W * WIDTH / 1.875, rel=1e-12)
-    # instantaneous frequency d(phase)/dt from the analytic signal of the blend: never below (1 - lim) omega
-    t = np.linspace(T_BLEND, T_BLEND + WIDTH, 3001)
-    s = (t - T_BLEND) / WIDTH
-    sd = 30 * s ** 2 * (1 - s) ** 2 / WIDTH
-    assert (W + sd * dpsi).min() == pytest.approx((1 - lim) * W, rel=1e-3)
-    # within the bound the request is kept
-    sc2 = _chain("oscillator", -10.0, rate_limit=lim)
-    assert psi(sc2.P[2]) == pytest.approx(psi(_chain("oscillator", -10.0).P[2]))
-
-
-def test_position_blend_stalls_where_the_oscillator_blend_does_not():
-    """A late re-plan (phase -60 deg, amplitude x1.5): superimposing the two
-    sinusoids brings the arm to a near stop (|v| < 5 deg/s and |a| < 20 deg/s^2,
-    the activity criterion, SPEC §4.7); modulating the oscillator keeps it moving."""
-    t = np.linspace(T_BLEND, T_BLEND + WIDTH, 30001)
-
-    def rest_ms(sc):
-        m, v, a = sc.eval_array(t)
-        still = (np.abs(np.degrees(v)) < 5) & (np.abs(np.degrees(a)) < 20)
-        return still.sum() * (t[1] - t[0]) * 1000
-
-    found = False
-    for dph in (-40.0, -50.0, -60.0, -70.0):
-        p, o = rest_ms(_chain("position", dph, a1=0.12)), rest_ms(_chain("oscillator", dph, a1=0.12, rate_limit=0.5))
-        assert o == 0.0
-        found |= p > 0
-    assert found
+def test_oscillator_phase_takes_the_shorter_way_round():
+    # a request of +300 deg is a delay of 60 deg: psi moves by -60 deg
+    sc = _chain("oscillator", 300.0)
+    q = sc._osc_params(2)
+    assert math.degrees(q[6]) == pytest.approx(-60.0)
+    # mid-blend the arm is at c(1/2) + a(1/2) sin(w t + psi0 - 30 deg) (independent evaluation)
+    c0, a0, w0, r0, f0 = sc.P[1]
+    c1, a1, _, _, _ = sc.P[2]
+    tm = T_BLEND + WIDTH / 2
+    x = w0 * (tm - r0) + f0 - math.radians(30.0)
+    assert sc.eval(tm)[0] == pytest.approx(0.5 * (c0 + c1) + 0.5 * (a0 + a1) * math.sin(x), abs=1e-12)
 
 
 def test_plans_fall_back_to_position_blend_when_the_oscillator_is_undefined():
@@ -92,7 +69,7 @@ def test_plans_fall_back_to_position_blend_when_the_oscillator_is_undefined():
 @pytest.mark.parametrize("vision", [True, False])
 def test_controller_blends_by_vision(vision):
     app = Apparatus()
-    subj = SubjectParams(switch_tempo_ms=5000.0, phase_rate_limit_novision=0.4)
+    subj = SubjectParams(switch_tempo_ms=5000.0)
     ss = steady_state(app, subj.r_star_m, 0.4)
     c = Controller(app, subj, ss, vision, 1.0, np.arange(0.1, 10, 0.4), [(0.0, 10.0)] if vision else [],
                    np.random.default_rng(0))
@@ -100,3 +77,28 @@ def test_controller_blends_by_vision(vision):
     c.plan(0.0, p, v, "right", "left")
     kinds = c.sine["right"].K[1:] + c.sine["left"].K[1:]
     assert kinds == (["position"] * 2 if vision else ["oscillator"] * 2)
+
+
+@pytest.mark.parametrize("vision,coupling", [(True, 0.0), (False, 1.0), (False, 0.4)])
+def test_other_arm_centre_follows_the_re_aim_by_the_coupling(vision, coupling):
+    """Bimanual coupling of the sustained re-aims: the other arm's sinusoid
+    centre shifts by coupling x (mu_imp - mu*) in the same angular direction
+    (parallel, wiper-like motion), so both arms' centres move together."""
+    app = Apparatus()
+    kw = {"aim_coupling": coupling} if vision else {"aim_coupling_novision": coupling}
+    subj = SubjectParams(switch_tempo_ms=5000.0, aim_noise_deg=1.5, aim_gain=0.5, aim_gain_novision=0.5, **kw)
+    ss = steady_state(app, subj.r_star_m, 0.4)
+    c = Controller(app, subj, ss, vision, 1.0, np.arange(0.1, 10, 0.4), [(0.0, 10.0)] if vision else [],
+                   np.random.default_rng(3))
+    p, v = ss.point("left"), ss.out_velocity("left") * 1.08
+    info = c.plan(0.0, p, v, "right", "left")
+    d_aim = info["mu_plan"] - ss.arm_angle("right")
+    assert abs(d_aim) > math.radians(0.2)           # a real re-aim to follow
+    c_side, a_side = c.sine["right"].P[-1][:2]
+    c_other, a_other = c.sine["left"].P[-1][:2]
+    phi = c.phi
+    # side: centre such that the arm is at mu_imp at the impact phase
+    assert c_side + a_side * math.sin(phi) == pytest.approx(info["mu_plan"], abs=1e-12)
+    assert a_other == pytest.approx(-a_side)       # same speed, mirrored push
+    expected = ss.arm_angle("left") + a_side * math.sin(phi) + coupling * d_aim
+    assert c_other == pytest.approx(expected, abs=1e-12)
