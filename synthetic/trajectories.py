@@ -38,6 +38,37 @@ def _mj(tau):
     return pos, vel, acc
 
 
+PHASE_RAMP = 0.2   # oscillator blend: share of the blend over which the phase rate rises (and falls)
+
+
+def _phase_ramp(s, r=PHASE_RAMP):
+    """Phase path of the oscillator blend: u(s) from 0 to 1 whose rate rises
+    smoothly (quintic smooth-step) over the first r of the blend, stays
+    constant, and falls over the last r -- peak rate 1 / (1 - r) instead of
+    the quintic's 1.875, so a phase change is spread evenly over the blend.
+    Returns u, du/ds, d2u/ds2 (C2; s array or float in [0, 1])."""
+    P = 1.0 / (1.0 - r)
+    x0 = np.clip(np.asarray(s, float) / r, 0.0, 1.0)
+    x1 = np.clip((1.0 - np.asarray(s, float)) / r, 0.0, 1.0)
+
+    def S(x):     # quintic smooth-step and its derivative
+        return x ** 3 * (10 - 15 * x + 6 * x * x), 30 * x * x * (1 - x) ** 2
+
+    def I(x):     # integral of the smooth-step from 0 to x
+        return x ** 6 - 3 * x ** 5 + 2.5 * x ** 4
+
+    S0, dS0 = S(x0)
+    S1, dS1 = S(x1)
+    s_ = np.asarray(s, float)
+    up, down = s_ < r, s_ > 1.0 - r
+    g = np.where(up, P * S0, np.where(down, P * S1, P))
+    dg = np.where(up, P * dS0 / r, np.where(down, -P * dS1 / r, 0.0))
+    u = np.where(up, P * r * I(x0), np.where(down, 1.0 - P * r * I(x1), P * (0.5 * r + (s_ - r))))
+    if np.ndim(s) == 0:
+        return float(u), float(g), float(dg)
+    return u, g, dg
+
+
 class StrokeChain:
     """mu(t) = x0 + sum_j d_j * mj((t - t_j) / D_j); steps appended in order of
     start time, each no longer than MAX_STEP_S."""
@@ -142,9 +173,10 @@ class SineChain:
       arm can come to a near stop;
     * ``"oscillator"``: the oscillator's own state is modulated -- centre,
       amplitude and phase psi_i = phi_i - w r_i are each interpolated,
-      mu = c(s) + a(s) sin(w t + psi(s)) (the amplitude and phase tuning of
+      mu = c(s) + a(s) sin(w t + psi(u)) (the amplitude and phase tuning of
       eq. 7.8, done continuously as a CPG does); the phase takes the
-      shorter way round. Needs the same w in both plans and amplitudes of
+      shorter way round, at an even rate (:func:`_phase_ramp`: the
+      frequency is offset for the blend rather than pulsed). Needs the same w in both plans and amplitudes of
       one sign (else the position blend is used).
 
     Both are C2 and reach the new plan exactly at T_i + W_i."""
@@ -186,16 +218,19 @@ class SineChain:
         return c0, c1 - c0, a0, a1 - a0, w0, psi0, dpsi
 
     @staticmethod
-    def _osc_blend(q, t, s, sd, sdd, sin, cos):
-        """mu = c(s) + a(s) sin(w t + psi(s)) and its first two time derivatives."""
+    def _osc_blend(q, t, s, sd, sdd, sin, cos, phase):
+        """mu = c(s) + a(s) sin(w t + psi0 + u dpsi) and its first two time
+        derivatives; centre and amplitude follow the quintic s, the phase the
+        even ramp ``phase`` = (u, du/dt, d2u/dt2)."""
         c0, dc, a0, da, w, psi0, dpsi = q
+        u, ut, utt = phase
         A = a0 + s * da
-        x = w * t + psi0 + s * dpsi
-        xt = w + sd * dpsi
+        x = w * t + psi0 + u * dpsi
+        xt = w + ut * dpsi
         sx, cx = sin(x), cos(x)
         m = c0 + s * dc + A * sx
         v = sd * dc + sd * da * sx + A * xt * cx
-        acc = sdd * dc + sdd * da * sx + 2 * sd * da * xt * cx + A * sdd * dpsi * cx - A * xt * xt * sx
+        acc = sdd * dc + sdd * da * sx + 2 * sd * da * xt * cx + A * utt * dpsi * cx - A * xt * xt * sx
         return m, v, acc
 
     @staticmethod
@@ -221,7 +256,9 @@ class SineChain:
             sd /= W
             sdd /= W * W
             if self.K[i] == "oscillator":
-                return self._osc_blend(self._osc_params(i), t, s, sd, sdd, math.sin, math.cos)
+                u, ud, udd = _phase_ramp((t - self.T[i]) / W)
+                return self._osc_blend(self._osc_params(i), t, s, sd, sdd, math.sin, math.cos,
+                                       (u, ud / W, udd / (W * W)))
             m, v, a = self._f1(self.P[i], t)
             m0, v0, a0 = self._f1(self.P[i - 1], t)
             dm, dv, da = m - m0, v - v0, a - a0
@@ -259,8 +296,10 @@ class SineChain:
                 if nb > 0 and self.K[i] == "oscillator":
                     tb = ts[:nb]
                     s, sd, sdd = _smooth((tb - self.T[i]) / W)
+                    u, ud, udd = _phase_ramp((tb - self.T[i]) / W)
                     mi[:nb], vi[:nb], ai[:nb] = self._osc_blend(
-                        self._osc_params(i), tb, s, sd / W, sdd / (W * W), np.sin, np.cos)
+                        self._osc_params(i), tb, s, sd / W, sdd / (W * W), np.sin, np.cos,
+                        (u, ud / W, udd / (W * W)))
                 elif nb > 0:
                     tb = ts[:nb]
                     m0, v0, a0 = self._f(self.P[i - 1], tb)

@@ -102,3 +102,21 @@ def test_other_arm_centre_follows_the_re_aim_by_the_coupling(vision, coupling):
     assert a_other == pytest.approx(-a_side)       # same speed, mirrored push
     expected = ss.arm_angle("left") + a_side * math.sin(phi) + coupling * d_aim
     assert c_other == pytest.approx(expected, abs=1e-12)
+
+
+@pytest.mark.parametrize("r", [0.1, 0.2, 0.4])
+def test_phase_ramp_is_c2_with_an_even_rate(r):
+    from synthetic.trajectories import _phase_ramp
+    s = np.linspace(0.0, 1.0, 200001)
+    u, g, dg = _phase_ramp(s, r)
+    assert u[0] == 0.0 and u[-1] == pytest.approx(1.0, abs=1e-12)
+    assert g[0] == 0.0 and g[-1] == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(np.gradient(u, s)[1:-1], g[1:-1], atol=1e-7)
+    np.testing.assert_allclose(np.gradient(g, s)[1:-1], dg[1:-1], atol=2e-3 / r)
+    # constant rate 1 / (1 - r) between the ramps (the quintic peaks at 1.875)
+    mid = (s > r) & (s < 1 - r)
+    np.testing.assert_allclose(g[mid], 1.0 / (1.0 - r), rtol=1e-12)
+    assert g.max() == pytest.approx(1.0 / (1.0 - r))
+    # scalar and array evaluations agree
+    for x in (0.03, 0.5, 0.97):
+        assert _phase_ramp(x, r) == pytest.approx(tuple(a[int(round(x * 200000))] for a in (u, g, dg)), abs=1e-9)
