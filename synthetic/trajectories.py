@@ -48,6 +48,17 @@ def _phase_ramp(s, r=PHASE_RAMP):
     the quintic's 1.875, so a phase change is spread evenly over the blend.
     Returns u, du/ds, d2u/ds2 (C2; s array or float in [0, 1])."""
     P = 1.0 / (1.0 - r)
+    if np.ndim(s) == 0:       # scalar path (the event search calls it often): plain floats
+        s = float(s)
+        if s < r:
+            x = s / r
+            return (P * r * x ** 4 * (x * x - 3 * x + 2.5), P * x ** 3 * (10 - 15 * x + 6 * x * x),
+                    P * 30 * x * x * (1 - x) ** 2 / r)
+        if s > 1.0 - r:
+            x = (1.0 - s) / r
+            return (1.0 - P * r * x ** 4 * (x * x - 3 * x + 2.5), P * x ** 3 * (10 - 15 * x + 6 * x * x),
+                    -P * 30 * x * x * (1 - x) ** 2 / r)
+        return P * (0.5 * r + (s - r)), P, 0.0
     x0 = np.clip(np.asarray(s, float) / r, 0.0, 1.0)
     x1 = np.clip((1.0 - np.asarray(s, float)) / r, 0.0, 1.0)
 
@@ -64,8 +75,6 @@ def _phase_ramp(s, r=PHASE_RAMP):
     g = np.where(up, P * S0, np.where(down, P * S1, P))
     dg = np.where(up, P * dS0 / r, np.where(down, -P * dS1 / r, 0.0))
     u = np.where(up, P * r * I(x0), np.where(down, 1.0 - P * r * I(x1), P * (0.5 * r + (s_ - r))))
-    if np.ndim(s) == 0:
-        return float(u), float(g), float(dg)
     return u, g, dg
 
 
