@@ -65,10 +65,10 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     with vision the re-plan is a correction superimposed on the rhythm
     (position blend), eyes closed the oscillator's centre, amplitude and
     phase are modulated (trajectories.SineChain "oscillator" blend: the
-    amplitude and phase tuning of eq. 7.8, done continuously, the phase at
-    an even rate through the blend). Measured in the closed loop (9 subjects
+    amplitude and phase tuning of eq. 7.8, done continuously, at an even
+    rate through the blend). Measured in the closed loop (9 subjects
     x 2 eyes-closed 400-ms recordings, coupled arms): selected cycles with a
-    near stop of the arm (the activity criterion of SPEC §4.7) are 1.7 %
+    near stop of the arm (the activity criterion of SPEC §4.7) are 0.8 %
     with the oscillator blend against 7.9 % with the position blend -- not
     a property of the blend in isolation (a single late re-plan can stall
     either), so it is a modelling choice checked on its outcome (the

@@ -38,14 +38,15 @@ def _mj(tau):
     return pos, vel, acc
 
 
-PHASE_RAMP = 0.2   # oscillator blend: share of the blend over which the phase rate rises (and falls)
+PHASE_RAMP = 0.2   # oscillator blend: share of the blend over which its rate rises (and falls)
 
 
 def _phase_ramp(s, r=PHASE_RAMP):
-    """Phase path of the oscillator blend: u(s) from 0 to 1 whose rate rises
+    """Path of the oscillator blend: u(s) from 0 to 1 whose rate rises
     smoothly (quintic smooth-step) over the first r of the blend, stays
     constant, and falls over the last r -- peak rate 1 / (1 - r) instead of
-    the quintic's 1.875, so a phase change is spread evenly over the blend.
+    the quintic's 1.875, so a change of centre, amplitude or phase is spread
+    evenly over the blend.
     Returns u, du/ds, d2u/ds2 (C2; s array or float in [0, 1])."""
     P = 1.0 / (1.0 - r)
     if np.ndim(s) == 0:       # scalar path (the event search calls it often): plain floats
@@ -182,10 +183,10 @@ class SineChain:
       arm can come to a near stop;
     * ``"oscillator"``: the oscillator's own state is modulated -- centre,
       amplitude and phase psi_i = phi_i - w r_i are each interpolated,
-      mu = c(s) + a(s) sin(w t + psi(u)) (the amplitude and phase tuning of
-      eq. 7.8, done continuously as a CPG does); the phase takes the
-      shorter way round, at an even rate (:func:`_phase_ramp`: the
-      frequency is offset for the blend rather than pulsed). Needs the same w in both plans and amplitudes of
+      mu = c(u) + a(u) sin(w t + psi(u)) (the amplitude and phase tuning of
+      eq. 7.8, done continuously as a CPG does), u an even ramp
+      (:func:`_phase_ramp`: the frequency is offset for the blend rather
+      than pulsed); the phase takes the shorter way round. Needs the same w in both plans and amplitudes of
       one sign (else the position blend is used).
 
     Both are C2 and reach the new plan exactly at T_i + W_i."""
@@ -227,19 +228,18 @@ class SineChain:
         return c0, c1 - c0, a0, a1 - a0, w0, psi0, dpsi
 
     @staticmethod
-    def _osc_blend(q, t, s, sd, sdd, sin, cos, phase):
-        """mu = c(s) + a(s) sin(w t + psi0 + u dpsi) and its first two time
-        derivatives; centre and amplitude follow the quintic s, the phase the
-        even ramp ``phase`` = (u, du/dt, d2u/dt2)."""
+    def _osc_blend(q, t, sin, cos, ramp):
+        """mu = c(u) + a(u) sin(w t + psi(u)) and its first two time
+        derivatives, u the even ramp ``ramp`` = (u, du/dt, d2u/dt2)."""
         c0, dc, a0, da, w, psi0, dpsi = q
-        u, ut, utt = phase
-        A = a0 + s * da
+        u, ut, utt = ramp
+        A = a0 + u * da
         x = w * t + psi0 + u * dpsi
         xt = w + ut * dpsi
         sx, cx = sin(x), cos(x)
-        m = c0 + s * dc + A * sx
-        v = sd * dc + sd * da * sx + A * xt * cx
-        acc = sdd * dc + sdd * da * sx + 2 * sd * da * xt * cx + A * utt * dpsi * cx - A * xt * xt * sx
+        m = c0 + u * dc + A * sx
+        v = ut * dc + ut * da * sx + A * xt * cx
+        acc = utt * dc + utt * da * sx + 2 * ut * da * xt * cx + A * utt * dpsi * cx - A * xt * xt * sx
         return m, v, acc
 
     @staticmethod
@@ -266,8 +266,7 @@ class SineChain:
             sdd /= W * W
             if self.K[i] == "oscillator":
                 u, ud, udd = _phase_ramp((t - self.T[i]) / W)
-                return self._osc_blend(self._osc_params(i), t, s, sd, sdd, math.sin, math.cos,
-                                       (u, ud / W, udd / (W * W)))
+                return self._osc_blend(self._osc_params(i), t, math.sin, math.cos, (u, ud / W, udd / (W * W)))
             m, v, a = self._f1(self.P[i], t)
             m0, v0, a0 = self._f1(self.P[i - 1], t)
             dm, dv, da = m - m0, v - v0, a - a0
@@ -304,11 +303,9 @@ class SineChain:
                 nb = int(np.searchsorted(ts, self.T[i] + W, "left"))
                 if nb > 0 and self.K[i] == "oscillator":
                     tb = ts[:nb]
-                    s, sd, sdd = _smooth((tb - self.T[i]) / W)
                     u, ud, udd = _phase_ramp((tb - self.T[i]) / W)
                     mi[:nb], vi[:nb], ai[:nb] = self._osc_blend(
-                        self._osc_params(i), tb, s, sd / W, sdd / (W * W), np.sin, np.cos,
-                        (u, ud / W, udd / (W * W)))
+                        self._osc_params(i), tb, np.sin, np.cos, (u, ud / W, udd / (W * W)))
                 elif nb > 0:
                     tb = ts[:nb]
                     m0, v0, a0 = self._f(self.P[i - 1], tb)
