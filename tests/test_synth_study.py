@@ -13,7 +13,7 @@ from click.testing import CliRunner
 from juggle_analysis.io import read_eye, read_events, read_sidecar, scan_study
 from synthetic.cli import synth
 from synthetic.study import write_study
-from synthetic.summary import load_truth_cycles, table_8_1, energy_loop
+from synthetic.summary import by_condition, energy_loop, load_truth_cycles, table_8_1
 from synthetic.truth import CYCLE_COLUMNS
 
 TABLE_8_1_THETA = {400: (21.6, 22.1), 600: (31.9, 32.2), 800: (42.3, 42.5), 1000: (49.9, 51.5)}
@@ -170,3 +170,18 @@ def test_cli_with_config_file(tmp_path):
     bad.write_text("[apparatus]\nnot_a_key = 1\n")
     res = CliRunner().invoke(synth, [str(tmp_path / "t"), "--config", str(bad)])
     assert res.exit_code != 0 and "not_a_key" in res.output
+
+
+def test_truth_shows_the_vision_effects_of_figs_8_4_8_6_8_7(study):
+    """Per tempo, eyes closed: higher sync index and activity period (Fig. 8.4),
+    higher squared arm velocity (Fig. 8.6), more negative impact acceleration
+    (Fig. 8.7); with vision the impact acceleration is most negative at 400 ms."""
+    bc = by_condition(load_truth_cycles(study)).set_index(["tempo_ms", "vision"])
+    for tempo in (400, 600, 800, 1000):
+        w, wo = bc.loc[(tempo, "with")], bc.loc[(tempo, "without")]
+        assert wo.sync_index > w.sync_index, tempo
+        assert wo.activity_period_pct >= w.activity_period_pct, tempo
+        assert wo.arm_sq_velocity_dps2 > w.arm_sq_velocity_dps2, tempo
+        assert wo.arm_acceleration_impact_dps2 < w.arm_acceleration_impact_dps2 < 0, tempo
+    acc_with = [bc.loc[(t, "with")].arm_acceleration_impact_dps2 for t in (400, 600, 800, 1000)]
+    assert acc_with[0] == min(acc_with)
