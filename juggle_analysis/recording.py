@@ -19,11 +19,12 @@ metrics (``juggle_analysis.gaze`` when a calibration is given) → selection.
 Choices not fixed by the thesis or SPEC (all configurable, defaults below):
 * Butterworth order 4 per pass (forward–backward: order 8, cut-off at −6 dB);
   gaps ≤ 50 ms bridged (cubic Hermite), longer gaps split the filtering.
-* Arm speed at impact and the activity criterion use the arm angle low-passed
-  at 15 Hz (``FilterConfig.arm_impact_cutoff_hz``, ``arm_activity_cutoff_hz``),
-  active bursts < 40 ms ignored (``MetricsConfig.activity_min_burst_s``): the
-  10-Hz signals measurably bias both against noise-free truth (see
-  ``FilterConfig``). Everything else on the arms uses 10 Hz.
+* Arm speed and acceleration at impact and the activity criterion use the arm
+  angle low-passed at 15 Hz (``FilterConfig.arm_impact_cutoff_hz``,
+  ``arm_activity_cutoff_hz``), active bursts < 40 ms ignored
+  (``MetricsConfig.activity_min_burst_s``): the 10-Hz signals measurably bias
+  them against noise-free truth (see ``FilterConfig``). Everything else on the
+  arms (the arm angle at impact, the sync index, the squared velocity) uses 10 Hz.
 * Eye samples are put on the Optotrak clock with the sidecar's ``eye_offset_s``;
   the eyes-closed fraction counts the eye samples in [t_{k−1}, t_k).
 * The gaze stage runs only when ``SessionContext.calibration`` is set (which
@@ -82,8 +83,12 @@ class FilterConfig:
     # percentile error 4-6 % at 400 ms) and widen every stroke in the activity criterion (activity
     # period +4 points on average, 8 at the 95th percentile); at 15 Hz these are 0.9 % and 1.2 / 3.7
     # points, the marker noise still far below the 5 °/s and 20 °/s² thresholds.
-    arm_impact_cutoff_hz: float | None = 15.0    # arm speed at impact (the angle and the
-                                                 # acceleration at impact use arm_cutoff_hz)
+    # The acceleration at impact too: at 10 Hz its sign is wrong for 13 % of the sustained
+    # eyes-closed impacts at 400 ms (noise-free synthetic arms, 945 impacts: 87.0 % agreement;
+    # 96.0 % at 15 Hz; with vision 97.1 % against 99.8 %) -- the deceleration before impact is
+    # a feature shorter than the 10-Hz filter's impulse response.
+    arm_impact_cutoff_hz: float | None = 15.0    # arm speed and acceleration at impact (the
+                                                 # angle at impact uses arm_cutoff_hz)
     arm_activity_cutoff_hz: float | None = 15.0  # activity period and the rest flags of Fig. 8.2
     puck_cutoff_hz: float | None = None      # §8.2.2: the puck is not filtered
     other_cutoff_hz: float | None = None     # markers with no role (e.g. target, unknown labels)
@@ -381,7 +386,7 @@ def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: A
         raise ValueError("prepared recording lacks the arm signals at arm_impact_cutoff_hz; "
                          "prepare it with the same configuration")
     kin = ArmKinematics(prep.mu["left"], prep.mu["right"], fast["left"][1], fast["right"][1],
-                        prep.ddmu["left"], prep.ddmu["right"])
+                        fast["left"][2], fast["right"][2])
     try:
         res = detect_impacts(prep.t, prep.puck_xy, kin, app, cfg.impacts)
     except ValueError as exc:

@@ -50,7 +50,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "head_cutoff_hz": Key(float, "low-pass cut-off for the helmet markers (Hz), §8.2.2", min=0, min_exclusive=True),
         "eye_cutoff_hz": Key(float, "low-pass cut-off for the pupil signals (Hz), §8.2.2", min=0, min_exclusive=True),
         "arm_cutoff_hz": Key(float, "low-pass cut-off for the arm-tip markers (Hz), §8.2.2", min=0, min_exclusive=True),
-        "arm_impact_cutoff_hz": Key(float, "cut-off (Hz) of the arm signals used for the arm speed at impact (not in the thesis; 10 reproduces it)", min=0, min_exclusive=True),
+        "arm_impact_cutoff_hz": Key(float, "cut-off (Hz) of the arm signals used for the arm speed and acceleration at impact (not in the thesis; 10 reproduces it)", min=0, min_exclusive=True),
         "arm_activity_cutoff_hz": Key(float, "cut-off (Hz) of the arm signals used for the activity period and rest flags (not in the thesis; 10 reproduces it)", min=0, min_exclusive=True),
         "puck_cutoff_hz": Key(float, "low-pass cut-off for the puck (Hz); 0 = not filtered (§8.2.2: the puck is not filtered)", min=0),
         "other_cutoff_hz": Key(float, "cut-off for markers with no role (target, unknown labels); 0 = not filtered", min=0),
