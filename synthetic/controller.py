@@ -44,9 +44,9 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     point with the arm at the angle it actually uses
     (:meth:`Controller._speed_through`), not the deadbeat plan's re-aimed
     one; the heard/felt flight times are integrated into a speed offset
-    (``timing_adapt_gain``) in the direction the internal model S_t (the
-    period-one orbits at the kept aperture, :meth:`_orbit_timing_sensitivity`)
-    says brings the flight back to the tempo;
+    (``timing_adapt_gain``): a short flight is answered by a faster arm (a
+    stroke's immediate effect), scaled by the internal model |S_t| (the
+    period-one orbits at the kept aperture, :meth:`_orbit_timing_sensitivity`);
   - *sensorless sustained mode* (eyes-closed blocks, thesis §3.4, §4.3
     eq. 3.19, §8.4; off by default, ``rhythm_weight_novision`` = 0, because
     the rhythm-timed strokes shortened the eyes-closed flights by 3-4 %):
@@ -544,16 +544,20 @@ class Controller:
             self.base_scale = min(max(self.base_scale, 0.7), 1.4)
         # impact-timing loop (auditory / haptic, also with the eyes closed,
         # thesis §8.4): the flight times heard are integrated into a speed
-        # offset, in the direction the internal model (S_t) says brings the
-        # flight back to the tempo
-        # (only for the flights flown with the eyes closed: with vision the
-        # deadbeat plan from the seen puck has the timing)
+        # offset in the direction of a stroke's immediate effect -- a flight
+        # that came short is answered by a faster arm, which sends the puck
+        # higher (a longer flight) -- scaled by |S_t| (rad/s per s, the
+        # internal model of the period-one orbits). Integrating along S_t's
+        # own sign (the steady orbits: a longer period needs a slower arm at
+        # the kept angle) is the wrong direction for a correction and ran away
+        # to the bound (sessions 1-3). Only for the flights flown with the eyes
+        # closed: with vision the deadbeat plan from the seen puck has the timing
         if hit_side is not None and self.last_t is not None and not self.closed_last:
             pass
         elif hit_side is not None and self.last_t is not None:
             ft = t_now - self.last_t
             if abs(ft - self.T) < 0.4 * self.T:
-                self.timing_bias += subj.timing_adapt_gain * self.S_t * (self.T - ft)
+                self.timing_bias += subj.timing_adapt_gain * abs(self.S_t) * (self.T - ft)
                 lim_b = 0.2 * ss.mu_dot
                 self.timing_bias = min(max(self.timing_bias, -lim_b), lim_b)
         self.last_t = t_now if hit_side is not None else None

@@ -48,7 +48,7 @@ class SubjectParams:
     metronome_gain: float = 0.5
     steady_learn_tau_s: float = 10.0    # time constant of the steady-arm-speed learning (s)
     steady_learn_tau_novision_s: float = 40.0  # the same when the eyes were closed during the flight
-    timing_adapt_gain: float = 0.8      # impact-timing loop: integral gain on the flight-time error
+    timing_adapt_gain: float = 0.05     # impact-timing loop: integral gain on the flight-time error
     replan_delay_s: float = 0.08        # sensorimotor delay before a re-planned sinusoid takes over
     stroke_duration_s: float = 0.30     # discrete stroke (minimum-jerk) duration
     return_duration_s: float = 0.40
