@@ -182,3 +182,23 @@ def test_trajectory_derivatives_are_consistent():
         np.testing.assert_allclose(scal[:, 0], m[::997], atol=1e-12)
     # strokes start and end at rest: the displacement is the sum of the steps
     assert ch.eval(10.0) == (pytest.approx(0.32), 0.0, 0.0)
+
+
+@pytest.mark.parametrize("tempo", [0.4, 1.0])
+def test_eyes_closed_timing_loop_answers_a_short_flight_with_a_faster_arm(tempo):
+    # the impact-timing loop integrates the heard flight times into the arm's steady speed in
+    # the direction of a stroke's immediate effect: a short flight -> a faster arm (more energy,
+    # a longer next flight), a long flight -> a slower one; by gain * |S_t| * (T - flight)
+    from synthetic.controller import Controller
+    app = Apparatus()
+    subj = SubjectParams(timing_adapt_gain=0.05)
+    ss = steady_state(app, subj.r_star_m, tempo)
+    for flight, sign in ((0.9 * tempo, 1.0), (1.1 * tempo, -1.0)):
+        ctl = Controller(app, subj, ss, False, 1.0, np.arange(0.0, 10.0, tempo), [], np.random.default_rng(1))
+        assert ctl.S_t < 0                       # the steady orbits: a longer period needs a slower arm
+        ctl.plan(1.0, ss.point("right"), ss.out_velocity("right"), "left", "right")
+        assert ctl.timing_bias == 0.0
+        ctl.plan(1.0 + flight, ss.point("left"), ss.out_velocity("left"), "right", "left")
+        expected = subj.timing_adapt_gain * abs(ctl.S_t) * (tempo - flight)
+        assert np.sign(ctl.timing_bias) == sign
+        assert ctl.timing_bias == pytest.approx(expected, rel=1e-12)
