@@ -298,6 +298,7 @@ class Controller:
         self.S_db = self._deadbeat_sensitivity()
         self.S_t = self._orbit_timing_sensitivity()
         self.timing_bias = 0.0     # rad/s, integral of the flight-time errors
+        self.aim_bias = 0.0        # rad (+ = wider aperture), the same errors' integral on the aim
         if timing_bias0 is not None:
             self.timing_bias = float(timing_bias0)
         self.last_t = None
@@ -495,6 +496,9 @@ class Controller:
         plan = self._aim(p, v, side, t_des)
         mu_d, V_d, tau_d = (mu_s, ss.mu_dot, self.T) if plan is None else plan
         mu_imp = mu_s + (subj.aim_gain if vis else subj.aim_gain_novision) * (mu_d - mu_s)
+        if not vis:
+            # eyes closed: the aperture learned from the heard flight times (below)
+            mu_imp += self.aim_bias if mu_s >= 0 else -self.aim_bias
         mu_imp += math.radians(subj.aim_noise_deg) * rng.standard_normal()
         lim = math.radians(8.0)
         mu_imp = min(max(mu_imp, mu_s - lim), mu_s + lim)
@@ -560,6 +564,12 @@ class Controller:
                 self.timing_bias += subj.timing_adapt_gain * abs(self.S_t) * (self.T - ft)
                 lim_b = 0.2 * ss.mu_dot
                 self.timing_bias = min(max(self.timing_bias, -lim_b), lim_b)
+                # and on the aperture: short flights open the arms (a steeper launch), long
+                # ones close them -- where a faster arm alone would send the puck higher up
+                # the arms on a flat path rather than make the flight longer
+                self.aim_bias += subj.aperture_adapt_gain * (self.T - ft) / self.T
+                lim_a = math.radians(2.0)
+                self.aim_bias = min(max(self.aim_bias, -lim_a), lim_a)
         self.last_t = t_now if hit_side is not None else None
         self.closed_last = not vis
         base = ss.mu_dot * self.base_scale + self.timing_bias

@@ -66,6 +66,8 @@ class SubjectParams:
     speed_correction_limit_novision: float = 10.0  # eyes closed: bound of |V - steady speed| / steady speed
     aim_coupling: float = 0.0           # sustained: share of a re-aim the other arm's centre follows (with vision)
     aim_coupling_novision: float = 0.0  # the same, eyes closed
+    # (last of the numeric fields: the population draws them in this order, so a new one goes at the end)
+    aperture_adapt_gain: float = 0.0    # eyes closed: impact-timing loop on the aim (rad per relative flight-time error)
     handedness: str = "R"
     sex: str = "F"
     age: int = 25

@@ -185,13 +185,14 @@ def test_trajectory_derivatives_are_consistent():
 
 
 @pytest.mark.parametrize("tempo", [0.4, 1.0])
-def test_eyes_closed_timing_loop_answers_a_short_flight_with_a_faster_arm(tempo):
+def test_eyes_closed_timing_loop_answers_a_short_flight_with_a_faster_arm_and_a_wider_aperture(tempo):
     # the impact-timing loop integrates the heard flight times into the arm's steady speed in
     # the direction of a stroke's immediate effect: a short flight -> a faster arm (more energy,
-    # a longer next flight), a long flight -> a slower one; by gain * |S_t| * (T - flight)
+    # a longer next flight), a long flight -> a slower one; by gain * |S_t| * (T - flight); and
+    # into the aim: a short flight -> wider arms (a steeper launch)
     from synthetic.controller import Controller
     app = Apparatus()
-    subj = SubjectParams(timing_adapt_gain=0.05)
+    subj = SubjectParams(timing_adapt_gain=0.05, aperture_adapt_gain=0.01)
     ss = steady_state(app, subj.r_star_m, tempo)
     for flight, sign in ((0.9 * tempo, 1.0), (1.1 * tempo, -1.0)):
         ctl = Controller(app, subj, ss, False, 1.0, np.arange(0.0, 10.0, tempo), [], np.random.default_rng(1))
@@ -202,3 +203,14 @@ def test_eyes_closed_timing_loop_answers_a_short_flight_with_a_faster_arm(tempo)
         expected = subj.timing_adapt_gain * abs(ctl.S_t) * (tempo - flight)
         assert np.sign(ctl.timing_bias) == sign
         assert ctl.timing_bias == pytest.approx(expected, rel=1e-12)
+        # and the aperture: a short flight opens the arms (|mu| larger), a long one closes them
+        assert ctl.aim_bias == pytest.approx(subj.aperture_adapt_gain * (tempo - flight) / tempo, rel=1e-12)
+        rng_state, bias = ctl.rng.bit_generator.state, ctl.aim_bias
+        plans = []
+        for b in (bias, 0.0):      # the next plan, same noise, with and without the learned aperture
+            ctl.rng.bit_generator.state = rng_state
+            ctl.aim_bias, ctl.last_t = b, None
+            plans.append(ctl.plan(5.0, ss.point("right"), ss.out_velocity("right"), "left", "right")["mu_plan"])
+        with_bias, without = plans
+        assert abs(with_bias) - abs(without) == pytest.approx(bias, rel=1e-9)
+        assert np.sign(abs(with_bias) - abs(without)) == sign
