@@ -46,7 +46,9 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     one; the heard/felt flight times are integrated into a speed offset
     (``timing_adapt_gain``): a short flight is answered by a faster arm (a
     stroke's immediate effect), scaled by the internal model |S_t| (the
-    period-one orbits at the kept aperture, :meth:`_orbit_timing_sensitivity`);
+    period-one orbits at the kept aperture, :meth:`_orbit_timing_sensitivity`),
+    and by wider arms (``aperture_adapt_gain``, a steeper launch: at 400 ms a
+    faster arm alone sends the puck higher up the arms on a flatter path);
   - *sensorless sustained mode* (eyes-closed blocks, thesis §3.4, §4.3
     eq. 3.19, §8.4; off by default, ``rhythm_weight_novision`` = 0, because
     the rhythm-timed strokes shortened the eyes-closed flights by 3-4 %):
