@@ -498,9 +498,10 @@ class Controller:
         plan = self._aim(p, v, side, t_des)
         mu_d, V_d, tau_d = (mu_s, ss.mu_dot, self.T) if plan is None else plan
         mu_imp = mu_s + (subj.aim_gain if vis else subj.aim_gain_novision) * (mu_d - mu_s)
-        if not vis:
-            # eyes closed: the aperture learned from the heard flight times (below)
-            mu_imp += self.aim_bias if mu_s >= 0 else -self.aim_bias
+        # eyes closed: the aperture learned from the heard flight times (below),
+        # signed for this arm's angle (+ = wider aperture)
+        bias = 0.0 if vis else (self.aim_bias if mu_s >= 0 else -self.aim_bias)
+        mu_imp += bias
         mu_imp += math.radians(subj.aim_noise_deg) * rng.standard_normal()
         lim = math.radians(8.0)
         mu_imp = min(max(mu_imp, mu_s - lim), mu_s + lim)
@@ -606,7 +607,7 @@ class Controller:
             if self.w < 1.0:
                 self._plan_stroke(side, t_now, t_u, mu_imp, V)
             if self.w > 0.0:
-                self._plan_sine(side, other, t_now, t_u, mu_imp, V)
+                self._plan_sine(side, other, t_now, t_u, mu_imp, V, bias)
         return {"t_pred": t_u, "mu_plan": mu_imp, "v_plan": V, "lapse": lapse,
                 "energy_est": E_hat, "t_des": t_des, "base_scale": self.base_scale,
                 "vd_scale": V_d / ss.mu_dot}
@@ -648,7 +649,7 @@ class Controller:
         ready = self.ready[side] + math.radians(0.3) * self.rng.standard_normal()
         ch.add_step(tr, Dr, ready - ch.final_position())
 
-    def _plan_sine(self, side, other, t_now, t_u, mu_imp, V):
+    def _plan_sine(self, side, other, t_now, t_u, mu_imp, V, bias=0.0):
         w, phi = self.omega, self.phi
         a = V / (w * math.cos(phi))
         # the new sinusoid takes over after the sensorimotor delay (not within
@@ -661,12 +662,15 @@ class Controller:
         width = max(t_u - min(self.subj.replan_delay_s, 0.25 * dt_u) - t_from, 0.02)
         c = mu_imp - PUSH[side] * a * math.sin(phi)
         self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi, **self.blend)
-        c_o = self.ss.arm_angle(other) - PUSH[other] * a * math.sin(phi)
+        # the learned aperture (``bias``, signed for ``side``) opens both arms:
+        # the other arm's angle takes it with its own sign
+        c_o = self.ss.arm_angle(other) - bias - PUSH[other] * a * math.sin(phi)
         # bimanual coupling: the other arm's centre follows the re-aim of the
         # coming impact's arm (same-sign shift of the angle: the parallel,
         # wiper-like motion of the sustained mode), by the fraction
-        # ``aim_coupling`` (eyes closed ``aim_coupling_novision``)
-        c_o += self.coupling * (mu_imp - self.ss.arm_angle(side))
+        # ``aim_coupling`` (eyes closed ``aim_coupling_novision``); the
+        # aperture part of the aim is not a parallel shift and is not passed on
+        c_o += self.coupling * (mu_imp - bias - self.ss.arm_angle(side))
         self.sine[other].add_plan(t_from, width, c_o, PUSH[other] * a, w, t_u + self.T, phi, **self.blend)
 
     def rest(self, t_now):

@@ -104,6 +104,39 @@ def test_other_arm_centre_follows_the_re_aim_by_the_coupling(vision, coupling):
     assert c_other == pytest.approx(expected, abs=1e-12)
 
 
+@pytest.mark.parametrize("coupling", [1.0, 0.0])
+def test_learned_aperture_opens_both_arms_and_is_not_coupled_as_a_parallel_shift(coupling):
+    """Eyes closed, the aperture learned from the heard flight times
+    (Controller.aim_bias, + = wider) is symmetric: the coming impact's arm is
+    aimed wider by it, the other arm's centre is set wider by it too (its own
+    angle sign), and only the rest of the re-aim is passed on as the
+    parallel coupled shift. (Passing the whole aim on made the other arm's
+    centre close by the bias each half-cycle and open again at its own
+    re-plan.)"""
+    app = Apparatus()
+    subj = SubjectParams(switch_tempo_ms=5000.0, aim_noise_deg=1.5, aim_gain_novision=0.5,
+                         aim_coupling_novision=coupling)
+    ss = steady_state(app, subj.r_star_m, 0.4)
+    bias = 0.02
+    out = {}
+    for b in (0.0, bias):
+        c = Controller(app, subj, ss, False, 1.0, np.arange(0.1, 10, 0.4), [], np.random.default_rng(3))
+        c.aim_bias = b
+        p, v = ss.point("left"), ss.out_velocity("left") * 1.08
+        info = c.plan(0.0, p, v, "right", "left")
+        out[b] = (info["mu_plan"], c.sine["left"].P[-1][0], c.sine["left"].P[-1][1], c.phi)
+    mu0, c_other0, a_other0, phi = out[0.0]
+    mu1, c_other1, a_other1, _ = out[bias]
+    # the right arm (negative angle) opens by the bias: its angle at impact is more negative
+    assert mu1 - mu0 == pytest.approx(-bias, abs=1e-9)
+    d_aim = mu1 - ss.arm_angle("right")              # the whole re-aim, bias included
+    # the left arm's centre: wider by the bias (+), plus the parallel part of the re-aim only
+    expected = ss.arm_angle("left") + bias - a_other1 * math.sin(phi) + coupling * (d_aim + bias)
+    assert c_other1 == pytest.approx(expected, abs=1e-12)
+    # and with the same plan otherwise, the bias moves the left centre by +bias whatever the coupling
+    assert c_other1 - c_other0 == pytest.approx(bias - (a_other1 - a_other0) * math.sin(phi), abs=1e-9)
+
+
 @pytest.mark.parametrize("r", [0.1, 0.2, 0.4])
 def test_phase_ramp_is_c2_with_an_even_rate(r):
     from synthetic.trajectories import _phase_ramp
