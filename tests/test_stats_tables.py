@@ -3,6 +3,7 @@
 import numpy as np
 import pandas as pd
 import pytest
+import scipy.stats as sps
 
 from juggle_analysis.stats import (classify, describe, make_config, run_all_stats, table_8_1, table_8_2,
                                    table_c_1, table_c_2, to_markdown)
@@ -162,3 +163,29 @@ def test_to_markdown_never_rounds_a_p_value_to_zero():
     md = to_markdown(df)
     assert "< 0.001" in md and "0.012" in md
     assert "| 0 |" not in md and "| 0.0 |" not in md
+
+
+def test_describe_condition_means_row_gives_the_mean_ci_and_condition():
+    cyc = pd.DataFrame({"subject": ["01", "01", "02", "02"], "session": "1", "tempo_ms": 400.0,
+                        "vision": "with", "selected": True, "activity_period_pct": [99.0, 98.0, 97.0, 96.0]})
+    cfg = make_config({"variables": ["activity_period_pct"]})
+    from juggle_analysis.stats import condition_means
+    cm = condition_means(cyc, cfg)
+    pooled = cm[cm["level"] == "pooled_cycles"].iloc[0]
+    h = sps.t.ppf(0.975, 3) * np.std([99.0, 98.0, 97.0, 96.0], ddof=1) / 2
+    assert describe(pooled) == (f"activity_period_pct (tempo_ms=400, vision=with): mean = 97.50, "
+                                f"95 % CI [{97.5 - h:.2f}, {97.5 + h:.2f}], n = 4")
+    one = cm[cm["level"] == "subject_means"].iloc[0]
+    assert describe(one).endswith("n = 2") and "mean = 97.50" in describe(one)
+
+
+def test_describe_database_counts_and_exclusion_rows():
+    from juggle_analysis.stats import database_counts, exclusion_reasons
+    cyc = pd.DataFrame({"subject": ["01"] * 4, "session": "1", "run": 1, "tempo_ms": 600.0, "vision": "without",
+                        "selected": [True, True, True, False],
+                        "exclusion_reason": ["", "", "", "flight_time"], "activity_period_pct": 99.0})
+    cfg = make_config()
+    dc = database_counts(cyc, cfg).iloc[0]
+    assert describe(dc) == "subject=01, tempo_ms=600, vision=without: 3 of 4 cycles selected (75.0 %), 1 recordings"
+    ex = exclusion_reasons(cyc, cfg)
+    assert describe(ex.iloc[0]) == "flight_time (tempo_ms=600, vision=without): 1 cycles (100.0 % of the excluded)"

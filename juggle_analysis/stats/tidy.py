@@ -178,6 +178,44 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:
         x = get(k)
         return x if isinstance(x, str) and x else ""
 
+    def finite(k):
+        x = get(k)
+        return isinstance(x, (int, float, np.number)) and np.isfinite(x)
+
+    def where(keys=("subject", "tempo_ms", "vision")):
+        lv = {}
+        for k in keys:
+            x = get(k)
+            if x is None or (isinstance(x, float) and np.isnan(x)) or (isinstance(x, str) and not x.strip()):
+                continue
+            try:      # 400.0 or "400.0" -> 400
+                lv[k] = int(float(x)) if k != "subject" and float(x).is_integer() else x
+            except (TypeError, ValueError):
+                lv[k] = x
+        return condition_label(**lv)
+
+    if not s("statistic_name") and finite("n_selected") and finite("n_total"):
+        # a database_counts row
+        n_sel, n_tot = int(get("n_selected")), int(get("n_total"))
+        pct = f" ({100 * n_sel / n_tot:.1f} %)" if n_tot else ""
+        rec = f", {int(get('n_recordings'))} recordings" if finite("n_recordings") else ""
+        return f"{where()}: {n_sel} of {n_tot} cycles selected{pct}{rec}"
+    if not s("statistic_name") and s("reason") and finite("n"):
+        # an exclusion_reasons row
+        frac = f" ({100 * float(get('frac_of_excluded')):.1f} % of the excluded)" if finite("frac_of_excluded") else ""
+        return f"{s('reason')} ({where()}): {int(get('n'))} cycles{frac}"
+    if not s("statistic_name") and finite("mean"):
+        # a descriptive row (condition_means): "variable (tempo_ms=400, vision=with): mean = …, 95 % CI […]"
+        cond = s("condition") or where(("tempo_ms", "vision"))
+        label = s("variable") + (f" ({cond})" if cond else "")
+        parts = [f"mean = {_num(float(get('mean')))}"]
+        if finite("ci_low") and finite("ci_high"):
+            lev = f"{100 * float(get('ci_level')):.0f} % " if finite("ci_level") else ""
+            parts.append(f"{lev}CI [{_num(float(get('ci_low')))}, {_num(float(get('ci_high')))}]")
+        if finite("n"):
+            parts.append(f"n = {int(get('n'))}")
+        return f"{label}: " + ", ".join(parts) if label else ", ".join(parts)
+
     if s("A") and s("B"):                      # a pairwise comparison
         label = f"{s('A')} vs {s('B')}"
         if s("condition") and s("condition") not in label:
