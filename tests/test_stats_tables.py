@@ -186,6 +186,6 @@ def test_describe_database_counts_and_exclusion_rows():
                         "exclusion_reason": ["", "", "", "flight_time"], "activity_period_pct": 99.0})
     cfg = make_config()
     dc = database_counts(cyc, cfg).iloc[0]
-    assert describe(dc) == "subject=01, tempo_ms=600, vision=without: 3 of 4 cycles selected (75.0 %), 1 recordings"
+    assert describe(dc) == "subject=01, tempo_ms=600, vision=without: 3 of 4 cycles selected (75.0 %), 1 recording"
     ex = exclusion_reasons(cyc, cfg)
-    assert describe(ex.iloc[0]) == "flight_time (tempo_ms=600, vision=without): 1 cycles (100.0 % of the excluded)"
+    assert describe(ex.iloc[0]) == "flight_time (tempo_ms=600, vision=without): 1 cycle (100.0 % of the excluded)"

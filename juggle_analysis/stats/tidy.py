@@ -198,12 +198,14 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:
         # a database_counts row
         n_sel, n_tot = int(get("n_selected")), int(get("n_total"))
         pct = f" ({100 * n_sel / n_tot:.1f} %)" if n_tot else ""
-        rec = f", {int(get('n_recordings'))} recordings" if finite("n_recordings") else ""
+        n_rec = int(get("n_recordings")) if finite("n_recordings") else None
+        rec = f", {n_rec} recording{'s' if n_rec != 1 else ''}" if n_rec is not None else ""
         return f"{where()}: {n_sel} of {n_tot} cycles selected{pct}{rec}"
     if not s("statistic_name") and s("reason") and finite("n"):
         # an exclusion_reasons row
         frac = f" ({100 * float(get('frac_of_excluded')):.1f} % of the excluded)" if finite("frac_of_excluded") else ""
-        return f"{s('reason')} ({where()}): {int(get('n'))} cycles{frac}"
+        n = int(get("n"))
+        return f"{s('reason')} ({where()}): {n} cycle{'s' if n != 1 else ''}{frac}"
     if not s("statistic_name") and finite("mean"):
         # a descriptive row (condition_means): "variable (tempo_ms=400, vision=with): mean = …, 95 % CI […]"
         cond = s("condition") or where(("tempo_ms", "vision"))
