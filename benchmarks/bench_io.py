@@ -42,8 +42,10 @@ def main(repeats: int = 50):
     print(f"read_markers: median {ours_med * 1e3:.2f} ms over {repeats} reads")
     print(f"numpy.fromfile: median {bare_med * 1e3:.2f} ms")
     conv_med = np.median(conv)
-    print(f"numpy.fromfile + astype(float64): median {conv_med * 1e3:.2f} ms "
-          f"(the float64 contract of MarkerData alone: {conv_med / bare_med:.2f}x fromfile)")
+    print(
+        f"numpy.fromfile + astype(float64): median {conv_med * 1e3:.2f} ms "
+        f"(the float64 contract of MarkerData alone: {conv_med / bare_med:.2f}x fromfile)"
+    )
     print(f"ratio read_markers / fromfile: {ours_med / bare_med:.2f} (target <= 2)")
     print(f"ratio read_markers / (fromfile + astype): {ours_med / conv_med:.2f}")
 

@@ -104,27 +104,46 @@ def main(argv=None):
     ap.add_argument("--keep", action="store_true", help="keep the temporary folders")
     a = ap.parse_args(argv)
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    juggle = [sys.executable, "-m", "pipelines.cli"]
+    juggle = [sys.executable, "-m", "juggle.pipelines.cli"]
     tmp = Path(tempfile.mkdtemp(prefix="bench-pipeline-"))
     study = a.study
     if study is None or not (study / "study.json").is_file():
         study = study or tmp / "study"
         print(f"writing the study ({a.subjects} × {a.sessions} × 12 blocks of {a.block_s:g} s) → {study}")
         t0 = time.perf_counter()
-        subprocess.run(juggle + ["synth", str(study), "--subjects", str(a.subjects), "--sessions", str(a.sessions),
-                                 "--block-s", str(a.block_s), "--seed", str(a.seed), "--jobs", str(a.jobs)],
-                       env=env, check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            juggle
+            + [
+                "synth",
+                str(study),
+                "--subjects",
+                str(a.subjects),
+                "--sessions",
+                str(a.sessions),
+                "--block-s",
+                str(a.block_s),
+                "--seed",
+                str(a.seed),
+                "--jobs",
+                str(a.jobs),
+            ],
+            env=env,
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
         print(f"  synth: {time.perf_counter() - t0:.1f} s (not part of the benchmark)")
     meta = json.loads((study / "study.json").read_text())
     n_files = sum(1 for _ in study.rglob("*") if _.is_file())
     size = sum(p.stat().st_size for p in study.rglob("*") if p.is_file())
-    print(f"study: {study}  ({meta['design']['subjects']} subjects × {meta['design']['sessions']} sessions, "
-          f"block {meta['design']['block_s']:g} s; {n_files} files, {size / 2**30:.2f} GiB)")
+    print(
+        f"study: {study}  ({meta['design']['subjects']} subjects × {meta['design']['sessions']} sessions, "
+        f"block {meta['design']['block_s']:g} s; {n_files} files, {size / 2**30:.2f} GiB)"
+    )
     deriv = tmp / "deriv"
     cmd = juggle + ["run", str(study), "--out", str(deriv), "--jobs", str(a.jobs), "--no-progress"]
     print(f"\n== cold: {' '.join(cmd[2:])}")
     cold, peak, rc = run_measured(cmd, env)
-    print(f"\n== warm re-run")
+    print("\n== warm re-run")
     warm, peak_w, rc_w = run_measured(cmd, env)
     man = [json.loads(p.read_text()) for p in (deriv / "cache" / "recording").glob("*/manifest.json")]
     rec_t = np.array([m["elapsed_s"] for m in man if m["status"] == "ok"])
@@ -138,8 +157,10 @@ def main(argv=None):
     print(f"peak memory (tree RSS):     {peak / 2**30:7.2f} GiB [target ≤ 2 GiB]")
     print(f"warm re-run:                {warm:7.2f} s   [target ≤ 5 s]     exit {rc_w}")
     if rec_t.size:
-        print(f"per recording: median {np.median(rec_t) * 1000:.0f} ms, p95 {np.percentile(rec_t, 95) * 1000:.0f} ms "
-              f"over {rec_t.size} recordings (gaze included)")
+        print(
+            f"per recording: median {np.median(rec_t) * 1000:.0f} ms, p95 {np.percentile(rec_t, 95) * 1000:.0f} ms "
+            f"over {rec_t.size} recordings (gaze included)"
+        )
         print(f"floor (read + one sosfiltfilt pass): {fl * 1000:.0f} ms → ratio {np.median(rec_t) / fl:.1f}")
     print("CPU time by stage (s, summed over tasks): " + ", ".join(f"{k} {v:.1f}" for k, v in stage_t.items()))
     if not a.keep:

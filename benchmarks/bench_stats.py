@@ -26,15 +26,19 @@ def main() -> None:
     cycles, _ = fabricate_cycles(n_subjects=9, n_sessions=4, cycles_per_run=args.cycles_per_run, seed=1)
     t_fab = time.perf_counter() - t0
     print(f"python {platform.python_version()}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
-    print(f"database: {len(cycles)} rows, {int(cycles['selected'].sum())} selected cycles, "
-          f"{cycles['subject'].nunique()} subjects (fabricated in {t_fab:.2f} s)")
+    print(
+        f"database: {len(cycles)} rows, {int(cycles['selected'].sum())} selected cycles, "
+        f"{cycles['subject'].nunique()} subjects (fabricated in {t_fab:.2f} s)"
+    )
     for i in range(args.repeat):
         timings: dict[str, float] = {}
         t0, c0 = time.perf_counter(), time.process_time()
         res = run_all_stats(cycles, timings=timings)
         total, cpu = time.perf_counter() - t0, time.process_time() - c0
-        print(f"run {i + 1}: run_all_stats {total:.2f} s wall, {cpu:.2f} s CPU (all threads), "
-              f"{sum(len(t) for t in res.values())} result rows")
+        print(
+            f"run {i + 1}: run_all_stats {total:.2f} s wall, {cpu:.2f} s CPU (all threads), "
+            f"{sum(len(t) for t in res.values())} result rows"
+        )
         for name, sec in sorted(timings.items(), key=lambda x: -x[1]):
             print(f"  {name:24s} {sec:6.2f} s  ({len(res[name])} rows)")
 

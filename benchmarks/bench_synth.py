@@ -18,8 +18,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from synthetic.config import load_config  # noqa: E402
-from synthetic.study import write_study  # noqa: E402
+from juggle.synthetic.config import load_config  # noqa: E402
+from juggle.synthetic.study import write_study  # noqa: E402
 
 
 def main():
@@ -44,8 +44,10 @@ def main():
     size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
     self_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    print(f"study: {a.subjects} subjects x {a.sessions} sessions x {2 * len(cfg['design']['blocks_ms'])} "
-          f"recordings of {a.block_s:g} s (+ {a.subjects * a.sessions} table recordings)")
+    print(
+        f"study: {a.subjects} subjects x {a.sessions} sessions x {2 * len(cfg['design']['blocks_ms'])} "
+        f"recordings of {a.block_s:g} s (+ {a.subjects * a.sessions} table recordings)"
+    )
     print(f"wall time: {wall:.1f} s; CPU time (parent + workers, user + system): {cpu:.1f} s")
     print(f"simulated: {sim_s:.0f} s -> {sim_s / wall:.0f} simulated seconds per second")
     print(f"peak RSS: parent {self_mb:.0f} MiB, largest worker {child_mb:.0f} MiB")

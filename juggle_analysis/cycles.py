@@ -28,12 +28,28 @@ from .metrics import activity_period_pct, mean_square, puck_energy, sync_index
 __all__ = ["CYCLE_COLUMNS", "build_cycle_table", "eyes_closed_fraction"]
 
 CYCLE_COLUMNS = [
-    "subject", "session", "run", "tempo_ms", "vision",
-    "impact_index", "impact_time_s", "arm", "flight_time_s",
-    "theta_impact_deg", "r_impact_m", "arm_velocity_impact_dps", "arm_acceleration_impact_dps2",
-    "energy_midflight_m2s2", "sync_index", "activity_period_pct", "arm_sq_velocity_dps2",
-    "gaze_error_lt5_frac", "pursuit_gain_mid", "eyes_closed_frac",
-    "selected", "exclusion_reason",
+    "subject",
+    "session",
+    "run",
+    "tempo_ms",
+    "vision",
+    "impact_index",
+    "impact_time_s",
+    "arm",
+    "flight_time_s",
+    "theta_impact_deg",
+    "r_impact_m",
+    "arm_velocity_impact_dps",
+    "arm_acceleration_impact_dps2",
+    "energy_midflight_m2s2",
+    "sync_index",
+    "activity_period_pct",
+    "arm_sq_velocity_dps2",
+    "gaze_error_lt5_frac",
+    "pursuit_gain_mid",
+    "eyes_closed_frac",
+    "selected",
+    "exclusion_reason",
 ]
 
 
@@ -53,11 +69,21 @@ def eyes_closed_fraction(t_eye_s, valid_left, valid_right, t0, t1):
     return np.where(ok & (n > 0), frac, np.nan)
 
 
-def build_cycle_table(impacts, t, arm_v_dps: dict, arm_a_dps2: dict, g_eff: float, meta: dict,
-                      eye=None, gaze_metrics: pd.DataFrame | None = None,
-                      rest_velocity_dps: float = 5.0, rest_acceleration_dps2: float = 20.0,
-                      activity_v_dps: dict | None = None, activity_a_dps2: dict | None = None,
-                      activity_min_burst_samples: int = 0) -> pd.DataFrame:
+def build_cycle_table(
+    impacts,
+    t,
+    arm_v_dps: dict,
+    arm_a_dps2: dict,
+    g_eff: float,
+    meta: dict,
+    eye=None,
+    gaze_metrics: pd.DataFrame | None = None,
+    rest_velocity_dps: float = 5.0,
+    rest_acceleration_dps2: float = 20.0,
+    activity_v_dps: dict | None = None,
+    activity_a_dps2: dict | None = None,
+    activity_min_burst_samples: int = 0,
+) -> pd.DataFrame:
     """Cycle rows (without the selection columns' values, filled by ``selection.select_cycles``).
 
     impacts : ``ImpactResult``; t : sample times (s); arm_v_dps / arm_a_dps2 : {'left', 'right'} →
@@ -98,8 +124,16 @@ def build_cycle_table(impacts, t, arm_v_dps: dict, arm_a_dps2: dict, g_eff: floa
     for side in ("left", "right"):
         m = arm == side
         if m.any():
-            act[m] = activity_period_pct(t, av[side], aa[side], t_prev2[m], te[m],
-                                         rest_velocity_dps, rest_acceleration_dps2, activity_min_burst_samples)
+            act[m] = activity_period_pct(
+                t,
+                av[side],
+                aa[side],
+                t_prev2[m],
+                te[m],
+                rest_velocity_dps,
+                rest_acceleration_dps2,
+                activity_min_burst_samples,
+            )
             sq[m] = mean_square(t, arm_v_dps[side], t_prev2[m], te[m])
     if eye is not None:
         closed = eyes_closed_fraction(eye[0], eye[1], eye[2], t_prev, te)
@@ -114,30 +148,32 @@ def build_cycle_table(impacts, t, arm_v_dps: dict, arm_a_dps2: dict, g_eff: floa
         gerr = np.full(ne, np.nan)
         gain = np.full(ne, np.nan)
 
-    out = pd.DataFrame({
-        "subject": meta.get("subject"),
-        "session": meta.get("session"),
-        "run": meta.get("run"),
-        "tempo_ms": meta.get("tempo_ms"),
-        "vision": "with" if meta.get("vision") else "without",
-        "impact_index": ev["event_index"].to_numpy(),
-        "impact_time_s": te,
-        "arm": arm,
-        "flight_time_s": te - t_prev,
-        "theta_impact_deg": np.abs(ev["theta_deg"].to_numpy()),
-        "r_impact_m": ev["r_m"].to_numpy(),
-        "arm_velocity_impact_dps": ev["arm_velocity_dps"].to_numpy(),
-        "arm_acceleration_impact_dps2": ev["arm_acceleration_dps2"].to_numpy(),
-        "energy_midflight_m2s2": energy,
-        "sync_index": si,
-        "activity_period_pct": act,
-        "arm_sq_velocity_dps2": sq,
-        "gaze_error_lt5_frac": gerr,
-        "pursuit_gain_mid": gain,
-        "eyes_closed_frac": closed,
-        "restitution": ev["restitution"].to_numpy(),
-        "abnormal": ev["abnormal"].to_numpy(),
-        "previous_event": prev_kind,
-    })
+    out = pd.DataFrame(
+        {
+            "subject": meta.get("subject"),
+            "session": meta.get("session"),
+            "run": meta.get("run"),
+            "tempo_ms": meta.get("tempo_ms"),
+            "vision": "with" if meta.get("vision") else "without",
+            "impact_index": ev["event_index"].to_numpy(),
+            "impact_time_s": te,
+            "arm": arm,
+            "flight_time_s": te - t_prev,
+            "theta_impact_deg": np.abs(ev["theta_deg"].to_numpy()),
+            "r_impact_m": ev["r_m"].to_numpy(),
+            "arm_velocity_impact_dps": ev["arm_velocity_dps"].to_numpy(),
+            "arm_acceleration_impact_dps2": ev["arm_acceleration_dps2"].to_numpy(),
+            "energy_midflight_m2s2": energy,
+            "sync_index": si,
+            "activity_period_pct": act,
+            "arm_sq_velocity_dps2": sq,
+            "gaze_error_lt5_frac": gerr,
+            "pursuit_gain_mid": gain,
+            "eyes_closed_frac": closed,
+            "restitution": ev["restitution"].to_numpy(),
+            "abnormal": ev["abnormal"].to_numpy(),
+            "previous_event": prev_kind,
+        }
+    )
     out = out[kind == "arm"].reset_index(drop=True)
     return out

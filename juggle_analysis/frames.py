@@ -50,7 +50,7 @@ class TableTransform:
         object.__setattr__(self, "origin", o)
 
     @classmethod
-    def identity(cls) -> "TableTransform":
+    def identity(cls) -> TableTransform:
         return cls(np.eye(3), np.zeros(3))
 
     def apply(self, xyz_lab: np.ndarray) -> np.ndarray:
@@ -76,8 +76,9 @@ def _robust_point(p: np.ndarray, name: str) -> np.ndarray:
     return np.median(p[ok], axis=0)
 
 
-def table_transform_from_points(pivot_left, pivot_right, table_top, pivot_x_m=None,
-                                pivot_tolerance_m: float = 0.01) -> TableTransform:
+def table_transform_from_points(
+    pivot_left, pivot_right, table_top, pivot_x_m=None, pivot_tolerance_m: float = 0.01
+) -> TableTransform:
     """Transform from the three table markers (lab frame, metres; (3,) or (frames, 3)).
 
     Static recordings are reduced to the per-marker median over visible frames.
@@ -108,14 +109,17 @@ def table_transform_from_points(pivot_left, pivot_right, table_top, pivot_x_m=No
     if pivot_x_m is not None:
         px = [float(v) for v in pivot_x_m]
         if abs(nx - (px[1] - px[0])) > pivot_tolerance_m:
-            raise ValueError(f"the table recording puts the pivots {nx:.4f} m apart but study.json's pivot_x_m "
-                             f"{px} says {px[1] - px[0]:.4f} m")
+            raise ValueError(
+                f"the table recording puts the pivots {nx:.4f} m apart but study.json's pivot_x_m "
+                f"{px} says {px[1] - px[0]:.4f} m"
+            )
         origin = origin - 0.5 * (px[0] + px[1]) * x
     return TableTransform(np.vstack([x, y, z]), origin)
 
 
-def table_transform_from_markers(markers, labels=("table_pivot_left", "table_pivot_right", "table_top"),
-                                 pivot_x_m=None) -> TableTransform:
+def table_transform_from_markers(
+    markers, labels=("table_pivot_left", "table_pivot_right", "table_top"), pivot_x_m=None
+) -> TableTransform:
     """Transform from a session's static table recording (a ``MarkerData``, metres)."""
     missing = [lab for lab in labels if lab not in markers]
     if missing:
@@ -176,7 +180,7 @@ class Apparatus:
     eye_rate_hz: float = 200.0
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "Apparatus":
+    def from_dict(cls, d: dict | None) -> Apparatus:
         d = dict(d or {})
         known = {f for f in cls.__dataclass_fields__}
         kw = {k: v for k, v in d.items() if k in known}

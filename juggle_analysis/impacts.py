@@ -73,19 +73,19 @@ __all__ = ["ImpactConfig", "ArmKinematics", "ImpactResult", "detect_impacts", "n
 class ImpactConfig:
     """Impact-detection parameters (documented defaults; not from the thesis, which gives none)."""
 
-    window_samples: int = 8          # LS window each side of a candidate gap
-    min_dv_m_s: float = 0.05         # smallest velocity jump taken as an event (m/s)
-    z_threshold: float = 8.0         # jump / its standard error
-    min_fit_samples: int = 4         # fewer samples in a flight: coarse timing
-    lost_gap_s: float = 0.4          # NaN run longer than this: puck lost (flight broken)
-    gap_min_samples: int = 2         # shorter NaN runs are left to the kink detector
-    contact_tol_m: float = 0.02      # |puck-to-arm distance − puck radius| for attribution (m)
-    accel_tol_frac: float = 0.25     # |fitted a − (0, −g_eff)| > frac·g_eff ...
-    accel_z: float = 5.0             # ... and > accel_z standard errors: bad_acceleration
-    fit_rms_factor: float = 5.0      # known-g residual RMS > factor·σ: bad_fit
-    wedge_margin_m: float = 0.03     # puck this far outside the wedge: drop
-    noise_floor_m: float = 1e-5      # lower bound on the estimated marker noise σ (m)
-    merge_rms_factor: float = 1.5    # a cut is dropped when one free parabola fits both sides to 1.5 σ
+    window_samples: int = 8  # LS window each side of a candidate gap
+    min_dv_m_s: float = 0.05  # smallest velocity jump taken as an event (m/s)
+    z_threshold: float = 8.0  # jump / its standard error
+    min_fit_samples: int = 4  # fewer samples in a flight: coarse timing
+    lost_gap_s: float = 0.4  # NaN run longer than this: puck lost (flight broken)
+    gap_min_samples: int = 2  # shorter NaN runs are left to the kink detector
+    contact_tol_m: float = 0.02  # |puck-to-arm distance − puck radius| for attribution (m)
+    accel_tol_frac: float = 0.25  # |fitted a − (0, −g_eff)| > frac·g_eff ...
+    accel_z: float = 5.0  # ... and > accel_z standard errors: bad_acceleration
+    fit_rms_factor: float = 5.0  # known-g residual RMS > factor·σ: bad_fit
+    wedge_margin_m: float = 0.03  # puck this far outside the wedge: drop
+    noise_floor_m: float = 1e-5  # lower bound on the estimated marker noise σ (m)
+    merge_rms_factor: float = 1.5  # a cut is dropped when one free parabola fits both sides to 1.5 σ
 
 
 @dataclass
@@ -133,8 +133,8 @@ def noise_sigma(xy: np.ndarray, floor: float = 1e-5) -> float:
 def _window_slopes(q: np.ndarray, w: np.ndarray, n: int, dt: float):
     """Weighted LS slope (per coordinate) and D = Σw(τ−τ̄)² for every window of n samples."""
     tau = (np.arange(n) - 0.5 * (n - 1)) * dt
-    W = sliding_window_view(w, n)                      # (M, n)
-    Q = sliding_window_view(q, n, axis=0)              # (M, 2, n)
+    W = sliding_window_view(w, n)  # (M, n)
+    Q = sliding_window_view(q, n, axis=0)  # (M, 2, n)
     S0 = W.sum(1)
     S1 = W @ tau
     S2 = W @ (tau**2)
@@ -167,7 +167,7 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
     f = fid[use]
     tt = t[use]
     centre = np.nanmean(xy[use], axis=0) if use.any() else np.zeros(2)
-    p = xy[use] - centre           # centred: moment sums stay well conditioned
+    p = xy[use] - centre  # centred: moment sums stay well conditioned
     starts = np.flatnonzero(np.concatenate([[True], np.diff(f) != 0])) if f.size else np.zeros(0, int)
     ids = f[starts]
     cnt = np.zeros(nflight)
@@ -177,7 +177,7 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
         tref[ids] = np.add.reduceat(tt, starts) / cnt[ids]
     tau = tt - tref[f]
     X, Y = p[:, 0], p[:, 1]
-    R = np.empty((11, f.size))          # rows: τ, τ², τ³, τ⁴, X, τX, τ²X, X², Y, τY, τ²Y ...
+    R = np.empty((11, f.size))  # rows: τ, τ², τ³, τ⁴, X, τX, τ²X, X², Y, τY, τ²Y ...
     R[0] = tau
     np.multiply(tau, tau, out=R[1])
     np.multiply(R[1], tau, out=R[2])
@@ -198,8 +198,25 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
     Sqy = Msum[:, 8] + hg * Msum[:, 1]
     S1qy = Msum[:, 9] + hg * Msum[:, 2]
     Sqyqy = Msum[:, 11] + 2 * hg * Msum[:, 10] + hg * hg * Msum[:, 3]
-    M_ = np.column_stack([Msum[:, 0], Msum[:, 1], Msum[:, 2], Msum[:, 3], Msum[:, 4], Msum[:, 5], Msum[:, 6],
-                          Msum[:, 7], Sqy, S1qy, Sqyqy, Msum[:, 8], Msum[:, 9], Msum[:, 10], Msum[:, 11]])
+    M_ = np.column_stack(
+        [
+            Msum[:, 0],
+            Msum[:, 1],
+            Msum[:, 2],
+            Msum[:, 3],
+            Msum[:, 4],
+            Msum[:, 5],
+            Msum[:, 6],
+            Msum[:, 7],
+            Sqy,
+            S1qy,
+            Sqyqy,
+            Msum[:, 8],
+            Msum[:, 9],
+            Msum[:, 10],
+            Msum[:, 11],
+        ]
+    )
     S1, S2, S3, S4 = M_[:, 0], M_[:, 1], M_[:, 2], M_[:, 3]
     mom = {"x": (M_[:, 4], M_[:, 5], M_[:, 7]), "y": (M_[:, 8], M_[:, 9], M_[:, 10])}
     free_b = {"x": (M_[:, 4], M_[:, 5], M_[:, 6], M_[:, 7]), "y": (M_[:, 11], M_[:, 12], M_[:, 13], M_[:, 14])}
@@ -245,8 +262,9 @@ def _fit_flights(t, xy, fid, nflight, g_eff, sigma):
     out["acc_se"] = se
     out["n_samples"] = cnt.astype(int)
     out["t_ref"] = tref
-    out["_mom"] = np.stack([cnt, S1, S2, S3, S4, M_[:, 4], M_[:, 5], M_[:, 6], M_[:, 7],
-                            M_[:, 11], M_[:, 12], M_[:, 13], M_[:, 14]], -1)
+    out["_mom"] = np.stack(
+        [cnt, S1, S2, S3, S4, M_[:, 4], M_[:, 5], M_[:, 6], M_[:, 7], M_[:, 11], M_[:, 12], M_[:, 13], M_[:, 14]], -1
+    )
     return out
 
 
@@ -254,6 +272,7 @@ def _merged_free_rms(fits, fa_idx, fb_idx):
     """RMS residual of one free quadratic fitted to flights fa_idx ∪ fb_idx (moment sums shifted
     to a common time origin: Σ(τ+δ)^k w = Σ_j C(k,j) δ^(k−j) Σ τ^j w)."""
     from math import comb
+
     mom = fits["_mom"]
     A, B = mom[fa_idx], mom[fb_idx]
     ta, tb = fits["t_ref"][fa_idx], fits["t_ref"][fb_idx]
@@ -267,15 +286,18 @@ def _merged_free_rms(fits, fa_idx, fb_idx):
         outw = []
         for base in (5, 9):
             W = [Mm[:, base], Mm[:, base + 1], Mm[:, base + 2]]
-            outw.append([sum(comb(k, j) * d ** (k - j) * W[j] for j in range(k + 1)) for k in range(3)]
-                        + [Mm[:, base + 3]])
+            outw.append(
+                [sum(comb(k, j) * d ** (k - j) * W[j] for j in range(k + 1)) for k in range(3)] + [Mm[:, base + 3]]
+            )
         return tau_k, outw
 
     ka, wa = shifted(A, ta - tn)
     kb, wb = shifted(B, tb - tn)
-    Sk = [x + y for x, y in zip(ka, kb)]
-    M = np.stack([np.stack([Sk[0], Sk[1], Sk[2]], -1), np.stack([Sk[1], Sk[2], Sk[3]], -1),
-                  np.stack([Sk[2], Sk[3], Sk[4]], -1)], -2)
+    Sk = [x + y for x, y in zip(ka, kb, strict=True)]
+    M = np.stack(
+        [np.stack([Sk[0], Sk[1], Sk[2]], -1), np.stack([Sk[1], Sk[2], Sk[3]], -1), np.stack([Sk[2], Sk[3], Sk[4]], -1)],
+        -2,
+    )
     rss = np.zeros(n.size)
     ok = (n >= 6) & np.isfinite(M).all(axis=(1, 2))
     if ok.any():
@@ -295,15 +317,16 @@ def _cuts_to_fid(N, ok, cut_after, lost_runs):
     """Flight id per sample: increments after each cut sample and at the end of each lost run."""
     inc = np.zeros(N + 1, dtype=np.int64)
     np.add.at(inc, np.asarray(cut_after, dtype=np.int64) + 1, 1)
-    for s, e in lost_runs:
+    for _s, e in lost_runs:
         inc[e] += 1
     fid = np.cumsum(inc[:N])
     fid = np.where(ok, fid, -1)
     return fid
 
 
-def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, apparatus: Apparatus,
-                   config: ImpactConfig = ImpactConfig()) -> ImpactResult:
+def detect_impacts(  # noqa: C901
+    t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, apparatus: Apparatus, config: ImpactConfig = ImpactConfig()
+) -> ImpactResult:
     """Detect and characterise puck events (module docstring).
 
     t : (N,) uniform sample times (s); puck_xy : (N, 2) table-frame puck centre (m), NaN missing;
@@ -348,8 +371,13 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     score = np.where(dv >= cfg.min_dv_m_s, stat, 0.0)
     # prominence (within ±4 windows), not only height: a flight with the wrong acceleration (a held
     # puck, an abnormal flight) gives a plateau of the statistic, a kink gives a peak
-    peaks, _ = find_peaks(np.concatenate([[0.0], score, [0.0]]), height=cfg.z_threshold, distance=n,
-                          prominence=cfg.z_threshold, wlen=8 * n + 1)
+    peaks, _ = find_peaks(
+        np.concatenate([[0.0], score, [0.0]]),
+        height=cfg.z_threshold,
+        distance=n,
+        prominence=cfg.z_threshold,
+        wlen=8 * n + 1,
+    )
     cuts = peaks - 1
     del M
 
@@ -357,9 +385,15 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     # so each becomes a candidate cut whose impact time is searched over the whole gap
     nan_s, nan_e = _runs(~ok)
     lost_n = int(round(cfg.lost_gap_s / dt))
-    lost = [(s, e) for s, e in zip(nan_s, nan_e) if (e - s) > lost_n]
-    gaps = np.array([(s, e) for s, e in zip(nan_s, nan_e)
-                     if cfg.gap_min_samples <= (e - s) <= lost_n and s > 0 and e < N], dtype=int).reshape(-1, 2)
+    lost = [(s, e) for s, e in zip(nan_s, nan_e, strict=True) if (e - s) > lost_n]
+    gaps = np.array(
+        [
+            (s, e)
+            for s, e in zip(nan_s, nan_e, strict=True)
+            if cfg.gap_min_samples <= (e - s) <= lost_n and s > 0 and e < N
+        ],
+        dtype=int,
+    ).reshape(-1, 2)
     if gaps.size:
         # kink cuts next to a gap are replaced by the gap's cut
         near = np.zeros(cuts.size, dtype=bool)
@@ -367,8 +401,8 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
             near |= (cuts >= gs - 1 - n) & (cuts <= ge + n - 1)
         cuts = cuts[~near]
     lo_ext = np.concatenate([np.full(cuts.size, 1.5), np.full(len(gaps), float(n))])
-    gap_lo = np.concatenate([cuts, gaps[:, 0] - 1])           # last valid sample before the window
-    gap_hi = np.concatenate([cuts + 1, gaps[:, 1]])           # first valid sample after
+    gap_lo = np.concatenate([cuts, gaps[:, 0] - 1])  # last valid sample before the window
+    gap_hi = np.concatenate([cuts + 1, gaps[:, 1]])  # first valid sample after
     cuts = gap_lo.copy()
     order = np.argsort(cuts, kind="stable")
     cuts, lo_ext, gap_lo, gap_hi = cuts[order], lo_ext[order], gap_lo[order], gap_hi[order]
@@ -454,8 +488,11 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
 
     kin = {}
     for side in ("left", "right"):
-        kin[side] = (at(_fill_gaps(getattr(arms, f"mu_{side}"), lost_n)), at(getattr(arms, f"dmu_{side}")),
-                     at(getattr(arms, f"ddmu_{side}")))
+        kin[side] = (
+            at(_fill_gaps(getattr(arms, f"mu_{side}"), lost_n)),
+            at(getattr(arms, f"dmu_{side}")),
+            at(getattr(arms, f"ddmu_{side}")),
+        )
     gaps = {}
     along = {}
     for side, sgn in (("left", 1.0), ("right", -1.0)):
@@ -475,7 +512,7 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
     mu = np.where(is_left, kin["left"][0], kin["right"][0])
     dmu = np.where(is_left, kin["left"][1], kin["right"][1])
     ddmu = np.where(is_left, kin["left"][2], kin["right"][2])
-    towards = np.where(is_left, -1.0, 1.0)          # left arm pushes with μ decreasing
+    towards = np.where(is_left, -1.0, 1.0)  # left arm pushes with μ decreasing
     speed = towards * dmu
     speed_rate = towards * ddmu
 
@@ -531,29 +568,33 @@ def detect_impacts(t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, appa
             labels[j].append("drop")
 
     tprev = np.concatenate([[np.nan], tstar[:-1]])
-    ev = pd.DataFrame({
-        "event_index": np.arange(ne),
-        "time_s": tstar,
-        "kind": np.where(is_arm, "arm", "frame"),
-        "arm": arm,
-        "theta_deg": np.rad2deg(theta),
-        "r_m": r,
-        "x_m": pos[:, 0],
-        "y_m": pos[:, 1],
-        "arm_angle_deg": np.rad2deg(mu),
-        "arm_angular_velocity_dps": np.rad2deg(dmu),
-        "arm_velocity_dps": np.rad2deg(speed),
-        "arm_acceleration_dps2": np.rad2deg(speed_rate),
-        "restitution": rest,
-        "contact_gap_m": np.where(is_left, gaps["left"], gaps["right"]),
-        "dv_m_s": np.linalg.norm(v_a - v_b, axis=1),
-        "vx_in_m_s": v_b[:, 0], "vy_in_m_s": v_b[:, 1],
-        "vx_out_m_s": v_a[:, 0], "vy_out_m_s": v_a[:, 1],
-        "flight_before_s": tstar - tprev,
-        "flight_before": fb,
-        "timing": np.where(coarse, "coarse", "fit"),
-        "abnormal": [";".join(lab) for lab in labels],
-    })
+    ev = pd.DataFrame(
+        {
+            "event_index": np.arange(ne),
+            "time_s": tstar,
+            "kind": np.where(is_arm, "arm", "frame"),
+            "arm": arm,
+            "theta_deg": np.rad2deg(theta),
+            "r_m": r,
+            "x_m": pos[:, 0],
+            "y_m": pos[:, 1],
+            "arm_angle_deg": np.rad2deg(mu),
+            "arm_angular_velocity_dps": np.rad2deg(dmu),
+            "arm_velocity_dps": np.rad2deg(speed),
+            "arm_acceleration_dps2": np.rad2deg(speed_rate),
+            "restitution": rest,
+            "contact_gap_m": np.where(is_left, gaps["left"], gaps["right"]),
+            "dv_m_s": np.linalg.norm(v_a - v_b, axis=1),
+            "vx_in_m_s": v_b[:, 0],
+            "vy_in_m_s": v_b[:, 1],
+            "vx_out_m_s": v_a[:, 0],
+            "vy_out_m_s": v_a[:, 1],
+            "flight_before_s": tstar - tprev,
+            "flight_before": fb,
+            "timing": np.where(coarse, "coarse", "fit"),
+            "abnormal": [";".join(lab) for lab in labels],
+        }
+    )
     fits_df["acc_dev_m_s2"] = acc_dev
     fits_df["outside_wedge"] = outside
     return ImpactResult(ev, fits_df, sigma)
@@ -568,7 +609,7 @@ def _fill_gaps(x, max_len):
     y = x.copy()
     idx = np.arange(x.size)
     s, e = _runs(bad)
-    for a, b in zip(s, e):
+    for a, b in zip(s, e, strict=True):
         if a > 0 and b < x.size and (b - a) <= max_len:
             y[a:b] = np.interp(idx[a:b], [a - 1, b], [x[a - 1], x[b]])
     return y

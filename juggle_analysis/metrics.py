@@ -97,18 +97,18 @@ def activity_mask(v_dps, a_dps2, v_threshold_dps=5.0, a_threshold_dps2=20.0, min
         d = np.diff(np.concatenate([[0], active.astype(np.int8), [0]]))
         starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
         short = (stops - starts) < min_burst_samples
-        for s0, e0 in zip(starts[short], stops[short]):
+        for s0, e0 in zip(starts[short], stops[short], strict=True):
             active[s0:e0] = False
     m = active.astype(float)
     m[~(np.isfinite(v) & np.isfinite(a))] = np.nan
     return m
 
 
-def activity_period_pct(t, v_dps, a_dps2, t0, t1, v_threshold_dps=5.0, a_threshold_dps2=20.0,
-                        min_burst_samples=0):
+def activity_period_pct(t, v_dps, a_dps2, t0, t1, v_threshold_dps=5.0, a_threshold_dps2=20.0, min_burst_samples=0):
     """Activity period (%) of an arm over [t0, t1] (§8.2.2; the cycle t_{k−2}…t_k)."""
     return 100.0 * interval_fraction(
-        t, activity_mask(v_dps, a_dps2, v_threshold_dps, a_threshold_dps2, min_burst_samples), t0, t1)
+        t, activity_mask(v_dps, a_dps2, v_threshold_dps, a_threshold_dps2, min_burst_samples), t0, t1
+    )
 
 
 def mean_square(t, v, t0, t1):

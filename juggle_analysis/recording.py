@@ -51,9 +51,20 @@ from .selection import SelectionConfig, select_cycles
 from .signals import butter_sos, central_difference, lowpass_zero_phase, second_difference
 
 __all__ = [
-    "FilterConfig", "MetricsConfig", "AnalysisConfig", "SessionContext", "PreparedRecording",
-    "NoPuckError", "prepare_recording", "analyze_prepared", "analyze_recording", "recording_timeseries",
-    "recording_gaze", "filtered_pupils", "LazyMarkers", "EyeSignals",
+    "FilterConfig",
+    "MetricsConfig",
+    "AnalysisConfig",
+    "SessionContext",
+    "PreparedRecording",
+    "NoPuckError",
+    "prepare_recording",
+    "analyze_prepared",
+    "analyze_recording",
+    "recording_timeseries",
+    "recording_gaze",
+    "filtered_pupils",
+    "LazyMarkers",
+    "EyeSignals",
     "DEFAULT_MARKERS",
 ]
 
@@ -75,9 +86,9 @@ class NoPuckError(ValueError):
 class FilterConfig:
     """Zero-phase Butterworth low-pass (§8.2.2): cut-offs in Hz (None = unfiltered)."""
 
-    head_cutoff_hz: float | None = 48.0      # §8.2.2
-    eye_cutoff_hz: float | None = 48.0       # §8.2.2
-    arm_cutoff_hz: float | None = 10.0       # §8.2.2
+    head_cutoff_hz: float | None = 48.0  # §8.2.2
+    eye_cutoff_hz: float | None = 48.0  # §8.2.2
+    arm_cutoff_hz: float | None = 10.0  # §8.2.2
     # Not in the thesis (set both to 10.0 to reproduce it exactly). Against noise-free synthetic
     # truth, the 10-Hz arm signals underestimate the arm speed at impact of fast strokes (95th
     # percentile error 4-6 % at 400 ms) and widen every stroke in the activity criterion (activity
@@ -87,13 +98,13 @@ class FilterConfig:
     # eyes-closed impacts at 400 ms (noise-free synthetic arms, 945 impacts: 87.0 % agreement;
     # 96.0 % at 15 Hz; with vision 97.1 % against 99.8 %) -- the deceleration before impact is
     # a feature shorter than the 10-Hz filter's impulse response.
-    arm_impact_cutoff_hz: float | None = 15.0    # arm speed and acceleration at impact (the
-                                                 # angle at impact uses arm_cutoff_hz)
+    arm_impact_cutoff_hz: float | None = 15.0  # arm speed and acceleration at impact (the
+    # angle at impact uses arm_cutoff_hz)
     arm_activity_cutoff_hz: float | None = 15.0  # activity period and the rest flags of Fig. 8.2
-    puck_cutoff_hz: float | None = None      # §8.2.2: the puck is not filtered
-    other_cutoff_hz: float | None = None     # markers with no role (e.g. target, unknown labels)
-    order: int = 4                           # per pass; forward–backward doubles it
-    max_gap_s: float = 0.05                  # gaps up to this long are bridged before filtering
+    puck_cutoff_hz: float | None = None  # §8.2.2: the puck is not filtered
+    other_cutoff_hz: float | None = None  # markers with no role (e.g. target, unknown labels)
+    order: int = 4  # per pass; forward–backward doubles it
+    max_gap_s: float = 0.05  # gaps up to this long are bridged before filtering
 
 
 @dataclass(frozen=True)
@@ -116,7 +127,7 @@ class AnalysisConfig:
     selection: SelectionConfig = field(default_factory=SelectionConfig)
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "AnalysisConfig":
+    def from_dict(cls, d: dict | None) -> AnalysisConfig:
         """Build from a nested mapping ``{"filter": {...}, "impacts": {...}, "metrics": {...},
         "selection": {...}}``; unknown keys raise ValueError."""
         d = dict(d or {})
@@ -137,8 +148,10 @@ class AnalysisConfig:
         return cls(**kw)
 
     def to_dict(self) -> dict:
-        return {f.name: {g.name: getattr(getattr(self, f.name), g.name) for g in fields(getattr(self, f.name))}
-                for f in fields(self)}
+        return {
+            f.name: {g.name: getattr(getattr(self, f.name), g.name) for g in fields(getattr(self, f.name))}
+            for f in fields(self)
+        }
 
 
 @dataclass
@@ -159,15 +172,21 @@ class SessionContext:
     anthropometry: dict | None = None
 
     @classmethod
-    def from_table_recording(cls, table_markers, study_meta: dict | None = None, calibration=None,
-                             anthropometry: dict | None = None) -> "SessionContext":
+    def from_table_recording(
+        cls, table_markers, study_meta: dict | None = None, calibration=None, anthropometry: dict | None = None
+    ) -> SessionContext:
         """Context from a session's table recording (``MarkerData``) and study.json (``Study.meta``)."""
         meta = study_meta or {}
         markers = {**DEFAULT_MARKERS, **(meta.get("markers") or {})}
         app = Apparatus.from_dict(meta.get("apparatus"))
         tr = table_transform_from_markers(table_markers, tuple(markers["table"]), pivot_x_m=app.pivot_x_m)
-        return cls(transform=tr, apparatus=app, markers=markers,
-                   calibration=calibration, anthropometry=anthropometry or meta.get("anthropometry"))
+        return cls(
+            transform=tr,
+            apparatus=app,
+            markers=markers,
+            calibration=calibration,
+            anthropometry=anthropometry or meta.get("anthropometry"),
+        )
 
 
 @dataclass
@@ -193,15 +212,16 @@ class PreparedRecording:
     ddmu: dict | None
     eye: dict | None
     sidecar: dict
-    arm_kin: dict = field(default_factory=dict)   # cut-off → {side: (mu, dmu, ddmu)}
+    arm_kin: dict = field(default_factory=dict)  # cut-off → {side: (mu, dmu, ddmu)}
 
 
 class LazyMarkers(Mapping):
     """label → (N, 3) table-frame positions (m), filtered at the label's cut-off; each marker is
     transformed and filtered on first access and cached (markers nobody uses cost nothing)."""
 
-    def __init__(self, marker_data, transform: TableTransform, cutoffs: dict, rate_hz: float, order: int,
-                 max_gap_samples: int):
+    def __init__(
+        self, marker_data, transform: TableTransform, cutoffs: dict, rate_hz: float, order: int, max_gap_samples: int
+    ):
         self._md, self._tr, self._cut = marker_data, transform, cutoffs
         self._rate, self._order, self._gap = rate_hz, order, max_gap_samples
         self._raw: dict = {}
@@ -217,8 +237,9 @@ class LazyMarkers(Mapping):
         if label not in self._filt:
             if label not in self._cut:
                 raise KeyError(label)
-            self._filt[label] = lowpass_zero_phase(self.table_frame(label), self._rate, self._cut[label],
-                                                   self._order, self._gap)
+            self._filt[label] = lowpass_zero_phase(
+                self.table_frame(label), self._rate, self._cut[label], self._order, self._gap
+            )
         return self._filt[label]
 
     def __contains__(self, label) -> bool:
@@ -243,8 +264,9 @@ def _role_cutoffs(markers: dict, cfg: FilterConfig) -> dict:
     return roles
 
 
-def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionContext,
-                      config: AnalysisConfig | None = None) -> PreparedRecording:
+def prepare_recording(
+    marker_data, eye_data, sidecar: dict, context: SessionContext, config: AnalysisConfig | None = None
+) -> PreparedRecording:
     """Frames and filtering (SPEC §4.2–4.3, 4.5) of one recording's arrays.
 
     marker_data : ``MarkerData`` (lab frame, m); eye_data : ``EyeData`` or None; sidecar : dict.
@@ -259,10 +281,15 @@ def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionCont
     cutoffs = {lab: roles.get(lab, fc.other_cutoff_hz) for lab in marker_data.labels}
     for cut in set(cutoffs.values()) | {fc.arm_impact_cutoff_hz, fc.arm_activity_cutoff_hz}:
         if cut is not None:
-            butter_sos(fc.order, cut, rate)      # a bad cut-off fails here, not at first use
-    markers = LazyMarkers(marker_data, context.transform,
-                          {lab: roles.get(lab, fc.other_cutoff_hz) for lab in marker_data.labels},
-                          rate, fc.order, max_gap)
+            butter_sos(fc.order, cut, rate)  # a bad cut-off fails here, not at first use
+    markers = LazyMarkers(
+        marker_data,
+        context.transform,
+        {lab: roles.get(lab, fc.other_cutoff_hz) for lab in marker_data.labels},
+        rate,
+        fc.order,
+        max_gap,
+    )
     m = context.markers
     puck = markers[m["puck"]] if m.get("puck") in marker_data.labels else None
     puck_xy = None if puck is None else puck[:, :2]
@@ -274,8 +301,10 @@ def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionCont
             if cut == fc.arm_cutoff_hz:
                 tips = {s: markers[m[f"arm_{s}_tip"]] for s in ("left", "right")}
             else:
-                tips = {s: lowpass_zero_phase(markers.table_frame(m[f"arm_{s}_tip"])[:, :2], rate, cut,
-                                              fc.order, max_gap) for s in ("left", "right")}
+                tips = {
+                    s: lowpass_zero_phase(markers.table_frame(m[f"arm_{s}_tip"])[:, :2], rate, cut, fc.order, max_gap)
+                    for s in ("left", "right")
+                }
             kin = {}
             for side, piv in (("left", app.pivot_left_xy), ("right", app.pivot_right_xy)):
                 a = arm_angle(tips[side][:, :2], piv)
@@ -289,10 +318,17 @@ def prepare_recording(marker_data, eye_data, sidecar: dict, context: SessionCont
     if eye_data is not None:
         off = float(sidecar.get("eye_offset_s", 0.0) or 0.0)
         te = eye_data.time_s - off
-        eye = EyeSignals({"t": te, "left_xy_raw": np.stack([eye_data.left.x, eye_data.left.y], -1),
-                          "right_xy_raw": np.stack([eye_data.right.x, eye_data.right.y], -1),
-                          "valid_left": eye_data.left.valid.copy(), "valid_right": eye_data.right.valid.copy()},
-                         fc, rate)
+        eye = EyeSignals(
+            {
+                "t": te,
+                "left_xy_raw": np.stack([eye_data.left.x, eye_data.left.y], -1),
+                "right_xy_raw": np.stack([eye_data.right.x, eye_data.right.y], -1),
+                "valid_left": eye_data.left.valid.copy(),
+                "valid_right": eye_data.right.valid.copy(),
+            },
+            fc,
+            rate,
+        )
     return PreparedRecording(t, rate, markers, puck_xy, mu, dmu, ddmu, eye, dict(sidecar), arm_kin)
 
 
@@ -309,8 +345,13 @@ class EyeSignals(Mapping):
         fc, te = self._fc, self._d["t"]
         erate = 1.0 / np.median(np.diff(te)) if te.size > 1 else self._rate
         egap = int(round(fc.max_gap_s * erate))
-        both = lowpass_zero_phase(np.concatenate([self._d["left_xy_raw"], self._d["right_xy_raw"]], 1), erate,
-                                  fc.eye_cutoff_hz, fc.order, egap)
+        both = lowpass_zero_phase(
+            np.concatenate([self._d["left_xy_raw"], self._d["right_xy_raw"]], 1),
+            erate,
+            fc.eye_cutoff_hz,
+            fc.order,
+            egap,
+        )
         self._d["left_xy"], self._d["right_xy"] = both[:, :2], both[:, 2:]
 
     def __getitem__(self, key):
@@ -336,6 +377,7 @@ def recording_gaze(prep: PreparedRecording, context: SessionContext, config: Ana
     if context.calibration is None or prep.eye is None:
         return None
     from .gaze import compute_gaze
+
     hm = context.markers["head"]
     e = prep.eye
     left_xy, right_xy = filtered_pupils(prep, config)
@@ -348,17 +390,29 @@ def recording_gaze(prep: PreparedRecording, context: SessionContext, config: Ana
     vl = (np.interp(prep.t, e["t"], e["valid_left"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pl).all(1)
     vr = (np.interp(prep.t, e["t"], e["valid_right"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pr).all(1)
     anthropometry = context.anthropometry or {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
-    return compute_gaze(prep.markers[hm[0]], prep.markers[hm[1]], prep.markers[hm[2]], pl, pr, vl, vr,
-                        context.calibration, context.apparatus.tilt_deg, anthropometry)
+    return compute_gaze(
+        prep.markers[hm[0]],
+        prep.markers[hm[1]],
+        prep.markers[hm[2]],
+        pl,
+        pr,
+        vl,
+        vr,
+        context.calibration,
+        context.apparatus.tilt_deg,
+        anthropometry,
+    )
 
 
-def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times: np.ndarray,
-                  config: AnalysisConfig | None = None):
+def _gaze_metrics(
+    prep: PreparedRecording, context: SessionContext, event_times: np.ndarray, config: AnalysisConfig | None = None
+):
     """Gaze columns per event (row k: the flight k−1 → k; row 0 NaN) or None without calibration."""
     gdf = recording_gaze(prep, context, config)
     if gdf is None:
         return None
     from .gaze import flight_gaze_metrics
+
     puck = prep.markers[context.markers["puck"]]
     fm = flight_gaze_metrics(prep.t, gdf, puck, event_times)
     if "impact_index" in fm.columns:
@@ -366,33 +420,44 @@ def _gaze_metrics(prep: PreparedRecording, context: SessionContext, event_times:
     return fm.reindex(range(len(event_times)))
 
 
-def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: AnalysisConfig | None = None,
-                     gaze: bool = True):
+def analyze_prepared(
+    prep: PreparedRecording, context: SessionContext, config: AnalysisConfig | None = None, gaze: bool = True
+):
     """Impacts, cycle table and selection from a ``PreparedRecording``. Returns (impacts, cycles)."""
     cfg = config or AnalysisConfig()
     sc = prep.sidecar
     puck_label = context.markers.get("puck")
     if prep.puck_xy is None:
-        raise NoPuckError(f"recording has no puck marker {puck_label!r}: impacts cannot be detected "
-                          f"(markers: {sorted(prep.markers)})")
+        raise NoPuckError(
+            f"recording has no puck marker {puck_label!r}: impacts cannot be detected (markers: {sorted(prep.markers)})"
+        )
     if prep.mu is None:
-        raise ValueError("recording lacks the arm tip markers "
-                         f"{context.markers.get('arm_left_tip')!r}/{context.markers.get('arm_right_tip')!r}")
+        raise ValueError(
+            "recording lacks the arm tip markers "
+            f"{context.markers.get('arm_left_tip')!r}/{context.markers.get('arm_right_tip')!r}"
+        )
     if not np.isfinite(prep.puck_xy).all(axis=1).any():
         raise NoPuckError(f"the puck marker {puck_label!r} is never visible: impacts cannot be detected")
     app = context.apparatus
     fast = prep.arm_kin.get(cfg.filter.arm_impact_cutoff_hz)
     if fast is None:
-        raise ValueError("prepared recording lacks the arm signals at arm_impact_cutoff_hz; "
-                         "prepare it with the same configuration")
-    kin = ArmKinematics(prep.mu["left"], prep.mu["right"], fast["left"][1], fast["right"][1],
-                        fast["left"][2], fast["right"][2])
+        raise ValueError(
+            "prepared recording lacks the arm signals at arm_impact_cutoff_hz; prepare it with the same configuration"
+        )
+    kin = ArmKinematics(
+        prep.mu["left"], prep.mu["right"], fast["left"][1], fast["right"][1], fast["left"][2], fast["right"][2]
+    )
     try:
         res = detect_impacts(prep.t, prep.puck_xy, kin, app, cfg.impacts)
     except ValueError as exc:
         raise NoPuckError(str(exc)) from exc
-    meta = {"subject": sc.get("subject"), "session": sc.get("session"), "run": sc.get("run"),
-            "tempo_ms": sc.get("tempo_ms"), "vision": bool(sc.get("vision", True))}
+    meta = {
+        "subject": sc.get("subject"),
+        "session": sc.get("session"),
+        "run": sc.get("run"),
+        "tempo_ms": sc.get("tempo_ms"),
+        "vision": bool(sc.get("vision", True)),
+    }
     eye = None if prep.eye is None else (prep.eye["t"], prep.eye["valid_left"], prep.eye["valid_right"])
     gm = _gaze_metrics(prep, context, res.events["time_s"].to_numpy(), cfg) if gaze else None
     v = {s: np.rad2deg(prep.dmu[s]) for s in ("left", "right")}
@@ -400,11 +465,21 @@ def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: A
     ak = prep.arm_kin[cfg.filter.arm_activity_cutoff_hz]
     av = {s: np.rad2deg(ak[s][1]) for s in ("left", "right")}
     aa = {s: np.rad2deg(ak[s][2]) for s in ("left", "right")}
-    cyc = build_cycle_table(res, prep.t, v, a, app.g_eff, meta, eye=eye, gaze_metrics=gm,
-                            rest_velocity_dps=cfg.metrics.rest_velocity_dps,
-                            rest_acceleration_dps2=cfg.metrics.rest_acceleration_dps2,
-                            activity_v_dps=av, activity_a_dps2=aa,
-                            activity_min_burst_samples=int(round(cfg.metrics.activity_min_burst_s * prep.rate_hz)))
+    cyc = build_cycle_table(
+        res,
+        prep.t,
+        v,
+        a,
+        app.g_eff,
+        meta,
+        eye=eye,
+        gaze_metrics=gm,
+        rest_velocity_dps=cfg.metrics.rest_velocity_dps,
+        rest_acceleration_dps2=cfg.metrics.rest_acceleration_dps2,
+        activity_v_dps=av,
+        activity_a_dps2=aa,
+        activity_min_burst_samples=int(round(cfg.metrics.activity_min_burst_s * prep.rate_hz)),
+    )
     tempo = sc.get("tempo_ms")
     if tempo is None:
         raise ValueError("juggling sidecar has no tempo_ms")
@@ -418,13 +493,14 @@ def analyze_prepared(prep: PreparedRecording, context: SessionContext, config: A
     return imp, cyc
 
 
-def analyze_recording(recording, session_context: SessionContext, config: AnalysisConfig | None = None,
-                      gaze: bool = True):
+def analyze_recording(
+    recording, session_context: SessionContext, config: AnalysisConfig | None = None, gaze: bool = True
+):
     """Analyse one juggling recording → (impacts DataFrame, cycles DataFrame) (module docstring).
 
     Raises ``NoPuckError`` (a ValueError) when the recording has no usable puck marker.
     """
-    if hasattr(recording, "load_all"):      # io.Recording: also checks the Optotrak / eye lengths
+    if hasattr(recording, "load_all"):  # io.Recording: also checks the Optotrak / eye lengths
         markers, eye, _ = recording.load_all()
     else:
         markers, eye = recording.load_markers(), recording.load_eye()
@@ -432,9 +508,15 @@ def analyze_recording(recording, session_context: SessionContext, config: Analys
     return analyze_prepared(prep, session_context, config, gaze=gaze)
 
 
-def recording_timeseries(recording, session_context: SessionContext, config: AnalysisConfig | None = None,
-                         t0: float = 0.0, duration_s: float = 10.0, prepared: PreparedRecording | None = None,
-                         gaze_table_theta_deg: np.ndarray | None = None) -> pd.DataFrame:
+def recording_timeseries(
+    recording,
+    session_context: SessionContext,
+    config: AnalysisConfig | None = None,
+    t0: float = 0.0,
+    duration_s: float = 10.0,
+    prepared: PreparedRecording | None = None,
+    gaze_table_theta_deg: np.ndarray | None = None,
+) -> pd.DataFrame:
     """Fig. 8.2 excerpt (docs/design.md ``examples/fig_8_2_*.parquet``) from t0 for duration_s.
 
     Columns: time_s, arm_left_deg, arm_right_deg, puck_theta_deg, gaze_table_theta_deg (θ of the
@@ -444,8 +526,9 @@ def recording_timeseries(recording, session_context: SessionContext, config: Ana
     """
     cfg = config or AnalysisConfig()
     if prepared is None:
-        prepared = prepare_recording(recording.load_markers(), recording.load_eye(), recording.sidecar,
-                                     session_context, cfg)
+        prepared = prepare_recording(
+            recording.load_markers(), recording.load_eye(), recording.sidecar, session_context, cfg
+        )
     p = prepared
     if p.mu is None:
         raise ValueError("recording lacks the arm tip markers")
@@ -466,7 +549,12 @@ def recording_timeseries(recording, session_context: SessionContext, config: Ana
     mc = cfg.metrics
     ak = p.arm_kin[cfg.filter.arm_activity_cutoff_hz]
     for s in ("left", "right"):
-        act = activity_mask(np.rad2deg(ak[s][1]), np.rad2deg(ak[s][2]), mc.rest_velocity_dps,
-                            mc.rest_acceleration_dps2, int(round(mc.activity_min_burst_s * p.rate_hz)))
+        act = activity_mask(
+            np.rad2deg(ak[s][1]),
+            np.rad2deg(ak[s][2]),
+            mc.rest_velocity_dps,
+            mc.rest_acceleration_dps2,
+            int(round(mc.activity_min_burst_s * p.rate_hz)),
+        )
         out[f"rest_{s}"] = (act == 0.0)[sel]
     return pd.DataFrame(out)

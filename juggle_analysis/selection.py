@@ -35,17 +35,18 @@ __all__ = ["SelectionConfig", "select_cycles"]
 class SelectionConfig:
     """Selection rules (§8.2.2 values where the thesis gives them)."""
 
-    min_run: int = 4                    # §8.2.2: "at least four successive impacts"
-    drop_first: int = 2                 # §8.2.2: "removed the two first ..."
-    drop_last: int = 1                  # "... and the last one"
-    eyes_closed_min_frac: float = 0.8   # §8.2.2: eyes closed > 80 % of the flight
-    flight_time_tol_frac: float = 0.4   # not in the thesis: |Δt − Δt*| ≤ 40 % of Δt*
-    weak_stroke_frac: float = 0.5       # not in the thesis: speed at impact ≥ 50 % of the median
+    min_run: int = 4  # §8.2.2: "at least four successive impacts"
+    drop_first: int = 2  # §8.2.2: "removed the two first ..."
+    drop_last: int = 1  # "... and the last one"
+    eyes_closed_min_frac: float = 0.8  # §8.2.2: eyes closed > 80 % of the flight
+    flight_time_tol_frac: float = 0.4  # not in the thesis: |Δt − Δt*| ≤ 40 % of Δt*
+    weak_stroke_frac: float = 0.5  # not in the thesis: speed at impact ≥ 50 % of the median
     require_eye_data_without_vision: bool = True
 
 
-def select_cycles(cycles: pd.DataFrame, tempo_ms: float, vision: bool,
-                  config: SelectionConfig = SelectionConfig()) -> pd.DataFrame:
+def select_cycles(
+    cycles: pd.DataFrame, tempo_ms: float, vision: bool, config: SelectionConfig = SelectionConfig()
+) -> pd.DataFrame:
     """Return a copy of ``cycles`` with ``selected`` (bool) and ``exclusion_reason`` (str, '' if kept).
 
     Needs the columns ``flight_time_s``, ``abnormal``, ``arm_velocity_impact_dps`` (optional),
@@ -81,13 +82,13 @@ def select_cycles(cycles: pd.DataFrame, tempo_ms: float, vision: bool,
     m = np.concatenate([[False], normal, [False]]).astype(np.int8)
     d = np.diff(m)
     starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    for s, e in zip(starts, stops):
+    for s, e in zip(starts, stops, strict=True):
         if e - s < config.min_run:
             reason[s:e] = "short_run"
             continue
-        reason[s:s + config.drop_first] = "run_start"
+        reason[s : s + config.drop_first] = "run_start"
         if config.drop_last > 0:
-            reason[e - config.drop_last:e] = "run_end"
+            reason[e - config.drop_last : e] = "run_end"
     if not vision and n:
         ec = c["eyes_closed_frac"].to_numpy(dtype=float)
         keep = reason == ""

@@ -8,7 +8,8 @@ and backward (``scipy.signal.sosfiltfilt``); the effective order doubles and the
 cut-off is the −6 dB point (−3 dB of each pass).
 
 Missing data (NaN): gaps of at most ``max_gap_samples`` consecutive samples are
-bridged by cubic Hermite interpolation (end slopes from the neighbouring samples) before filtering and set back to NaN after;
+bridged by cubic Hermite interpolation (end slopes from the neighbouring samples)
+before filtering and set back to NaN after;
 longer gaps split the signal into segments that are filtered separately (no
 filter ever runs across a long gap). Segments too short for the filter's
 default padding use a shorter padding; segments shorter than
@@ -22,7 +23,14 @@ from functools import lru_cache
 import numpy as np
 from scipy import signal as _sig
 
-__all__ = ["butter_sos", "sosfiltfilt_fast", "lowpass_zero_phase", "central_difference", "second_difference", "nan_runs"]
+__all__ = [
+    "butter_sos",
+    "sosfiltfilt_fast",
+    "lowpass_zero_phase",
+    "central_difference",
+    "second_difference",
+    "nan_runs",
+]
 
 
 @lru_cache(maxsize=64)
@@ -43,7 +51,7 @@ def sosfiltfilt_fast(sos: np.ndarray, x: np.ndarray, padlen: int) -> np.ndarray:
     zi = zi.reshape(zi.shape + (1,) * (x.ndim - 1))
     if padlen > 0:
         left = 2 * x[0] - x[padlen:0:-1]
-        right = 2 * x[-1] - x[-2:-padlen - 2:-1]
+        right = 2 * x[-1] - x[-2 : -padlen - 2 : -1]
         ext = np.concatenate([left, x, right], axis=0)
     else:
         ext = x
@@ -51,7 +59,7 @@ def sosfiltfilt_fast(sos: np.ndarray, x: np.ndarray, padlen: int) -> np.ndarray:
     y = y[::-1]
     y, _ = _sig.sosfilt(sos, y, axis=0, zi=zi * y[0])
     y = y[::-1]
-    return y[padlen:ext.shape[0] - padlen] if padlen > 0 else y
+    return y[padlen : ext.shape[0] - padlen] if padlen > 0 else y
 
 
 def butter_sos(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
@@ -85,7 +93,7 @@ def _filter_group(X: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) ->
     starts, stops = nan_runs(nan)
     Y = X.copy()
     long_gap = np.zeros(N, dtype=bool)
-    for s, e in zip(starts, stops):
+    for s, e in zip(starts, stops, strict=True):
         if s > 0 and e < N and (e - s) <= max_gap:
             # cubic Hermite bridge between the neighbours of the gap, with their one-sided
             # slopes (a linear bridge would put kinks, i.e. acceleration spikes, at its ends)
@@ -100,7 +108,7 @@ def _filter_group(X: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) ->
             long_gap[s:e] = True
     seg_s, seg_e = nan_runs(~long_gap)
     padlen_default = 3 * (2 * sos.shape[0] + 1)
-    for s, e in zip(seg_s, seg_e):
+    for s, e in zip(seg_s, seg_e, strict=True):
         n = e - s
         if n < min_seg:
             continue
@@ -109,8 +117,14 @@ def _filter_group(X: np.ndarray, sos: np.ndarray, max_gap: int, min_seg: int) ->
     return out
 
 
-def lowpass_zero_phase(x: np.ndarray, rate_hz: float, cutoff_hz: float | None, order: int = 4,
-                       max_gap_samples: int = 10, min_segment_samples: int = 8) -> np.ndarray:
+def lowpass_zero_phase(
+    x: np.ndarray,
+    rate_hz: float,
+    cutoff_hz: float | None,
+    order: int = 4,
+    max_gap_samples: int = 10,
+    min_segment_samples: int = 8,
+) -> np.ndarray:
     """Zero-phase low-pass along axis 0 (time), NaN-aware (module docstring).
 
     x : (N,) or (N, ...) array. ``cutoff_hz=None`` returns a copy unfiltered.

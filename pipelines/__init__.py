@@ -10,12 +10,12 @@ Modules
 ``config``   the TOML configuration (``chapter8.toml`` is the default), validated key by key.
 ``validate`` ``juggle validate``: derivatives against ``STUDY/truth`` with the issue-4/5 tolerances.
 ``demo``     ``juggle demo``: synth → run → report → validate.
-``cli``      the ``juggle`` click group (entry point ``pipelines.cli:main``).
+``cli``      the ``juggle`` click group (entry point ``juggle.pipelines.cli:main``).
 
 Python use::
 
-    from pipelines.config import load_config
-    from pipelines.stages import build_pipeline, run_pipeline
+    from juggle.pipelines.config import load_config
+    from juggle.pipelines.stages import build_pipeline, run_pipeline
     pipe = build_pipeline("STUDY", "DERIV", load_config())       # or load_config("my.toml")
     summary = run_pipeline(pipe, jobs=4)                          # or scheduler="tcp://host:8786"
 """

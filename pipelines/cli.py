@@ -1,6 +1,6 @@
 """The ``juggle`` command line (SPEC §7): ``run``, ``validate``, ``demo``, plus ``synth`` and ``report``.
 
-``synth`` (``synthetic.cli.synth``) and ``report`` (``reports.cli.report``) are
+``synth`` (``juggle.synthetic.cli.synth``) and ``report`` (``juggle.reports.cli.report``) are
 imported lazily, so that ``juggle --help`` works without them and a missing
 one says clearly that it is not available yet.
 """
@@ -15,8 +15,8 @@ from pathlib import Path
 import click
 
 LAZY = {
-    "synth": ("synthetic.cli", "synth", "writes a synthetic study (SPEC §7)"),
-    "report": ("reports.cli", "report", "regenerates tables, figures and report.html from DERIV"),
+    "synth": ("juggle.synthetic.cli", "synth", "writes a synthetic study (SPEC §7)"),
+    "report": ("juggle.reports.cli", "report", "regenerates tables, figures and report.html from DERIV"),
 }
 
 
@@ -27,9 +27,11 @@ def _version() -> str:
 
 
 def _unavailable(name: str, module: str, attr: str, why: str, help_: str) -> click.Command:
-    @click.command(name=name, help=f"{help_} [NOT AVAILABLE YET: {module}.{attr} has not landed]",
-                   context_settings={"ignore_unknown_options": True, "allow_extra_args": True,
-                                     "help_option_names": []})
+    @click.command(
+        name=name,
+        help=f"{help_} [NOT AVAILABLE YET: {module}.{attr} has not landed]",
+        context_settings={"ignore_unknown_options": True, "allow_extra_args": True, "help_option_names": []},
+    )
     @click.pass_context
     def cmd(ctx):
         click.echo(f"juggle {name}: not available yet — {module}.{attr} could not be imported ({why}).", err=True)
@@ -69,8 +71,14 @@ def _print_version(ctx, param, value):
 
 
 @click.group(cls=JuggleGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--version", is_flag=True, expose_value=False, is_eager=True, callback=_print_version,
-              help="Show the version (juggle_analysis.__version__) and exit.")
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=_print_version,
+    help="Show the version (juggle_analysis.__version__) and exit.",
+)
 def main():
     """juggle-analysis: bimanual impact juggling (Ronsse thesis, Chapter 8 + Appendix C).
 
@@ -112,24 +120,50 @@ def _setup_logging(deriv: Path, name: str, verbose: bool) -> Path:
 
 @main.command()
 @click.argument("study", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", "deriv", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Derivatives folder (default: STUDY-derivatives beside the study; never inside STUDY).")
-@click.option("--config", "config_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="TOML file of analysis settings on top of pipelines/chapter8.toml (see --show-config).")
-@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
-              help="Parallel local worker processes for the per-session/per-recording work (default: CPU cores).")
-@click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="Send the per-recording work to this Dask distributed scheduler (e.g. tcp://host:8786).")
+@click.option(
+    "--out",
+    "deriv",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Derivatives folder (default: STUDY-derivatives beside the study; never inside STUDY).",
+)
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="TOML file of analysis settings on top of pipelines/chapter8.toml (see --show-config).",
+)
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Parallel local worker processes for the per-session/per-recording work (default: CPU cores).",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="Send the per-recording work to this Dask distributed scheduler (e.g. tcp://host:8786).",
+)
 @click.option("--dry-run", is_flag=True, help="List what would be computed and why, compute nothing.")
 @click.option("--retry-failed", is_flag=True, help="Recompute failed tasks even when their inputs are unchanged.")
 @click.option("--rehash", is_flag=True, help="Re-read every input file for its checksum (ignore the size/mtime memo).")
-@click.option("--skip", multiple=True, metavar="STAGE",
-              help="Leave a study-level stage out of this run (repeatable), e.g. --skip report.")
+@click.option(
+    "--skip",
+    multiple=True,
+    metavar="STAGE",
+    help="Leave a study-level stage out of this run (repeatable), e.g. --skip report.",
+)
 @click.option("--no-progress", is_flag=True, help="No progress bars.")
-@click.option("--show-config", is_flag=True, help="Print every configuration key with its documentation and value, then exit.")
+@click.option(
+    "--show-config", is_flag=True, help="Print every configuration key with its documentation and value, then exit."
+)
 @click.option("-v", "--verbose", is_flag=True, help="Also log to the terminal.")
-def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehash, skip, no_progress, show_config,
-        verbose):
+def run(
+    study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehash, skip, no_progress, show_config, verbose
+):
     """Run the whole analysis of STUDY into DERIV (cached; SPEC §6).
 
     \b
@@ -166,8 +200,15 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
         raise click.ClickException(f"--out {deriv} is inside the study {study}: STUDY is read-only")
     logfile = _setup_logging(deriv, "juggle_run.log", verbose)
     log = logging.getLogger("juggle.cli")
-    log.info("juggle %s run %s --out %s (config %s, jobs %s, scheduler %s)", _version(), study, deriv,
-             cfg.source, jobs, scheduler)
+    log.info(
+        "juggle %s run %s --out %s (config %s, jobs %s, scheduler %s)",
+        _version(),
+        study,
+        deriv,
+        cfg.source,
+        jobs,
+        scheduler,
+    )
     try:
         pipe = build_pipeline(study, deriv, cfg)
     except Exception as exc:  # a study that cannot be indexed at all
@@ -189,14 +230,22 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
         return
     t0 = time.perf_counter()
     try:
-        summary = run_pipeline(pipe, jobs=jobs, scheduler=scheduler, retry_failed=retry_failed, rehash=rehash,
-                               progress=not no_progress, skip=skip)
+        summary = run_pipeline(
+            pipe,
+            jobs=jobs,
+            scheduler=scheduler,
+            retry_failed=retry_failed,
+            rehash=rehash,
+            progress=not no_progress,
+            skip=skip,
+        )
     except (ValueError, RuntimeError) as exc:
         raise click.ClickException(str(exc)) from None
     except KeyboardInterrupt:
         log.warning("interrupted")
-        click.echo("\njuggle run: interrupted. Finished tasks are cached; run the same command again to resume.",
-                   err=True)
+        click.echo(
+            "\njuggle run: interrupted. Finished tasks are cached; run the same command again to resume.", err=True
+        )
         sys.exit(130)
     wall = time.perf_counter() - t0
     text = pipe.format_summary(summary, wall, logfile)
@@ -209,8 +258,13 @@ def run(study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehas
 @main.command()
 @click.argument("study", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.argument("deriv", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", "out_csv", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Where to write the table (default DERIV/validation.csv).")
+@click.option(
+    "--out",
+    "out_csv",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Where to write the table (default DERIV/validation.csv).",
+)
 def validate(study, deriv, out_csv):
     """Compare DERIV with STUDY/truth/; print and write validation.csv; exit 0 only when all pass."""
     from .validate import format_table, validate_derivatives
@@ -221,22 +275,39 @@ def validate(study, deriv, out_csv):
         raise click.ClickException(str(exc)) from None
     click.echo(format_table(table))
     n_fail = int((~table["pass"]).sum())
-    click.echo(f"\nvalidation: {len(table) - n_fail} of {len(table)} checks pass → "
-               f"{'PASS' if n_fail == 0 else 'FAIL'} (written to {out_csv or Path(deriv) / 'validation.csv'})")
+    click.echo(
+        f"\nvalidation: {len(table) - n_fail} of {len(table)} checks pass → "
+        f"{'PASS' if n_fail == 0 else 'FAIL'} (written to {out_csv or Path(deriv) / 'validation.csv'})"
+    )
     sys.exit(0 if n_fail == 0 else 1)
 
 
 @main.command()
-@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Folder for the demo (default: ./juggle-demo). Holds study/ and derivatives/.")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Folder for the demo (default: ./juggle-demo). Holds study/ and derivatives/.",
+)
 @click.option("--subjects", type=click.IntRange(min=1), default=3, show_default=True)
 @click.option("--sessions", type=click.IntRange(min=1), default=1, show_default=True)
-@click.option("--block-s", type=click.FloatRange(min=5), default=30.0, show_default=True,
-              help="Length of each block half (s); the thesis used 120.")
+@click.option(
+    "--block-s",
+    type=click.FloatRange(min=5),
+    default=30.0,
+    show_default=True,
+    help="Length of each block half (s); the thesis used 120.",
+)
 @click.option("--seed", type=int, default=1, show_default=True)
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None)
-@click.option("--config", "config_file", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Analysis settings on top of the embedded defaults (pipelines/chapter8.toml).")
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Analysis settings on top of the embedded defaults (pipelines/chapter8.toml).",
+)
 @click.option("--no-progress", is_flag=True)
 def demo(out_dir, subjects, sessions, block_s, seed, jobs, config_file, no_progress):
     """Small synthetic study → run → report → validate, on the embedded defaults."""
@@ -244,8 +315,16 @@ def demo(out_dir, subjects, sessions, block_s, seed, jobs, config_file, no_progr
     from .demo import run_demo
 
     try:
-        code = run_demo(out_dir or Path("juggle-demo"), subjects=subjects, sessions=sessions, block_s=block_s,
-                        seed=seed, jobs=jobs, progress=not no_progress, config_file=config_file)
+        code = run_demo(
+            out_dir or Path("juggle-demo"),
+            subjects=subjects,
+            sessions=sessions,
+            block_s=block_s,
+            seed=seed,
+            jobs=jobs,
+            progress=not no_progress,
+            config_file=config_file,
+        )
     except ConfigError as exc:
         raise click.ClickException(str(exc)) from None
     sys.exit(code)

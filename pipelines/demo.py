@@ -23,10 +23,11 @@ import pandas as pd
 
 def _synth_command():
     try:
-        from synthetic.cli import synth
+        from juggle.synthetic.cli import synth
     except ImportError as exc:
-        raise click.ClickException(f"juggle demo needs the synthetic generator (synthetic.cli.synth), "
-                                   f"which is not available yet ({exc})") from None
+        raise click.ClickException(
+            f"juggle demo needs the synthetic generator (synthetic.cli.synth), which is not available yet ({exc})"
+        ) from None
     return synth
 
 
@@ -34,13 +35,27 @@ def write_demo_study(study: Path, subjects: int, sessions: int, block_s: float, 
     """Write the synthetic study unless an identical one is already there. Returns True if written."""
     stamp = study.parent / "demo_study.json"
     params = {"subjects": subjects, "sessions": sessions, "block_s": block_s, "seed": seed}
-    if study.is_dir() and stamp.is_file() and json.loads(stamp.read_text()) == params and (study / "study.json").is_file():
+    if (
+        study.is_dir()
+        and stamp.is_file()
+        and json.loads(stamp.read_text()) == params
+        and (study / "study.json").is_file()
+    ):
         return False
     synth = _synth_command()
     if study.exists():
         shutil.rmtree(study)
-    args = [str(study), "--subjects", str(subjects), "--sessions", str(sessions), "--block-s", str(block_s),
-            "--seed", str(seed)]
+    args = [
+        str(study),
+        "--subjects",
+        str(subjects),
+        "--sessions",
+        str(sessions),
+        "--block-s",
+        str(block_s),
+        "--seed",
+        str(seed),
+    ]
     try:
         synth.main(args=args, standalone_mode=False, prog_name="juggle synth")
     except click.exceptions.Exit as exc:
@@ -64,16 +79,30 @@ def key_numbers(deriv: Path) -> list[str]:
     if len(sel):
         g = sel.groupby(["tempo_ms", "vision"], observed=True).agg(
             flight_ms=("flight_time_s", lambda x: 1000 * float(np.nanmean(x))),
-            theta_deg=("theta_impact_deg", "mean"), sync=("sync_index", "mean"), n=("flight_time_s", "size"))
+            theta_deg=("theta_impact_deg", "mean"),
+            sync=("sync_index", "mean"),
+            n=("flight_time_s", "size"),
+        )
         lines.append("tempo × vision: mean flight time (ms), |θ| at impact (°), sync index, n")
         for (tempo, vision), r in g.iterrows():
-            lines.append(f"  {tempo:6.0f} ms {vision:8s} {r['flight_ms']:7.1f} {r['theta_deg']:6.1f} "
-                         f"{r['sync']:6.2f} {int(r['n']):6d}")
+            lines.append(
+                f"  {tempo:6.0f} ms {vision:8s} {r['flight_ms']:7.1f} {r['theta_deg']:6.1f} "
+                f"{r['sync']:6.2f} {int(r['n']):6d}"
+            )
     return lines
 
 
-def run_demo(out_dir: Path, subjects=3, sessions=1, block_s=30.0, seed=1, jobs=None, progress=True,
-             echo=click.echo, config_file=None) -> int:
+def run_demo(
+    out_dir: Path,
+    subjects=3,
+    sessions=1,
+    block_s=30.0,
+    seed=1,
+    jobs=None,
+    progress=True,
+    echo=click.echo,
+    config_file=None,
+) -> int:
     """The whole demo; returns the exit status (0 = run without failures and validation passes)."""
     from .cli import _setup_logging
     from .config import load_config
@@ -114,8 +143,10 @@ def run_demo(out_dir: Path, subjects=3, sessions=1, block_s=30.0, seed=1, jobs=N
     except (FileNotFoundError, KeyError) as exc:
         echo(f"  unavailable: {exc}")
     echo(f"report: {report if report.is_file() else '(not written)'}")
-    echo(f"verdict: {'PASS' if verdict_ok and not summary['failed'] else 'FAIL'}  "
-         f"(total {time.perf_counter() - t0:.1f} s)")
+    echo(
+        f"verdict: {'PASS' if verdict_ok and not summary['failed'] else 'FAIL'}  "
+        f"(total {time.perf_counter() - t0:.1f} s)"
+    )
     return 0 if verdict_ok and not summary["failed"] and not summary.get("problems") else 1
 
 

@@ -326,11 +326,14 @@ def execute_task(func: Callable, spec: dict, upstream: dict) -> dict:
             out, summary = out
         if not isinstance(out, dict) or not all(isinstance(v, bytes) for v in out.values()):
             raise TypeError(f"task function {func.__qualname__} must return dict[str, bytes]")
-        return {"status": "ok", "result": out, "summary": summary,
-                "elapsed_s": time.perf_counter() - t0}
+        return {"status": "ok", "result": out, "summary": summary, "elapsed_s": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001 — recorded, never silent
-        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                "traceback": traceback.format_exc(), "elapsed_s": time.perf_counter() - t0}
+        return {
+            "status": "failed",
+            "error": f"{type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc(),
+            "elapsed_s": time.perf_counter() - t0,
+        }
 
 
 # --------------------------------------------------------------------------- executors
@@ -427,9 +430,11 @@ class DaskExecutor:
             bad = {w: v for w, v in theirs.items() if v != mine}
             if bad:
                 self.close()
-                raise RuntimeError(f"Dask worker(s) {sorted(bad)} run other code than this process "
-                                   f"({check_code}: {mine} here, {sorted(set(bad.values()))} there); "
-                                   "their results would not be identical: restart them from this checkout")
+                raise RuntimeError(
+                    f"Dask worker(s) {sorted(bad)} run other code than this process "
+                    f"({check_code}: {mine} here, {sorted(set(bad.values()))} there); "
+                    "their results would not be identical: restart them from this checkout"
+                )
         info = self.client.scheduler_info()
         workers = info.get("workers", {})
         self.n_workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()) or len(workers) or 1)
@@ -447,7 +452,9 @@ class DaskExecutor:
                 tid, func, spec, upstream = next(items)
             except StopIteration:
                 return False
-            fut = self.client.submit(execute_task, func, spec, upstream, pure=False, key=f"juggle-{tid}-{time.time_ns()}")
+            fut = self.client.submit(
+                execute_task, func, spec, upstream, pure=False, key=f"juggle-{tid}-{time.time_ns()}"
+            )
             ids[fut.key] = tid
             ac.add(fut)
             return True
@@ -470,8 +477,7 @@ class DaskExecutor:
             self.client.close()
 
 
-def make_executor(jobs: int | None = None, scheduler=None, preload: Iterable[str] = (),
-                  check_code: Iterable[str] = ()):
+def make_executor(jobs: int | None = None, scheduler=None, preload: Iterable[str] = (), check_code: Iterable[str] = ()):
     """``scheduler`` (address/Client) → Dask; ``jobs == 1`` → serial; else a local process pool."""
     if scheduler is not None:
         return DaskExecutor(scheduler, check_code=check_code)
@@ -497,15 +503,24 @@ class Runner:
         and raises.
     """
 
-    def __init__(self, tasks: list[Task], deriv: str | os.PathLike, protect: Iterable = (),
-                 retry_failed: bool = False, rehash: bool = False, progress: bool = True):
+    def __init__(
+        self,
+        tasks: list[Task],
+        deriv: str | os.PathLike,
+        protect: Iterable = (),
+        retry_failed: bool = False,
+        rehash: bool = False,
+        progress: bool = True,
+    ):
         self.deriv = Path(deriv).resolve()
         self.cache = self.deriv / CACHE_DIRNAME
         self.protect = [Path(p).resolve() for p in protect]
         for p in self.protect:
             if self.deriv == p or p in self.deriv.parents:
-                raise ValueError(f"the output directory {self.deriv} is inside the study {p}; "
-                                 "STUDY is read-only: choose --out outside it")
+                raise ValueError(
+                    f"the output directory {self.deriv} is inside the study {p}; "
+                    "STUDY is read-only: choose --out outside it"
+                )
         self.retry_failed = retry_failed
         self.progress = progress
         self.hasher = FileHasher(self.cache / HASH_INDEX, rehash=rehash)
@@ -566,7 +581,8 @@ class Runner:
                 except FileNotFoundError:
                     inputs[str(p)] = "<missing>"
             comps = {
-                "stage": t.stage, "unit": t.unit,
+                "stage": t.stage,
+                "unit": t.unit,
                 "code": code_version(t.code) if t.code else "",
                 "config": {k: t.config[k] for k in sorted(t.config)},
                 "inputs": inputs,
@@ -593,7 +609,8 @@ class Runner:
                 st.status = "pending"
                 if old is not None and old.get("key") == st.key and upstream_runs:
                     st.reason = f"upstream to be recomputed: {upstream_runs[0]}" + (
-                        f" (+{len(upstream_runs) - 1} more)" if len(upstream_runs) > 1 else "")
+                        f" (+{len(upstream_runs) - 1} more)" if len(upstream_runs) > 1 else ""
+                    )
                 else:
                     st.reason = _diff_reason(old, comps, old.get("status") if old else None)
                 will_run.add(tid)
@@ -613,13 +630,13 @@ class Runner:
                 return p, None
 
         with ThreadPoolExecutor(max_workers=threads) as pool:
-            for p, res in pool.map(one, paths):
+            for _p, res in pool.map(one, paths):
                 if res is not None:
                     self.hasher.record(*res)
 
     def _entry_complete(self, task: Task, manifest: dict) -> bool:
         d = self._entry_dir(task)
-        for rel, digest in manifest.get("files", {}).items():
+        for rel, _digest in manifest.get("files", {}).items():
             if not (d / "files" / rel).is_file():
                 return False
         return True
@@ -665,13 +682,18 @@ class Runner:
                 atomic_write_bytes(d / "files" / rel, data, durable=False)
                 files[rel] = sha256_bytes(data)
         manifest = {
-            "key": st.key, "status": outcome["status"], "task": t.id,
-            "error": outcome.get("error", ""), "summary": outcome.get("summary", {}),
-            "elapsed_s": round(float(outcome.get("elapsed_s", 0.0)), 4), "files": files,
+            "key": st.key,
+            "status": outcome["status"],
+            "task": t.id,
+            "error": outcome.get("error", ""),
+            "summary": outcome.get("summary", {}),
+            "elapsed_s": round(float(outcome.get("elapsed_s", 0.0)), 4),
+            "files": files,
             **{k: st.components[k] for k in ("code", "config", "inputs", "deps", "spec")},
         }
-        atomic_write_text(d / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True, default=_json_default),
-                          durable=False)
+        atomic_write_text(
+            d / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True, default=_json_default), durable=False
+        )
         st.status = outcome["status"]
         st.error = outcome.get("error", "")
         st.summary = outcome.get("summary", {})
@@ -821,8 +843,14 @@ class Runner:
             by[key] = by.get(key, 0) + 1
         failed = [st for st in self.states.values() if self._final_status(st) == "failed"]
         computed = [st for st in self.states.values() if st.status != "cached"]
-        return {"wall_s": wall_s, "n_tasks": len(self.states), "n_computed": len(computed),
-                "n_cached": len(self.states) - len(computed), "failed": failed, "by_stage": by}
+        return {
+            "wall_s": wall_s,
+            "n_tasks": len(self.states),
+            "n_computed": len(computed),
+            "n_cached": len(self.states) - len(computed),
+            "failed": failed,
+            "by_stage": by,
+        }
 
 
 def _spec_fingerprint(spec: dict) -> str:
@@ -855,8 +883,16 @@ class _Progress:
         self.rec_ok = self.rec_failed = 0
         tty = getattr(sys.stderr, "isatty", lambda: False)()
         # on a terminal the bar redraws in place; in a log file, one line every 10 s is enough
-        self.bar = tqdm(total=len(todo), file=sys.stderr, unit="task", dynamic_ncols=True,
-                        desc="juggle run", disable=not todo, leave=True, mininterval=0.1 if tty else 10.0)
+        self.bar = tqdm(
+            total=len(todo),
+            file=sys.stderr,
+            unit="task",
+            dynamic_ncols=True,
+            desc="juggle run",
+            disable=not todo,
+            leave=True,
+            mininterval=0.1 if tty else 10.0,
+        )
         self.cur = ""
 
     def stage(self, name):
@@ -866,8 +902,9 @@ class _Progress:
 
     def _post(self):
         left = self.rec_total - self.rec_ok - self.rec_failed
-        self.bar.set_postfix_str(f"recordings {self.rec_ok} done, {self.rec_failed} failed, {left} left "
-                                 f"| stage {self.cur}", refresh=True)
+        self.bar.set_postfix_str(
+            f"recordings {self.rec_ok} done, {self.rec_failed} failed, {left} left | stage {self.cur}", refresh=True
+        )
 
     def update(self, st):
         if self.bar is None:

@@ -65,14 +65,14 @@ STAGE_KEYS = {
 }
 #: code each stage depends on (packages/modules whose source versions the cache)
 STAGE_CODE = {
-    "session": ["juggle_analysis", "pipelines.stages"],
-    "calibration": ["juggle_analysis", "pipelines.stages"],
-    "validation": ["juggle_analysis", "pipelines.stages"],
-    "recording": ["juggle_analysis", "pipelines.stages"],
-    "database": ["pipelines.stages"],
-    "examples": ["juggle_analysis", "pipelines.stages"],
-    "stats": ["juggle_analysis", "pipelines.stages"],
-    "report": ["juggle_analysis", "reports", "pipelines.stages"],
+    "session": ["juggle_analysis", "juggle.pipelines.stages"],
+    "calibration": ["juggle_analysis", "juggle.pipelines.stages"],
+    "validation": ["juggle_analysis", "juggle.pipelines.stages"],
+    "recording": ["juggle_analysis", "juggle.pipelines.stages"],
+    "database": ["juggle.pipelines.stages"],
+    "examples": ["juggle_analysis", "juggle.pipelines.stages"],
+    "stats": ["juggle_analysis", "juggle.pipelines.stages"],
+    "report": ["juggle_analysis", "juggle.reports", "juggle.pipelines.stages"],
 }
 STAGE_ORDER = ["session", "calibration", "validation", "recording", "database", "examples", "stats", "report"]
 
@@ -100,10 +100,16 @@ def _need(module: str, attr: str, what: str):
 
 def recording_spec(rec) -> dict:
     return {
-        "subject": rec.subject, "session": rec.session, "task": rec.task, "run": rec.run, "acq": rec.acq,
-        "pattern": rec.pattern, "stem": rec.stem,
+        "subject": rec.subject,
+        "session": rec.session,
+        "task": rec.task,
+        "run": rec.run,
+        "acq": rec.acq,
+        "pattern": rec.pattern,
+        "stem": rec.stem,
         "paths": {k: (None if v is None else str(v)) for k, v in rec.paths.items()},
-        "sidecar": rec.sidecar, "errors": [str(e) for e in rec.errors],
+        "sidecar": rec.sidecar,
+        "errors": [str(e) for e in rec.errors],
     }
 
 
@@ -112,10 +118,18 @@ def rebuild_recording(spec: dict):
 
     if spec["errors"]:
         raise RecordingFormatError(None, spec["errors"][0])
-    return Recording(subject=spec["subject"], session=spec["session"], task=spec["task"], run=spec["run"],
-                     acq=spec["acq"], pattern=spec["pattern"], stem=spec["stem"],
-                     paths={k: (None if v is None else Path(v)) for k, v in spec["paths"].items()},
-                     sidecar=spec["sidecar"], errors=[])
+    return Recording(
+        subject=spec["subject"],
+        session=spec["session"],
+        task=spec["task"],
+        run=spec["run"],
+        acq=spec["acq"],
+        pattern=spec["pattern"],
+        stem=spec["stem"],
+        paths={k: (None if v is None else Path(v)) for k, v in spec["paths"].items()},
+        sidecar=spec["sidecar"],
+        errors=[],
+    )
 
 
 def _parquet(df: pd.DataFrame) -> bytes:
@@ -152,8 +166,11 @@ def _csv(df: pd.DataFrame) -> bytes:
 
 
 def _analysis():
-    return importlib.import_module("juggle_analysis.recording") if _need(
-        "juggle_analysis.recording", "analyze_recording", "the per-recording analysis") else None
+    return (
+        importlib.import_module("juggle_analysis.recording")
+        if _need("juggle_analysis.recording", "analyze_recording", "the per-recording analysis")
+        else None
+    )
 
 
 def _gaze():
@@ -166,14 +183,16 @@ def task_session(spec: dict, upstream: dict):
     from juggle_analysis.io import RecordingFormatError
 
     if spec["n_tables"] != 1:
-        raise RecordingFormatError(spec["session_dir"], f"expected one table recording (task-table) in the "
-                                   f"session, found {spec['n_tables']}")
+        raise RecordingFormatError(
+            spec["session_dir"], f"expected one table recording (task-table) in the session, found {spec['n_tables']}"
+        )
     table = rebuild_recording(spec["table"])
     ctx_cls = _need("juggle_analysis.recording", "SessionContext", "the session context (table transform)")
     ctx = ctx_cls.from_table_recording(table.load_markers(), spec["study_meta"])
     t = ctx.transform
     return {"context.pkl": pickle.dumps(ctx, protocol=5)}, {
-        "origin_mm": [round(float(x) * 1000, 3) for x in np.asarray(getattr(t, "origin", [np.nan] * 3)).ravel()[:3]]}
+        "origin_mm": [round(float(x) * 1000, 3) for x in np.asarray(getattr(t, "origin", [np.nan] * 3)).ravel()[:3]]
+    }
 
 
 def _context(upstream: dict, sid: str):
@@ -192,8 +211,14 @@ def _anthropometry(ctx, subject: str, gaze_cfg: dict):
 
 
 def _gaze_kwargs(values: dict) -> dict:
-    keys = ("blink_margin_s", "saccade_velocity_dps", "saccade_margin_s", "saccade_pair_s",
-            "max_eccentricity_deg", "derivative_window_s")
+    keys = (
+        "blink_margin_s",
+        "saccade_velocity_dps",
+        "saccade_margin_s",
+        "saccade_pair_s",
+        "max_eccentricity_deg",
+        "derivative_window_s",
+    )
     return {k: values[f"gaze.{k}"] for k in keys if f"gaze.{k}" in values}
 
 
@@ -242,25 +267,62 @@ def task_calibration(spec: dict, upstream: dict):
     anth, centres = _anthropometry(ctx, rec.subject, values)
     pl, pr, vl, vr = _pupils_on_markers(prep, analysis_config(values))
     t_mid = spec["session_time_s"] + 0.5 * prep.t.size / prep.rate_hz
-    cal = g.fit_calibration(ta, tb, tc, target, pl, pr, vl, vr, prep.rate_hz, ctx.apparatus.tilt_deg,
-                            float(rec.sidecar.get("primary_hold_s", 0.0)), anth, centres, time_s=t_mid,
-                            **_gaze_kwargs(values))
+    cal = g.fit_calibration(
+        ta,
+        tb,
+        tc,
+        target,
+        pl,
+        pr,
+        vl,
+        vr,
+        prep.rate_hz,
+        ctx.apparatus.tilt_deg,
+        float(rec.sidecar.get("primary_hold_s", 0.0)),
+        anth,
+        centres,
+        time_s=t_mid,
+        **_gaze_kwargs(values),
+    )
     rows = g.calibration_rows(cal, subject=rec.subject, session=rec.session, run=rec.run)
     c4 = []
     for eye, ec in cal.eyes.items():
-        c4.append(pd.DataFrame({"eye": eye, "x_px": (pl if eye == "left" else pr)[:, 0],
-                                "y_px": (pl if eye == "left" else pr)[:, 1], "target_h": ec.target_h,
-                                "target_v": ec.target_v, "fitted_h": ec.fitted_h, "fitted_v": ec.fitted_v,
-                                "used": np.asarray(ec.used, bool)}))
-    files = {"calibration.pkl": pickle.dumps(_strip_samples(cal), protocol=5), "calibration_rows.parquet": _parquet(rows),
-             "fig_c_4.parquet": _parquet(pd.concat(c4, ignore_index=True))}
+        c4.append(
+            pd.DataFrame(
+                {
+                    "eye": eye,
+                    "x_px": (pl if eye == "left" else pr)[:, 0],
+                    "y_px": (pl if eye == "left" else pr)[:, 1],
+                    "target_h": ec.target_h,
+                    "target_v": ec.target_v,
+                    "fitted_h": ec.fitted_h,
+                    "fitted_v": ec.fitted_v,
+                    "used": np.asarray(ec.used, bool),
+                }
+            )
+        )
+    files = {
+        "calibration.pkl": pickle.dumps(_strip_samples(cal), protocol=5),
+        "calibration_rows.parquet": _parquet(rows),
+        "fig_c_4.parquet": _parquet(pd.concat(c4, ignore_index=True)),
+    }
     # its own Table C.2 row: the A/P1 cell for the beginning calibration (evaluated with itself)
     if spec.get("check"):
-        gdf = _analysis().recording_gaze(prep, replace(ctx, calibration=cal, anthropometry=anth),
-                                         analysis_config(values))
-        row = g.validate_gaze(gdf, target, ctx.apparatus.tilt_deg, prep.rate_hz, subject=rec.subject,
-                              session=rec.session, run=rec.run, position=rec.sidecar["position"],
-                              pattern=rec.sidecar["pattern"], check=spec["check"])
+        gdf = _analysis().recording_gaze(
+            prep, replace(ctx, calibration=cal, anthropometry=anth), analysis_config(values)
+        )
+        row = g.validate_gaze(
+            gdf,
+            target,
+            ctx.apparatus.tilt_deg,
+            prep.rate_hz,
+            subject=rec.subject,
+            session=rec.session,
+            run=rec.run,
+            position=rec.sidecar["position"],
+            pattern=rec.sidecar["pattern"],
+            check=spec["check"],
+        )
         files["validation_row.parquet"] = _parquet(row)
         files["head_angles.parquet"] = _parquet(_head_angles(gdf, prep, rec))
     return files, {"n_used": {e: int(c.n_used) for e, c in cal.eyes.items()}}
@@ -269,20 +331,31 @@ def task_calibration(spec: dict, upstream: dict):
 def _strip_samples(cal):
     """The calibration without its per-sample arrays (kept in fig_c_4 data): what the recordings need is
     A, the hold matrix M and the eye-centre settings; this keeps the payload sent with every block small."""
-    eyes = {e: replace(c, used=np.zeros(0, bool), target_h=None, target_v=None, fitted_h=None, fitted_v=None)
-            for e, c in cal.eyes.items()}
+    eyes = {
+        e: replace(c, used=np.zeros(0, bool), target_h=None, target_v=None, fitted_h=None, fitted_v=None)
+        for e, c in cal.eyes.items()
+    }
     return replace(cal, eyes=eyes)
 
 
 def _head_angles(gdf, prep, rec) -> pd.DataFrame:
-    return pd.DataFrame({"pattern": int(rec.sidecar["pattern"]), "time_s": prep.t,
-                         "theta_h_deg": gdf["head_theta_deg"].to_numpy(), "phi_h_deg": gdf["head_phi_deg"].to_numpy(),
-                         "psi_h_deg": gdf["head_psi_deg"].to_numpy()})
+    return pd.DataFrame(
+        {
+            "pattern": int(rec.sidecar["pattern"]),
+            "time_s": prep.t,
+            "theta_h_deg": gdf["head_theta_deg"].to_numpy(),
+            "phi_h_deg": gdf["head_phi_deg"].to_numpy(),
+            "psi_h_deg": gdf["head_psi_deg"].to_numpy(),
+        }
+    )
 
 
 def _session_calibrations(upstream: dict, ids: list[str]) -> list:
-    return [pickle.loads(upstream[c]["result"]["calibration.pkl"]) for c in ids
-            if c in upstream and upstream[c]["status"] == "ok"]
+    return [
+        pickle.loads(upstream[c]["result"]["calibration.pkl"])
+        for c in ids
+        if c in upstream and upstream[c]["status"] == "ok"
+    ]
 
 
 def task_validation(spec: dict, upstream: dict):
@@ -302,9 +375,18 @@ def task_validation(spec: dict, upstream: dict):
     t_mid = spec["session_time_s"] + 0.5 * prep.t.size / prep.rate_hz
     cal = g.calibration_for_time(cals, t_mid, method="nearest")
     gdf = _analysis().recording_gaze(prep, replace(ctx, calibration=cal, anthropometry=anth), analysis_config(values))
-    row = g.validate_gaze(gdf, target, ctx.apparatus.tilt_deg, prep.rate_hz, subject=rec.subject,
-                          session=rec.session, run=rec.run, position=rec.sidecar["position"],
-                          pattern=rec.sidecar["pattern"], check=spec["check"])
+    row = g.validate_gaze(
+        gdf,
+        target,
+        ctx.apparatus.tilt_deg,
+        prep.rate_hz,
+        subject=rec.subject,
+        session=rec.session,
+        run=rec.run,
+        position=rec.sidecar["position"],
+        pattern=rec.sidecar["pattern"],
+        check=spec["check"],
+    )
     return {"validation_row.parquet": _parquet(row), "head_angles.parquet": _parquet(_head_angles(gdf, prep, rec))}
 
 
@@ -331,8 +413,10 @@ def task_recording(spec: dict, upstream: dict):
     impacts = _with_keys(impacts, keys)
     cycles = _with_keys(cycles, keys)
     n_sel = int(cycles["selected"].sum()) if "selected" in cycles else 0
-    return ({"impacts.parquet": _parquet(impacts), "cycles.parquet": _parquet(cycles)},
-            {"n_impacts": len(impacts), "n_cycles": len(cycles), "n_selected": n_sel, "n_calibrations": n_cal})
+    return (
+        {"impacts.parquet": _parquet(impacts), "cycles.parquet": _parquet(cycles)},
+        {"n_impacts": len(impacts), "n_cycles": len(cycles), "n_selected": n_sel, "n_calibrations": n_cal},
+    )
 
 
 def _with_keys(df: pd.DataFrame, keys: dict) -> pd.DataFrame:
@@ -353,8 +437,15 @@ def task_database(spec: dict, upstream: dict):
         u = upstream[tid]
         stage, unit = tid.split("/", 1)
         meta = spec["units"][tid]
-        row = {**{k: meta.get(k, "") for k in ("subject", "session", "run", "task")}, "stem": unit,
-               "status": u["status"], "error": u.get("error", ""), "n_impacts": 0, "n_cycles": 0, "n_selected": 0}
+        row = {
+            **{k: meta.get(k, "") for k in ("subject", "session", "run", "task")},
+            "stem": unit,
+            "status": u["status"],
+            "error": u.get("error", ""),
+            "n_impacts": 0,
+            "n_cycles": 0,
+            "n_selected": 0,
+        }
         if u["status"] == "ok":
             r = u["result"]
             if stage == "recording":
@@ -369,13 +460,36 @@ def task_database(spec: dict, upstream: dict):
                 continue  # a session that worked is not a recording row (its table recording is listed below)
         rows.append(row)
     for p in spec["problems"]:
-        rows.append({"subject": "", "session": "", "run": 0, "task": "", "stem": p["file"], "status": "failed",
-                     "error": p["error"], "n_impacts": 0, "n_cycles": 0, "n_selected": 0})
+        rows.append(
+            {
+                "subject": "",
+                "session": "",
+                "run": 0,
+                "task": "",
+                "stem": p["file"],
+                "status": "failed",
+                "error": p["error"],
+                "n_impacts": 0,
+                "n_cycles": 0,
+                "n_selected": 0,
+            }
+        )
     for t in spec.get("tables", []):  # table recordings: their status is the session's
         u = upstream.get(t["session_task"], {})
-        rows.append({"subject": t["subject"], "session": t["session"], "run": t["run"], "task": "table",
-                     "stem": t["stem"], "status": u.get("status", "failed"), "error": u.get("error", ""),
-                     "n_impacts": 0, "n_cycles": 0, "n_selected": 0})
+        rows.append(
+            {
+                "subject": t["subject"],
+                "session": t["session"],
+                "run": t["run"],
+                "task": "table",
+                "stem": t["stem"],
+                "status": u.get("status", "failed"),
+                "error": u.get("error", ""),
+                "n_impacts": 0,
+                "n_cycles": 0,
+                "n_selected": 0,
+            }
+        )
     rec = pd.DataFrame(rows, columns=REC_COLUMNS)
     rec = rec[~((rec["task"] == "session") & (rec["status"] == "ok"))]
     rec = rec.sort_values(["subject", "session", "task", "stem"], kind="stable").reset_index(drop=True)
@@ -404,8 +518,9 @@ def task_examples(spec: dict, upstream: dict):
         t0 = min(float(values["examples.start_s"]), max(0.0, prep.t[-1] - dur)) if prep.t.size else 0.0
         # the gaze–table angle comes from recording_gaze when the block has a calibration
         df = ra.recording_timeseries(rec, ctx, acfg, t0=t0, duration_s=dur, prepared=prep)
-        files[f"examples/fig_8_2_{name}.parquet"] = _parquet(_with_keys(df, {
-            "subject": rec.subject, "session": rec.session, "run": rec.run}))
+        files[f"examples/fig_8_2_{name}.parquet"] = _parquet(
+            _with_keys(df, {"subject": rec.subject, "session": rec.session, "run": rec.run})
+        )
     c4 = spec.get("fig_c_4")
     if c4 and upstream.get(c4, {}).get("status") == "ok":
         files["examples/fig_c_4.parquet"] = upstream[c4]["result"]["fig_c_4.parquet"]
@@ -435,7 +550,7 @@ def task_stats(spec: dict, upstream: dict):
 class _PrecomputedStats:
     """``juggle_analysis.stats`` with ``run_all_stats`` answered from the stats stage's tables.
 
-    ``reports.build_report`` calls ``run_all_stats`` itself; the pipeline has
+    ``juggle.reports.build_report`` calls ``run_all_stats`` itself; the pipeline has
     already computed (and cached) them in the ``stats`` stage, so the report
     reuses them instead of recomputing. Every other attribute is the real module's.
     """
@@ -452,13 +567,14 @@ class _PrecomputedStats:
 
 
 def task_report(spec: dict, upstream: dict):
-    """Tables, figures and report.html (``reports.build_report``) from the published derivatives."""
-    build_report = _need("reports", "build_report", "the report")
+    """Tables, figures and report.html (``juggle.reports.build_report``) from the published derivatives."""
+    build_report = _need("juggle.reports", "build_report", "the report")
     stats_up = upstream.get("stats/study", {})
     stats_module = None
     if stats_up.get("status") == "ok":
-        stats_module = _PrecomputedStats(importlib.import_module("juggle_analysis.stats"),
-                                         pickle.loads(stats_up["result"]["_stats.pkl"]))
+        stats_module = _PrecomputedStats(
+            importlib.import_module("juggle_analysis.stats"), pickle.loads(stats_up["result"]["_stats.pkl"])
+        )
     with tempfile.TemporaryDirectory(prefix="juggle-report-") as tmp:
         build_report(spec["deriv"], out_dir=tmp, config=stats_config(spec["config"]), stats_module=stats_module)
         files = {}
@@ -516,14 +632,18 @@ class Pipeline:
             c, n = st.get((s, "computed"), 0), st.get((s, "cached"), 0)
             if c or n:
                 stages.append(f"  {s:10s} {c:5d} computed {n:5d} cached")
-        lines = [f"juggle run: {summary['n_tasks']} tasks, {summary['n_computed']} computed, "
-                 f"{summary['n_cached']} cached, {len(summary['failed'])} failed, {wall_s:.1f} s"]
+        lines = [
+            f"juggle run: {summary['n_tasks']} tasks, {summary['n_computed']} computed, "
+            f"{summary['n_cached']} cached, {len(summary['failed'])} failed, {wall_s:.1f} s"
+        ]
         if summary["n_computed"] == 0:
             lines.append("  nothing to recompute: every stage is up to date")
         lines += stages
         failed = summary["failed"]
         if summary.get("problems"):
-            lines.append(f"{len(summary['problems'])} file(s) of the study could not be indexed (listed in recordings.csv):")
+            lines.append(
+                f"{len(summary['problems'])} file(s) of the study could not be indexed (listed in recordings.csv):"
+            )
             for p in summary["problems"][:10]:
                 lines.append(f"  {p['error']}")
         if failed:
@@ -567,8 +687,11 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
     study = scan_study(root)
     meta_path = root / "study.json"
     in_recordings = {id(e) for r in study.recordings for e in r.errors}
-    problems = [{"file": str(getattr(e, "path", "") or ""), "error": str(e)} for e in study.problems
-                if id(e) not in in_recordings]
+    problems = [
+        {"file": str(getattr(e, "path", "") or ""), "error": str(e)}
+        for e in study.problems
+        if id(e) not in in_recordings
+    ]
     cfg_for = {s: config.subset(k) for s, k in STAGE_KEYS.items()}
     block_s = float(study.meta["design"]["block_s"])
     tasks: list[Task] = []
@@ -593,69 +716,152 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
             return 0.0 if (t is None or _t0 is None) else (t - _t0).total_seconds()
 
         units[sid] = {"subject": subject, "session": session, "run": 0, "task": "session"}
-        tasks.append(Task(
-            "session", unit, task_session, remote=True,
-            spec={"table": recording_spec(tables[0]) if len(tables) == 1 else None, "study_meta": study.meta,
-                  "n_tables": len(tables), "session_dir": str(root / f"sub-{subject}" / f"ses-{session}")},
-            inputs=[meta_path] + [p for r in tables for p in files_of(r)], config=cfg_for["session"],
-            code=STAGE_CODE["session"]))
+        tasks.append(
+            Task(
+                "session",
+                unit,
+                task_session,
+                remote=True,
+                spec={
+                    "table": recording_spec(tables[0]) if len(tables) == 1 else None,
+                    "study_meta": study.meta,
+                    "n_tables": len(tables),
+                    "session_dir": str(root / f"sub-{subject}" / f"ses-{session}"),
+                },
+                inputs=[meta_path] + [p for r in tables for p in files_of(r)],
+                config=cfg_for["session"],
+                code=STAGE_CODE["session"],
+            )
+        )
         for r in tables:
-            tables_meta.append({"subject": subject, "session": session, "run": r.run, "stem": r.stem, "session_task": sid})
-        calibs = sorted([r for r in recs if r.task == "calib" and (not r.ok or _purpose(r) == "calibration")],
-                        key=lambda r: (tsess(r), r.run))
+            tables_meta.append(
+                {"subject": subject, "session": session, "run": r.run, "stem": r.stem, "session_task": sid}
+            )
+        calibs = sorted(
+            [r for r in recs if r.task == "calib" and (not r.ok or _purpose(r) == "calibration")],
+            key=lambda r: (tsess(r), r.run),
+        )
         valids = [r for r in recs if r.task == "calib" and r.ok and _purpose(r) == "validation"]
         cal_ids = [f"calibration/{r.stem}" for r in calibs]
         for i, r in enumerate(calibs):
             tid = cal_ids[i]
             units[tid] = {"subject": r.subject, "session": r.session, "run": r.run, "task": "calib"}
-            tasks.append(Task(
-                "calibration", r.stem, task_calibration, remote=True,
-                spec={"recording": recording_spec(r), "session_task": sid, "config": cfg_for["calibration"],
-                      "session_time_s": tsess(r), "check": "validation" if i == 0 else None},
-                inputs=[meta_path] + files_of(r), config=cfg_for["calibration"], code=STAGE_CODE["calibration"],
-                deps=[sid] if r.ok else []))
+            tasks.append(
+                Task(
+                    "calibration",
+                    r.stem,
+                    task_calibration,
+                    remote=True,
+                    spec={
+                        "recording": recording_spec(r),
+                        "session_task": sid,
+                        "config": cfg_for["calibration"],
+                        "session_time_s": tsess(r),
+                        "check": "validation" if i == 0 else None,
+                    },
+                    inputs=[meta_path] + files_of(r),
+                    config=cfg_for["calibration"],
+                    code=STAGE_CODE["calibration"],
+                    deps=[sid] if r.ok else [],
+                )
+            )
         val_ids = []
         for r in valids:
             tid = f"validation/{r.stem}"
             val_ids.append(tid)
             units[tid] = {"subject": r.subject, "session": r.session, "run": r.run, "task": "calib"}
-            tasks.append(Task(
-                "validation", r.stem, task_validation, remote=True,
-                spec={"recording": recording_spec(r), "session_task": sid, "config": cfg_for["validation"],
-                      "session_time_s": tsess(r), "calibration_tasks": cal_ids, "check": "validation"},
-                inputs=[meta_path] + files_of(r), config=cfg_for["validation"], code=STAGE_CODE["validation"],
-                deps=[sid] + cal_ids, required=[sid]))
+            tasks.append(
+                Task(
+                    "validation",
+                    r.stem,
+                    task_validation,
+                    remote=True,
+                    spec={
+                        "recording": recording_spec(r),
+                        "session_task": sid,
+                        "config": cfg_for["validation"],
+                        "session_time_s": tsess(r),
+                        "calibration_tasks": cal_ids,
+                        "check": "validation",
+                    },
+                    inputs=[meta_path] + files_of(r),
+                    config=cfg_for["validation"],
+                    code=STAGE_CODE["validation"],
+                    deps=[sid] + cal_ids,
+                    required=[sid],
+                )
+            )
         if len(calibs) > 1 and calibs[-1].ok:  # Table C.2 "end" row: the last calibration with the first one
             r = calibs[-1]
             tid = f"validation/{r.stem}_end"
             units[tid] = {"subject": r.subject, "session": r.session, "run": r.run, "task": "calib"}
-            tasks.append(Task(
-                "validation", f"{r.stem}_end", task_validation, remote=True,
-                spec={"recording": recording_spec(r), "session_task": sid, "config": cfg_for["validation"],
-                      "session_time_s": tsess(r), "calibration_tasks": cal_ids[:1], "check": "end"},
-                inputs=[meta_path] + files_of(r), config=cfg_for["validation"], code=STAGE_CODE["validation"],
-                deps=[sid, cal_ids[0]], required=[sid, cal_ids[0]]))
+            tasks.append(
+                Task(
+                    "validation",
+                    f"{r.stem}_end",
+                    task_validation,
+                    remote=True,
+                    spec={
+                        "recording": recording_spec(r),
+                        "session_task": sid,
+                        "config": cfg_for["validation"],
+                        "session_time_s": tsess(r),
+                        "calibration_tasks": cal_ids[:1],
+                        "check": "end",
+                    },
+                    inputs=[meta_path] + files_of(r),
+                    config=cfg_for["validation"],
+                    code=STAGE_CODE["validation"],
+                    deps=[sid, cal_ids[0]],
+                    required=[sid, cal_ids[0]],
+                )
+            )
         if first_session is None:
             a_valid = {int(r.pattern): f"validation/{r.stem}" for r in valids if r.acq == "A" and r.pattern in (2, 3)}
-            first_session = {"fig_c_4": cal_ids[0] if cal_ids else None,
-                             "fig_c_5": ([cal_ids[0]] if cal_ids else []) + [a_valid[k] for k in sorted(a_valid)]}
+            first_session = {
+                "fig_c_4": cal_ids[0] if cal_ids else None,
+                "fig_c_5": ([cal_ids[0]] if cal_ids else []) + [a_valid[k] for k in sorted(a_valid)],
+            }
         for r in recs:
             if r.task != "juggle":
                 continue
             tid = f"recording/{r.stem}"
             units[tid] = {"subject": r.subject, "session": r.session, "run": r.run, "task": r.task}
-            rspec = {"recording": recording_spec(r), "session_task": sid, "calibration_tasks": cal_ids,
-                     "session_time_s": tsess(r) + 0.5 * block_s}
-            tasks.append(Task(
-                "recording", r.stem, task_recording, remote=True, spec={**rspec, "config": cfg_for["recording"]},
-                inputs=[meta_path] + files_of(r), config=cfg_for["recording"], code=STAGE_CODE["recording"],
-                # a file the index rejected reports its own error, not its session's
-                deps=([sid] + cal_ids) if r.ok else [], required=[sid] if r.ok else []))
+            rspec = {
+                "recording": recording_spec(r),
+                "session_task": sid,
+                "calibration_tasks": cal_ids,
+                "session_time_s": tsess(r) + 0.5 * block_s,
+            }
+            tasks.append(
+                Task(
+                    "recording",
+                    r.stem,
+                    task_recording,
+                    remote=True,
+                    spec={**rspec, "config": cfg_for["recording"]},
+                    inputs=[meta_path] + files_of(r),
+                    config=cfg_for["recording"],
+                    code=STAGE_CODE["recording"],
+                    # a file the index rejected reports its own error, not its session's
+                    deps=([sid] + cal_ids) if r.ok else [],
+                    required=[sid] if r.ok else [],
+                )
+            )
             if r.ok and r.sidecar and r.sidecar.get("vision"):
                 fig_candidates.append((r, rspec))
-    tasks.append(Task("database", "study", task_database, publish=True,
-                      spec={"units": {t.id: units[t.id] for t in tasks}, "problems": problems, "tables": tables_meta},
-                      deps=[t.id for t in tasks], required=[], code=STAGE_CODE["database"]))
+    tasks.append(
+        Task(
+            "database",
+            "study",
+            task_database,
+            publish=True,
+            spec={"units": {t.id: units[t.id] for t in tasks}, "problems": problems, "tables": tables_meta},
+            deps=[t.id for t in tasks],
+            required=[],
+            code=STAGE_CODE["database"],
+        )
+    )
     # Fig. 8.2: the first with-vision block at the slowest and at the fastest tempo (documented choice)
     fig = {}
     if fig_candidates:
@@ -666,17 +872,45 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
     fc = first_session or {"fig_c_4": None, "fig_c_5": []}
     ex_deps |= ({fc["fig_c_4"]} if fc["fig_c_4"] else set()) | set(fc["fig_c_5"])
     ex_inputs = [meta_path] + [Path(p) for sp in fig.values() for p in sp["recording"]["paths"].values() if p]
-    tasks.append(Task("examples", "study", task_examples, publish=True,
-                      spec={"fig_8_2": fig, "fig_c_4": fc["fig_c_4"], "fig_c_5": fc["fig_c_5"],
-                            "config": cfg_for["examples"]},
-                      inputs=ex_inputs, config=cfg_for["examples"], code=STAGE_CODE["examples"],
-                      deps=sorted(ex_deps), required=sorted({sp["session_task"] for sp in fig.values()})))
-    tasks.append(Task("stats", "study", task_stats, publish=True, spec={"config": cfg_for["stats"]},
-                      config=cfg_for["stats"], code=STAGE_CODE["stats"], deps=["database/study"]))
-    tasks.append(Task("report", "study", task_report, publish=True,
-                      spec={"deriv": str(deriv), "config": cfg_for["report"]},
-                      config=cfg_for["report"], code=STAGE_CODE["report"],
-                      deps=["database/study", "examples/study", "stats/study"], required=["database/study"]))
+    tasks.append(
+        Task(
+            "examples",
+            "study",
+            task_examples,
+            publish=True,
+            spec={"fig_8_2": fig, "fig_c_4": fc["fig_c_4"], "fig_c_5": fc["fig_c_5"], "config": cfg_for["examples"]},
+            inputs=ex_inputs,
+            config=cfg_for["examples"],
+            code=STAGE_CODE["examples"],
+            deps=sorted(ex_deps),
+            required=sorted({sp["session_task"] for sp in fig.values()}),
+        )
+    )
+    tasks.append(
+        Task(
+            "stats",
+            "study",
+            task_stats,
+            publish=True,
+            spec={"config": cfg_for["stats"]},
+            config=cfg_for["stats"],
+            code=STAGE_CODE["stats"],
+            deps=["database/study"],
+        )
+    )
+    tasks.append(
+        Task(
+            "report",
+            "study",
+            task_report,
+            publish=True,
+            spec={"deriv": str(deriv), "config": cfg_for["report"]},
+            config=cfg_for["report"],
+            code=STAGE_CODE["report"],
+            deps=["database/study", "examples/study", "stats/study"],
+            required=["database/study"],
+        )
+    )
     return Pipeline(study_root=root, deriv=deriv, config=config, tasks=tasks, problems=problems)
 
 
@@ -699,12 +933,21 @@ def skip_stages(pipe: Pipeline, skip) -> Pipeline:
 
 
 #: modules the local worker processes import once (fork-server preload)
-WORKER_PRELOAD = ["numpy", "pandas", "scipy.signal", "pyarrow.parquet", "juggle_analysis.io", "juggle_analysis.recording",
-                  "juggle_analysis.gaze", "pipelines.stages"]
+WORKER_PRELOAD = [
+    "numpy",
+    "pandas",
+    "scipy.signal",
+    "pyarrow.parquet",
+    "juggle_analysis.io",
+    "juggle_analysis.recording",
+    "juggle_analysis.gaze",
+    "juggle.pipelines.stages",
+]
 
 
-def run_pipeline(pipe: Pipeline, jobs: int | None = None, scheduler=None, retry_failed=False, rehash=False,
-                 progress=True, skip=()) -> dict:
+def run_pipeline(
+    pipe: Pipeline, jobs: int | None = None, scheduler=None, retry_failed=False, rehash=False, progress=True, skip=()
+) -> dict:
     """Run a built pipeline with a local process pool (``jobs``) or a Dask cluster (``scheduler``)."""
     skip_stages(pipe, skip)
     runner = pipe.runner(retry_failed=retry_failed, rehash=rehash, progress=progress)
@@ -713,10 +956,11 @@ def run_pipeline(pipe: Pipeline, jobs: int | None = None, scheduler=None, retry_
     if scheduler is None and n_remote == 0:
         executor = make_executor(1)
     elif scheduler is None:
-        executor = make_executor(min(jobs or os.cpu_count() or 1, n_remote) if (jobs or 0) != 1 else 1,
-                                 preload=WORKER_PRELOAD)
+        executor = make_executor(
+            min(jobs or os.cpu_count() or 1, n_remote) if (jobs or 0) != 1 else 1, preload=WORKER_PRELOAD
+        )
     else:
-        executor = make_executor(scheduler=scheduler, check_code=["juggle_analysis", "pipelines.stages"])
+        executor = make_executor(scheduler=scheduler, check_code=["juggle_analysis", "juggle.pipelines.stages"])
     try:
         summary = runner.run(executor)
     finally:

@@ -68,16 +68,40 @@ TOLERANCES: list[Tol] = [
     Tol("cycle.sq_velocity_p95_pct", "<=", 5.0, "%", _ISSUE5, "mean squared arm velocity, relative"),
     Tol("selection.kept_steady_pct", ">=", 95.0, "%", _ISSUE5, "steady-state truth cycles selected"),
     Tol("selection.selected_nonsteady_pct", "<=", 1.0, "%", _ISSUE5, "selected cycles not steady-state in truth"),
-    Tol("calibration.A_gain_max_rel_pct", "<=", 3.0, "%", _ISSUE4,
+    Tol(
+        "calibration.A_gain_max_rel_pct",
+        "<=",
+        3.0,
+        "%",
+        _ISSUE4,
         "max over subject × session × calibration × eye of ‖G_fit − G_true‖_F / ‖G_true‖_F, G = the 2×2 gain "
         "block of A (C.17); the offsets a13, a23 absorb the planted eye-centre displacement, so they are "
-        "judged by the mapping check below"),
-    Tol("calibration.mapping_max_deg", "<=", 0.5, "°", _ISSUE4,
-        "max angle between the fitted and true pupil → eye-in-head directions over ±30°"),
-    Tol("gaze_validation.dalpha_mean_max_deg", "<=", 1.0, "°", _ISSUE4,
-        "max over validation recordings × eye of the mean Δ|α| (C.21)"),
-    Tol("gaze_validation.dtheta_mean_abs_max_deg", "<=", 0.5, "°", _ISSUE4,
-        "max over validation recordings × eye of |mean Δθ|"),
+        "judged by the mapping check below",
+    ),
+    Tol(
+        "calibration.mapping_max_deg",
+        "<=",
+        0.5,
+        "°",
+        _ISSUE4,
+        "max angle between the fitted and true pupil → eye-in-head directions over ±30°",
+    ),
+    Tol(
+        "gaze_validation.dalpha_mean_max_deg",
+        "<=",
+        1.0,
+        "°",
+        _ISSUE4,
+        "max over validation recordings × eye of the mean Δ|α| (C.21)",
+    ),
+    Tol(
+        "gaze_validation.dtheta_mean_abs_max_deg",
+        "<=",
+        0.5,
+        "°",
+        _ISSUE4,
+        "max over validation recordings × eye of |mean Δθ|",
+    ),
 ]
 
 _OPS = {"<=": operator.le, ">=": operator.ge}
@@ -184,7 +208,7 @@ def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
         dt.extend((np.abs(t_det[i_ss] - t_true[j_ss]) * 1000.0).tolist())
         arm_ok.extend((g["arm"].astype(str).to_numpy()[i_ss] == tc["arm"].astype(str).to_numpy()[j_ss]).tolist())
 
-        def err(col, kind, scale, ii, jj):
+        def err(col, kind, scale, ii, jj, g=g, tc=tc):
             a = g[col].to_numpy(float)[ii]
             b = tc[col].to_numpy(float)[jj]
             if kind == "abs":
@@ -212,7 +236,10 @@ def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
                 sel_nonsteady += 1
     obs: dict[str, tuple] = {}
     obs["impacts.recall"] = (100.0 * ss_matched / ss_total if ss_total else float("nan"), ss_total)
-    obs["impacts.precision"] = (100.0 * ss_matched / (ss_matched + fp) if ss_matched + fp else float("nan"), ss_matched + fp)
+    obs["impacts.precision"] = (
+        100.0 * ss_matched / (ss_matched + fp) if ss_matched + fp else float("nan"),
+        ss_matched + fp,
+    )
     dt_arr = np.asarray(dt)
     obs["impacts.timing_median_ms"] = (float(np.median(dt_arr)) if dt_arr.size else float("nan"), dt_arr.size)
     obs["impacts.timing_p99_ms"] = _p(dt_arr, 99)
@@ -220,10 +247,15 @@ def compare_impacts_and_cycles(study: Path, deriv: Path) -> tuple[dict, dict]:
     for m in errs:
         obs[m] = _p(errs[m], 95)
     obs["selection.kept_steady_pct"] = (100.0 * kept / ref_total if ref_total else float("nan"), ref_total)
-    obs["selection.selected_nonsteady_pct"] = (100.0 * sel_nonsteady / sel_total if sel_total else float("nan"), sel_total)
+    obs["selection.selected_nonsteady_pct"] = (
+        100.0 * sel_nonsteady / sel_total if sel_total else float("nan"),
+        sel_total,
+    )
     notes = {}
     if missing_recordings:
-        notes["impacts.recall"] = f"{len(missing_recordings)} recording(s) with no derived cycles: {missing_recordings[:3]}"
+        notes["impacts.recall"] = (
+            f"{len(missing_recordings)} recording(s) with no derived cycles: {missing_recordings[:3]}"
+        )
     return obs, notes
 
 
@@ -286,8 +318,14 @@ def validate_derivatives(study: str | Path, deriv: str | Path, out_csv: str | Pa
     if (deriv / "cycles.parquet").is_file():
         obs, notes = compare_impacts_and_cycles(study, deriv)
     else:  # every impact/cycle check fails with the reason
-        obs, notes = {}, {t.metric: "DERIV/cycles.parquet missing (no juggling recording analysed)"
-                          for t in TOLERANCES if t.source == _ISSUE5}
+        obs, notes = (
+            {},
+            {
+                t.metric: "DERIV/cycles.parquet missing (no juggling recording analysed)"
+                for t in TOLERANCES
+                if t.source == _ISSUE5
+            },
+        )
     o2, n2 = compare_calibration(study, deriv)
     obs.update(o2)
     notes.update(n2)
@@ -296,8 +334,18 @@ def validate_derivatives(study: str | Path, deriv: str | Path, out_csv: str | Pa
         val, n = obs.get(t.metric, (float("nan"), 0))
         ok = bool(np.isfinite(val) and _OPS[t.op](val, t.tolerance))
         note = notes.get(t.metric, t.note) if n else (notes.get(t.metric) or "no data to compare")
-        rows.append({"metric": t.metric, "unit": t.unit, "tolerance": f"{t.op} {t.tolerance:g}",
-                     "observed": val, "n": n, "pass": ok, "source": t.source, "note": note})
+        rows.append(
+            {
+                "metric": t.metric,
+                "unit": t.unit,
+                "tolerance": f"{t.op} {t.tolerance:g}",
+                "observed": val,
+                "n": n,
+                "pass": ok,
+                "source": t.source,
+                "note": note,
+            }
+        )
     table = pd.DataFrame(rows)
     out = Path(out_csv) if out_csv else deriv / "validation.csv"
     atomic_write_text(out, table.to_csv(index=False))

@@ -22,7 +22,8 @@ import pandas as pd
 from juggle_analysis.io.errors import RecordingFormatError
 
 from . import figures as F
-from ._files import atomic_write as _atomic_write, write_csv as _write_csv
+from ._files import atomic_write as _atomic_write
+from ._files import write_csv as _write_csv
 from .compare import comparison
 from .html import FigureItem, ReportContent, TestItem, render_report
 from .tables import write_tables
@@ -41,36 +42,52 @@ OPTIONAL = {
 }
 
 CAPTIONS = {
-    "fig_8_2": ("Figure 8.2 — typical slow and fast block",
-                "Left: slow tempo; right: fast tempo (with vision). Top: right and left arm angles (red, blue; thick "
-                "where the arm is at rest), puck angle θ (black) and the gaze–table intersection angle (gray); dotted "
-                "vertical lines are impacts. Bottom: arm angular velocities; black dots mark the velocity peak around "
-                "each impact. Angles from +y, counter-clockwise positive (SPEC §2)."),
-    "fig_8_3": ("Figure 8.3 — distributions of the synchronisation index per tempo",
-                "Histograms of the sync index cos φ̂ of the selected cycles with vision, one panel per tempo "
-                "(percentage of the cycles of that tempo)."),
-    "fig_8_4": ("Figure 8.4 — synchronisation index and activity period vs tempo",
-                "Sync index (top) and activity period of the impacting arm (bottom) by tempo, with vision (black) "
-                "and without (gray). Mean ± 95 % confidence interval of the mean over the pooled selected cycles."),
-    "fig_8_5": ("Figure 8.5 — energy feedback loop",
-                "Relative deviation of the arm velocity at impact k (Δv, %) against the relative deviation of the "
-                "puck energy at mid-flight k−1→k (ΔE, %), normalised per subject × tempo × vision, one panel per "
-                "tempo (columns) and vision condition (rows: with, without). Lines: OLS fits; the slope (the "
-                "feedback gain from energy to arm velocity) and r are given above each panel. At most 4000 points "
-                "are drawn per panel; the fits use every cycle."),
-    "fig_8_6": ("Figure 8.6 — squared velocity of the impacting arm",
-                "Mean of v² of the impacting arm over a complete arm cycle (two flights), by tempo, with vision "
-                "(black) and without (gray). Mean ± 95 % CI."),
-    "fig_8_7": ("Figure 8.7 — arm acceleration at impact",
-                "Acceleration of the impacting arm at impact (negative = decelerating), by tempo, with vision "
-                "(black) and without (gray). Mean ± 95 % CI."),
-    "fig_c_4": ("Figure C.4 — calibration fit",
-                "Target direction (dashed red) and calibrated eye-in-head direction (solid blue) of one calibration "
-                "recording, θ (top) and φ (bottom), per eye; green: their difference. Samples excluded from the fit "
-                "are left as gaps."),
-    "fig_c_5": ("Figure C.5 — head motion of the three validation patterns",
-                "Head Fick angles θ_h (blue, solid), φ_h (red, dash-dot) and ψ_h (green, dashed) for patterns 1 "
-                "(horizontal then vertical), 2 (circle) and 3 (∞ with torsion)."),
+    "fig_8_2": (
+        "Figure 8.2 — typical slow and fast block",
+        "Left: slow tempo; right: fast tempo (with vision). Top: right and left arm angles (red, blue; thick "
+        "where the arm is at rest), puck angle θ (black) and the gaze–table intersection angle (gray); dotted "
+        "vertical lines are impacts. Bottom: arm angular velocities; black dots mark the velocity peak around "
+        "each impact. Angles from +y, counter-clockwise positive (SPEC §2).",
+    ),
+    "fig_8_3": (
+        "Figure 8.3 — distributions of the synchronisation index per tempo",
+        "Histograms of the sync index cos φ̂ of the selected cycles with vision, one panel per tempo "
+        "(percentage of the cycles of that tempo).",
+    ),
+    "fig_8_4": (
+        "Figure 8.4 — synchronisation index and activity period vs tempo",
+        "Sync index (top) and activity period of the impacting arm (bottom) by tempo, with vision (black) "
+        "and without (gray). Mean ± 95 % confidence interval of the mean over the pooled selected cycles.",
+    ),
+    "fig_8_5": (
+        "Figure 8.5 — energy feedback loop",
+        "Relative deviation of the arm velocity at impact k (Δv, %) against the relative deviation of the "
+        "puck energy at mid-flight k−1→k (ΔE, %), normalised per subject × tempo × vision, one panel per "
+        "tempo (columns) and vision condition (rows: with, without). Lines: OLS fits; the slope (the "
+        "feedback gain from energy to arm velocity) and r are given above each panel. At most 4000 points "
+        "are drawn per panel; the fits use every cycle.",
+    ),
+    "fig_8_6": (
+        "Figure 8.6 — squared velocity of the impacting arm",
+        "Mean of v² of the impacting arm over a complete arm cycle (two flights), by tempo, with vision "
+        "(black) and without (gray). Mean ± 95 % CI.",
+    ),
+    "fig_8_7": (
+        "Figure 8.7 — arm acceleration at impact",
+        "Acceleration of the impacting arm at impact (negative = decelerating), by tempo, with vision "
+        "(black) and without (gray). Mean ± 95 % CI.",
+    ),
+    "fig_c_4": (
+        "Figure C.4 — calibration fit",
+        "Target direction (dashed red) and calibrated eye-in-head direction (solid blue) of one calibration "
+        "recording, θ (top) and φ (bottom), per eye; green: their difference. Samples excluded from the fit "
+        "are left as gaps.",
+    ),
+    "fig_c_5": (
+        "Figure C.5 — head motion of the three validation patterns",
+        "Head Fick angles θ_h (blue, solid), φ_h (red, dash-dot) and ψ_h (green, dashed) for patterns 1 "
+        "(horizontal then vertical), 2 (circle) and 3 (∞ with torsion).",
+    ),
 }
 
 TEST_TITLES = {
@@ -97,7 +114,13 @@ def _read_optional(path: Path):
     if not path.exists():
         return None, "absent", ""
     try:
-        df = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path, dtype={"subject": str, "session": str, "error": str}, keep_default_na=False, na_values=[""])
+        df = (
+            pd.read_parquet(path)
+            if path.suffix == ".parquet"
+            else pd.read_csv(
+                path, dtype={"subject": str, "session": str, "error": str}, keep_default_na=False, na_values=[""]
+            )
+        )
     except Exception as exc:  # noqa: BLE001 - reported in the page
         return None, "unreadable", f"{type(exc).__name__}: {exc}"
     return df, "ok", f"{len(df)} rows"
@@ -131,9 +154,18 @@ def _qc(cycles: pd.DataFrame):
     g = cycles.assign(_sel=sel).groupby(["tempo_ms", "vision"], sort=True)
     per = g.agg(cycles=("_sel", "size"), selected=("_sel", "sum"), subjects=("subject", "nunique")).reset_index()
     per["selected_pct"] = 100.0 * per["selected"] / per["cycles"]
-    tot = pd.DataFrame([{"tempo_ms": "all", "vision": "all", "cycles": int(len(cycles)), "selected": int(sel.sum()),
-                         "subjects": int(cycles["subject"].nunique()),
-                         "selected_pct": 100.0 * sel.mean() if len(cycles) else np.nan}])
+    tot = pd.DataFrame(
+        [
+            {
+                "tempo_ms": "all",
+                "vision": "all",
+                "cycles": int(len(cycles)),
+                "selected": int(sel.sum()),
+                "subjects": int(cycles["subject"].nunique()),
+                "selected_pct": 100.0 * sel.mean() if len(cycles) else np.nan,
+            }
+        ]
+    )
     per = pd.concat([per.astype({"tempo_ms": object}), tot], ignore_index=True)
     excl = None
     if "exclusion_reason" in cycles.columns:
@@ -145,7 +177,7 @@ def _qc(cycles: pd.DataFrame):
     return per, excl
 
 
-def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> Path:
+def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> Path:  # noqa: C901
     """Regenerate stats, tables, figures and report.html from DERIV; return the report.html path.
 
     ``config`` is passed to ``run_all_stats``. ``stats_module`` (default
@@ -202,13 +234,24 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
             return None
         except Exception as exc:  # noqa: BLE001
             log.exception("%s failed", fid)
-            figs.append(FigureItem(fid, title, caption, None, f"{title.split(' —')[0]} failed: {type(exc).__name__}: {exc}"))
+            figs.append(
+                FigureItem(fid, title, caption, None, f"{title.split(' —')[0]} failed: {type(exc).__name__}: {exc}")
+            )
             return None
-        fig, more = (res if isinstance(res, tuple) else (res, None))
+        fig, more = res if isinstance(res, tuple) else (res, None)
         paths = F.save_figure(fig, fig_dir, fid)
         item_notes = list(extra_notes) + (more if isinstance(more, list) else [])
-        figs.append(FigureItem(fid, title, caption, paths["png"].read_bytes(), None, item_notes,
-                               [f"figures/{fid}.png", f"figures/{fid}.svg"]))
+        figs.append(
+            FigureItem(
+                fid,
+                title,
+                caption,
+                paths["png"].read_bytes(),
+                None,
+                item_notes,
+                [f"figures/{fid}.png", f"figures/{fid}.svg"],
+            )
+        )
         return more
 
     add_fig("fig_8_2", lambda: F.fig_8_2(opt["ex_slow"], opt["ex_fast"], opt["impacts"]))
@@ -250,14 +293,20 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
         ("selected cycles", str(len(selected))),
     ]
     if rec is not None and "status" in rec.columns:
-        summary.append(("recordings ok / failed",
-                        f"{int((rec['status'].astype(str) == 'ok').sum())} / {int((rec['status'].astype(str) != 'ok').sum())}"))
+        summary.append(
+            (
+                "recordings ok / failed",
+                f"{int((rec['status'].astype(str) == 'ok').sum())} / {int((rec['status'].astype(str) != 'ok').sum())}",
+            )
+        )
     content = ReportContent(
         deriv_name=str(deriv.name or deriv),
         summary=summary,
         inputs=inputs,
         recordings=rec,
-        recordings_missing=None if rec is not None else "recordings.csv is absent or unreadable: no per-recording status.",
+        recordings_missing=None
+        if rec is not None
+        else "recordings.csv is absent or unreadable: no per-recording status.",
         cycles_per_condition=per_cond,
         exclusion_reasons=excl,
         tables=tables,

@@ -140,8 +140,14 @@ def _high_fd(fd: int) -> int:
     return new
 
 
-def check_page(html_path, chromium: str | None = None, timeout: float = 60.0, screenshot: bool = False,
-               width: int = 1280, height: int = 900) -> PageCheck:
+def check_page(
+    html_path,
+    chromium: str | None = None,
+    timeout: float = 60.0,
+    screenshot: bool = False,
+    width: int = 1280,
+    height: int = 900,
+) -> PageCheck:
     """Load ``html_path`` in headless Chromium (network-free profile) and report what happened."""
     exe = chromium or find_chromium()
     if exe is None:
@@ -153,19 +159,37 @@ def check_page(html_path, chromium: str | None = None, timeout: float = 60.0, sc
     cmd_r, res_w = _high_fd(cmd_r), _high_fd(res_w)  # never 3 or 4 themselves
     with tempfile.TemporaryDirectory(prefix="juggle-chromium-") as profile:
         args = [
-            exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync",
-            "--disable-default-apps", "--disable-extensions", "--no-first-run", "--no-default-browser-check",
-            "--mute-audio", f"--user-data-dir={profile}", f"--window-size={width},{height}",
-            "--remote-debugging-pipe", "about:blank",
+            exe,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-dev-shm-usage",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--disable-default-apps",
+            "--disable-extensions",
+            "--no-first-run",
+            "--no-default-browser-check",
+            "--mute-audio",
+            f"--user-data-dir={profile}",
+            f"--window-size={width},{height}",
+            "--remote-debugging-pipe",
+            "about:blank",
         ]
         # a tiny Python trampoline puts the pipe ends on fds 3 and 4, then execs Chromium
         # (dash cannot redirect descriptors above 9)
-        tramp = ("import os, sys; r, w = int(sys.argv[1]), int(sys.argv[2]); os.dup2(r, 3); os.dup2(w, 4); "
-                 "os.close(r); os.close(w); os.execv(sys.argv[3], sys.argv[3:])")
-        proc = subprocess.Popen([sys.executable, "-c", tramp, str(cmd_r), str(res_w), *args],
-                                pass_fds=(cmd_r, res_w),
-                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=_STDERR)
+        tramp = (
+            "import os, sys; r, w = int(sys.argv[1]), int(sys.argv[2]); os.dup2(r, 3); os.dup2(w, 4); "
+            "os.close(r); os.close(w); os.execv(sys.argv[3], sys.argv[3:])"
+        )
+        proc = subprocess.Popen(
+            [sys.executable, "-c", tramp, str(cmd_r), str(res_w), *args],
+            pass_fds=(cmd_r, res_w),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=_STDERR,
+        )
         os.close(cmd_r)
         os.close(res_w)
         pipe = _Pipe(proc, cmd_w, res_r)
@@ -190,15 +214,23 @@ def check_page(html_path, chromium: str | None = None, timeout: float = 60.0, sc
 
                 m = pipe.call("Page.getLayoutMetrics", session=sid)
                 h = int(min(m["cssContentSize"]["height"], 16000))
-                shot = pipe.call("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": True,
-                                                            "clip": {"x": 0, "y": 0, "width": width, "height": h,
-                                                                     "scale": 1}}, session=sid)
+                shot = pipe.call(
+                    "Page.captureScreenshot",
+                    {
+                        "format": "png",
+                        "captureBeyondViewport": True,
+                        "clip": {"x": 0, "y": 0, "width": width, "height": h, "scale": 1},
+                    },
+                    session=sid,
+                )
                 out.screenshot_png = base64.b64decode(shot["data"])
             pipe.drain(0.1)
             for ev in pipe.events:
                 meth, p = ev.get("method"), ev.get("params", {})
                 if meth == "Runtime.consoleAPICalled" and p.get("type") in ("error", "assert"):
-                    out.console_errors.append(" ".join(str(a.get("value", a.get("description", ""))) for a in p.get("args", [])))
+                    out.console_errors.append(
+                        " ".join(str(a.get("value", a.get("description", ""))) for a in p.get("args", []))
+                    )
                 elif meth == "Runtime.exceptionThrown":
                     d = p.get("exceptionDetails", {})
                     out.exceptions.append(d.get("exception", {}).get("description") or d.get("text", "exception"))

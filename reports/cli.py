@@ -11,8 +11,13 @@ from juggle_analysis.io.errors import RecordingFormatError
 
 @click.command("report")
 @click.argument("deriv", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Output directory (default: DERIV itself).")
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Output directory (default: DERIV itself).",
+)
 def report(deriv: Path, out: Path | None):
     """Regenerate stats, tables, figures and report.html from the derivatives DERIV alone."""
     from .build import build_report

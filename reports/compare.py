@@ -1,4 +1,4 @@
-"""Our numbers beside the thesis's (``reports.thesis``).
+"""Our numbers beside the thesis's (``juggle.reports.thesis``).
 
 ``comparison(all_stats)`` takes ours from the tidy tables of
 ``juggle_analysis.stats.run_all_stats`` (pooled-cycle level, as the thesis).
@@ -39,8 +39,11 @@ def modes(cycles: pd.DataFrame, sync_min: float = 0.7, decoupled_max: float = 0.
     """Behaviour mode per subject × tempo from the mean with-vision sync index (SPEC §5)."""
     cv = cycles[cycles["vision"].astype(str) == "with"]
     m = cv.groupby(["subject", "tempo_ms"], sort=True)["sync_index"].mean().reset_index()
-    m["mode"] = np.where(m["sync_index"] >= sync_min, "synchronized",
-                         np.where(m["sync_index"] <= decoupled_max, "decoupled", "intermediate"))
+    m["mode"] = np.where(
+        m["sync_index"] >= sync_min,
+        "synchronized",
+        np.where(m["sync_index"] <= decoupled_max, "decoupled", "intermediate"),
+    )
     return m
 
 
@@ -59,8 +62,10 @@ def independent_values(cycles: pd.DataFrame, sync_min: float = 0.7, decoupled_ma
         add("energy_mean_m2s2", g["energy_midflight_m2s2"].mean(), t, vis)
         add("energy_sd_m2s2", g["energy_midflight_m2s2"].std(ddof=1), t, vis)
     for t, g in cycles.groupby("tempo_ms", sort=True):
-        f, p, d1, d2 = f_ratio(g.loc[g["vision"] == "without", "energy_midflight_m2s2"],
-                               g.loc[g["vision"] == "with", "energy_midflight_m2s2"])
+        f, p, d1, d2 = f_ratio(
+            g.loc[g["vision"] == "without", "energy_midflight_m2s2"],
+            g.loc[g["vision"] == "with", "energy_midflight_m2s2"],
+        )
         add("energy_f_ratio", f, int(t), None, f"F({d1}, {d2}), p = {p:.2g}")
     md = modes(cycles, sync_min, decoupled_max)
     for mode in ("synchronized", "intermediate", "decoupled"):
@@ -93,8 +98,9 @@ def from_stats(all_stats: dict[str, pd.DataFrame]) -> pd.DataFrame:
     rows = []
 
     def add(q, v, t=None, vis=None, extra=""):
-        rows.append({"quantity": q, "tempo_ms": None if t is None else int(t), "vision": vis, "ours": v,
-                     "ours_note": extra})
+        rows.append(
+            {"quantity": q, "tempo_ms": None if t is None else int(t), "vision": vis, "ours": v, "ours_note": extra}
+        )
 
     cm = all_stats["condition_means"]
     cm = cm[cm["level"] == "pooled_cycles"]
@@ -110,26 +116,39 @@ def from_stats(all_stats: dict[str, pd.DataFrame]) -> pd.DataFrame:
         g = cm[(cm["variable"] == q) & (cm["vision"] == "with")]
         if len(g) and g["n"].sum() > 0:
             pooled = float((g["mean"] * g["n"]).sum() / g["n"].sum())
-            per = ", ".join(f"{int(t)} ms: {m:.2f}" for t, m in zip(g["tempo_ms"], g["mean"]))
+            per = ", ".join(f"{int(t)} ms: {m:.2f}" for t, m in zip(g["tempo_ms"], g["mean"], strict=True))
             add(q, pooled, None, "with", f"all tempi (n = {int(g['n'].sum())}); {per}")
     fr = all_stats["f_ratio"]
     fr = fr[fr["level"] == "pooled_cycles"]
     for r in fr.itertuples(index=False):
         p1 = getattr(r, "p_greater", np.nan)
-        add("energy_f_ratio", r.statistic, r.tempo_ms, None,
-            f"F({int(r.df1)}, {int(r.df2)}), p = {r.p:.2g} (two-sided), p = {p1:.2g} (ratio > 1)")
+        add(
+            "energy_f_ratio",
+            r.statistic,
+            r.tempo_ms,
+            None,
+            f"F({int(r.df1)}, {int(r.df2)}), p = {r.p:.2g} (two-sided), p = {p1:.2g} (ratio > 1)",
+        )
     md = all_stats["modes"]
     tempi = sorted(int(t) for t in md["tempo_ms"].unique())
-    for mode_thesis, mode_ours in (("synchronized", "synchronised"), ("intermediate", "intermediate"),
-                                   ("decoupled", "decoupled")):
+    for mode_thesis, mode_ours in (
+        ("synchronized", "synchronised"),
+        ("intermediate", "intermediate"),
+        ("decoupled", "decoupled"),
+    ):
         for t in tempi:
             n = int(((md["tempo_ms"] == t) & (md["mode"] == mode_ours)).sum())
             add(f"n_subjects_{mode_thesis}", n, t, "with", f"of {int((md['tempo_ms'] == t).sum())} subjects")
     el = all_stats["energy_loop"]
     el = el[el["level"] == "pooled_cycles"]
     for r in el.itertuples(index=False):
-        add("energy_loop_slope", r.statistic, r.tempo_ms, r.vision,
-            f"n = {int(r.n)}, p = {r.p:.2g}; reverse slope (ΔE on Δv) {r.reverse_slope:.3g}")
+        add(
+            "energy_loop_slope",
+            r.statistic,
+            r.tempo_ms,
+            r.vision,
+            f"n = {int(r.n)}, p = {r.p:.2g}; reverse slope (ΔE on Δv) {r.reverse_slope:.3g}",
+        )
         add("energy_loop_r", r.r, r.tempo_ms, r.vision)
     dc = all_stats["database_counts"]
     add("n_selected_cycles", int(dc["n_selected"].sum()))
@@ -163,9 +182,9 @@ def comparison(all_stats: dict[str, pd.DataFrame] | None = None, selected: pd.Da
     """
     pub = thesis.published()
     o = from_stats(all_stats) if all_stats is not None else independent_values(selected)
-    o_map = dict(zip(_key(o), zip(o["ours"], o["ours_note"])))
+    o_map = dict(zip(_key(o), zip(o["ours"], o["ours_note"], strict=True), strict=True))
     out = []
-    for key, r in zip(_key(pub), pub.itertuples(index=False)):
+    for key, r in zip(_key(pub), pub.itertuples(index=False), strict=True):
         val, note = o_map.get(key, (np.nan, "not available"))
         val = float(val) if val is not None and not pd.isna(val) else np.nan
         if pd.notna(r.value):
@@ -177,7 +196,16 @@ def comparison(all_stats: dict[str, pd.DataFrame] | None = None, selected: pd.Da
         else:
             txt = f"> {r.low:g}"
             diff = ("within" if val > r.low else "outside") if np.isfinite(val) else ""
-        out.append({"source": r.source, "quantity": LABELS.get(r.quantity, r.quantity),
-                    "tempo_ms": "" if pd.isna(r.tempo_ms) else str(int(r.tempo_ms)),
-                    "vision": r.vision or "", "thesis": txt, "ours": val, "difference": diff, "ours_note": note})
+        out.append(
+            {
+                "source": r.source,
+                "quantity": LABELS.get(r.quantity, r.quantity),
+                "tempo_ms": "" if pd.isna(r.tempo_ms) else str(int(r.tempo_ms)),
+                "vision": r.vision or "",
+                "thesis": txt,
+                "ours": val,
+                "difference": diff,
+                "ours_note": note,
+            }
+        )
     return pd.DataFrame(out)

@@ -144,7 +144,7 @@ def _example_block(tempo_ms: int, sustained: bool, seed: int, duration_s=10.0, r
     return ex, imp_t, imp_arm
 
 
-def write_fake_deriv(path, n_subjects=3, sessions=2, cycles_per_recording=40, seed=0, examples=True):
+def write_fake_deriv(path, n_subjects=3, sessions=2, cycles_per_recording=40, seed=0, examples=True):  # noqa: C901
     """Write a fabricated DERIV directory; return its Path."""
     d = Path(path)
     d.mkdir(parents=True, exist_ok=True)
@@ -157,7 +157,9 @@ def write_fake_deriv(path, n_subjects=3, sessions=2, cycles_per_recording=40, se
         .reset_index()
     )
     rec["task"] = "juggle"
-    rec["stem"] = [f"sub-{a}_ses-{b}_task-juggle_run-{c:02d}" for a, b, c in zip(rec.subject, rec.session, rec.run)]
+    rec["stem"] = [
+        f"sub-{a}_ses-{b}_task-juggle_run-{c:02d}" for a, b, c in zip(rec.subject, rec.session, rec.run, strict=True)
+    ]
     rec["status"] = "ok"
     rec["error"] = ""
     rec["n_cycles"] = rec["n_impacts"]
@@ -209,8 +211,17 @@ def write_fake_deriv(path, n_subjects=3, sessions=2, cycles_per_recording=40, se
             ex.insert(0, "subject", "02")
             ex.to_parquet(ex_dir / f"fig_8_2_{name}.parquet", index=False)
             imp_rows.append(
-                pd.DataFrame({"subject": "02", "session": "1", "run": run, "impact_index": np.arange(it.size),
-                              "time_s": it, "arm": ia, "theta_deg": np.nan})
+                pd.DataFrame(
+                    {
+                        "subject": "02",
+                        "session": "1",
+                        "run": run,
+                        "impact_index": np.arange(it.size),
+                        "time_s": it,
+                        "arm": ia,
+                        "theta_deg": np.nan,
+                    }
+                )
             )
         n = 4000
         tt = np.arange(n) / 200.0
@@ -243,12 +254,22 @@ def write_fake_deriv(path, n_subjects=3, sessions=2, cycles_per_recording=40, se
                 ph = np.where((tt % 10) >= 5, 24 * np.sin(2 * np.pi * tt / 5), 0)
                 ps = rng.normal(0, 1, tt.size)
             elif p == 2:
-                th, ph, ps = 28 * np.sin(2 * np.pi * tt / 4), 24 * np.cos(2 * np.pi * tt / 4), 5 * np.sin(2 * np.pi * tt / 8)
+                th, ph, ps = (
+                    28 * np.sin(2 * np.pi * tt / 4),
+                    24 * np.cos(2 * np.pi * tt / 4),
+                    5 * np.sin(2 * np.pi * tt / 8),
+                )
             else:
-                th, ph, ps = 36 * np.sin(2 * np.pi * tt / 6), 23 * np.sin(4 * np.pi * tt / 6), 30 * np.sin(2 * np.pi * tt / 6)
+                th, ph, ps = (
+                    36 * np.sin(2 * np.pi * tt / 6),
+                    23 * np.sin(4 * np.pi * tt / 6),
+                    30 * np.sin(2 * np.pi * tt / 6),
+                )
             th = th + 10.0
             th[(tt > 9) & (tt < 9.3)] = np.nan
-            parts.append(pd.DataFrame({"pattern": p, "time_s": tt, "theta_h_deg": th, "phi_h_deg": ph, "psi_h_deg": ps}))
+            parts.append(
+                pd.DataFrame({"pattern": p, "time_s": tt, "theta_h_deg": th, "phi_h_deg": ph, "psi_h_deg": ps})
+            )
         pd.concat(parts, ignore_index=True).to_parquet(ex_dir / "fig_c_5.parquet", index=False)
     pd.concat(imp_rows, ignore_index=True).to_parquet(d / "impacts.parquet", index=False)
 
@@ -259,9 +280,16 @@ def write_fake_deriv(path, n_subjects=3, sessions=2, cycles_per_recording=40, se
                 for eye in ("left", "right"):
                     cal.append(
                         {
-                            "subject": f"{s:02d}", "session": str(ses), "run": run, "eye": eye,
-                            "a11": 0.0076 + rng.normal(0, 3e-4), "a12": 0.0006, "a13": -0.0005,
-                            "a21": -0.0002, "a22": 0.0089 + rng.normal(0, 3e-4), "a23": -0.0013,
+                            "subject": f"{s:02d}",
+                            "session": str(ses),
+                            "run": run,
+                            "eye": eye,
+                            "a11": 0.0076 + rng.normal(0, 3e-4),
+                            "a12": 0.0006,
+                            "a13": -0.0005,
+                            "a21": -0.0002,
+                            "a22": 0.0089 + rng.normal(0, 3e-4),
+                            "a23": -0.0013,
                             "theta_res_mean_deg": rng.normal(0, 0.03),
                             "theta_res_sd_deg": abs(rng.normal(0.6, 0.2)),
                             "phi_res_mean_deg": rng.normal(0, 0.01),
@@ -278,13 +306,23 @@ def write_fake_deriv(path, n_subjects=3, sessions=2, cycles_per_recording=40, se
                     for eye in ("left", "right"):
                         val.append(
                             {
-                                "subject": f"{s:02d}", "session": str(ses), "position": pos, "pattern": pat,
-                                "eye": eye, "theta_h_min_deg": -35.0, "theta_h_max_deg": 35.0,
-                                "phi_h_min_deg": -24.0, "phi_h_max_deg": 24.0,
-                                "psi_h_min_deg": -4.0 * pat, "psi_h_max_deg": 4.0 * pat,
-                                "dtheta_mean_deg": rng.normal(0, 0.5), "dtheta_sd_deg": abs(rng.normal(1, 0.3)),
-                                "dphi_mean_deg": rng.normal(0, 0.5), "dphi_sd_deg": abs(rng.normal(1, 0.3)),
-                                "dalpha_mean_deg": abs(rng.normal(1.5, 0.5)), "dalpha_sd_deg": abs(rng.normal(1, 0.3)),
+                                "subject": f"{s:02d}",
+                                "session": str(ses),
+                                "position": pos,
+                                "pattern": pat,
+                                "eye": eye,
+                                "theta_h_min_deg": -35.0,
+                                "theta_h_max_deg": 35.0,
+                                "phi_h_min_deg": -24.0,
+                                "phi_h_max_deg": 24.0,
+                                "psi_h_min_deg": -4.0 * pat,
+                                "psi_h_max_deg": 4.0 * pat,
+                                "dtheta_mean_deg": rng.normal(0, 0.5),
+                                "dtheta_sd_deg": abs(rng.normal(1, 0.3)),
+                                "dphi_mean_deg": rng.normal(0, 0.5),
+                                "dphi_sd_deg": abs(rng.normal(1, 0.3)),
+                                "dalpha_mean_deg": abs(rng.normal(1.5, 0.5)),
+                                "dalpha_sd_deg": abs(rng.normal(1, 0.3)),
                                 "n": 2000,
                             }
                         )

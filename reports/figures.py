@@ -16,11 +16,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-import matplotlib
 from scipy import stats as sps
 
 VISION_STYLE = {
@@ -163,7 +163,9 @@ def _impacts_for(example: pd.DataFrame, impacts: pd.DataFrame | None):
 
 
 @_styled
-def fig_8_2(slow: pd.DataFrame | None, fast: pd.DataFrame | None, impacts: pd.DataFrame | None) -> tuple[Figure, list[str]]:
+def fig_8_2(  # noqa: C901
+    slow: pd.DataFrame | None, fast: pd.DataFrame | None, impacts: pd.DataFrame | None
+) -> tuple[Figure, list[str]]:
     """Typical slow (left) and fast (right) block: angles (top), arm velocities (bottom).
 
     Returns the figure and notes (e.g. which parts were unavailable).
@@ -221,14 +223,15 @@ def fig_8_2(slow: pd.DataFrame | None, fast: pd.DataFrame | None, impacts: pd.Da
             for side in ("left", "right"):
                 sel = ti[arms == side]
                 pt, pv = _velocity_peaks(t, ex[f"arm_{side}_dps"].to_numpy(float), sel, win)
-                axv.plot(pt - t[0], pv, "o", color="black", ms=3, zorder=5,
-                         label="velocity peak" if side == "left" else None)
+                axv.plot(
+                    pt - t[0], pv, "o", color="black", ms=3, zorder=5, label="velocity peak" if side == "left" else None
+                )
         ax.set_ylabel("angle [deg]")
         axv.set_ylabel("arm velocity [deg/s]")
         axv.set_xlabel("time [s]")
-    handles, labels = {}, {}
+    _handles, labels = {}, {}
     for a in axes.ravel():
-        for h, lab in zip(*a.get_legend_handles_labels()):
+        for h, lab in zip(*a.get_legend_handles_labels(), strict=True):
             if lab not in labels:
                 labels[lab] = h
     if any("rest" in c for c in panels[0][1].columns):
@@ -257,7 +260,7 @@ def fig_8_3(cycles: pd.DataFrame) -> Figure:
     fig = _new((7.2, 2.3))
     axes = fig.subplots(1, len(tempi), sharey=True, squeeze=False)[0]
     bins = np.linspace(-1, 1, 41)
-    for ax, tempo in zip(axes, tempi):
+    for ax, tempo in zip(axes, tempi, strict=True):
         x = cv.loc[cv["tempo_ms"] == tempo, "sync_index"].to_numpy(float)
         x = x[np.isfinite(x)]
         w = np.full(x.size, 100.0 / max(x.size, 1))
@@ -276,12 +279,21 @@ def fig_8_3(cycles: pd.DataFrame) -> Figure:
 def _ci_plot(ax, cycles, variable, ylabel):
     summ = condition_summary(cycles, variable)
     tempi = _tempi(cycles)
-    for k, vision in enumerate(("with", "without")):
+    for _k, vision in enumerate(("with", "without")):
         s = summ[summ["vision"] == vision].set_index("tempo_ms").reindex(tempi)
         st = VISION_STYLE[vision]
-        off = (-8 if vision == "with" else 8)
-        ax.errorbar(np.asarray(tempi) + off, s["mean"], yerr=s["ci95"], color=st["color"], marker=st["marker"],
-                    ms=4, lw=1.0, capsize=3, label=st["label"])
+        off = -8 if vision == "with" else 8
+        ax.errorbar(
+            np.asarray(tempi) + off,
+            s["mean"],
+            yerr=s["ci95"],
+            color=st["color"],
+            marker=st["marker"],
+            ms=4,
+            lw=1.0,
+            capsize=3,
+            label=st["label"],
+        )
     ax.set_xticks(tempi)
     ax.set_xlabel("tempo Δt* [ms]")
     ax.set_ylabel(ylabel)
@@ -384,7 +396,9 @@ def fig_8_5(cycles: pd.DataFrame, max_points: int = 4000) -> tuple[Figure, pd.Da
             ax.scatter(x, y, s=2, color=VISION_STYLE[vision]["color"], alpha=0.35, linewidths=0, rasterized=True)
             if np.isfinite(f["slope"]):
                 xx = np.array([-lim, lim])
-                ax.plot(xx, f["intercept"] + f["slope"] * xx, color="tab:red" if vision == "with" else "tab:orange", lw=1.2)
+                ax.plot(
+                    xx, f["intercept"] + f["slope"] * xx, color="tab:red" if vision == "with" else "tab:orange", lw=1.2
+                )
             ax.set_title(f"Δt* = {tempo} ms\nslope {f['slope']:.2f}, r = {f['r']:.2f}", fontsize=8)
             if j == 0:
                 ax.set_ylabel(f"{vision} vision", fontweight="bold")
@@ -449,7 +463,7 @@ def fig_c_5(head: pd.DataFrame) -> Figure:
     pats = sorted(int(p) for p in pd.unique(head["pattern"]))
     fig = _new((6.0, 1.9 * len(pats) + 0.4))
     axes = fig.subplots(len(pats), 1, sharex=False, squeeze=False)[:, 0]
-    for ax, p in zip(axes, pats):
+    for ax, p in zip(axes, pats, strict=True):
         g = head[head["pattern"].astype(int) == p].sort_values("time_s")
         t = g["time_s"].to_numpy(float)
         t = t - t[0]

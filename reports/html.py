@@ -78,7 +78,7 @@ figcaption{font-size:.9em;color:#333;margin-top:.3em}
 nav ul{columns:2}code{font-size:.9em}
 .ok{color:#176117}.bad{color:#a01010;font-weight:bold}
 table.thesis thead th{text-align:center}ul.tests li{margin:.15em 0}p.grp{font-weight:600;margin:.6em 0 .1em}.tw{overflow-x:auto;max-width:100%}
-"""
+"""  # noqa: E501
 
 
 def esc(x) -> str:
@@ -113,14 +113,16 @@ def fmt(x, digits: int = 3) -> str:
 
 def df_html(df: pd.DataFrame, classes: str = "", row_class=None, text_cols=None) -> str:
     """A DataFrame as an escaped HTML table (index dropped)."""
-    text_cols = set(text_cols or [c for c in df.columns if df[c].dtype == object or str(df[c].dtype) in ("str", "string")])
+    text_cols = set(
+        text_cols or [c for c in df.columns if df[c].dtype == object or str(df[c].dtype) in ("str", "string")]
+    )
     out = [f'<div class="tw"><table class="{esc(classes)}"><thead><tr>']
     out += [f'<th class="{"t" if c in text_cols else ""}">{esc(c)}</th>' for c in df.columns]
     out.append("</tr></thead><tbody>")
     for i, row in enumerate(df.itertuples(index=False)):
         rc = row_class(df.iloc[i]) if row_class else ""
         out.append(f'<tr class="{esc(rc)}">' if rc else "<tr>")
-        for c, v in zip(df.columns, row):
+        for c, v in zip(df.columns, row, strict=True):
             cls = ' class="t"' if c in text_cols else ""
             out.append(f"<td{cls}>{esc(fmt(v))}</td>")
         out.append("</tr>")
@@ -182,7 +184,7 @@ def table_html(df: pd.DataFrame) -> str:
                 same = same and li < len(prev) and prev[li] == x and li < len(lab) - 1
                 out.append(f'<th class="t">{"" if same else esc(_label(x))}</th>')
             prev = lab
-        out += [f"<td>{esc(fmt_fixed(v, c))}</td>" for v, c in zip(df.iloc[i].tolist(), cols)]
+        out += [f"<td>{esc(fmt_fixed(v, c))}</td>" for v, c in zip(df.iloc[i].tolist(), cols, strict=True)]
         out.append("</tr>")
     out.append("</tbody></table></div>")
     return "".join(out)
@@ -198,18 +200,35 @@ def _files(files) -> str:
     return '<p class="note">Files: ' + ", ".join(f"<code>{esc(f)}</code>" for f in files) + "</p>"
 
 
-def render_report(r: ReportContent) -> str:
+def render_report(r: ReportContent) -> str:  # noqa: C901
     """The whole page as a string."""
-    p = ['<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">',
-         '<meta name="viewport" content="width=device-width, initial-scale=1">',
-         "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src data:; style-src 'unsafe-inline'\">",
-         f"<title>Juggling report — {esc(r.deriv_name)}</title><style>{CSS}</style></head><body>"]
-    p.append(f"<h1>Bimanual impact juggling — report</h1><p class=\"note\">Derivatives: <code>{esc(r.deriv_name)}</code>. "
-             "Regenerated from the derivatives alone (<code>juggle report</code>). Tables, figures and tests follow "
-             "Ronsse's thesis, §8.3 and Appendix C.3.</p>")
-    p.append("<nav><ul>" + "".join(f'<li><a href="#{a}">{esc(b)}</a></li>' for a, b in (
-        ("summary", "Summary"), ("qc", "Quality control"), ("tables", "Tables"), ("figures", "Figures"),
-        ("tests", "Statistical tests"), ("thesis", "Comparison with the thesis"))) + "</ul></nav>")
+    p = [
+        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        '<meta http-equiv="Content-Security-Policy" '
+        "content=\"default-src 'none'; img-src data:; style-src 'unsafe-inline'\">",
+        f"<title>Juggling report — {esc(r.deriv_name)}</title><style>{CSS}</style></head><body>",
+    ]
+    p.append(
+        f'<h1>Bimanual impact juggling — report</h1><p class="note">Derivatives: <code>{esc(r.deriv_name)}</code>. '
+        "Regenerated from the derivatives alone (<code>juggle report</code>). Tables, figures and tests follow "
+        "Ronsse's thesis, §8.3 and Appendix C.3.</p>"
+    )
+    p.append(
+        "<nav><ul>"
+        + "".join(
+            f'<li><a href="#{a}">{esc(b)}</a></li>'
+            for a, b in (
+                ("summary", "Summary"),
+                ("qc", "Quality control"),
+                ("tables", "Tables"),
+                ("figures", "Figures"),
+                ("tests", "Statistical tests"),
+                ("thesis", "Comparison with the thesis"),
+            )
+        )
+        + "</ul></nav>"
+    )
 
     p.append('<h2 id="summary">Summary</h2><table>')
     p += [f'<tr><th class="t">{esc(k)}</th><td class="t">{esc(v)}</td></tr>' for k, v in r.summary]
@@ -236,8 +255,7 @@ def render_report(r: ReportContent) -> str:
         failed = rec[st != "ok"]
         if len(failed):
             p.append("<h3>Failed recordings</h3>")
-            p.append(df_html(failed, classes="failed", row_class=lambda _r: "failed",
-                             text_cols=set(failed.columns)))
+            p.append(df_html(failed, classes="failed", row_class=lambda _r: "failed", text_cols=set(failed.columns)))
         p.append("<details><summary>All recordings</summary>")
         p.append(df_html(rec, row_class=lambda row: "failed" if str(row.get("status", "ok")) != "ok" else ""))
         p.append("</details>")
@@ -268,17 +286,21 @@ def render_report(r: ReportContent) -> str:
             p.append(_missing(f.missing or "not available"))
         else:
             b64 = base64.b64encode(f.png).decode("ascii")
-            p.append(f'<figure><img class="figure" id="img-{esc(f.id)}" alt="{esc(f.title)}" '
-                     f'src="data:image/png;base64,{b64}"><figcaption>{esc(f.caption)}</figcaption></figure>')
+            p.append(
+                f'<figure><img class="figure" id="img-{esc(f.id)}" alt="{esc(f.title)}" '
+                f'src="data:image/png;base64,{b64}"><figcaption>{esc(f.caption)}</figcaption></figure>'
+            )
         for n in f.notes:
             p.append(_missing(n))
         p.append(_files(f.files))
 
     # ---------------------------------------------------------------- tests
     p.append('<h2 id="tests">Statistical tests</h2>')
-    p.append('<p class="note">Levels: <b>pooled_cycles</b> — tests on the pooled selected cycles, as the thesis ran '
-             "them; <b>subject_means</b> — on the per-subject condition means; <b>mixed_model</b> — mixed model "
-             "with a subject random effect.</p>")
+    p.append(
+        '<p class="note">Levels: <b>pooled_cycles</b> — tests on the pooled selected cycles, as the thesis ran '
+        "them; <b>subject_means</b> — on the per-subject condition means; <b>mixed_model</b> — mixed model "
+        "with a subject random effect.</p>"
+    )
     for t in r.tests:
         p.append(f'<h3 id="test-{esc(t.name)}">{esc(t.title)}</h3>')
         if t.missing:
@@ -294,8 +316,13 @@ def render_report(r: ReportContent) -> str:
             for g, items in groups.items():
                 if g:
                     p.append(f'<p class="grp">{esc(g)}</p>')
-                p.append('<ul class="tests">' + "".join(
-                    f"<li>{('<i>' + esc(lv) + '</i> — ') if lv else ''}{esc(text)}</li>" for lv, text in items) + "</ul>")
+                p.append(
+                    '<ul class="tests">'
+                    + "".join(
+                        f"<li>{('<i>' + esc(lv) + '</i> — ') if lv else ''}{esc(text)}</li>" for lv, text in items
+                    )
+                    + "</ul>"
+                )
             p.append("</details>")
         if t.file:
             p.append(_files([t.file]))
@@ -305,9 +332,15 @@ def render_report(r: ReportContent) -> str:
     if r.comparison is None:
         p.append(_missing(r.comparison_missing or "not available"))
     else:
-        p.append('<p class="note">Published values (Ronsse, Tables 8.1–8.3, Fig. 8.5, §8.3.3, §8.2.2) beside ours, '
-                 "computed on the selected cycles with the thesis's pooled-cycle definitions.</p>")
-        p.append(df_html(r.comparison, text_cols={"source", "quantity", "tempo_ms", "vision", "thesis", "difference",
-                                                  "ours_note"}))
+        p.append(
+            '<p class="note">Published values (Ronsse, Tables 8.1–8.3, Fig. 8.5, §8.3.3, §8.2.2) beside ours, '
+            "computed on the selected cycles with the thesis's pooled-cycle definitions.</p>"
+        )
+        p.append(
+            df_html(
+                r.comparison,
+                text_cols={"source", "quantity", "tempo_ms", "vision", "thesis", "difference", "ours_note"},
+            )
+        )
     p.append("</body></html>\n")
     return "\n".join(p)

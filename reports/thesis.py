@@ -15,10 +15,14 @@ TEMPI_MS = (400, 600, 800, 1000)
 
 # Table 8.1: mean flight time Δt [ms] and |θ| at impact [deg] per tempo × vision.
 TABLE_8_1 = {
-    (400, "with"): (412, 21.6), (400, "without"): (406, 22.1),
-    (600, "with"): (600, 31.9), (600, "without"): (599, 32.2),
-    (800, "with"): (806, 42.5), (800, "without"): (805, 42.3),
-    (1000, "with"): (997, 51.5), (1000, "without"): (977, 49.9),
+    (400, "with"): (412, 21.6),
+    (400, "without"): (406, 22.1),
+    (600, "with"): (600, 31.9),
+    (600, "without"): (599, 32.2),
+    (800, "with"): (806, 42.5),
+    (800, "without"): (805, 42.3),
+    (1000, "with"): (997, 51.5),
+    (1000, "without"): (977, 49.9),
 }
 
 # Table 8.2: number of subjects per behaviour mode × tempo (with vision).
@@ -30,10 +34,14 @@ TABLE_8_2 = {
 
 # Table 8.3: puck energy at mid-flight, mean and SD [m²/s²] per tempo × vision; F-ratio per tempo.
 TABLE_8_3 = {
-    (400, "with"): (2.01, 0.40), (400, "without"): (1.97, 0.56),
-    (600, "with"): (1.90, 0.37), (600, "without"): (1.85, 0.50),
-    (800, "with"): (1.92, 0.38), (800, "without"): (1.89, 0.49),
-    (1000, "with"): (1.93, 0.38), (1000, "without"): (1.94, 0.47),
+    (400, "with"): (2.01, 0.40),
+    (400, "without"): (1.97, 0.56),
+    (600, "with"): (1.90, 0.37),
+    (600, "without"): (1.85, 0.50),
+    (800, "with"): (1.92, 0.38),
+    (800, "without"): (1.89, 0.49),
+    (1000, "with"): (1.93, 0.38),
+    (1000, "without"): (1.94, 0.47),
 }
 TABLE_8_3_F_RATIO = {400: 1.67, 600: 1.86, 800: 1.66, 1000: 1.56}  # var(without)/var(with), all p < 0.01
 
@@ -59,8 +67,17 @@ def published() -> pd.DataFrame:
     rows = []
 
     def add(quantity, value, source, tempo=None, vision=None, low=None, high=None):
-        rows.append({"quantity": quantity, "tempo_ms": tempo, "vision": vision, "value": value,
-                     "low": low, "high": high, "source": source})
+        rows.append(
+            {
+                "quantity": quantity,
+                "tempo_ms": tempo,
+                "vision": vision,
+                "value": value,
+                "low": low,
+                "high": high,
+                "source": source,
+            }
+        )
 
     for (t, v), (dt, th) in TABLE_8_1.items():
         add("flight_time_ms", dt, "Table 8.1", t, v)

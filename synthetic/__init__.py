@@ -3,23 +3,23 @@
 A model of a person doing the task — physics, a controller, sensors — whose
 outputs show the Chapter 8 findings because of its mechanisms:
 
-* :mod:`synthetic.physics` — exact, event-driven Wiper physics (eq. 5.1, 5.2):
-  :class:`~synthetic.physics.Apparatus`, :class:`~synthetic.physics.Wiper`
+* :mod:`juggle.synthetic.physics` — exact, event-driven Wiper physics (eq. 5.1, 5.2):
+  :class:`~juggle.synthetic.physics.Apparatus`, :class:`~juggle.synthetic.physics.Wiper`
   (``next_event``), kernels ``flight``, ``newton_impact``;
-  :mod:`synthetic.bouncing_ball` — the 1-D bouncing ball (eq. 3.4–3.17).
-* :mod:`synthetic.trajectories` — minimum-jerk stroke chains (discrete
+  :mod:`juggle.synthetic.bouncing_ball` — the 1-D bouncing ball (eq. 3.4–3.17).
+* :mod:`juggle.synthetic.trajectories` — minimum-jerk stroke chains (discrete
   generator) and blended sinusoids (CPG), §9.3 Fig. 9.2.
-* :mod:`synthetic.controller` — ``steady_state``, the subject's
+* :mod:`juggle.synthetic.controller` — ``steady_state``, the subject's
   ``Controller`` (energy loop, aiming, timing, metronome, modes, lapses) and
   ``simulate_recording``.
-* :mod:`synthetic.subject` — ``SubjectParams`` and ``draw_population``.
-* :mod:`synthetic.sensors` — Optotrak lab frame, noise, drop-outs.
-* :mod:`synthetic.headeye` (gaze helper) / :mod:`synthetic.headeye_simple`.
-* :mod:`synthetic.truth` — true impacts and SPEC §4.7 cycles;
-  :mod:`synthetic.summary` — Chapter 8 tables on the truth.
-* :mod:`synthetic.study` — ``write_study(path, config, seed, jobs=None)``;
-  :mod:`synthetic.config` — ``load_config`` (defaults.toml + TOML + flags);
-  :mod:`synthetic.cli` — the click command ``synth`` (``juggle synth``).
+* :mod:`juggle.synthetic.subject` — ``SubjectParams`` and ``draw_population``.
+* :mod:`juggle.synthetic.sensors` — Optotrak lab frame, noise, drop-outs.
+* :mod:`juggle.synthetic.headeye` (gaze helper) / :mod:`juggle.synthetic.headeye_simple`.
+* :mod:`juggle.synthetic.truth` — true impacts and SPEC §4.7 cycles;
+  :mod:`juggle.synthetic.summary` — Chapter 8 tables on the truth.
+* :mod:`juggle.synthetic.study` — ``write_study(path, config, seed, jobs=None)``;
+  :mod:`juggle.synthetic.config` — ``load_config`` (defaults.toml + TOML + flags);
+  :mod:`juggle.synthetic.cli` — the click command ``synth`` (``juggle synth``).
 """
 
 from .study import write_study  # noqa: F401

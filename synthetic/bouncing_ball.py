@@ -1,6 +1,6 @@
 """1-D bouncing ball on a sinusoidally vibrating racket (thesis §3.2,
 eq. 3.4–3.17), built on the same flight and impact kernels as the Wiper
-physics (:func:`synthetic.physics.flight`, :func:`newton_impact`). Used to
+physics (:func:`juggle.synthetic.physics.flight`, :func:`newton_impact`). Used to
 validate the kernels against the classical stability bounds (eq. 3.17).
 
 The ball height is b(t) (up positive), the racket s(t) = A sin(w t)
@@ -52,6 +52,7 @@ class BouncingBall:
         and the ball's velocity just before (None if none before t_max)."""
         if t_max is None:
             t_max = t0 + 4 * abs(v0) / self.g + 4 * math.pi / self.w + 1.0
+
         def f(t):
             # ball parabola (eq. 3.1) minus racket position (eq. 3.7)
             tau = t - t0

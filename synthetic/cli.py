@@ -14,8 +14,13 @@ from .study import write_study
 @click.option("--sessions", type=int, default=None, help="sessions per subject")
 @click.option("--block-s", "block_s", type=float, default=None, help="seconds per recording (half-block)")
 @click.option("--seed", type=int, default=0, show_default=True, help="random seed (same seed, same bytes)")
-@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False), default=None,
-              help="TOML file with [apparatus], [design], [physics], [sensors], [population] tables")
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    help="TOML file with [apparatus], [design], [physics], [sensors], [population] tables",
+)
 @click.option("--jobs", type=int, default=None, help="worker processes (default: all CPUs)")
 def synth(study, subjects, sessions, block_s, seed, config_file, jobs):
     """Write a synthetic study in the SPEC §3 layout, ground truth in STUDY/truth/."""
@@ -25,5 +30,7 @@ def synth(study, subjects, sessions, block_s, seed, config_file, jobs):
         raise click.UsageError(str(exc)) from None
     write_study(study, cfg, seed, jobs=jobs)
     d = cfg["design"]
-    click.echo(f"wrote {study}: {d['subjects']} subjects x {d['sessions']} sessions x "
-               f"{2 * len(d['blocks_ms'])} juggling recordings of {d['block_s']} s")
+    click.echo(
+        f"wrote {study}: {d['subjects']} subjects x {d['sessions']} sessions x "
+        f"{2 * len(d['blocks_ms'])} juggling recordings of {d['block_s']} s"
+    )

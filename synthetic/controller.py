@@ -123,16 +123,16 @@ class SteadyState:
     """Period-one steady state of one tempo (SI units, radians)."""
 
     tempo_s: float
-    theta_c: float        # |polar angle| of the puck centre at impact
-    r_c: float            # radial distance of the puck centre at impact
-    mu: float             # |arm angle| at impact
-    s_contact: float      # contact distance along the arm
-    speed: float          # |v| of the puck at impact
-    arm_speed: float      # local normal arm speed at impact (eq. 6.9)
-    mu_dot: float         # |angular speed| of the arm at impact
-    energy: float         # g_eff*y + v^2/2 per unit mass
+    theta_c: float  # |polar angle| of the puck centre at impact
+    r_c: float  # radial distance of the puck centre at impact
+    mu: float  # |arm angle| at impact
+    s_contact: float  # contact distance along the arm
+    speed: float  # |v| of the puck at impact
+    arm_speed: float  # local normal arm speed at impact (eq. 6.9)
+    mu_dot: float  # |angular speed| of the arm at impact
+    energy: float  # g_eff*y + v^2/2 per unit mass
     e: float
-    g: float              # g_eff
+    g: float  # g_eff
 
     def point(self, side: str) -> np.ndarray:
         """Puck centre at a steady impact on ``side``."""
@@ -175,8 +175,7 @@ def steady_state(app: Apparatus, r_star: float, tempo_s: float, e: float | None 
     a = r_star * math.sin(th)
     speed = math.hypot(2 * a / T, g * T / 2)
     arm_speed = (1 - e) / (1 + e) * speed
-    ss = SteadyState(T, th, r_star, mu, s, speed, arm_speed, arm_speed / s,
-                     g * Q[1] + 0.5 * speed * speed, e, g)
+    ss = SteadyState(T, th, r_star, mu, s, speed, arm_speed, arm_speed / s, g * Q[1] + 0.5 * speed * speed, e, g)
     return ss
 
 
@@ -199,11 +198,11 @@ class RecordingSim:
     weight: float
     mode: str
     segments: list
-    impacts: list            # dicts, one per arm impact
-    events: list             # dicts, every event (impact, frame, lost, launch)
+    impacts: list  # dicts, one per arm impact
+    events: list  # dicts, every event (impact, frame, lost, launch)
     arms: dict
     beeps: np.ndarray
-    eyes_open: list          # (t0, t1) intervals with the eyes open
+    eyes_open: list  # (t0, t1) intervals with the eyes open
     steady: SteadyState
     app: Apparatus
     extra: dict = field(default_factory=dict)
@@ -250,9 +249,19 @@ def mode_label(w: float) -> str:
 class Controller:
     """The subject's planner for one recording (see module doc)."""
 
-    def __init__(self, app: Apparatus, subj: SubjectParams, ss: SteadyState, vision: bool,
-                 weight: float, beeps: np.ndarray, eyes_open: list, rng: np.random.Generator,
-                 base_scale0: float | None = None, timing_bias0: float | None = None):
+    def __init__(
+        self,
+        app: Apparatus,
+        subj: SubjectParams,
+        ss: SteadyState,
+        vision: bool,
+        weight: float,
+        beeps: np.ndarray,
+        eyes_open: list,
+        rng: np.random.Generator,
+        base_scale0: float | None = None,
+        timing_bias0: float | None = None,
+    ):
         self.app, self.subj, self.ss, self.vision = app, subj, ss, vision
         self.w = weight
         self.beeps = beeps
@@ -274,9 +283,9 @@ class Controller:
         # 4.20 in the local normal coordinate S = s/sin(theta), §7.3.2)
         tan_phi = math.tan(math.radians(min(max(subj.impact_phase_deg, 0.0), 80.0)))
         tan_phi *= 1.0 if vision else subj.accel_ratio_novision
-        mudd = self.omega * ss.mu_dot * tan_phi                             # |mu''| rad/s^2
+        mudd = self.omega * ss.mu_dot * tan_phi  # |mu''| rad/s^2
         g_stat = (1 + e * e) / (1 + e) ** 2 * self.g * math.sin(ss.mu) / ss.s_contact
-        self.accel_factor = min(mudd / g_stat, 1.9)                         # |mu''| / gamma_stat
+        self.accel_factor = min(mudd / g_stat, 1.9)  # |mu''| / gamma_stat
         mudd = self.accel_factor * g_stat
         self.phi = math.atan2(mudd, self.omega * ss.mu_dot)
         self.amp_star = ss.mu_dot / (self.omega * math.cos(self.phi))
@@ -299,8 +308,8 @@ class Controller:
         self.coupling = min(max(subj.aim_coupling if vision else subj.aim_coupling_novision, 0.0), 1.0)
         self.S_db = self._deadbeat_sensitivity()
         self.S_t = self._orbit_timing_sensitivity()
-        self.timing_bias = 0.0     # rad/s, integral of the flight-time errors
-        self.aim_bias = 0.0        # rad (+ = wider aperture), the same errors' integral on the aim
+        self.timing_bias = 0.0  # rad/s, integral of the flight-time errors
+        self.aim_bias = 0.0  # rad (+ = wider aperture), the same errors' integral on the aim
         if timing_bias0 is not None:
             self.timing_bias = float(timing_bias0)
         self.last_t = None
@@ -340,7 +349,10 @@ class Controller:
         out = []
         for sgn in (1, -1):
             T = self.T * (1 + sgn * d)
-            f = lambda r: steady_state(app, r, T, ss.e).mu - ss.mu
+
+            def f(r, T=T):
+                return steady_state(app, r, T, ss.e).mu - ss.mu
+
             r = brentq(f, 0.3 * ss.r_c, 2.0 * ss.r_c, xtol=1e-12)
             out.append(steady_state(app, r, T, ss.e).mu_dot)
         return (out[0] - out[1]) / (2 * d * self.T)
@@ -461,12 +473,12 @@ class Controller:
         if self.beeps.size == 0:
             return 0.0
         i = np.searchsorted(self.beeps, t)
-        cands = self.beeps[max(i - 1, 0):i + 1]
+        cands = self.beeps[max(i - 1, 0) : i + 1]
         d = t - cands
         return float(d[np.argmin(np.abs(d))])
 
     # ------------------------------------------------------------ planning
-    def plan(self, t_now, p, v, side, hit_side, v_pred=None):
+    def plan(self, t_now, p, v, side, hit_side, v_pred=None):  # noqa: C901
         """Plan the next impact of ``side`` after an event at t_now leaving the
         puck at (p, v). ``v_pred``: the post-impact velocity the subject's
         internal model predicts (Newton's law with the mean restitution, the
@@ -545,7 +557,7 @@ class Controller:
         # the cycle-to-cycle energy (which would add to the loop's gain)
         if plan is not None:
             tau_l = subj.steady_learn_tau_s if vis else subj.steady_learn_tau_novision_s
-            rate = min(self.T / max(tau_l, 1e-6), 1.0)   # per impact, from a time constant in s
+            rate = min(self.T / max(tau_l, 1e-6), 1.0)  # per impact, from a time constant in s
             target = min(max(V_d / ss.mu_dot, 0.5), 2.0)
             self.base_scale += rate * (target - self.base_scale)
             self.base_scale = min(max(self.base_scale, 0.7), 1.4)
@@ -608,9 +620,16 @@ class Controller:
                 self._plan_stroke(side, t_now, t_u, mu_imp, V)
             if self.w > 0.0:
                 self._plan_sine(side, other, t_now, t_u, mu_imp, V, bias)
-        return {"t_pred": t_u, "mu_plan": mu_imp, "v_plan": V, "lapse": lapse,
-                "energy_est": E_hat, "t_des": t_des, "base_scale": self.base_scale,
-                "vd_scale": V_d / ss.mu_dot}
+        return {
+            "t_pred": t_u,
+            "mu_plan": mu_imp,
+            "v_plan": V,
+            "lapse": lapse,
+            "energy_est": E_hat,
+            "t_des": t_des,
+            "base_scale": self.base_scale,
+            "vd_scale": V_d / ss.mu_dot,
+        }
 
     def _plan_stroke(self, side, t_now, t_u, mu_imp, V):
         ch = self.chain[side]
@@ -681,14 +700,21 @@ class Controller:
                 t0 = max(t_now + 0.1, ch.end_time(), ch.t[-1] if ch.t else -math.inf)
                 ch.add_step(t0, 0.5, self.ready[s] - ch.final_position())
             if self.w > 0.0:
-                self.sine[s].add_plan(t_now + 0.05, 0.6, self.ready[s], 0.0, self.omega, 0.0, 0.0,
-                                      **self.blend)
+                self.sine[s].add_plan(t_now + 0.05, 0.6, self.ready[s], 0.0, self.omega, 0.0, 0.0, **self.blend)
 
 
-def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vision: bool,
-                       duration_s: float, rng: np.random.Generator, restitution_sd: float = 0.04,
-                       beep_start_s: float | None = None, base_scale0: float | None = None,
-                       timing_bias0: float | None = None) -> RecordingSim:
+def simulate_recording(
+    app: Apparatus,
+    subj: SubjectParams,
+    tempo_ms: float,
+    vision: bool,
+    duration_s: float,
+    rng: np.random.Generator,
+    restitution_sd: float = 0.04,
+    beep_start_s: float | None = None,
+    base_scale0: float | None = None,
+    timing_bias0: float | None = None,
+) -> RecordingSim:
     """Simulate one recording (one half-block) of ``duration_s`` seconds.
     ``base_scale0``, ``timing_bias0``: the learned steady-speed scale and
     impact-timing offset carried over from the previous recording of the
@@ -703,10 +729,12 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
         closed = _intervals(rng, duration_s, subj.blink_rate_hz, 0.08, 0.2)
         eyes_open = _complement(closed, duration_s)
     else:
-        eyes_open = _intervals(rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s,
-                               1.5 * subj.peek_duration_s)
-    ctl = Controller(app, subj, ss, vision, w, beeps, eyes_open, rng, base_scale0=base_scale0,
-                     timing_bias0=timing_bias0)
+        eyes_open = _intervals(
+            rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s, 1.5 * subj.peek_duration_s
+        )
+    ctl = Controller(
+        app, subj, ss, vision, w, beeps, eyes_open, rng, base_scale0=base_scale0, timing_bias0=timing_bias0
+    )
     sim = Wiper(app, scan_dt=3e-3, scan_chunk_s=1.3 * T)
     e_mean = app.restitution
 
@@ -736,9 +764,20 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
             break
         if ev.kind == "impact":
             n_fast = n_fast + 1 if ev.t - t < 0.01 else 0
-            rec = {"t": ev.t, "kind": "impact", "side": ev.side, "p": ev.p, "v_minus": ev.v_minus,
-                   "v_plus": ev.v_plus, "mu": ev.mu, "mu_dot": ev.mu_dot, "mu_ddot": ev.mu_ddot,
-                   "s": ev.s_contact, "e": ev.restitution, "same_arm": ev.side == last_side}
+            rec = {
+                "t": ev.t,
+                "kind": "impact",
+                "side": ev.side,
+                "p": ev.p,
+                "v_minus": ev.v_minus,
+                "v_plus": ev.v_plus,
+                "mu": ev.mu,
+                "mu_dot": ev.mu_dot,
+                "mu_ddot": ev.mu_ddot,
+                "s": ev.s_contact,
+                "e": ev.restitution,
+                "same_arm": ev.side == last_side,
+            }
             impacts.append(rec)
             events.append(rec)
             last_side = ev.side
@@ -768,6 +807,19 @@ def simulate_recording(app: Apparatus, subj: SubjectParams, tempo_ms: float, vis
         hidden = (t_l + 0.25, t)
         segments.append(Segment(hidden[0], hidden[1], None, None))
         pending_launch = True
-    return RecordingSim(duration_s, tempo_ms, vision, w, mode_label(w), segments, impacts, events,
-                        ctl.arms, beeps, eyes_open, ss, app, extra={"base_scale": ctl.base_scale,
-                                                                   "timing_bias": ctl.timing_bias})
+    return RecordingSim(
+        duration_s,
+        tempo_ms,
+        vision,
+        w,
+        mode_label(w),
+        segments,
+        impacts,
+        events,
+        ctl.arms,
+        beeps,
+        eyes_open,
+        ss,
+        app,
+        extra={"base_scale": ctl.base_scale, "timing_bias": ctl.timing_bias},
+    )

@@ -94,9 +94,8 @@ a cone about their normal as seen from the Optotrak.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -105,9 +104,18 @@ from scipy.signal import lfilter, lfilter_zi
 from juggle_analysis.gaze import geometry as geo
 from juggle_analysis.gaze.donders import COEFF_NAMES, donders_torsion
 
-__all__ = ["DEFAULTS", "DONDERS_TABLE1", "HeadEyeResult", "draw_headeye_subject", "simulate_headeye",
-           "simulate_calibration", "calibration_layout", "calibration_schedule", "period_one_puck",
-           "PATTERN_NAMES"]
+__all__ = [
+    "DEFAULTS",
+    "DONDERS_TABLE1",
+    "HeadEyeResult",
+    "draw_headeye_subject",
+    "simulate_headeye",
+    "simulate_calibration",
+    "calibration_layout",
+    "calibration_schedule",
+    "period_one_puck",
+    "PATTERN_NAMES",
+]
 
 # seed 004, Table 1: data set → (h0, 2h1, 2h2, h11, h22, 2h12)
 DONDERS_TABLE1 = {
@@ -122,31 +130,73 @@ DONDERS_TABLE1 = {
 PATTERN_NAMES = {1: "horizontal then vertical", 2: "circle", 3: "infinity with torsion"}
 
 DEFAULTS = {
-    "helmet": {"half_width_m": 0.075, "height_m": 0.06, "offset_sd_deg": 3.0,
-               "led_tilt_deg": 25.0, "led_cone_deg": [64.0, 72.0],
-               "neck_pivot_head_m": [-0.17, 0.0, -0.12]},
-    "eyes": {"gain_x": [0.0070, 0.0092], "gain_y": [0.0075, 0.0095], "camera_roll_sd_deg": 3.0,
-             "shear_sd": 0.0003, "offset_sd": 0.0008, "centre_offset_sd_m": 0.002},
+    "helmet": {
+        "half_width_m": 0.075,
+        "height_m": 0.06,
+        "offset_sd_deg": 3.0,
+        "led_tilt_deg": 25.0,
+        "led_cone_deg": [64.0, 72.0],
+        "neck_pivot_head_m": [-0.17, 0.0, -0.12],
+    },
+    "eyes": {
+        "gain_x": [0.0070, 0.0092],
+        "gain_y": [0.0075, 0.0095],
+        "camera_roll_sd_deg": 3.0,
+        "shear_sd": 0.0003,
+        "offset_sd": 0.0008,
+        "centre_offset_sd_m": 0.002,
+    },
     "tracker": {"noise_deg": [0.11, 0.09], "range_deg": 40.0},
-    "a_offset_drift_per_h": 0.0015,        # SD of the per-hour drift of a13, a23 (≈0.1°/h)
+    "a_offset_drift_per_h": 0.0015,  # SD of the per-hour drift of a13, a23 (≈0.1°/h)
     "donders": {"torsion_sd_deg": 0.6, "torsion_tau_s": 0.4, "coeff_jitter": 0.0},
-    "pursuit": {"gain": [0.84, 0.95], "lag_s": [0.07, 0.11], "prediction": [0.5, 0.8], "anticipation": [0.4, 0.7],
-                "position_gain_per_s": [0.0, 0.5],
-                "saccade_threshold_deg": [1.5, 2.5], "saccade_latency_s": [0.08, 0.13],
-                "refractory_s": 0.05, "landing_sd_frac": 0.08, "max_accel_dps2": 400.0},
-    "head": {"yaw_gain": [0.25, 0.45], "pitch_gain": [0.45, 0.65], "tau_s": [0.25, 0.45],
-             "no_vision_gain_factor": 0.3, "wander_sd_deg": 1.0, "wander_tau_s": 2.0,
-             "sway_sd_m": 0.003, "sway_tau_s": 1.5, "hold_posture_sd_deg": 0.0},
-    "blinks": {"rate_per_min": [8.0, 16.0], "duration_s": [0.10, 0.25],
-               "closed_opening_rate_per_min": [0.5, 2.0], "closed_opening_s": [0.3, 1.2]},
-    "fixation": {"drift_sd_deg": [0.03, 0.07], "drift_tau_s": 0.10, "microsaccade_rate_hz": [0.2, 0.5],
-                 "microsaccade_amp_deg": [0.6, 1.5], "square_wave_hold_s": [0.15, 0.35]},
-    "calibration": {"yaw_amp_deg": [32.0, 37.0], "pitch_amp_deg": [20.0, 25.0],
-                    "circle_yaw_amp_deg": [26.0, 30.0], "inf_yaw_amp_deg": [33.0, 37.0],
-                    "inf_pitch_amp_deg": [20.0, 24.0], "inf_torsion_amp_deg": [26.0, 32.0],
-                    "mean_speed_dps": [22.0, 28.0], "centre_gain": 0.55},
-    "stance_ground_m": [-0.45, 0.0, 0.55],     # nominal cyclopean eye while juggling (G, from the table origin)
-    "camera_ground_m": [2.6, 0.0, 2.3],       # Optotrak on the ceiling ~3 m in front of the subject
+    "pursuit": {
+        "gain": [0.84, 0.95],
+        "lag_s": [0.07, 0.11],
+        "prediction": [0.5, 0.8],
+        "anticipation": [0.4, 0.7],
+        "position_gain_per_s": [0.0, 0.5],
+        "saccade_threshold_deg": [1.5, 2.5],
+        "saccade_latency_s": [0.08, 0.13],
+        "refractory_s": 0.05,
+        "landing_sd_frac": 0.08,
+        "max_accel_dps2": 400.0,
+    },
+    "head": {
+        "yaw_gain": [0.25, 0.45],
+        "pitch_gain": [0.45, 0.65],
+        "tau_s": [0.25, 0.45],
+        "no_vision_gain_factor": 0.3,
+        "wander_sd_deg": 1.0,
+        "wander_tau_s": 2.0,
+        "sway_sd_m": 0.003,
+        "sway_tau_s": 1.5,
+        "hold_posture_sd_deg": 0.0,
+    },
+    "blinks": {
+        "rate_per_min": [8.0, 16.0],
+        "duration_s": [0.10, 0.25],
+        "closed_opening_rate_per_min": [0.5, 2.0],
+        "closed_opening_s": [0.3, 1.2],
+    },
+    "fixation": {
+        "drift_sd_deg": [0.03, 0.07],
+        "drift_tau_s": 0.10,
+        "microsaccade_rate_hz": [0.2, 0.5],
+        "microsaccade_amp_deg": [0.6, 1.5],
+        "square_wave_hold_s": [0.15, 0.35],
+    },
+    "calibration": {
+        "yaw_amp_deg": [32.0, 37.0],
+        "pitch_amp_deg": [20.0, 25.0],
+        "circle_yaw_amp_deg": [26.0, 30.0],
+        "inf_yaw_amp_deg": [33.0, 37.0],
+        "inf_pitch_amp_deg": [20.0, 24.0],
+        "inf_torsion_amp_deg": [26.0, 32.0],
+        "mean_speed_dps": [22.0, 28.0],
+        "centre_gain": 0.55,
+    },
+    "stance_ground_m": [-0.45, 0.0, 0.55],  # nominal cyclopean eye while juggling (G, from the table origin)
+    "camera_ground_m": [2.6, 0.0, 2.3],  # Optotrak on the ceiling ~3 m in front of the subject
 }
 
 
@@ -167,7 +217,7 @@ def _u(rng, lohi):
 
 def _local_markers(p):
     w, h = p["helmet"]["half_width_m"], p["helmet"]["height_m"]
-    return np.array([[0.0, 0.0, -2 * h / 3], [0.0, -w, h / 3], [0.0, w, h / 3]])   # a, b, c
+    return np.array([[0.0, 0.0, -2 * h / 3], [0.0, -w, h / 3], [0.0, w, h / 3]])  # a, b, c
 
 
 def _nominal_eyes(p, anthropometry):
@@ -186,10 +236,14 @@ def draw_headeye_subject(rng: np.random.Generator, config: dict | None = None) -
     anth = c.get("anthropometry", DEFAULT_ANTHROPOMETRY)
     p = {"helmet": {}, "eyes": {}}
     hc = c["helmet"]
-    p["helmet"] = {"half_width_m": hc["half_width_m"], "height_m": hc["height_m"],
-                   "offset_fick_deg": [float(x) for x in rng.normal(0, hc["offset_sd_deg"], 3)],
-                   "led_tilt_deg": hc["led_tilt_deg"], "led_cone_deg": _u(rng, hc["led_cone_deg"]),
-                   "neck_pivot_head_m": list(hc["neck_pivot_head_m"])}
+    p["helmet"] = {
+        "half_width_m": hc["half_width_m"],
+        "height_m": hc["height_m"],
+        "offset_fick_deg": [float(x) for x in rng.normal(0, hc["offset_sd_deg"], 3)],
+        "led_tilt_deg": hc["led_tilt_deg"],
+        "led_cone_deg": _u(rng, hc["led_cone_deg"]),
+        "neck_pivot_head_m": list(hc["neck_pivot_head_m"]),
+    }
     nominal = _nominal_eyes(p, anth)
     ec = c["eyes"]
     for eye in ("left", "right"):
@@ -200,40 +254,64 @@ def draw_headeye_subject(rng: np.random.Generator, config: dict | None = None) -
         a3 = rng.normal(0, ec["offset_sd"], 2)
         A = np.column_stack([A2, a3])
         off = rng.normal(0, ec["centre_offset_sd_m"], 3)
-        p["eyes"][eye] = {"A": A.tolist(), "centre_offset_m": off.tolist(),
-                          "centre_head_m": (nominal[eye] + off).tolist()}
+        p["eyes"][eye] = {
+            "A": A.tolist(),
+            "centre_offset_m": off.tolist(),
+            "centre_head_m": (nominal[eye] + off).tolist(),
+        }
     p["anthropometry"] = dict(anth)
     p["tracker"] = {"noise_deg": list(c["tracker"]["noise_deg"]), "range_deg": c["tracker"]["range_deg"]}
-    p["a_offset_drift_per_h"] = {e: [float(x) for x in rng.normal(0, c["a_offset_drift_per_h"], 2)]
-                                 for e in ("left", "right")}
+    p["a_offset_drift_per_h"] = {
+        e: [float(x) for x in rng.normal(0, c["a_offset_drift_per_h"], 2)] for e in ("left", "right")
+    }
     ds = int(rng.choice(sorted(DONDERS_TABLE1)))
     coeffs = np.array(DONDERS_TABLE1[ds]) + rng.normal(0, c["donders"]["coeff_jitter"], 6)
-    p["donders"] = {"dataset": ds, **dict(zip(COEFF_NAMES, map(float, coeffs))),
-                    "torsion_sd_deg": c["donders"]["torsion_sd_deg"],
-                    "torsion_tau_s": c["donders"]["torsion_tau_s"]}
+    p["donders"] = {
+        "dataset": ds,
+        **dict(zip(COEFF_NAMES, map(float, coeffs), strict=True)),
+        "torsion_sd_deg": c["donders"]["torsion_sd_deg"],
+        "torsion_tau_s": c["donders"]["torsion_tau_s"],
+    }
     pc = c["pursuit"]
-    p["pursuit"] = {"gain": _u(rng, pc["gain"]), "lag_s": _u(rng, pc["lag_s"]),
-                    "prediction": _u(rng, pc["prediction"]), "anticipation": _u(rng, pc["anticipation"]),
-                    "position_gain_per_s": _u(rng, pc["position_gain_per_s"]),
-                    "saccade_threshold_deg": _u(rng, pc["saccade_threshold_deg"]),
-                    "saccade_latency_s": _u(rng, pc["saccade_latency_s"]),
-                    "max_accel_dps2": pc["max_accel_dps2"],
-                    "refractory_s": pc["refractory_s"], "landing_sd_frac": pc["landing_sd_frac"]}
+    p["pursuit"] = {
+        "gain": _u(rng, pc["gain"]),
+        "lag_s": _u(rng, pc["lag_s"]),
+        "prediction": _u(rng, pc["prediction"]),
+        "anticipation": _u(rng, pc["anticipation"]),
+        "position_gain_per_s": _u(rng, pc["position_gain_per_s"]),
+        "saccade_threshold_deg": _u(rng, pc["saccade_threshold_deg"]),
+        "saccade_latency_s": _u(rng, pc["saccade_latency_s"]),
+        "max_accel_dps2": pc["max_accel_dps2"],
+        "refractory_s": pc["refractory_s"],
+        "landing_sd_frac": pc["landing_sd_frac"],
+    }
     hd = c["head"]
-    p["head"] = {"yaw_gain": _u(rng, hd["yaw_gain"]), "pitch_gain": _u(rng, hd["pitch_gain"]),
-                 "tau_s": _u(rng, hd["tau_s"]), "no_vision_gain_factor": hd["no_vision_gain_factor"],
-                 "wander_sd_deg": hd["wander_sd_deg"], "wander_tau_s": hd["wander_tau_s"],
-                 "sway_sd_m": hd["sway_sd_m"], "sway_tau_s": hd["sway_tau_s"],
-                 "hold_posture_sd_deg": hd["hold_posture_sd_deg"]}
+    p["head"] = {
+        "yaw_gain": _u(rng, hd["yaw_gain"]),
+        "pitch_gain": _u(rng, hd["pitch_gain"]),
+        "tau_s": _u(rng, hd["tau_s"]),
+        "no_vision_gain_factor": hd["no_vision_gain_factor"],
+        "wander_sd_deg": hd["wander_sd_deg"],
+        "wander_tau_s": hd["wander_tau_s"],
+        "sway_sd_m": hd["sway_sd_m"],
+        "sway_tau_s": hd["sway_tau_s"],
+        "hold_posture_sd_deg": hd["hold_posture_sd_deg"],
+    }
     bc = c["blinks"]
-    p["blinks"] = {"rate_per_min": _u(rng, bc["rate_per_min"]), "duration_s": list(bc["duration_s"]),
-                   "closed_opening_rate_per_min": _u(rng, bc["closed_opening_rate_per_min"]),
-                   "closed_opening_s": list(bc["closed_opening_s"])}
+    p["blinks"] = {
+        "rate_per_min": _u(rng, bc["rate_per_min"]),
+        "duration_s": list(bc["duration_s"]),
+        "closed_opening_rate_per_min": _u(rng, bc["closed_opening_rate_per_min"]),
+        "closed_opening_s": list(bc["closed_opening_s"]),
+    }
     fc = c["fixation"]
-    p["fixation"] = {"drift_sd_deg": _u(rng, fc["drift_sd_deg"]), "drift_tau_s": fc["drift_tau_s"],
-                     "microsaccade_rate_hz": _u(rng, fc["microsaccade_rate_hz"]),
-                     "microsaccade_amp_deg": list(fc["microsaccade_amp_deg"]),
-                     "square_wave_hold_s": list(fc["square_wave_hold_s"])}
+    p["fixation"] = {
+        "drift_sd_deg": _u(rng, fc["drift_sd_deg"]),
+        "drift_tau_s": fc["drift_tau_s"],
+        "microsaccade_rate_hz": _u(rng, fc["microsaccade_rate_hz"]),
+        "microsaccade_amp_deg": list(fc["microsaccade_amp_deg"]),
+        "square_wave_hold_s": list(fc["square_wave_hold_s"]),
+    }
     cc = c["calibration"]
     p["calibration"] = {k: (_u(rng, v) if isinstance(v, list) else v) for k, v in cc.items()}
     p["stance_ground_m"] = list(c["stance_ground_m"])
@@ -242,6 +320,7 @@ def draw_headeye_subject(rng: np.random.Generator, config: dict | None = None) -
 
 
 # --------------------------------------------------------------------------- result
+
 
 @dataclass
 class HeadEyeResult:
@@ -277,15 +356,30 @@ class HeadEyeResult:
         """Long table: time_s, eye (left|right|cyclopean), gx, gy, gz (G), ex, ey, ez (table frame)."""
         cyc_e = 0.5 * (self.eye_left_table + self.eye_right_table)
         parts = []
-        for eye, g, e in (("left", self.los_left_g, self.eye_left_table),
-                          ("right", self.los_right_g, self.eye_right_table),
-                          ("cyclopean", self.los_cyc_g, cyc_e)):
-            parts.append(pd.DataFrame({"time_s": self.time_s, "eye": eye, "gx": g[:, 0], "gy": g[:, 1],
-                                       "gz": g[:, 2], "ex": e[:, 0], "ey": e[:, 1], "ez": e[:, 2]}))
+        for eye, g, e in (
+            ("left", self.los_left_g, self.eye_left_table),
+            ("right", self.los_right_g, self.eye_right_table),
+            ("cyclopean", self.los_cyc_g, cyc_e),
+        ):
+            parts.append(
+                pd.DataFrame(
+                    {
+                        "time_s": self.time_s,
+                        "eye": eye,
+                        "gx": g[:, 0],
+                        "gy": g[:, 1],
+                        "gz": g[:, 2],
+                        "ex": e[:, 0],
+                        "ey": e[:, 1],
+                        "ez": e[:, 2],
+                    }
+                )
+            )
         return pd.concat(parts, ignore_index=True)
 
 
 # --------------------------------------------------------------------------- processes
+
 
 def _ou(rng, n, dt, sd, tau, dims=1):
     """Stationary Ornstein–Uhlenbeck samples (n, dims)."""
@@ -308,7 +402,7 @@ def _events(rng, n, dt, rate_hz, dur_range):
         if t >= T:
             break
         d = rng.uniform(*dur_range)
-        mask[int(t / dt):int((t + d) / dt) + 1] = True
+        mask[int(t / dt) : int((t + d) / dt) + 1] = True
         t += d
     return mask
 
@@ -338,8 +432,23 @@ def _head_torsion_deg(p, th_deg, ph_deg, rng, dt, noise=True):
 
 # --------------------------------------------------------------------------- rendering
 
-def _render(p, time_s, R_true, pivot_g, los_fn, eyes_open, blink, saccade, rng, tilt_deg,
-            anthropometry, noise, clock_s, head_fick_deg):
+
+def _render(
+    p,
+    time_s,
+    R_true,
+    pivot_g,
+    los_fn,
+    eyes_open,
+    blink,
+    saccade,
+    rng,
+    tilt_deg,
+    anthropometry,
+    noise,
+    clock_s,
+    head_fick_deg,
+):
     """Markers, eye centres, pupils and validity from the head pose and the gaze.
 
     ``los_fn(el_g, er_g) -> (los_l, los_r, los_cyc)`` gives the true lines of sight (G).
@@ -348,7 +457,7 @@ def _render(p, time_s, R_true, pivot_g, los_fn, eyes_open, blink, saccade, rng, 
     Mtg = geo.table_to_ground_matrix(tilt_deg)
     local = _local_markers(p)
     pivot_local = np.asarray(p["helmet"]["neck_pivot_head_m"], float)
-    b_g = pivot_g - np.einsum("nij,j->ni", R_true, pivot_local)       # marker barycentre
+    b_g = pivot_g - np.einsum("nij,j->ni", R_true, pivot_local)  # marker barycentre
     R_off = _rot_from_fick_deg(*p["helmet"]["offset_fick_deg"])
     R_mark = R_true @ R_off
     marks = [b_g + np.einsum("nij,j->ni", R_mark, local[i]) for i in range(3)]
@@ -358,8 +467,13 @@ def _render(p, time_s, R_true, pivot_g, los_fn, eyes_open, blink, saccade, rng, 
 
     # LED visibility: normal within a cone about the direction to the camera
     tilt = np.deg2rad(p["helmet"]["led_tilt_deg"])
-    normals = np.array([[np.cos(np.deg2rad(10)), 0, -np.sin(np.deg2rad(10))],
-                        [np.cos(tilt), -np.sin(tilt), 0.0], [np.cos(tilt), np.sin(tilt), 0.0]])
+    normals = np.array(
+        [
+            [np.cos(np.deg2rad(10)), 0, -np.sin(np.deg2rad(10))],
+            [np.cos(tilt), -np.sin(tilt), 0.0],
+            [np.cos(tilt), np.sin(tilt), 0.0],
+        ]
+    )
     cam = np.asarray(p["camera_ground_m"], float)
     cone = np.deg2rad(p["helmet"]["led_cone_deg"])
     vis = np.empty((n, 3), bool)
@@ -367,12 +481,12 @@ def _render(p, time_s, R_true, pivot_g, los_fn, eyes_open, blink, saccade, rng, 
         nw = np.einsum("nij,j->ni", R_mark, normals[i])
         vis[:, i] = geo.angle_between(nw, cam - marks[i]) < cone
 
-    sd_h, sd_v = (np.deg2rad(p["tracker"]["noise_deg"]) if noise else (0.0, 0.0))
+    sd_h, sd_v = np.deg2rad(p["tracker"]["noise_deg"]) if noise else (0.0, 0.0)
     rng_lim = np.deg2rad(p["tracker"]["range_deg"])
     hours = float(clock_s) / 3600.0
     out = {}
     for eye, los in (("left", los_l), ("right", los_r)):
-        ph = np.einsum("nji,nj->ni", R_true, los)                      # eye-in-head (true head frame)
+        ph = np.einsum("nji,nj->ni", R_true, los)  # eye-in-head (true head frame)
         th_e, ph_e = geo.direction_fick_angles(ph)
         ecc = geo.angle_between(ph, np.array([1.0, 0.0, 0.0]))
         th_m = th_e + rng.normal(0, sd_h, n) if sd_h > 0 else th_e
@@ -386,11 +500,25 @@ def _render(p, time_s, R_true, pivot_g, los_fn, eyes_open, blink, saccade, rng, 
         out[eye] = (xy, valid)
     to_t = lambda v: v @ Mtg  # noqa: E731  (G → table: v_t = Mᵀ v_G)
     return HeadEyeResult(
-        time_s=time_s, head_a=to_t(marks[0]), head_b=to_t(marks[1]), head_c=to_t(marks[2]),
-        marker_visible=vis, pupil_left_xy=out["left"][0], pupil_right_xy=out["right"][0],
-        valid_left=out["left"][1], valid_right=out["right"][1], los_left_g=los_l, los_right_g=los_r,
-        los_cyc_g=los_c, eye_left_table=to_t(el), eye_right_table=to_t(er), head_fick_deg=head_fick_deg,
-        eyes_open=eyes_open, blink=blink, saccade=saccade)
+        time_s=time_s,
+        head_a=to_t(marks[0]),
+        head_b=to_t(marks[1]),
+        head_c=to_t(marks[2]),
+        marker_visible=vis,
+        pupil_left_xy=out["left"][0],
+        pupil_right_xy=out["right"][0],
+        valid_left=out["left"][1],
+        valid_right=out["right"][1],
+        los_left_g=los_l,
+        los_right_g=los_r,
+        los_cyc_g=los_c,
+        eye_left_table=to_t(el),
+        eye_right_table=to_t(er),
+        head_fick_deg=head_fick_deg,
+        eyes_open=eyes_open,
+        blink=blink,
+        saccade=saccade,
+    )
 
 
 def _pivot_for_eye(p, eye_g):
@@ -409,14 +537,19 @@ def _sway(p, rng, n, dt, noise):
 
 # --------------------------------------------------------------------------- calibration
 
+
 def calibration_layout(layout=None) -> dict:
     """Ground-frame positions (m): target C and the cyclopean eye at stands A–D (App. C.2.3)."""
     lay = {"target_ground_m": [0.85, 0.0, 0.55], "distance_m": 1.3, "lateral_m": 0.5, "closer_m": 0.5}
     lay.update(layout or {})
     c = np.asarray(lay["target_ground_m"], float)
     a = c - np.array([lay["distance_m"], 0.0, 0.0])
-    stands = {"A": a, "B": a + [0.0, -lay["lateral_m"], 0.0], "C": a + [0.0, lay["lateral_m"], 0.0],
-              "D": a + [lay["closer_m"], 0.0, 0.0]}
+    stands = {
+        "A": a,
+        "B": a + [0.0, -lay["lateral_m"], 0.0],
+        "C": a + [0.0, lay["lateral_m"], 0.0],
+        "D": a + [lay["closer_m"], 0.0, 0.0],
+    }
     return {"target": c, "stands": stands}
 
 
@@ -437,16 +570,16 @@ def _pattern_angles(p, pattern, t, centre_th, centre_ph):
         fp = c["mean_speed_dps"] / (4 * ap)
         th = np.where(t < half, ay * np.sin(2 * np.pi * fy * t), 0.0)
         ph = np.where(t >= half, ap * np.sin(2 * np.pi * fp * np.clip(t - half, 0, None)), 0.0)
-        env = np.clip(np.abs(t - half) / 0.8, 0, 1)          # smooth hand-over between the halves
+        env = np.clip(np.abs(t - half) / 0.8, 0, 1)  # smooth hand-over between the halves
         env = env * env * (3 - 2 * env)
         th, ph = th * env, ph * env
     elif pattern == 2:
         ay, ap = c["circle_yaw_amp_deg"], c["pitch_amp_deg"]
-        w = np.deg2rad(c["mean_speed_dps"]) / np.deg2rad(np.sqrt((ay ** 2 + ap ** 2) / 2))
+        w = np.deg2rad(c["mean_speed_dps"]) / np.deg2rad(np.sqrt((ay**2 + ap**2) / 2))
         th, ph = ay * np.sin(w * t), ap * np.cos(w * t)
     elif pattern == 3:
         ay, ap, at = c["inf_yaw_amp_deg"], c["inf_pitch_amp_deg"], c["inf_torsion_amp_deg"]
-        w = np.deg2rad(c["mean_speed_dps"]) / np.deg2rad(np.sqrt((ay ** 2 + (2 * ap) ** 2) / 2))
+        w = np.deg2rad(c["mean_speed_dps"]) / np.deg2rad(np.sqrt((ay**2 + (2 * ap) ** 2) / 2))
         th, ph = ay * np.sin(w * t), ap * np.sin(2 * w * t)
         extra = at * np.sin(w * t)
     else:
@@ -454,9 +587,21 @@ def _pattern_angles(p, pattern, t, centre_th, centre_ph):
     return centre_th * ramp + th * ramp, centre_ph * ramp + ph * ramp, extra * ramp
 
 
-def simulate_calibration(subject_params, rng, position="A", pattern=1, duration_s=20.0, rate_hz=200.0,
-                         hold_s=3.0, tilt_deg=12.5, anthropometry=None, *, noise=True, clock_s=0.0,
-                         layout=None):
+def simulate_calibration(
+    subject_params,
+    rng,
+    position="A",
+    pattern=1,
+    duration_s=20.0,
+    rate_hz=200.0,
+    hold_s=3.0,
+    tilt_deg=12.5,
+    anthropometry=None,
+    *,
+    noise=True,
+    clock_s=0.0,
+    layout=None,
+):
     """Fixation recording of App. C.2.3; returns (HeadEyeResult, target_xyz_table (3,))."""
     p = subject_params
     if position not in ("A", "B", "C", "D"):
@@ -505,12 +650,12 @@ def simulate_calibration(subject_params, rng, position="A", pattern=1, duration_
             dur = int(round((0.021 + 0.0022 * np.rad2deg(amp)) / dt)) + 1
             hold = int(round(rng.uniform(*fx["square_wave_hold_s"]) / dt))
             prof = np.linspace(0, 1, dur + 1)[1:]
-            prof = 10 * prof ** 3 - 15 * prof ** 4 + 6 * prof ** 5
+            prof = 10 * prof**3 - 15 * prof**4 + 6 * prof**5
             shape = np.concatenate([prof, np.ones(hold), 1 - prof])
             seg = slice(k, min(n, k + shape.size))
             err[seg] += shape[: seg.stop - seg.start, None] * (amp * np.array([np.cos(ang), np.sin(ang)]))
-            sacc[k:min(n, k + dur)] = True
-            sacc[min(n, k + dur + hold):min(n, k + 2 * dur + hold)] = True
+            sacc[k : min(n, k + dur)] = True
+            sacc[min(n, k + dur + hold) : min(n, k + 2 * dur + hold)] = True
             k += shape.size
     else:
         err = np.zeros((n, 2))
@@ -527,12 +672,27 @@ def simulate_calibration(subject_params, rng, position="A", pattern=1, duration_
         cyc = geo.unit(C - 0.5 * (el_g + er_g))
         return out[0], out[1], cyc
 
-    res = _render(p, t, R, pivot, los_fn, np.ones(n, bool), blink, sacc, rng, tilt_deg, anthropometry,
-                  noise, clock_s, np.column_stack([th, ph, psi]))
+    res = _render(
+        p,
+        t,
+        R,
+        pivot,
+        los_fn,
+        np.ones(n, bool),
+        blink,
+        sacc,
+        rng,
+        tilt_deg,
+        anthropometry,
+        noise,
+        clock_s,
+        np.column_stack([th, ph, psi]),
+    )
     return res, geo.ground_to_table(C, tilt_deg)
 
 
 # --------------------------------------------------------------------------- juggling
+
 
 def _pursuit(target_ang, dt, pp, rng, noise):
     """Cyclopean gaze angles (rad, (N, 2)) pursuing ``target_ang`` with catch-up saccades.
@@ -542,7 +702,8 @@ def _pursuit(target_ang, dt, pp, rng, noise):
     velocity signal extrapolated along the flight by an internal model (target
     accelerations above ``max_accel_dps2`` — the impacts — are not extrapolated); the
     second, weighted by ``anticipation`` α, is the subject's anticipation of the puck's
-    motion, including the reversal at the impacts the subject produces (efference copy).  Catch-up saccades: when the retinal error seen
+    motion, including the reversal at the impacts the subject produces (efference copy).
+    Catch-up saccades: when the retinal error seen
     ``saccade_latency_s`` earlier exceeds the threshold, a saccade (main sequence
     duration 21 ms + 2.2 ms/deg, minimum-jerk profile) lands where the delayed target
     estimate predicts the target at the saccade's end.
@@ -590,7 +751,7 @@ def _pursuit(target_ang, dt, pp, rng, noise):
         since += 1
         ms = max(i - 1 - slat, 0)
         if since > refr + slat and hyp(tx[ms] - gx[ms], ty[ms] - gy[ms]) > thr:
-            estx = tx[m] + dx[m] * (i - m) * dt          # delayed estimate, extrapolated to now
+            estx = tx[m] + dx[m] * (i - m) * dt  # delayed estimate, extrapolated to now
             esty = ty[m] + dy[m] * (i - m) * dt
             amp0 = hyp(estx - gx[i], esty - gy[i])
             dur = 0.021 + 0.0022 * math.degrees(amp0)
@@ -600,15 +761,26 @@ def _pursuit(target_ang, dt, pp, rng, noise):
                 landx, landy = landx + float(ln[0]), landy + float(ln[1])
             nd = max(int(round(dur / dt)), 2)
             pr = np.linspace(0, 1, nd + 1)[1:]
-            s_prof = (10 * pr ** 3 - 15 * pr ** 4 + 6 * pr ** 5).tolist()
+            s_prof = (10 * pr**3 - 15 * pr**4 + 6 * pr**5).tolist()
             s0x, s0y, svx, svy = gx[i], gy[i], landx - gx[i], landy - gy[i]
             s_left, k = nd, 0
     g = np.column_stack([np.asarray(gx), np.asarray(gy)])
     return g, sacc
 
 
-def simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, tilt_deg,
-                     anthropometry=None, *, stance_xyz_ground=None, noise=True, clock_s=0.0):
+def simulate_headeye(
+    time_s,
+    target_xyz_table,
+    subject_params,
+    rng,
+    eyes_open,
+    tilt_deg,
+    anthropometry=None,
+    *,
+    stance_xyz_ground=None,
+    noise=True,
+    clock_s=0.0,
+):
     """Juggling recording: eyes pursue the target, head follows slowly (see module docstring)."""
     p = subject_params
     anthropometry = anthropometry or p.get("anthropometry", DEFAULT_ANTHROPOMETRY)
@@ -623,7 +795,7 @@ def simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, t
     good = np.isfinite(tgt).all(axis=1)
     if not good.any():
         raise ValueError("target_xyz_table has no finite sample")
-    if not good.all():          # puck not on the table (lost, relaunch): the gaze goes via the gap
+    if not good.all():  # puck not on the table (lost, relaunch): the gaze goes via the gap
         idx = np.arange(n)
         for j in range(3):
             tgt[:, j] = np.interp(idx, idx[good], tgt[good, j])
@@ -637,8 +809,9 @@ def simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, t
             blink = _events(rng, n, dt, p["blinks"]["rate_per_min"] / 60.0, p["blinks"]["duration_s"])
             vision = True
         else:
-            open_ = _events(rng, n, dt, p["blinks"]["closed_opening_rate_per_min"] / 60.0,
-                            p["blinks"]["closed_opening_s"])
+            open_ = _events(
+                rng, n, dt, p["blinks"]["closed_opening_rate_per_min"] / 60.0, p["blinks"]["closed_opening_s"]
+            )
             blink = np.zeros(n, bool)
             vision = False
     else:
@@ -670,20 +843,32 @@ def simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, t
         tang = np.unwrap(np.column_stack([a, b]), axis=0)
         g, sacc_mask = _pursuit(tang, dt, p["pursuit"], rng, noise)
         los_fn.saccade = sacc_mask
-        cyc = np.column_stack([np.cos(g[:, 0]) * np.cos(g[:, 1]), np.sin(g[:, 0]) * np.cos(g[:, 1]),
-                               -np.sin(g[:, 1])])
+        cyc = np.column_stack([np.cos(g[:, 0]) * np.cos(g[:, 1]), np.sin(g[:, 0]) * np.cos(g[:, 1]), -np.sin(g[:, 1])])
         dist = np.linalg.norm(tgt_g - ec, axis=1)
-        fix = ec + cyc * dist[:, None]                                   # vergence on the target distance
+        fix = ec + cyc * dist[:, None]  # vergence on the target distance
         return geo.unit(fix - el_g), geo.unit(fix - er_g), cyc
 
-    res = _render(p, t, R, pivot, los_fn, open_, blink, np.zeros(n, bool), rng, tilt_deg, anthropometry,
-                  noise, clock_s, np.column_stack([th, ph, psi]))
+    res = _render(
+        p,
+        t,
+        R,
+        pivot,
+        los_fn,
+        open_,
+        blink,
+        np.zeros(n, bool),
+        rng,
+        tilt_deg,
+        anthropometry,
+        noise,
+        clock_s,
+        np.column_stack([th, ph, psi]),
+    )
     res.saccade = los_fn.saccade
     return res
 
 
-def period_one_puck(tempo_s, duration_s, rate_hz=200.0, r_m=0.58, tilt_deg=12.5, g_m_s2=9.81,
-                    height_m=0.01):
+def period_one_puck(tempo_s, duration_s, rate_hz=200.0, r_m=0.58, tilt_deg=12.5, g_m_s2=9.81, height_m=0.01):
     """An ideal period-one puck trajectory (table frame) for tests and demos of the gaze model.
 
     Impacts alternate between the right (+x) and left (−x) arm at radial distance
@@ -692,6 +877,7 @@ def period_one_puck(tempo_s, duration_s, rate_hz=200.0, r_m=0.58, tilt_deg=12.5,
     Returns (time_s (N,), puck_xyz_table (N, 3), impact_times_s (K,)).
     """
     from scipy.optimize import brentq
+
     g = g_m_s2 * np.sin(np.deg2rad(tilt_deg))
     th = brentq(lambda a: 2 * np.sqrt(r_m * np.sin(a) * np.tan(a) / g) - tempo_s, 1e-4, 1.5)
     t = np.arange(int(round(duration_s * rate_hz))) / rate_hz
@@ -725,13 +911,31 @@ def calibration_schedule(calibrations_per_session=3, validation_protocol=True, h
     after = [0] if n == 1 else [int(round(6 * i / (n - 1))) for i in range(n)]
     out = []
     for i, b in enumerate(after):
-        out.append(dict(purpose="calibration", position="A", pattern=1, run=i + 1, after_block=b,
-                        hold_s=float(hold_s), duration_s=float(duration_s)))
+        out.append(
+            dict(
+                purpose="calibration",
+                position="A",
+                pattern=1,
+                run=i + 1,
+                after_block=b,
+                hold_s=float(hold_s),
+                duration_s=float(duration_s),
+            )
+        )
         if i == 0 and validation_protocol:
             for pos in "ABCD":
                 for pat in (1, 2, 3):
                     if (pos, pat) == ("A", 1):
                         continue
-                    out.append(dict(purpose="validation", position=pos, pattern=pat, run=1, after_block=0,
-                                    hold_s=0.0, duration_s=float(duration_s)))
+                    out.append(
+                        dict(
+                            purpose="validation",
+                            position=pos,
+                            pattern=pat,
+                            run=1,
+                            after_block=0,
+                            hold_s=0.0,
+                            duration_s=float(duration_s),
+                        )
+                    )
     return out

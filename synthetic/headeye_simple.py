@@ -1,4 +1,4 @@
-"""Simple head–eye model used until the gaze helper's ``synthetic.headeye``
+"""Simple head–eye model used until the gaze helper's ``juggle.synthetic.headeye``
 is merged: a standing subject with a small head sway, looking at the middle
 of the juggling area, eyes near the primary position (small fixational
 drift), pupils through the inverse of C.17 with the subject's gains A.
@@ -40,8 +40,12 @@ def draw_eye_params(rng: np.random.Generator) -> dict:
     """Per-subject eye gains A (magnitudes like C.20) and eye-centre offsets."""
     out = {}
     for side in ("left", "right"):
-        A = np.array([[rng.normal(0.0076, 0.0006), rng.normal(0.0, 0.0004), rng.normal(0.0, 0.002)],
-                      [rng.normal(0.0, 0.0004), rng.normal(0.0089, 0.0006), rng.normal(0.0, 0.002)]])
+        A = np.array(
+            [
+                [rng.normal(0.0076, 0.0006), rng.normal(0.0, 0.0004), rng.normal(0.0, 0.002)],
+                [rng.normal(0.0, 0.0004), rng.normal(0.0089, 0.0006), rng.normal(0.0, 0.002)],
+            ]
+        )
         out[side] = {"A": A.tolist(), "centre_offset_m": rng.normal(0, 0.003, 3).tolist()}
     out["helmet_offsets_m"] = rng.normal(0, 0.003, (3, 3)).tolist()
     out["head_home_m"] = [float(rng.normal(0, 0.02)), float(rng.normal(-0.28, 0.03)), float(rng.normal(0.52, 0.03))]
@@ -52,13 +56,15 @@ def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def simulate_headeye_simple(t, puck_xyz, eyes_open, subject_eye: dict, app, rng, sway_mm: float = 4.0,
-                            anthropometry: dict | None = None) -> dict:
+def simulate_headeye_simple(
+    t, puck_xyz, eyes_open, subject_eye: dict, app, rng, sway_mm: float = 4.0, anthropometry: dict | None = None
+) -> dict:
     n = t.size
     anth = anthropometry or {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
     M = table_to_ground(app.tilt_deg)
     G3_t = M[2]
     home = np.asarray(subject_eye["head_home_m"], float)
+
     # sway: sums of slow sinusoids (0.1-0.6 Hz)
     def slow(scale):
         out = np.zeros(n)
@@ -66,6 +72,7 @@ def simulate_headeye_simple(t, puck_xyz, eyes_open, subject_eye: dict, app, rng,
             f = rng.uniform(0.1, 0.6)
             out += scale / 3 * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
         return out
+
     centre = home[None, :] + np.stack([slow(sway_mm * 1e-3), slow(sway_mm * 1e-3), slow(0.5 * sway_mm * 1e-3)], 1)
     look = np.array([0.0, 0.45, 0.0]) + np.stack([slow(0.03), slow(0.03), np.zeros(n)], 1)
     H1 = _unit(look - centre)
@@ -74,7 +81,7 @@ def simulate_headeye_simple(t, puck_xyz, eyes_open, subject_eye: dict, app, rng,
     off = np.asarray(subject_eye["helmet_offsets_m"], float)
     base = np.array([[0.10, 0.0, -0.02], [0.09, -0.06, 0.04], [0.09, 0.06, 0.04]])  # a, b, c in (H1, H2, H3)
     markers = {}
-    for lab, b, o in zip(("head_a", "head_b", "head_c"), base, off):
+    for lab, b, o in zip(("head_a", "head_b", "head_c"), base, off, strict=True):
         bb = b + o
         markers[lab] = centre + bb[0] * H1 + bb[1] * H2 + bb[2] * H3
     Ta, Tb, Tc = markers["head_a"], markers["head_b"], markers["head_c"]

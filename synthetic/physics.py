@@ -76,7 +76,7 @@ class Apparatus:
         return np.array([float(x), 0.0])
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Apparatus":
+    def from_dict(cls, d: dict) -> Apparatus:
         kw = {k: d[k] for k in cls.__dataclass_fields__ if k in d}
         if "pivot_x_m" in kw:
             kw["pivot_x_m"] = tuple(float(v) for v in kw["pivot_x_m"])
@@ -247,7 +247,10 @@ class Wiper:
                 ok = d[1:] <= 0.0
                 prev_pos = d[:-1] > 0.0  # skips the touching start just after an impact
                 idx = np.nonzero(ok & prev_pos)[0]
-                f = lambda t, side=side: self.gap(side, arms[side], t, t0, p0, v0)
+
+                def f(t, side=side):
+                    return self.gap(side, arms[side], t, t0, p0, v0)
+
                 tc = None
                 for i in idx[:4]:
                     fa, fb = f(ts[i]), f(ts[i + 1])
@@ -274,21 +277,33 @@ class Wiper:
             u, nrm = arm_frame(mu, side)
             s = float((p - self.piv[side]) @ u)
             if s < 0.0 or s > self.L:
-                return Event("lost", tc, p, v, side=side, reason="past_tip" if s > self.L else "fell_out",
-                             mu=mu, mu_dot=mud, mu_ddot=mudd, s_contact=s)
+                return Event(
+                    "lost",
+                    tc,
+                    p,
+                    v,
+                    side=side,
+                    reason="past_tip" if s > self.L else "fell_out",
+                    mu=mu,
+                    mu_dot=mud,
+                    mu_ddot=mudd,
+                    s_contact=s,
+                )
             contact = p - rho * nrm
             sv = arm_point_velocity(contact, self.piv[side], mud)
             e = float(e_draw()) if e_draw is not None else app.restitution
             vp = newton_impact(v, nrm, sv, e)
-            return Event("impact", tc, p, v, vp, side=side, mu=mu, mu_dot=mud, mu_ddot=mudd,
-                         s_contact=s, restitution=e)
+            return Event("impact", tc, p, v, vp, side=side, mu=mu, mu_dot=mud, mu_ddot=mudd, s_contact=s, restitution=e)
         if math.isfinite(t_closed) and t0 + t_closed <= t_max:
             tc = t0 + t_closed
             (p,), (v,) = flight(p0, v0, np.array([t_closed]), g)
             if t_closed == t_fall:
                 return Event("lost", tc, p, v, reason="fell_out")
-            nrm = np.array([0.0, -1.0]) if t_closed == t_top else (
-                np.array([1.0, 0.0]) if t_closed == t_wl else np.array([-1.0, 0.0]))
+            nrm = (
+                np.array([0.0, -1.0])
+                if t_closed == t_top
+                else (np.array([1.0, 0.0]) if t_closed == t_wl else np.array([-1.0, 0.0]))
+            )
             vp = newton_impact(v, nrm, np.zeros(2), app.frame_restitution)
             return Event("frame", tc, p, v, vp, reason="frame")
         (p,), (v,) = flight(p0, v0, np.array([t_max - t0]), g)

@@ -6,7 +6,7 @@ in a randomised order, each as two recordings (with vision: run 2b-1, eyes
 closed: run 2b), every recording with its Optotrak file (lab frame, mm), eye
 tracker file, metronome events and sidecar, and the ground truth in
 ``STUDY/truth/``. Head, eyes and the calibration recordings (task-calib, design.md
-numbering) come from the gaze helper's ``synthetic.headeye`` when
+numbering) come from the gaze helper's ``juggle.synthetic.headeye`` when
 ``[sensors] headeye = "full"`` (default); ``"simple"`` uses the standing
 subject of ``headeye_simple`` and writes no calibration recordings.
 
@@ -29,8 +29,17 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
-from juggle_analysis.io import (EyeData, EyeSide, MarkerData, write_eye, write_events, write_markers,
-                                write_participants, write_sidecar, write_study_json)
+from juggle_analysis.io import (
+    EyeData,
+    EyeSide,
+    MarkerData,
+    write_events,
+    write_eye,
+    write_markers,
+    write_participants,
+    write_sidecar,
+    write_study_json,
+)
 
 from . import config as cfgmod
 from .controller import simulate_recording
@@ -50,8 +59,9 @@ def _rng(seed: int, *key: int) -> np.random.Generator:
 
 
 def apparatus_from_config(cfg: dict) -> Apparatus:
-    return Apparatus.from_dict({**cfg["apparatus"], **{k: v for k, v in cfg["physics"].items()
-                                                       if k != "restitution_sd"}})
+    return Apparatus.from_dict(
+        {**cfg["apparatus"], **{k: v for k, v in cfg["physics"].items() if k != "restitution_sd"}}
+    )
 
 
 def study_json(cfg: dict, name: str) -> dict:
@@ -66,9 +76,14 @@ def study_json(cfg: dict, name: str) -> dict:
         "name": name,
         "apparatus": app,
         "design": design,
-        "markers": {"head": ["head_a", "head_b", "head_c"], "arm_left_tip": "arm_left_tip",
-                    "arm_right_tip": "arm_right_tip", "puck": "puck", "target": "target",
-                    "table": TABLE_MARKERS},
+        "markers": {
+            "head": ["head_a", "head_b", "head_c"],
+            "arm_left_tip": "arm_left_tip",
+            "arm_right_tip": "arm_right_tip",
+            "puck": "puck",
+            "target": "target",
+            "table": TABLE_MARKERS,
+        },
         "anthropometry": {"eye_back_m": 0.09, "eye_lateral_m": 0.01},
         "generator": "synthetic (juggle synth)",
     }
@@ -79,8 +94,11 @@ def _fmt_time(dt: datetime) -> str:
 
 
 def _n3d_fields(start: datetime, desc: str) -> dict:
-    return {"description": desc[:30], "collection_time": start.strftime("%H:%M:%S"),
-            "collection_date": start.strftime("%m/%d/%y")}
+    return {
+        "description": desc[:30],
+        "collection_time": start.strftime("%H:%M:%S"),
+        "collection_date": start.strftime("%m/%d/%y"),
+    }
 
 
 def _write_table_recording(sdir, stem, subj_id, ses, cfg, R, o, start, rng):
@@ -91,9 +109,18 @@ def _write_table_recording(sdir, stem, subj_id, ses, cfg, R, o, start, rng):
     xyz = np.repeat(pts[None], n, axis=0)
     lab = optotrak(xyz, R, o, cfg["sensors"], rate, rng, dropouts=False)
     write_markers(sdir / f"{stem}_optotrak.n3d", MarkerData(TABLE_MARKERS, rate, lab), **_n3d_fields(start, "table"))
-    write_sidecar(sdir / f"{stem}.json", {
-        "subject": subj_id, "session": ses, "task": "table", "run": 1, "markers": TABLE_MARKERS,
-        "optotrak_rate_hz": rate, "start_time": _fmt_time(start)})
+    write_sidecar(
+        sdir / f"{stem}.json",
+        {
+            "subject": subj_id,
+            "session": ses,
+            "task": "table",
+            "run": 1,
+            "markers": TABLE_MARKERS,
+            "optotrak_rate_hz": rate,
+            "start_time": _fmt_time(start),
+        },
+    )
 
 
 def _write_gaze_truth(path, t, gaze):
@@ -105,7 +132,9 @@ def _write_gaze_truth(path, t, gaze):
         g, e = gaze[s]
         cols["time_s"].append(t)
         cols["eye"].append(np.full(t.size, s))
-        for k, arr in zip(("gx", "gy", "gz", "ex", "ey", "ez"), (g[:, 0], g[:, 1], g[:, 2], e[:, 0], e[:, 1], e[:, 2])):
+        for k, arr in zip(
+            ("gx", "gy", "gz", "ex", "ey", "ez"), (g[:, 0], g[:, 1], g[:, 2], e[:, 0], e[:, 1], e[:, 2]), strict=True
+        ):
             cols[k].append(np.round(arr, 7))
     table = pa.table({k: np.concatenate(v) for k, v in cols.items()})
     with open(path, "wb") as fh:
@@ -160,42 +189,98 @@ def _write_calib(sdir, tdir, stem, subj_id, ses, entry, cfg, eye_par, app, R, o,
     gaze helper's simulate_calibration: helmet markers and the fixation
     target in the Optotrak file, pupils in the eye file, true lines of sight."""
     from . import headeye as HE
+
     rng = _rng(seed, *seed_key)
     rate = float(cfg["apparatus"]["optotrak_rate_hz"])
     sens = cfg["sensors"]
-    res, C = HE.simulate_calibration(eye_par, rng, position=entry["position"], pattern=entry["pattern"],
-                                     duration_s=entry["duration_s"], rate_hz=rate, hold_s=entry["hold_s"],
-                                     tilt_deg=app.tilt_deg, clock_s=clock_s)
+    res, C = HE.simulate_calibration(
+        eye_par,
+        rng,
+        position=entry["position"],
+        pattern=entry["pattern"],
+        duration_s=entry["duration_s"],
+        rate_hz=rate,
+        hold_s=entry["hold_s"],
+        tilt_deg=app.tilt_deg,
+        clock_s=clock_s,
+    )
     n = res.time_s.size
     ha, hb, hc = res.markers_with_dropouts()
     xyz = np.stack([ha, hb, hc, np.repeat(np.asarray(C, float)[None], n, axis=0)], axis=1)
     labels = ["head_a", "head_b", "head_c", "target"]
     lab = optotrak(xyz, R, o, sens, rate, rng)
-    write_markers(sdir / f"{stem}_optotrak.n3d", MarkerData(labels, rate, lab),
-                  **_n3d_fields(start, f"calib {entry['position']}{entry['pattern']}"))
+    write_markers(
+        sdir / f"{stem}_optotrak.n3d",
+        MarkerData(labels, rate, lab),
+        **_n3d_fields(start, f"calib {entry['position']}{entry['pattern']}"),
+    )
     off = float(rng.uniform(*sens["eye_offset_s"]))
     pl, pr = res.pupil_left_xy.T, res.pupil_right_xy.T
-    write_eye(sdir / f"{stem}_eye.tsv", EyeData(time_s=res.time_s + off, left=EyeSide(pl[0], pl[1], res.valid_left),
-                                                 right=EyeSide(pr[0], pr[1], res.valid_right)))
-    write_sidecar(sdir / f"{stem}.json", {
-        "subject": subj_id, "session": ses, "task": "calib", "run": int(entry["run"]), "markers": labels,
-        "optotrak_rate_hz": rate, "eye_rate_hz": float(cfg["apparatus"]["eye_rate_hz"]),
-        "eye_offset_s": round(off, 6), "start_time": _fmt_time(start), "position": entry["position"],
-        "pattern": int(entry["pattern"]), "target_marker": "target", "primary_hold_s": float(entry["hold_s"]),
-        "purpose": entry["purpose"]})
-    _write_gaze_truth(tdir / f"{stem}_gaze.tsv", res.time_s, {
-        "left": (res.los_left_g, res.eye_left_table), "right": (res.los_right_g, res.eye_right_table),
-        "cyclopean": (res.los_cyc_g, 0.5 * (res.eye_left_table + res.eye_right_table))})
+    write_eye(
+        sdir / f"{stem}_eye.tsv",
+        EyeData(
+            time_s=res.time_s + off,
+            left=EyeSide(pl[0], pl[1], res.valid_left),
+            right=EyeSide(pr[0], pr[1], res.valid_right),
+        ),
+    )
+    write_sidecar(
+        sdir / f"{stem}.json",
+        {
+            "subject": subj_id,
+            "session": ses,
+            "task": "calib",
+            "run": int(entry["run"]),
+            "markers": labels,
+            "optotrak_rate_hz": rate,
+            "eye_rate_hz": float(cfg["apparatus"]["eye_rate_hz"]),
+            "eye_offset_s": round(off, 6),
+            "start_time": _fmt_time(start),
+            "position": entry["position"],
+            "pattern": int(entry["pattern"]),
+            "target_marker": "target",
+            "primary_hold_s": float(entry["hold_s"]),
+            "purpose": entry["purpose"],
+        },
+    )
+    _write_gaze_truth(
+        tdir / f"{stem}_gaze.tsv",
+        res.time_s,
+        {
+            "left": (res.los_left_g, res.eye_left_table),
+            "right": (res.los_right_g, res.eye_right_table),
+            "cyclopean": (res.los_cyc_g, 0.5 * (res.eye_left_table + res.eye_right_table)),
+        },
+    )
     return {"stem": stem}
 
 
-def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg, subj: SubjectParams,
-                  eye_par, app: Apparatus, R, o, start, seed_key, seed, clock_s=0.0, learned=None):
+def _write_juggle(
+    sdir,
+    tdir,
+    stem,
+    subj_id,
+    ses,
+    run,
+    block,
+    tempo,
+    vision,
+    cfg,
+    subj: SubjectParams,
+    eye_par,
+    app: Apparatus,
+    R,
+    o,
+    start,
+    seed_key,
+    seed,
+    clock_s=0.0,
+    learned=None,
+):
     rng = _rng(seed, *seed_key)
     rate = float(cfg["apparatus"]["optotrak_rate_hz"])
     dur = float(cfg["design"]["block_s"])
-    sim = simulate_recording(app, subj, tempo, vision, dur, rng, cfg["physics"]["restitution_sd"],
-                             **(learned or {}))
+    sim = simulate_recording(app, subj, tempo, vision, dur, rng, cfg["physics"]["restitution_sd"], **(learned or {}))
     n = int(round(dur * rate))
     t = np.arange(n) / rate
     sens = cfg["sensors"]
@@ -216,33 +301,54 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
     anth = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
     if sens["headeye"] == "full":
         from . import headeye as HE
+
         res = HE.simulate_headeye(t, puck_xyz, eye_par, rng, open_ind, app.tilt_deg, anth, clock_s=clock_s)
         ha, hb, hc = res.markers_with_dropouts()
         pl, pr = res.pupil_left_xy.T, res.pupil_right_xy.T
         valid_l, valid_r = res.valid_left, res.valid_right
-        gaze_truth = {"left": (res.los_left_g, res.eye_left_table), "right": (res.los_right_g, res.eye_right_table),
-                      "cyclopean": (res.los_cyc_g, 0.5 * (res.eye_left_table + res.eye_right_table))}
+        gaze_truth = {
+            "left": (res.los_left_g, res.eye_left_table),
+            "right": (res.los_right_g, res.eye_right_table),
+            "cyclopean": (res.los_cyc_g, 0.5 * (res.eye_left_table + res.eye_right_table)),
+        }
     else:
         he = simulate_headeye_simple(t, puck_xyz, open_ind, eye_par, app, rng, sway_mm=subj.head_sway_mm)
         ha, hb, hc = (he["head_markers"][k] for k in ("head_a", "head_b", "head_c"))
         pl, pr = he["pupils"]["left"], he["pupils"]["right"]
         valid_l = valid_r = open_ind
         gaze_truth = dict(he["gaze"])
-        gaze_truth["cyclopean"] = (_unit(gaze_truth["left"][0] + gaze_truth["right"][0]),
-                                   0.5 * (gaze_truth["left"][1] + gaze_truth["right"][1]))
+        gaze_truth["cyclopean"] = (
+            _unit(gaze_truth["left"][0] + gaze_truth["right"][0]),
+            0.5 * (gaze_truth["left"][1] + gaze_truth["right"][1]),
+        )
     xyz = np.stack([ha, hb, hc, tips[0], tips[1], puck_xyz], axis=1)
     lab = optotrak(xyz, R, o, sens, rate, rng)
-    write_markers(sdir / f"{stem}_optotrak.n3d", MarkerData(JUGGLE_MARKERS, rate, lab),
-                  **_n3d_fields(start, f"juggle {int(tempo)} ms"))
+    write_markers(
+        sdir / f"{stem}_optotrak.n3d",
+        MarkerData(JUGGLE_MARKERS, rate, lab),
+        **_n3d_fields(start, f"juggle {int(tempo)} ms"),
+    )
     off = float(rng.uniform(*sens["eye_offset_s"]))
     eye = EyeData(time_s=t + off, left=EyeSide(pl[0], pl[1], valid_l), right=EyeSide(pr[0], pr[1], valid_r))
     write_eye(sdir / f"{stem}_eye.tsv", eye)
     write_events(sdir / f"{stem}_events.tsv", pd.DataFrame({"onset_s": sim.beeps, "type": "beep"}))
-    write_sidecar(sdir / f"{stem}.json", {
-        "subject": subj_id, "session": ses, "task": "juggle", "run": run, "markers": JUGGLE_MARKERS,
-        "optotrak_rate_hz": rate, "eye_rate_hz": float(cfg["apparatus"]["eye_rate_hz"]),
-        "eye_offset_s": round(off, 6), "start_time": _fmt_time(start),
-        "tempo_ms": float(tempo), "vision": bool(vision), "block": block})
+    write_sidecar(
+        sdir / f"{stem}.json",
+        {
+            "subject": subj_id,
+            "session": ses,
+            "task": "juggle",
+            "run": run,
+            "markers": JUGGLE_MARKERS,
+            "optotrak_rate_hz": rate,
+            "eye_rate_hz": float(cfg["apparatus"]["eye_rate_hz"]),
+            "eye_offset_s": round(off, 6),
+            "start_time": _fmt_time(start),
+            "tempo_ms": float(tempo),
+            "vision": bool(vision),
+            "block": block,
+        },
+    )
     # ground truth
     M = table_to_ground(app.tilt_deg)
     cyc_dir_t = gaze_truth["cyclopean"][0] @ M
@@ -257,15 +363,19 @@ def _write_juggle(sdir, tdir, stem, subj_id, ses, run, block, tempo, vision, cfg
             gain[:] = np.nan
         return err, gain
 
-    cyc = cycles_table(sim, meta, gaze=gaze if tk.size else None, eyes_valid=(t, valid_l | valid_r),
-                       rules=cfg["truth"])
+    cyc = cycles_table(sim, meta, gaze=gaze if tk.size else None, eyes_valid=(t, valid_l | valid_r), rules=cfg["truth"])
     imp = impacts_table(sim)
     imp.to_csv(tdir / f"{stem}_impacts.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
     cyc.to_csv(tdir / f"{stem}_cycles.tsv", sep="\t", index=False, float_format="%.9g", lineterminator="\n")
     _write_gaze_truth(tdir / f"{stem}_gaze.tsv", t, gaze_truth)
-    return {"stem": stem, "impacts": len(sim.impacts),
-            "drops": sum(e["kind"] == "lost" for e in sim.events), "mode": sim.mode, "weight": sim.weight,
-            "learned": {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]}}
+    return {
+        "stem": stem,
+        "impacts": len(sim.impacts),
+        "drops": sum(e["kind"] == "lost" for e in sim.events),
+        "mode": sim.mode,
+        "weight": sim.weight,
+        "learned": {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]},
+    }
 
 
 def _session_job(args):
@@ -290,9 +400,13 @@ def _session_job(args):
     calib = []
     if cfg["sensors"]["headeye"] == "full" and int(d["calibrations_per_session"]) > 0:
         from . import headeye as HE
-        calib = HE.calibration_schedule(int(d["calibrations_per_session"]), bool(d["validation_protocol"]),
-                                        hold_s=float(cfg["sensors"]["calib_hold_s"]),
-                                        duration_s=float(cfg["sensors"]["calib_duration_s"]))
+
+        calib = HE.calibration_schedule(
+            int(d["calibrations_per_session"]),
+            bool(d["validation_protocol"]),
+            hold_s=float(cfg["sensors"]["calib_hold_s"]),
+            duration_s=float(cfg["sensors"]["calib_duration_s"]),
+        )
         n_blocks = len(order)
         for c in calib:  # the schedule is written for 6 blocks
             c["after_block"] = int(round(c["after_block"] * n_blocks / 6))
@@ -305,24 +419,55 @@ def _session_job(args):
                 continue
             stem = f"{pre}_task-calib_acq-{c['position']}_pattern-{c['pattern']}_run-{c['run']:02d}"
             clock = (t_clock - t0_clock).total_seconds()
-            out.append(_write_calib(sdir, tdir, stem, subj_id, ses, c, cfg, eye_par, app, R, o, t_clock, clock,
-                                    (5, i, j, k), seed))
+            out.append(
+                _write_calib(
+                    sdir, tdir, stem, subj_id, ses, c, cfg, eye_par, app, R, o, t_clock, clock, (5, i, j, k), seed
+                )
+            )
             t_clock += timedelta(seconds=c["duration_s"] + 20.0)
 
     do_calib(0)
     for b, tempo in enumerate(order, start=1):
-        learned = None   # the steady speed learned with vision carries over to the eyes-closed half
+        learned = None  # the steady speed learned with vision carries over to the eyes-closed half
         for half, vision in ((0, True), (1, False)):
             run = 2 * b - 1 + half
             stem = f"{pre}_task-juggle_run-{run:02d}"
             clock = (t_clock - t0_clock).total_seconds()
-            out.append(_write_juggle(sdir, tdir, stem, subj_id, ses, run, b, tempo, vision, cfg, subj, eye_par,
-                                     app, R, o, t_clock, (2, i, j, run), seed, clock, learned=learned))
+            out.append(
+                _write_juggle(
+                    sdir,
+                    tdir,
+                    stem,
+                    subj_id,
+                    ses,
+                    run,
+                    b,
+                    tempo,
+                    vision,
+                    cfg,
+                    subj,
+                    eye_par,
+                    app,
+                    R,
+                    o,
+                    t_clock,
+                    (2, i, j, run),
+                    seed,
+                    clock,
+                    learned=learned,
+                )
+            )
             learned = out[-1]["learned"]
             t_clock += timedelta(seconds=float(d["block_s"]) + GAP_BETWEEN_RECORDINGS_S)
         do_calib(b)
-    return {"subject": subj_id, "session": ses, "block_order_ms": order,
-            "lab_R": R.tolist(), "lab_origin_m": o.tolist(), "recordings": out}
+    return {
+        "subject": subj_id,
+        "session": ses,
+        "block_order_ms": order,
+        "lab_R": R.tolist(),
+        "lab_origin_m": o.tolist(),
+        "recordings": out,
+    }
 
 
 def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
@@ -340,27 +485,40 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
     subjects = draw_population(cfg["population"], n_sub, _rng(seed, 0))
     if cfg["sensors"]["headeye"] == "full":
         from . import headeye as HE
+
         eyes = [HE.draw_headeye_subject(_rng(seed, 4, i)) for i in range(n_sub)]
     elif cfg["sensors"]["headeye"] == "simple":
         eyes = [draw_eye_params(_rng(seed, 4, i)) for i in range(n_sub)]
     else:
         raise ValueError(f"sensors.headeye must be 'full' or 'simple', got {cfg['sensors']['headeye']!r}")
-    write_participants(root / "participants.tsv", pd.DataFrame({
-        "participant_id": [f"sub-{i + 1:02d}" for i in range(n_sub)],
-        "sex": [s.sex for s in subjects], "age": [s.age for s in subjects],
-        "handedness": [s.handedness for s in subjects]}))
+    write_participants(
+        root / "participants.tsv",
+        pd.DataFrame(
+            {
+                "participant_id": [f"sub-{i + 1:02d}" for i in range(n_sub)],
+                "sex": [s.sex for s in subjects],
+                "age": [s.age for s in subjects],
+                "handedness": [s.handedness for s in subjects],
+            }
+        ),
+    )
     app = apparatus_from_config(cfg)
     truth_subj = {}
     from .controller import steady_state
-    for i, (s, e) in enumerate(zip(subjects, eyes)):
+
+    for i, (s, e) in enumerate(zip(subjects, eyes, strict=True)):
         steady = {}
         for tempo in sorted(set(float(b) for b in d["blocks_ms"])):
             ss = steady_state(app, s.r_star_m, tempo / 1000)
             steady[str(int(tempo))] = {
-                "theta_deg": math.degrees(ss.theta_c), "arm_angle_deg": math.degrees(ss.mu),
-                "r_m": ss.r_c, "arm_speed_dps": math.degrees(ss.mu_dot), "energy_m2s2": ss.energy,
+                "theta_deg": math.degrees(ss.theta_c),
+                "arm_angle_deg": math.degrees(ss.mu),
+                "r_m": ss.r_c,
+                "arm_speed_dps": math.degrees(ss.mu_dot),
+                "energy_m2s2": ss.energy,
                 "sustained_weight_vision": s.sustained_weight(tempo, True),
-                "sustained_weight_novision": s.sustained_weight(tempo, False)}
+                "sustained_weight_novision": s.sustained_weight(tempo, False),
+            }
         entry = {"params": s.to_dict(), "steady_state": steady}
         if cfg["sensors"]["headeye"] == "full":
             entry["eyes"] = e["eyes"]
@@ -370,16 +528,25 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
             entry["headeye"] = {k: e[k] for k in ("helmet_offsets_m", "head_home_m")}
         truth_subj[f"sub-{i + 1:02d}"] = entry
     (root / "truth" / "subjects.json").write_text(json.dumps(truth_subj, indent=1, sort_keys=True) + "\n")
-    args = [(str(root), cfg, int(seed), i, j, subjects[i].to_dict(), eyes[i])
-            for i in range(n_sub) for j in range(n_ses)]
+    args = [
+        (str(root), cfg, int(seed), i, j, subjects[i].to_dict(), eyes[i]) for i in range(n_sub) for j in range(n_ses)
+    ]
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs > 1 and len(args) > 1:
         with ProcessPoolExecutor(max_workers=min(jobs, len(args))) as ex:
             results = list(ex.map(_session_job, args))
     else:
         results = [_session_job(a) for a in args]
-    calib = ("written (synthetic.headeye.simulate_calibration)" if cfg["sensors"]["headeye"] == "full"
-             else "skipped: sensors.headeye = 'simple'")
-    (root / "truth" / "generator.json").write_text(json.dumps(
-        {"seed": int(seed), "config": cfg, "calibration_recordings": calib, "sessions": results},
-        indent=1, sort_keys=True) + "\n")
+    calib = (
+        "written (synthetic.headeye.simulate_calibration)"
+        if cfg["sensors"]["headeye"] == "full"
+        else "skipped: sensors.headeye = 'simple'"
+    )
+    (root / "truth" / "generator.json").write_text(
+        json.dumps(
+            {"seed": int(seed), "config": cfg, "calibration_recordings": calib, "sessions": results},
+            indent=1,
+            sort_keys=True,
+        )
+        + "\n"
+    )

@@ -30,31 +30,31 @@ from scipy import stats
 class SubjectParams:
     """One subject's planted parameters (units in names; see defaults.toml)."""
 
-    r_star_m: float = 0.58              # preferred radial impact distance of the puck centre
-    switch_tempo_ms: float = 720.0      # switching tempo with vision (sustained below it)
+    r_star_m: float = 0.58  # preferred radial impact distance of the puck centre
+    switch_tempo_ms: float = 720.0  # switching tempo with vision (sustained below it)
     switch_shift_novision_ms: float = 250.0
     switch_band_ms: float = 35.0
-    gain_vision: float = -1.5           # energy loop: relative gain (d speed/speed per dE/E of the deadbeat plan)
+    gain_vision: float = -1.5  # energy loop: relative gain (d speed/speed per dE/E of the deadbeat plan)
     gain_novision: float = -0.6
-    energy_noise_vision: float = 0.10   # SD of the relative energy estimate error
+    energy_noise_vision: float = 0.10  # SD of the relative energy estimate error
     energy_noise_novision: float = 0.08
     timing_noise_vision_s: float = 0.010
     timing_noise_novision_s: float = 0.022
-    motor_noise: float = 0.13           # SD of the relative arm-speed execution error (with vision)
+    motor_noise: float = 0.13  # SD of the relative arm-speed execution error (with vision)
     motor_noise_novision: float = 0.14  # the same without vision (no visual guidance of the stroke)
     aim_noise_deg: float = 0.6
     aim_gain: float = 0.5
-    aim_gain_novision: float = 0.5      # the same when the eyes were closed during the flight
+    aim_gain_novision: float = 0.5  # the same when the eyes were closed during the flight
     metronome_gain: float = 0.5
-    steady_learn_tau_s: float = 10.0    # time constant of the steady-arm-speed learning (s)
+    steady_learn_tau_s: float = 10.0  # time constant of the steady-arm-speed learning (s)
     steady_learn_tau_novision_s: float = 40.0  # the same when the eyes were closed during the flight
-    timing_adapt_gain: float = 0.05     # impact-timing loop: integral gain on the flight-time error
-    replan_delay_s: float = 0.08        # sensorimotor delay before a re-planned sinusoid takes over
-    stroke_duration_s: float = 0.30     # discrete stroke (minimum-jerk) duration
+    timing_adapt_gain: float = 0.05  # impact-timing loop: integral gain on the flight-time error
+    replan_delay_s: float = 0.08  # sensorimotor delay before a re-planned sinusoid takes over
+    stroke_duration_s: float = 0.30  # discrete stroke (minimum-jerk) duration
     return_duration_s: float = 0.40
     return_pause_s: float = 0.06
-    impact_phase_deg: float = 12.0      # sustained mode: impact phase after the arm's velocity peak
-    lapse_rate_vision: float = 0.02     # lapses per impact
+    impact_phase_deg: float = 12.0  # sustained mode: impact phase after the arm's velocity peak
+    lapse_rate_vision: float = 0.02  # lapses per impact
     lapse_rate_novision: float = 0.035
     relaunch_pause_s: float = 3.0
     head_sway_mm: float = 4.0
@@ -62,12 +62,12 @@ class SubjectParams:
     peek_rate_hz: float = 0.06
     peek_duration_s: float = 0.5
     rhythm_weight_novision: float = 0.0  # eyes closed: share of the sustained plan timed by the rhythm (sensorless)
-    accel_ratio_novision: float = 1.0    # eyes closed: tan(impact phase) / the with-vision one
+    accel_ratio_novision: float = 1.0  # eyes closed: tan(impact phase) / the with-vision one
     speed_correction_limit_novision: float = 10.0  # eyes closed: bound of |V - steady speed| / steady speed
-    aim_coupling: float = 0.0           # sustained: share of a re-aim the other arm's centre follows (with vision)
+    aim_coupling: float = 0.0  # sustained: share of a re-aim the other arm's centre follows (with vision)
     aim_coupling_novision: float = 0.0  # the same, eyes closed
     # (last of the numeric fields: the population draws them in this order, so a new one goes at the end)
-    aperture_adapt_gain: float = 0.0    # eyes closed: impact-timing loop on the aim (rad per relative flight-time error)
+    aperture_adapt_gain: float = 0.0  # eyes closed: impact-timing loop on the aim (rad per relative flight-time error)
     handedness: str = "R"
     sex: str = "F"
     age: int = 25
@@ -128,6 +128,7 @@ def draw_population(pop: dict, n: int, rng: np.random.Generator) -> list[Subject
     out = []
     for i in range(n):
         kw = {k: float(v[i]) for k, v in cols.items()}
-        out.append(SubjectParams(**kw, handedness=str(hand[i]), sex=str(sex[i]),
-                                 age=int(rng.integers(age_lo, age_hi + 1))))
+        out.append(
+            SubjectParams(**kw, handedness=str(hand[i]), sex=str(sex[i]), age=int(rng.integers(age_lo, age_hi + 1)))
+        )
     return out

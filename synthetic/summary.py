@@ -24,16 +24,22 @@ def table_8_1(cyc: pd.DataFrame) -> pd.DataFrame:
     """Mean flight time (ms) and |theta| at impact (deg) per tempo x vision (selected cycles)."""
     s = cyc[cyc["selected"]]
     g = s.groupby(["tempo_ms", "vision"])
-    return pd.DataFrame({"flight_time_ms": g["flight_time_s"].mean() * 1000,
-                         "theta_impact_deg": g["theta_impact_deg"].mean(), "n": g.size()}).reset_index()
+    return pd.DataFrame(
+        {
+            "flight_time_ms": g["flight_time_s"].mean() * 1000,
+            "theta_impact_deg": g["theta_impact_deg"].mean(),
+            "n": g.size(),
+        }
+    ).reset_index()
 
 
 def table_8_2(cyc: pd.DataFrame, hi: float = 0.7, lo: float = 0.3) -> pd.DataFrame:
     """Subjects per behaviour (mean sync index, with vision, selected cycles) x tempo (SPEC §5)."""
     s = cyc[cyc["selected"] & (cyc["vision"] == "with")]
     m = s.groupby(["subject", "tempo_ms"])["sync_index"].mean().reset_index()
-    m["behaviour"] = np.where(m["sync_index"] >= hi, "synchronised",
-                              np.where(m["sync_index"] <= lo, "decoupled", "intermediate"))
+    m["behaviour"] = np.where(
+        m["sync_index"] >= hi, "synchronised", np.where(m["sync_index"] <= lo, "decoupled", "intermediate")
+    )
     t = m.groupby(["behaviour", "tempo_ms"]).size().unstack(fill_value=0)
     return t.reindex(["synchronised", "intermediate", "decoupled"], fill_value=0)
 
@@ -59,8 +65,15 @@ def energy_loop(cyc: pd.DataFrame) -> pd.DataFrame:
 def by_condition(cyc: pd.DataFrame) -> pd.DataFrame:
     """Means of the §4.7 metrics per tempo x vision (selected cycles)."""
     s = cyc[cyc["selected"]]
-    cols = ["sync_index", "activity_period_pct", "arm_sq_velocity_dps2", "arm_acceleration_impact_dps2",
-            "arm_velocity_impact_dps", "energy_midflight_m2s2", "r_impact_m"]
+    cols = [
+        "sync_index",
+        "activity_period_pct",
+        "arm_sq_velocity_dps2",
+        "arm_acceleration_impact_dps2",
+        "arm_velocity_impact_dps",
+        "energy_midflight_m2s2",
+        "r_impact_m",
+    ]
     out = s.groupby(["tempo_ms", "vision"])[cols].mean()
     out["energy_sd"] = s.groupby(["tempo_ms", "vision"])["energy_midflight_m2s2"].std()
     out["selected"] = s.groupby(["tempo_ms", "vision"]).size()

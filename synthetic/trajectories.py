@@ -38,7 +38,7 @@ def _mj(tau):
     return pos, vel, acc
 
 
-PHASE_RAMP = 0.2   # oscillator blend: share of the blend over which its rate rises (and falls)
+PHASE_RAMP = 0.2  # oscillator blend: share of the blend over which its rate rises (and falls)
 
 
 def _phase_ramp(s, r=PHASE_RAMP):
@@ -49,25 +49,31 @@ def _phase_ramp(s, r=PHASE_RAMP):
     evenly over the blend.
     Returns u, du/ds, d2u/ds2 (C2; s array or float in [0, 1])."""
     P = 1.0 / (1.0 - r)
-    if np.ndim(s) == 0:       # scalar path (the event search calls it often): plain floats
+    if np.ndim(s) == 0:  # scalar path (the event search calls it often): plain floats
         s = float(s)
         if s < r:
             x = s / r
-            return (P * r * x ** 4 * (x * x - 3 * x + 2.5), P * x ** 3 * (10 - 15 * x + 6 * x * x),
-                    P * 30 * x * x * (1 - x) ** 2 / r)
+            return (
+                P * r * x**4 * (x * x - 3 * x + 2.5),
+                P * x**3 * (10 - 15 * x + 6 * x * x),
+                P * 30 * x * x * (1 - x) ** 2 / r,
+            )
         if s > 1.0 - r:
             x = (1.0 - s) / r
-            return (1.0 - P * r * x ** 4 * (x * x - 3 * x + 2.5), P * x ** 3 * (10 - 15 * x + 6 * x * x),
-                    -P * 30 * x * x * (1 - x) ** 2 / r)
+            return (
+                1.0 - P * r * x**4 * (x * x - 3 * x + 2.5),
+                P * x**3 * (10 - 15 * x + 6 * x * x),
+                -P * 30 * x * x * (1 - x) ** 2 / r,
+            )
         return P * (0.5 * r + (s - r)), P, 0.0
     x0 = np.clip(np.asarray(s, float) / r, 0.0, 1.0)
     x1 = np.clip((1.0 - np.asarray(s, float)) / r, 0.0, 1.0)
 
-    def S(x):     # quintic smooth-step and its derivative
-        return x ** 3 * (10 - 15 * x + 6 * x * x), 30 * x * x * (1 - x) ** 2
+    def S(x):  # quintic smooth-step and its derivative
+        return x**3 * (10 - 15 * x + 6 * x * x), 30 * x * x * (1 - x) ** 2
 
-    def I(x):     # integral of the smooth-step from 0 to x
-        return x ** 6 - 3 * x ** 5 + 2.5 * x ** 4
+    def S_int(x):  # integral of the smooth-step from 0 to x
+        return x**6 - 3 * x**5 + 2.5 * x**4
 
     S0, dS0 = S(x0)
     S1, dS1 = S(x1)
@@ -75,7 +81,7 @@ def _phase_ramp(s, r=PHASE_RAMP):
     up, down = s_ < r, s_ > 1.0 - r
     g = np.where(up, P * S0, np.where(down, P * S1, P))
     dg = np.where(up, P * dS0 / r, np.where(down, -P * dS1 / r, 0.0))
-    u = np.where(up, P * r * I(x0), np.where(down, 1.0 - P * r * I(x1), P * (0.5 * r + (s_ - r))))
+    u = np.where(up, P * r * S_int(x0), np.where(down, 1.0 - P * r * S_int(x1), P * (0.5 * r + (s_ - r))))
     return u, g, dg
 
 
@@ -104,7 +110,7 @@ class StrokeChain:
         return self.x0 + self.cum[-1]
 
     def end_time(self) -> float:
-        return max((a + b for a, b in zip(self.t, self.D)), default=-math.inf)
+        return max((a + b for a, b in zip(self.t, self.D, strict=True)), default=-math.inf)
 
     def eval(self, t: float):
         hi = bisect.bisect_right(self.t, t)
@@ -160,7 +166,7 @@ class StrokeChain:
         if order is None:
             return mm, vv, aa
         out = [np.empty(t.size) for _ in range(3)]
-        for o, src in zip(out, (mm, vv, aa)):
+        for o, src in zip(out, (mm, vv, aa), strict=True):
             o[order] = src
         return tuple(o.reshape(t.shape) for o in out)
 
@@ -197,8 +203,17 @@ class SineChain:
         self.P = [(float(c0), 0.0, 1.0, 0.0, 0.0)]
         self.K = ["position"]
 
-    def add_plan(self, t_from: float, width: float, c: float, a: float, w: float, t_ref: float, phi: float,
-                 blend: str = "position"):
+    def add_plan(
+        self,
+        t_from: float,
+        width: float,
+        c: float,
+        a: float,
+        w: float,
+        t_ref: float,
+        phi: float,
+        blend: str = "position",
+    ):
         if blend not in ("position", "oscillator"):
             raise ValueError(f"blend must be 'position' or 'oscillator', got {blend!r}")
         t_from = max(float(t_from), self.T[-1] + self.W[-1])
@@ -305,7 +320,8 @@ class SineChain:
                     tb = ts[:nb]
                     u, ud, udd = _phase_ramp((tb - self.T[i]) / W)
                     mi[:nb], vi[:nb], ai[:nb] = self._osc_blend(
-                        self._osc_params(i), tb, np.sin, np.cos, (u, ud / W, udd / (W * W)))
+                        self._osc_params(i), tb, np.sin, np.cos, (u, ud / W, udd / (W * W))
+                    )
                 elif nb > 0:
                     tb = ts[:nb]
                     m0, v0, a0 = self._f(self.P[i - 1], tb)
@@ -319,7 +335,7 @@ class SineChain:
             m[lo:hi], v[lo:hi], a[lo:hi] = mi, vi, ai
         if order is not None:
             out = [np.empty(t.size) for _ in range(3)]
-            for o, src in zip(out, (m, v, a)):
+            for o, src in zip(out, (m, v, a), strict=True):
                 o[order] = src
             m, v, a = out
         return m.reshape(shape), v.reshape(shape), a.reshape(shape)
@@ -339,7 +355,7 @@ class MixedArm:
         a = self.stroke.eval(t)
         b = self.sine.eval(t)
         w = self.w
-        return tuple((1 - w) * x + w * y for x, y in zip(a, b))
+        return tuple((1 - w) * x + w * y for x, y in zip(a, b, strict=True))
 
     def eval_array(self, t):
         if self.w <= 0.0:
@@ -349,4 +365,4 @@ class MixedArm:
         a = self.stroke.eval_array(t)
         b = self.sine.eval_array(t)
         w = self.w
-        return tuple((1 - w) * x + w * y for x, y in zip(a, b))
+        return tuple((1 - w) * x + w * y for x, y in zip(a, b, strict=True))

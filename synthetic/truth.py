@@ -44,18 +44,43 @@ from .physics import PUSH
 
 FINE_HZ = 500.0
 CYCLE_COLUMNS = [
-    "subject", "session", "run", "tempo_ms", "vision", "impact_index", "impact_time_s", "arm",
-    "flight_time_s", "theta_impact_deg", "r_impact_m", "arm_velocity_impact_dps",
-    "arm_acceleration_impact_dps2", "energy_midflight_m2s2", "sync_index", "activity_period_pct",
-    "arm_sq_velocity_dps2", "gaze_error_lt5_frac", "pursuit_gain_mid", "eyes_closed_frac",
-    "selected", "exclusion_reason", "mode", "steady_state",
+    "subject",
+    "session",
+    "run",
+    "tempo_ms",
+    "vision",
+    "impact_index",
+    "impact_time_s",
+    "arm",
+    "flight_time_s",
+    "theta_impact_deg",
+    "r_impact_m",
+    "arm_velocity_impact_dps",
+    "arm_acceleration_impact_dps2",
+    "energy_midflight_m2s2",
+    "sync_index",
+    "activity_period_pct",
+    "arm_sq_velocity_dps2",
+    "gaze_error_lt5_frac",
+    "pursuit_gain_mid",
+    "eyes_closed_frac",
+    "selected",
+    "exclusion_reason",
+    "mode",
+    "steady_state",
 ]
 
 
 #: SPEC §4.8 thresholds; the [truth] table of defaults.toml (same values as
 #: juggle_analysis.selection.SelectionConfig's defaults)
-TRUTH_RULES_DEFAULT = {"min_run": 4, "drop_first": 2, "drop_last": 1, "eyes_closed_min_frac": 0.8,
-                       "flight_time_tol_frac": 0.4, "weak_stroke_frac": 0.5}
+TRUTH_RULES_DEFAULT = {
+    "min_run": 4,
+    "drop_first": 2,
+    "drop_last": 1,
+    "eyes_closed_min_frac": 0.8,
+    "flight_time_tol_frac": 0.4,
+    "weak_stroke_frac": 0.5,
+}
 
 
 def _next_event_kinds(sim) -> list:
@@ -93,8 +118,10 @@ def puck_state_at(sim, t):
         if seg.t0 <= t < seg.t1 and seg.p0 is not None:
             tau = t - seg.t0
             g = sim.app.g_eff
-            return (np.array([seg.p0[0] + seg.v0[0] * tau, seg.p0[1] + seg.v0[1] * tau - 0.5 * g * tau * tau]),
-                    np.array([seg.v0[0], seg.v0[1] - g * tau]))
+            return (
+                np.array([seg.p0[0] + seg.v0[0] * tau, seg.p0[1] + seg.v0[1] * tau - 0.5 * g * tau * tau]),
+                np.array([seg.v0[0], seg.v0[1] - g * tau]),
+            )
     return None
 
 
@@ -118,19 +145,34 @@ def impacts_table(sim) -> pd.DataFrame:
         i["abnormal"] = bool(i.get("same_arm") or after != "impact")
         i["after"] = after
         p = i["p"]
-        rows.append({
-            "time_s": i["t"], "arm": i["side"],
-            "theta_deg": math.degrees(math.atan2(-p[0], p[1])), "r_m": float(np.hypot(*p)),
-            "arm_velocity_dps": math.degrees(PUSH[i["side"]] * i["mu_dot"]),
-            "arm_acceleration_dps2": math.degrees(PUSH[i["side"]] * i["mu_ddot"]),
-            "restitution": i["e"],
-            "arm_angle_deg": math.degrees(i["mu"]),
-            "lapse": i.get("lapse", ""),
-            "after": i["after"],
-            "abnormal": i["abnormal"],
-        })
-    cols = ["time_s", "arm", "theta_deg", "r_m", "arm_velocity_dps", "arm_acceleration_dps2",
-            "restitution", "arm_angle_deg", "lapse", "after", "abnormal"]
+        rows.append(
+            {
+                "time_s": i["t"],
+                "arm": i["side"],
+                "theta_deg": math.degrees(math.atan2(-p[0], p[1])),
+                "r_m": float(np.hypot(*p)),
+                "arm_velocity_dps": math.degrees(PUSH[i["side"]] * i["mu_dot"]),
+                "arm_acceleration_dps2": math.degrees(PUSH[i["side"]] * i["mu_ddot"]),
+                "restitution": i["e"],
+                "arm_angle_deg": math.degrees(i["mu"]),
+                "lapse": i.get("lapse", ""),
+                "after": i["after"],
+                "abnormal": i["abnormal"],
+            }
+        )
+    cols = [
+        "time_s",
+        "arm",
+        "theta_deg",
+        "r_m",
+        "arm_velocity_dps",
+        "arm_acceleration_dps2",
+        "restitution",
+        "arm_angle_deg",
+        "lapse",
+        "after",
+        "abnormal",
+    ]
     return pd.DataFrame(rows, columns=cols)
 
 
@@ -141,7 +183,7 @@ def _cum(t, y):
     return c
 
 
-def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None = None) -> pd.DataFrame:
+def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None = None) -> pd.DataFrame:  # noqa: C901
     """SPEC §4.7 rows, one per true arm impact (see module doc).
 
     ``meta``: subject, session, run, tempo_ms, vision (bool). ``gaze`` is an
@@ -176,7 +218,7 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None
         open_ind = np.asarray(me, float)[idx]
     c_closed = _cum(tf, 1.0 - open_ind)
 
-    def I(c, a, b):
+    def integral(c, a, b):
         return np.interp(b, tf, c) - np.interp(a, tf, c)
 
     # previous-event bookkeeping
@@ -201,25 +243,30 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None
         tm2 = tk[k - 2] if k >= 2 else np.nan
         ft = t1 - t0
         row = {
-            "impact_index": k, "impact_time_s": t1, "arm": side[k], "flight_time_s": ft,
-            "theta_impact_deg": abs(math.degrees(math.atan2(-p[0], p[1]))), "r_impact_m": float(np.hypot(*p)),
+            "impact_index": k,
+            "impact_time_s": t1,
+            "arm": side[k],
+            "flight_time_s": ft,
+            "theta_impact_deg": abs(math.degrees(math.atan2(-p[0], p[1]))),
+            "r_impact_m": float(np.hypot(*p)),
             "arm_velocity_impact_dps": math.degrees(PUSH[side[k]] * imp["mu_dot"]),
             "arm_acceleration_impact_dps2": math.degrees(PUSH[side[k]] * imp["mu_ddot"]),
         }
         if k >= 1:
             st = puck_state_at(sim, 0.5 * (t0 + t1))
-            row["energy_midflight_m2s2"] = (sim.app.g_eff * st[0][1] + 0.5 * float(st[1] @ st[1])
-                                            if st is not None else np.nan)
-            den = math.sqrt(max(I(c_rr, t0, t1) * I(c_ll, t0, t1), 0.0))
-            row["sync_index"] = I(c_lr, t0, t1) / den if den > 0 else np.nan
-            row["eyes_closed_frac"] = I(c_closed, t0, t1) / ft if ft > 0 else np.nan
+            row["energy_midflight_m2s2"] = (
+                sim.app.g_eff * st[0][1] + 0.5 * float(st[1] @ st[1]) if st is not None else np.nan
+            )
+            den = math.sqrt(max(integral(c_rr, t0, t1) * integral(c_ll, t0, t1), 0.0))
+            row["sync_index"] = integral(c_lr, t0, t1) / den if den > 0 else np.nan
+            row["eyes_closed_frac"] = integral(c_closed, t0, t1) / ft if ft > 0 else np.nan
         else:
             row["energy_midflight_m2s2"] = row["sync_index"] = row["eyes_closed_frac"] = np.nan
         if k >= 2 and t1 > tm2:
             ca = c_actL if side[k] == "left" else c_actR
             cs = c_sqL if side[k] == "left" else c_sqR
-            row["activity_period_pct"] = 100.0 * I(ca, tm2, t1) / (t1 - tm2)
-            row["arm_sq_velocity_dps2"] = I(cs, tm2, t1) / (t1 - tm2)
+            row["activity_period_pct"] = 100.0 * integral(ca, tm2, t1) / (t1 - tm2)
+            row["arm_sq_velocity_dps2"] = integral(cs, tm2, t1) / (t1 - tm2)
         else:
             row["activity_period_pct"] = row["arm_sq_velocity_dps2"] = np.nan
         rows.append(row)
@@ -272,10 +319,10 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None
         if j - k < min_run:
             reason[k:j] = "short_run"
         else:
-            reason[k:k + n_first] = "run_start"
+            reason[k : k + n_first] = "run_start"
             if n_last > 0:
-                reason[j - n_last:j] = "run_end"
-            steady[k + n_first:j - n_last] = True
+                reason[j - n_last : j] = "run_end"
+            steady[k + n_first : j - n_last] = True
         k = j
     df["steady_state"] = steady
     vision = bool(meta["vision"])

@@ -7,8 +7,14 @@ import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
-from juggle_analysis.frames import (Apparatus, TableTransform, arm_angle, ground_frame, polar,
-                                    table_transform_from_markers, table_transform_from_points)
+from juggle_analysis.frames import (
+    Apparatus,
+    arm_angle,
+    ground_frame,
+    polar,
+    table_transform_from_markers,
+    table_transform_from_points,
+)
 from juggle_analysis.io.data import MarkerData
 
 NDI = Path("/work/shared/data/ndi-first-principles-export.tsv")
@@ -19,11 +25,20 @@ def test_transform_recovers_known_rigid_motion():
     o = np.array([0.3, -1.2, 2.9])
     # table-frame marker positions (pivots at x = ±0.05, top on the mid-line up the slope)
     pl, pr, top = np.array([-0.05, 0, 0.01]), np.array([0.05, 0, 0.01]), np.array([0.0, 0.9, 0.01])
-    lab = lambda p: rot.apply(p) + o
+
+    def lab(p):
+        return rot.apply(p) + o
+
     rng = np.random.default_rng(0)
-    frames = lambda p: lab(p) + 1e-4 * rng.standard_normal((50, 3))
-    md = MarkerData(["table_pivot_left", "table_pivot_right", "table_top"], 200.0,
-                    np.stack([frames(pl), frames(pr), frames(top)], 1))
+
+    def frames(p):
+        return lab(p) + 1e-4 * rng.standard_normal((50, 3))
+
+    md = MarkerData(
+        ["table_pivot_left", "table_pivot_right", "table_top"],
+        200.0,
+        np.stack([frames(pl), frames(pr), frames(top)], 1),
+    )
     tr = table_transform_from_markers(md)
     # rotation rows = table axes in lab coordinates = columns of the true table->lab rotation
     assert np.allclose(tr.rotation, rot.as_matrix().T, atol=5e-4)
@@ -71,12 +86,12 @@ def test_ground_frame_against_rotation():
     R = Rotation.from_rotvec(np.deg2rad(tau) * np.array([1.0, 0, 0])).as_matrix()
     assert (R @ [0, 1.0, 0])[2] > 0
     up_table = R.T @ np.array([0, 0, 1.0])
-    assert np.allclose(G[0], R.T @ np.array([0, 1.0, 0]))   # G1 = horizontal forward
+    assert np.allclose(G[0], R.T @ np.array([0, 1.0, 0]))  # G1 = horizontal forward
     assert np.allclose(G[2], up_table)
     # in-plane gravity component is g sin(tau) down the slope
     g_table = -9.81 * G[2]
     assert np.isclose(g_table[1], -9.81 * np.sin(np.deg2rad(tau)))
-    assert np.allclose(G[1], [-1, 0, 0])     # G2 to the subject's left = −x
+    assert np.allclose(G[1], [-1, 0, 0])  # G2 to the subject's left = −x
 
 
 def test_apparatus_from_dict():
@@ -97,11 +112,18 @@ def read_ndi_export(path):
 
 @pytest.mark.skipif(not NDI.exists(), reason="shared NDI export not present")
 def test_real_ndi_export_frames_and_filtering():
-    from juggle_analysis.recording import (AnalysisConfig, FilterConfig, NoPuckError, SessionContext,
-                                           analyze_prepared, prepare_recording)
     from juggle_analysis.io import read_markers
+    from juggle_analysis.recording import (
+        AnalysisConfig,
+        FilterConfig,
+        NoPuckError,
+        SessionContext,
+        analyze_prepared,
+        prepare_recording,
+    )
+
     md = read_markers(NDI)
-    ind = read_ndi_export(NDI)      # an independent pandas parse agrees with the io reader
+    ind = read_ndi_export(NDI)  # an independent pandas parse agrees with the io reader
     assert md.labels == ind.labels and np.allclose(md.xyz, ind.xyz, equal_nan=True)
     assert md.xyz.shape == (500, 12, 3) and md.rate_hz == 50.0
     assert np.allclose(md["Beam2"][6], [0.349382965088, -0.561469482422, -2.551994140625])
@@ -114,7 +136,7 @@ def test_real_ndi_export_frames_and_filtering():
         f = prep.markers[lab]
         assert np.array_equal(np.isnan(f), np.isnan(raw))
         ok = np.isfinite(raw[:, 0])
-        assert np.all(np.abs(f[ok] - raw[ok]) < 0.01)   # static-ish markers: filtering moves little
+        assert np.all(np.abs(f[ok] - raw[ok]) < 0.01)  # static-ish markers: filtering moves little
     # the pivot markers land on the table axes
     assert np.allclose(np.nanmedian(prep.markers["Beam1"], 0)[1:], 0, atol=2e-3)
     with pytest.raises(NoPuckError, match="no puck marker"):

@@ -3,11 +3,11 @@ test_analysis_simhelpers), and the abnormal-event labels on hand-built scenarios
 
 import numpy as np
 import pytest
+from test_analysis_simhelpers import match_events, simulate
 
 from juggle_analysis.frames import Apparatus, arm_angle
 from juggle_analysis.impacts import ArmKinematics, ImpactConfig, detect_impacts, noise_sigma
 from juggle_analysis.signals import central_difference, lowpass_zero_phase, second_difference
-from test_analysis_simhelpers import match_events, simulate
 
 FS = 200.0
 
@@ -41,8 +41,17 @@ def pooled():
         tr = sim["truth"]
         idx, dist = match_events(ev["time_s"].to_numpy(), tr["time_s"].to_numpy())
         m = ev.iloc[idx].reset_index(drop=True)
-        rows.append(dict(n_det=len(ev), n_true=len(tr), dist=dist, m=m, tr=tr, mode=mode,
-                         matched=np.unique(idx[dist < 0.01]).size))
+        rows.append(
+            dict(
+                n_det=len(ev),
+                n_true=len(tr),
+                dist=dist,
+                m=m,
+                tr=tr,
+                mode=mode,
+                matched=np.unique(idx[dist < 0.01]).size,
+            )
+        )
     return rows
 
 
@@ -57,7 +66,7 @@ def test_precision_recall(pooled):
 
 def test_timing_subsample(pooled):
     d = np.concatenate([r["dist"] for r in pooled]) * 1000
-    assert np.median(d) <= 1.0 * 0.1        # well under the 1 ms tolerance on clean simulated data
+    assert np.median(d) <= 1.0 * 0.1  # well under the 1 ms tolerance on clean simulated data
     assert np.percentile(d, 99) <= 3.0 * 0.1
 
 
@@ -88,11 +97,14 @@ def test_sustained_acceleration(pooled):
 
 # ---------------------------------------------------------------- abnormal events on a static wedge
 
+
 def static_wedge(app, P0, v0, mu_l, mu_r, n_events, wall_x=None, e_wall=0.8):
     """Exact bounces of the puck in a static wedge (+ optional vertical wall at x = wall_x)."""
     g, R = app.g_eff, app.puck_radius_m
-    lines = [("left", app.pivot_left_xy, np.array([np.cos(mu_l), np.sin(mu_l)]), app.restitution),
-             ("right", app.pivot_right_xy, -np.array([np.cos(mu_r), np.sin(mu_r)]), app.restitution)]
+    lines = [
+        ("left", app.pivot_left_xy, np.array([np.cos(mu_l), np.sin(mu_l)]), app.restitution),
+        ("right", app.pivot_right_xy, -np.array([np.cos(mu_r), np.sin(mu_r)]), app.restitution),
+    ]
     if wall_x is not None:
         lines.append(("wall", np.array([wall_x, 0.0]), np.array([-1.0, 0.0]), e_wall))
     ey = np.array([0.0, 1.0])
@@ -137,14 +149,14 @@ def test_same_arm_and_frame_contact():
     mu_l, mu_r = np.deg2rad(35), np.deg2rad(-35)
     flights, events = static_wedge(app, [-0.2, 0.7], [0.9, 0.3], mu_l, mu_r, 5, wall_x=0.25)
     names = [n for _, n in events]
-    assert "wall" in names and any(a == b for a, b in zip(names[:-1], names[1:]) if a != "wall")
+    assert "wall" in names and any(a == b for a, b in zip(names[:-1], names[1:], strict=True) if a != "wall")
     t, xy = sample(flights, app.g_eff, events[-1][0] + 0.2)
     res = detect_impacts(t, xy, static_kin(t, mu_l, mu_r), app)
     ev = res.events
     idx, d = match_events(ev["time_s"].to_numpy(), np.array([e[0] for e in events]))
     assert np.all(d < 0.002) and len(ev) == len(events)
     prev = ""
-    for (te, name), j in zip(events, idx):
+    for (_te, name), j in zip(events, idx, strict=True):
         row = ev.iloc[j]
         if name == "wall":
             assert row["kind"] == "frame" and "frame_contact" in row["abnormal"]
@@ -164,7 +176,7 @@ def test_bad_acceleration_flight():
     idx, d = match_events(ev["time_s"].to_numpy(), tr["time_s"].to_numpy())
     labels = ev["abnormal"].to_numpy()[idx]
     flagged = np.flatnonzero(["bad_acceleration" in s for s in labels])
-    assert list(flagged) == [10]      # the flight after impact 9 ends at impact 10
+    assert list(flagged) == [10]  # the flight after impact 9 ends at impact 10
 
 
 def test_drop_and_relaunch():
@@ -213,10 +225,13 @@ def test_too_little_puck_raises():
 
 def test_merged_fit_by_shifted_moments_equals_direct_fit():
     from juggle_analysis.impacts import _fit_flights, _merged_free_rms
+
     rng = np.random.default_rng(5)
-    t = np.arange(0, 2, 1 / FS) + 37.0      # late in a block; positions on the table (metres)
+    t = np.arange(0, 2, 1 / FS) + 37.0  # late in a block; positions on the table (metres)
     u = t - 37.0
-    xy = np.stack([0.2 + 0.5 * u - 0.1 * u**2, 0.3 - 0.3 * u + 0.7 * u**2], -1) + 1e-4 * rng.standard_normal((t.size, 2))
+    xy = np.stack([0.2 + 0.5 * u - 0.1 * u**2, 0.3 - 0.3 * u + 0.7 * u**2], -1) + 1e-4 * rng.standard_normal(
+        (t.size, 2)
+    )
     fid = np.where(t < 37.7, 0, 1)
     fits = _fit_flights(t, xy, fid, 2, 2.1, 1e-4)
     rms, n = _merged_free_rms(fits, np.array([0]), np.array([1]))
@@ -248,8 +263,15 @@ def _wedge_with_tips(app, P0, v0, mu_l, mu_r, n_events, wall_x=None, e_wall=0.8)
     ey = np.array([0.0, 1.0])
     lines = []
     for name, q, mu, sgn in (("left", app.pivot_left_xy, mu_l, 1.0), ("right", app.pivot_right_xy, mu_r, -1.0)):
-        lines.append((name, np.asarray(q, float), sgn * np.array([np.cos(mu), np.sin(mu)]),
-                      np.array([-np.sin(mu), np.cos(mu)]), app.restitution))
+        lines.append(
+            (
+                name,
+                np.asarray(q, float),
+                sgn * np.array([np.cos(mu), np.sin(mu)]),
+                np.array([-np.sin(mu), np.cos(mu)]),
+                app.restitution,
+            )
+        )
     if wall_x is not None:
         lines.append(("wall", np.array([wall_x, 0.0]), np.array([-1.0, 0.0]), None, e_wall))
     P, v, t = np.asarray(P0, float), np.asarray(v0, float), 0.0
@@ -263,7 +285,7 @@ def _wedge_with_tips(app, P0, v0, mu_l, mu_r, n_events, wall_x=None, e_wall=0.8)
                 x = float(np.real(x))
                 Pc = P + v * x - 0.5 * g * x * x * ey
                 if along is not None and not 0.0 <= (Pc - q) @ along <= L:
-                    continue      # past the tip: no contact with this arm
+                    continue  # past the tip: no contact with this arm
                 if best is None or x < best[0]:
                     best = (x, name, nrm, e)
         if best is None:
@@ -291,7 +313,7 @@ def test_flight_past_the_tips_is_a_drop_only_if_it_does_not_come_back(wall):
     # built backwards from the left impact: contact 0.4 m along the arm, leaving at (1.0, 1.4) m/s
     Q = np.asarray(app.pivot_left_xy) + 0.4 * np.array([-np.sin(mu_l), np.cos(mu_l)]) + app.puck_radius_m * n
     vp = np.array([1.0, 1.4])
-    vm = vp - (vp @ n) * n - (vp @ n) / e * n          # eq. 5.2 reversed (static arm)
+    vm = vp - (vp @ n) * n - (vp @ n) / e * n  # eq. 5.2 reversed (static arm)
     tb = 0.12
     P0 = Q - vm * tb - 0.5 * g * tb**2 * np.array([0.0, 1.0])
     v0 = vm + g * tb * np.array([0.0, 1.0])

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from juggle_analysis.metrics import (activity_period_pct, interval_integral, mean_square, puck_energy,
-                                     sync_index)
+from juggle_analysis.metrics import activity_period_pct, interval_integral, mean_square, puck_energy, sync_index
 
 T = np.arange(0, 3, 0.005)
 
@@ -37,10 +36,10 @@ def test_interval_integral_subsample_bounds():
     exact = 1.5 * (b**2 - a**2) + (b - a)
     assert np.allclose(interval_integral(T, f, a, b), exact, rtol=1e-12)
     f2 = f.copy()
-    f2[100] = np.nan          # t = 0.5
+    f2[100] = np.nan  # t = 0.5
     got = interval_integral(T, f2, a, b)
     assert np.isnan(got[0]) and np.isclose(got[1], exact[1])
-    assert np.isnan(interval_integral(T, f, [-1.0], [0.5])[0])     # outside the record
+    assert np.isnan(interval_integral(T, f, [-1.0], [0.5])[0])  # outside the record
 
 
 def test_activity_period_and_mean_square():

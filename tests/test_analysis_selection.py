@@ -7,12 +7,14 @@ from juggle_analysis.selection import SelectionConfig, select_cycles
 
 
 def table(n, tempo=0.6, abnormal=None, prev=None, ft=None, closed=None):
-    return pd.DataFrame({
-        "flight_time_s": ft if ft is not None else np.full(n, tempo),
-        "abnormal": abnormal if abnormal is not None else [""] * n,
-        "previous_event": prev if prev is not None else ["arm"] * n,
-        "eyes_closed_frac": closed if closed is not None else np.ones(n),
-    })
+    return pd.DataFrame(
+        {
+            "flight_time_s": ft if ft is not None else np.full(n, tempo),
+            "abnormal": abnormal if abnormal is not None else [""] * n,
+            "previous_event": prev if prev is not None else ["arm"] * n,
+            "eyes_closed_frac": closed if closed is not None else np.ones(n),
+        }
+    )
 
 
 def test_run_trimming_and_short_runs():
@@ -23,8 +25,20 @@ def test_run_trimming_and_short_runs():
     c = select_cycles(table(12, abnormal=ab, prev=prev), 600, True)
     r = c["exclusion_reason"].tolist()
     # row 0 first event; run 1..6 (6 rows): drop 1, 2 and 6; row 7 abnormal; run 8..11 (4 rows): keep 10
-    assert r == ["no_previous_impact", "run_start", "run_start", "", "", "", "run_end", "same_arm",
-                 "run_start", "run_start", "", "run_end"]
+    assert r == [
+        "no_previous_impact",
+        "run_start",
+        "run_start",
+        "",
+        "",
+        "",
+        "run_end",
+        "same_arm",
+        "run_start",
+        "run_start",
+        "",
+        "run_end",
+    ]
     assert c["selected"].tolist() == [x == "" for x in r]
     c = select_cycles(table(3), 600, True)
     assert (c["exclusion_reason"] == "short_run").all()

@@ -30,7 +30,10 @@ def test_zero_phase_delayed_sinusoid_keeps_its_phase():
 def test_magnitude_response():
     t = np.arange(0, 10, 1 / FS)
     core = slice(300, -300)
-    amp = lambda y: np.sqrt(2 * np.mean(y[core] ** 2))
+
+    def amp(y):
+        return np.sqrt(2 * np.mean(y[core] ** 2))
+
     # cut-off: each Butterworth pass is -3 dB, forward-backward -6 dB (gain 0.5)
     y = lowpass_zero_phase(np.sin(2 * np.pi * 10 * t), FS, 10.0)
     assert amp(y) == pytest.approx(0.5, abs=0.01)
@@ -43,13 +46,13 @@ def test_magnitude_response():
 def test_short_gaps_bridged_and_restored_long_gaps_not_crossed():
     t = np.arange(0, 6, 1 / FS)
     x = np.sin(2 * np.pi * 1.0 * t)
-    x[300:305] = np.nan                  # 5 samples: bridged
-    x[600:700] = np.nan                  # 100 samples: a long gap
-    x[700:] += 5.0                       # a step hidden in the long gap
+    x[300:305] = np.nan  # 5 samples: bridged
+    x[600:700] = np.nan  # 100 samples: a long gap
+    x[700:] += 5.0  # a step hidden in the long gap
     y = lowpass_zero_phase(x, FS, 10.0, max_gap_samples=10)
     assert np.array_equal(np.isnan(y), np.isnan(x))
     ref = np.sin(2 * np.pi * 1.0 * t)
-    assert np.nanmax(np.abs(y[250:350] - ref[250:350])) < 1e-3      # bridged gap: no artefact
+    assert np.nanmax(np.abs(y[250:350] - ref[250:350])) < 1e-3  # bridged gap: no artefact
     # each side of the long gap is filtered on its own: nothing leaks across it
     assert np.allclose(y[:600], lowpass_zero_phase(x[:600], FS, 10.0), equal_nan=True, atol=1e-12)
     assert np.allclose(y[700:], lowpass_zero_phase(x[700:], FS, 10.0), atol=1e-12)
@@ -90,9 +93,9 @@ def test_central_differences_against_analytic_derivatives():
 
 def test_fast_filtfilt_equals_scipy():
     from juggle_analysis.signals import sosfiltfilt_fast
+
     rng = np.random.default_rng(3)
     sos = butter_sos(4, 10.0, FS)
     for n, pad in ((500, 27), (20, 19), (9, 8)):
         x = rng.standard_normal((n, 3))
-        assert np.allclose(sosfiltfilt_fast(sos, x, pad), signal.sosfiltfilt(sos, x, axis=0, padlen=pad),
-                           atol=1e-12)
+        assert np.allclose(sosfiltfilt_fast(sos, x, pad), signal.sosfiltfilt(sos, x, axis=0, padlen=pad), atol=1e-12)

@@ -21,9 +21,9 @@ from juggle_analysis.frames import Apparatus
 
 def _septic_matrix():
     M = np.zeros((8, 8))
-    for d in range(4):                       # derivatives at s = 0
+    for d in range(4):  # derivatives at s = 0
         M[d, d] = np.prod(np.arange(1, d + 1)) if d else 1.0
-    for d in range(4):                       # derivatives at s = 1
+    for d in range(4):  # derivatives at s = 1
         for i in range(d, 8):
             M[4 + d, i] = np.prod(np.arange(i - d + 1, i + 1)) if d else 1.0
     return np.linalg.inv(M)
@@ -40,14 +40,15 @@ def hermite7(kt, kp, kv, ka, kj, t):
     t = np.asarray(t, dtype=float)
     i = np.clip(np.searchsorted(kt, t, side="right") - 1, 0, kt.size - 2)
     h = kt[i + 1] - kt[i]
-    b = np.stack([kp[i], kv[i] * h, ka[i] * h**2, kj[i] * h**3,
-                  kp[i + 1], kv[i + 1] * h, ka[i + 1] * h**2, kj[i + 1] * h**3], -1)
+    b = np.stack(
+        [kp[i], kv[i] * h, ka[i] * h**2, kj[i] * h**3, kp[i + 1], kv[i + 1] * h, ka[i + 1] * h**2, kj[i + 1] * h**3], -1
+    )
     c = b @ _MINV.T
     s = (t - kt[i]) / h
     p = np.zeros_like(s)
     dp = np.zeros_like(s)
     ddp = np.zeros_like(s)
-    for k in range(7, -1, -1):          # Horner, with the derivatives carried along
+    for k in range(7, -1, -1):  # Horner, with the derivatives carried along
         ddp = ddp * s + 2 * dp
         dp = dp * s + p
         p = p * s + c[:, k]
@@ -80,9 +81,23 @@ def period_one(app: Apparatus, tempo_s: float, r_star: float):
     return th, mu
 
 
-def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_star=0.58, seed=0,
-             fs=200.0, noise_m=1e-4, e_sd=0.02, angle_sd_deg=0.5, tempo_sd=0.02, accel_dps2=-400.0,
-             lead_s=0.25, tail_s=0.3, bad_gravity_at=None):
+def simulate(
+    app: Apparatus,
+    tempo_s=0.6,
+    n_impacts=40,
+    mode="intermittent",
+    r_star=0.58,
+    seed=0,
+    fs=200.0,
+    noise_m=1e-4,
+    e_sd=0.02,
+    angle_sd_deg=0.5,
+    tempo_sd=0.02,
+    accel_dps2=-400.0,
+    lead_s=0.25,
+    tail_s=0.3,
+    bad_gravity_at=None,
+):
     """Simulate one block. Returns dict(t, puck (N,3), tips {'left','right'} (N,3), truth impacts, truth cycles,
     arm functions). ``bad_gravity_at``: flight index flown with half gravity (abnormal flight)."""
     rng = np.random.default_rng(seed)
@@ -142,15 +157,31 @@ def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_s
         c = P - R * n_in
         s_along = np.linalg.norm(c - piv[arm])
         dmu = -sgn[arm] * w_n / s_along
-        speed = -sgn[arm] * dmu   # towards the puck
+        speed = -sgn[arm] * dmu  # towards the puck
         rate = 0.0 if mode == "intermittent" else np.deg2rad(accel_dps2)
         ddmu = -sgn[arm] * rate
-        events.append(dict(time_s=t, kind="arm", arm=arm, P=P.copy(), v_in=v_in.copy(), v_out=v_out.copy(),
-                           mu=mu, dmu=dmu, ddmu=ddmu, e=e, speed=speed, rate=rate))
+        events.append(
+            dict(
+                time_s=t,
+                kind="arm",
+                arm=arm,
+                P=P.copy(),
+                v_in=v_in.copy(),
+                v_out=v_out.copy(),
+                mu=mu,
+                dmu=dmu,
+                ddmu=ddmu,
+                e=e,
+                speed=speed,
+                rate=rate,
+            )
+        )
         flights.append((t, P.copy(), v_out.copy(), g_next))
         arm, T_prev = other, T_next
-    mu_nom = {"left": float(np.median([ev_["mu"] for ev_ in events if ev_["arm"] == "left"])),
-              "right": float(np.median([ev_["mu"] for ev_ in events if ev_["arm"] == "right"]))}
+    mu_nom = {
+        "left": float(np.median([ev_["mu"] for ev_ in events if ev_["arm"] == "left"])),
+        "right": float(np.median([ev_["mu"] for ev_ in events if ev_["arm"] == "right"])),
+    }
     t_end = events[-1]["time_s"] + tail_s
     ev = pd.DataFrame(events)
 
@@ -161,35 +192,36 @@ def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_s
         # both arms rock together: μ_side(t) = c_side + f(t); f knots at every impact
         kt = arm_ev.time_s.to_numpy()
         base = {"left": mu_nom["left"], "right": mu_nom["right"]}
-        fp = np.array([m - base[a] for m, a in zip(arm_ev.mu, arm_ev.arm)])
+        fp = np.array([m - base[a] for m, a in zip(arm_ev.mu, arm_ev.arm, strict=True)])
         kv, ka = arm_ev.dmu.to_numpy(), arm_ev.ddmu.to_numpy()
         # extend at both ends with a half-period oscillation
         kt = np.concatenate([[kt[0] - 2 * tempo_s, kt[0] - tempo_s], kt, [kt[-1] + tempo_s, kt[-1] + 2 * tempo_s]])
         fp = np.concatenate([[fp[1], fp[0]], fp, [fp[-2], fp[-1]]])
         kv = np.concatenate([[kv[1], kv[0]], kv, [kv[-2], kv[-1]]])
         ka = np.concatenate([[ka[1], ka[0]], ka, [ka[-2], ka[-1]]])
-        kj = -(np.pi / tempo_s) ** 2 * kv      # jerk of the local sinusoid: smooth (C3) rocking
+        kj = -((np.pi / tempo_s) ** 2) * kv  # jerk of the local sinusoid: smooth (C3) rocking
         for side in ("left", "right"):
-            arms[side] = (lambda tt, side=side: tuple(np.asarray(x) + (base[side] if i == 0 else 0.0)
-                                                   for i, x in enumerate(hermite7(kt, fp, kv, ka, kj, tt))))
+            arms[side] = lambda tt, side=side: tuple(
+                np.asarray(x) + (base[side] if i == 0 else 0.0) for i, x in enumerate(hermite7(kt, fp, kv, ka, kj, tt))
+            )
     else:
         for side in ("left", "right"):
             a = arm_ev[arm_ev.arm == side]
-            rest = mu_nom[side] + sgn[side] * np.deg2rad(6.0)     # open position, away from the puck
+            rest = mu_nom[side] + sgn[side] * np.deg2rad(6.0)  # open position, away from the puck
             kt, kp, kv, ka, kj = [-10.0], [rest], [0.0], [0.0], [0.0]
             stroke = 0.32 * 2 * tempo_s
-            for tk, mk, dk, ak in zip(a.time_s, a.mu, a.dmu, a.ddmu):
+            for tk, mk, dk, ak in zip(a.time_s, a.mu, a.dmu, a.ddmu, strict=True):
                 kt += [tk - stroke, tk, tk + stroke]
                 kp += [rest, mk, rest]
                 kv += [0.0, dk, 0.0]
                 ka += [0.0, ak, 0.0]
-                kj += [0.0, -(np.pi / stroke) ** 2 * dk, 0.0]   # velocity peak at impact
+                kj += [0.0, -((np.pi / stroke) ** 2) * dk, 0.0]  # velocity peak at impact
             kt.append(t_end + 10)
             kp.append(rest)
             kv.append(0.0)
             ka.append(0.0)
             kj.append(0.0)
-            arms[side] = (lambda tt, kt=kt, kp=kp, kv=kv, ka=ka, kj=kj: hermite7(kt, kp, kv, ka, kj, tt))
+            arms[side] = lambda tt, kt=kt, kp=kp, kv=kv, ka=ka, kj=kj: hermite7(kt, kp, kv, ka, kj, tt)
 
     # sampling
     ts = np.arange(0.0, t_end, 1.0 / fs)
@@ -205,8 +237,9 @@ def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_s
     tips = {}
     for side in ("left", "right"):
         m, _, _ = arms[side](ts)
-        tip = np.stack([piv[side][0] - app.arm_length_m * np.sin(m), app.arm_length_m * np.cos(m),
-                        np.full_like(m, 0.02)], -1)
+        tip = np.stack(
+            [piv[side][0] - app.arm_length_m * np.sin(m), app.arm_length_m * np.cos(m), np.full_like(m, 0.02)], -1
+        )
         tips[side] = tip
     puck_n = puck + noise_m * rng.standard_normal(puck.shape)
     tips_n = {s: v + noise_m * rng.standard_normal(v.shape) for s, v in tips.items()}
@@ -214,9 +247,18 @@ def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_s
     # truth tables
     th_ev = np.arctan2(-np.stack(ev.P)[:, 0], np.stack(ev.P)[:, 1])
     r_ev = np.hypot(np.stack(ev.P)[:, 0], np.stack(ev.P)[:, 1])
-    truth = pd.DataFrame({"time_s": ev.time_s, "kind": ev.kind, "arm": ev.arm, "theta_deg": np.rad2deg(th_ev),
-                          "r_m": r_ev, "arm_velocity_dps": np.rad2deg(ev.speed),
-                          "arm_acceleration_dps2": np.rad2deg(ev.rate), "restitution": ev.e})
+    truth = pd.DataFrame(
+        {
+            "time_s": ev.time_s,
+            "kind": ev.kind,
+            "arm": ev.arm,
+            "theta_deg": np.rad2deg(th_ev),
+            "r_m": r_ev,
+            "arm_velocity_dps": np.rad2deg(ev.speed),
+            "arm_acceleration_dps2": np.rad2deg(ev.rate),
+            "restitution": ev.e,
+        }
+    )
     tt = truth.time_s.to_numpy()
     fine = np.arange(0.0, t_end, 2e-4)
     vl = np.rad2deg(arms["left"](fine)[1])
@@ -246,8 +288,17 @@ def simulate(app: Apparatus, tempo_s=0.6, n_impacts=40, mode="intermittent", r_s
             row["arm_sq_velocity_dps2"] = np.mean(v[m] ** 2)
         rows.append(row)
     cycles = pd.DataFrame(rows)
-    return dict(t=ts, puck=puck_n, tips=tips_n, puck_clean=puck, truth=truth, cycles=cycles, arms=arms,
-                mu_nom=mu_nom, theta_star=th)
+    return dict(
+        t=ts,
+        puck=puck_n,
+        tips=tips_n,
+        puck_clean=puck,
+        truth=truth,
+        cycles=cycles,
+        arms=arms,
+        mu_nom=mu_nom,
+        theta_star=th,
+    )
 
 
 def test_simulation_is_consistent():
@@ -289,9 +340,11 @@ class FakeRecording:
 def random_lab_transform(seed=0):
     """A rigid table→lab transform (rotation from scipy, ~3 m away) and its TableTransform (lab→table)."""
     from scipy.spatial.transform import Rotation
+
     from juggle_analysis.frames import TableTransform
+
     rot = Rotation.from_euler("xyz", [100, -20, 35], degrees=True) if seed == 0 else Rotation.random(random_state=seed)
-    Rm = rot.as_matrix()          # table → lab: p_lab = Rm p_table + o
+    Rm = rot.as_matrix()  # table → lab: p_lab = Rm p_table + o
     o = np.array([0.4, -0.3, 2.8])
     return Rm, o, TableTransform(Rm.T, o)
 
@@ -300,12 +353,13 @@ def make_recording(sim, app, tempo_ms, vision=True, seed=0, eye=True, eye_closed
     """Lab-frame MarkerData (+ EyeData) of a simulation, and the matching SessionContext."""
     from juggle_analysis.io.data import EyeData, EyeSide, MarkerData
     from juggle_analysis.recording import SessionContext
+
     Rm, o, tr = random_lab_transform(seed)
     n = sim["t"].size
     rng = np.random.default_rng(seed + 100)
     head = np.array([[0.0, -0.45, 0.55], [0.07, -0.42, 0.6], [-0.07, -0.42, 0.6]])
     cols = {"puck": sim["puck"], "arm_left_tip": sim["tips"]["left"], "arm_right_tip": sim["tips"]["right"]}
-    for lab, p in zip(["head_a", "head_b", "head_c"], head):
+    for lab, p in zip(["head_a", "head_b", "head_c"], head, strict=True):
         cols[lab] = p + 0.01 * np.sin(2 * np.pi * 0.5 * sim["t"])[:, None] + 1e-4 * rng.standard_normal((n, 3))
     labels = list(cols)
     xyz_t = np.stack([cols[k] for k in labels], 1)
@@ -317,10 +371,22 @@ def make_recording(sim, app, tempo_ms, vision=True, seed=0, eye=True, eye_closed
             valid = np.ones(n, bool)
         else:
             valid = rng.random(n) < eye_closed_open_frac
-        ed = EyeData(sim["t"] + 0.0, EyeSide(np.where(valid, 300.0, np.nan), np.where(valid, 200.0, np.nan), valid),
-                     EyeSide(np.where(valid, 310.0, np.nan), np.where(valid, 205.0, np.nan), valid.copy()))
-    sidecar = {"subject": "01", "session": "1", "task": "juggle", "run": run, "tempo_ms": tempo_ms,
-               "vision": vision, "optotrak_rate_hz": 200.0, "eye_rate_hz": 200.0, "eye_offset_s": 0.0}
+        ed = EyeData(
+            sim["t"] + 0.0,
+            EyeSide(np.where(valid, 300.0, np.nan), np.where(valid, 200.0, np.nan), valid),
+            EyeSide(np.where(valid, 310.0, np.nan), np.where(valid, 205.0, np.nan), valid.copy()),
+        )
+    sidecar = {
+        "subject": "01",
+        "session": "1",
+        "task": "juggle",
+        "run": run,
+        "tempo_ms": tempo_ms,
+        "vision": vision,
+        "optotrak_rate_hz": 200.0,
+        "eye_rate_hz": 200.0,
+        "eye_offset_s": 0.0,
+    }
     ctx = SessionContext(transform=tr, apparatus=app)
     return FakeRecording(md, ed, sidecar), ctx
 

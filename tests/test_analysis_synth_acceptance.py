@@ -1,5 +1,5 @@
 """Acceptance of the per-recording analysis against the synthetic generator's ground truth
-(``synthetic.study.write_study``): several seeds, non-default apparatus and tempi.
+(``juggle.synthetic.study.write_study``): several seeds, non-default apparatus and tempi.
 
 Tolerances of issue 5. Figures are printed (``pytest -s``) for the report.
 """
@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-synth = pytest.importorskip("synthetic.study")
+synth = pytest.importorskip("juggle.synthetic.study")
 
 from juggle_analysis.io import scan_study  # noqa: E402
 from juggle_analysis.recording import SessionContext, analyze_recording  # noqa: E402
@@ -36,8 +36,17 @@ def pooled(tmp_path_factory):
     rows, precision = [], []
     for seed, app, tempi in STUDIES:
         root = tmp_path_factory.mktemp(f"synth{seed}")
-        cfg = {"apparatus": app, "design": {"subjects": 1, "sessions": 1, "blocks_ms": tempi, "block_s": BLOCK_S,
-                                            "validation_protocol": False, "calibrations_per_session": 0}}
+        cfg = {
+            "apparatus": app,
+            "design": {
+                "subjects": 1,
+                "sessions": 1,
+                "blocks_ms": tempi,
+                "block_s": BLOCK_S,
+                "validation_protocol": False,
+                "calibrations_per_session": 0,
+            },
+        }
         synth.write_study(root, cfg, seed, jobs=1)
         st = scan_study(root)
         for subj, ses in st.sessions():
@@ -48,15 +57,33 @@ def pooled(tmp_path_factory):
                 tc = pd.read_csv(root / "truth" / f"{rec.stem}_cycles.tsv", sep="\t")
                 ti = pd.read_csv(root / "truth" / f"{rec.stem}_impacts.tsv", sep="\t")
                 lapse = ti["lapse"].astype(object).where(ti["lapse"].notna(), "").astype(str).to_numpy() != ""
-                near_lapse = np.convolve(lapse.astype(int), np.ones(5, int), "same") > 0   # within 2 impacts
+                near_lapse = np.convolve(lapse.astype(int), np.ones(5, int), "same") > 0  # within 2 impacts
                 idx, d = _nearest(cyc["impact_time_s"].to_numpy(), tc["impact_time_s"].to_numpy())
                 m = cyc.iloc[idx].reset_index(drop=True)
-                df = pd.DataFrame({"d": d, "hit": d < MATCH_S, "steady": tc["steady_state"].to_numpy(),
-                                   "sel_true": tc["selected"].to_numpy(), "mode": tc["mode"].to_numpy(),
-                                   "near_lapse": near_lapse})
-                for c in ["arm", "theta_impact_deg", "r_impact_m", "flight_time_s", "arm_velocity_impact_dps",
-                          "arm_acceleration_impact_dps2", "energy_midflight_m2s2", "sync_index",
-                          "activity_period_pct", "arm_sq_velocity_dps2", "eyes_closed_frac", "selected"]:
+                df = pd.DataFrame(
+                    {
+                        "d": d,
+                        "hit": d < MATCH_S,
+                        "steady": tc["steady_state"].to_numpy(),
+                        "sel_true": tc["selected"].to_numpy(),
+                        "mode": tc["mode"].to_numpy(),
+                        "near_lapse": near_lapse,
+                    }
+                )
+                for c in [
+                    "arm",
+                    "theta_impact_deg",
+                    "r_impact_m",
+                    "flight_time_s",
+                    "arm_velocity_impact_dps",
+                    "arm_acceleration_impact_dps2",
+                    "energy_midflight_m2s2",
+                    "sync_index",
+                    "activity_period_pct",
+                    "arm_sq_velocity_dps2",
+                    "eyes_closed_frac",
+                    "selected",
+                ]:
                     df["t_" + c] = tc[c].to_numpy()
                     df["m_" + c] = m[c].to_numpy()
                 rows.append(df)
@@ -77,8 +104,10 @@ def test_impacts_detection_and_timing(pooled):
     recall = S["hit"].mean()
     prec = P.loc[P["zone"], "real"].mean()
     d_ms = S.loc[S["hit"], "d"] * 1000
-    print(f"\n[synth] steady impacts {len(S)}: recall {recall:.4f}, precision {prec:.4f}, timing median "
-          f"{d_ms.median():.4f} ms, p99 {np.percentile(d_ms, 99):.4f} ms")
+    print(
+        f"\n[synth] steady impacts {len(S)}: recall {recall:.4f}, precision {prec:.4f}, timing median "
+        f"{d_ms.median():.4f} ms, p99 {np.percentile(d_ms, 99):.4f} ms"
+    )
     assert recall >= 0.99 and prec >= 0.99
     assert d_ms.median() <= 1.0 and np.percentile(d_ms, 99) <= 3.0
     assert (S["t_arm"] == S["m_arm"]).all()
@@ -87,10 +116,12 @@ def test_impacts_detection_and_timing(pooled):
 def test_per_impact_values(pooled):
     A, _ = pooled
     S = A[A["steady"] & A["hit"]]
-    f = {"theta_deg": p95(S.m_theta_impact_deg - S.t_theta_impact_deg),
-         "r_mm": 1000 * p95(S.m_r_impact_m - S.t_r_impact_m),
-         "flight_ms": 1000 * p95(S.m_flight_time_s - S.t_flight_time_s),
-         "speed_rel": p95(S.m_arm_velocity_impact_dps / S.t_arm_velocity_impact_dps - 1)}
+    f = {
+        "theta_deg": p95(S.m_theta_impact_deg - S.t_theta_impact_deg),
+        "r_mm": 1000 * p95(S.m_r_impact_m - S.t_r_impact_m),
+        "flight_ms": 1000 * p95(S.m_flight_time_s - S.t_flight_time_s),
+        "speed_rel": p95(S.m_arm_velocity_impact_dps / S.t_arm_velocity_impact_dps - 1),
+    }
     print("\n[synth] per impact p95:", {k: round(v, 4) for k, v in f.items()})
     assert f["theta_deg"] <= 0.3 and f["r_mm"] <= 5 and f["flight_ms"] <= 2 and f["speed_rel"] <= 0.03
     su = S[S["mode"] == "sustained"]
@@ -103,11 +134,13 @@ def test_per_impact_values(pooled):
 def test_per_cycle_values(pooled):
     A, _ = pooled
     S = A[A["steady"] & A["hit"]]
-    f = {"energy_rel": p95(S.m_energy_midflight_m2s2 / S.t_energy_midflight_m2s2 - 1),
-         "sync_abs": p95(S.m_sync_index - S.t_sync_index),
-         "activity_pp": p95(S.m_activity_period_pct - S.t_activity_period_pct),
-         "sq_velocity_rel": p95(S.m_arm_sq_velocity_dps2 / S.t_arm_sq_velocity_dps2 - 1),
-         "eyes_closed_abs": p95(S.m_eyes_closed_frac - S.t_eyes_closed_frac)}
+    f = {
+        "energy_rel": p95(S.m_energy_midflight_m2s2 / S.t_energy_midflight_m2s2 - 1),
+        "sync_abs": p95(S.m_sync_index - S.t_sync_index),
+        "activity_pp": p95(S.m_activity_period_pct - S.t_activity_period_pct),
+        "sq_velocity_rel": p95(S.m_arm_sq_velocity_dps2 / S.t_arm_sq_velocity_dps2 - 1),
+        "eyes_closed_abs": p95(S.m_eyes_closed_frac - S.t_eyes_closed_frac),
+    }
     print("\n[synth] per cycle p95:", {k: round(v, 4) for k, v in f.items()})
     assert f["energy_rel"] <= 0.01 and f["sync_abs"] <= 0.05 and f["activity_pp"] <= 5
     assert f["sq_velocity_rel"] <= 0.05 and f["eyes_closed_abs"] <= 0.02
@@ -120,9 +153,11 @@ def test_selection(pooled):
     non = A[~A["sel_true"]]
     kept_non = non["m_selected"].mean()
     kept_non_visible = non.loc[~non["near_lapse"], "m_selected"].mean()
-    print(f"\n[synth] selection: kept {kept_sel:.3f} of truth-selected ({kept_steady:.3f} of steady-state); "
-          f"kept {kept_non:.3f} of the non-selected, {kept_non_visible:.3f} of those not within two impacts "
-          f"of a planned lapse (invisible in the data)")
+    print(
+        f"\n[synth] selection: kept {kept_sel:.3f} of truth-selected ({kept_steady:.3f} of steady-state); "
+        f"kept {kept_non:.3f} of the non-selected, {kept_non_visible:.3f} of those not within two impacts "
+        f"of a planned lapse (invisible in the data)"
+    )
     assert kept_sel >= 0.95 and kept_steady >= 0.95
     # the truth's steady state is defined on the physical events (synthetic.truth), so
     # every non-selected truth row must be visible: none may be kept

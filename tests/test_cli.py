@@ -1,9 +1,9 @@
 """The `juggle` console command."""
 
 from click.testing import CliRunner
+from juggle.pipelines.cli import main
 
 from juggle_analysis import __version__
-from pipelines.cli import main
 
 
 def test_help_and_version():

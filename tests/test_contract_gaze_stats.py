@@ -2,11 +2,11 @@
 
 import numpy as np
 import pandas as pd
+from juggle.synthetic import headeye as he
+from test_gaze_calibration import _validation_rows
 
 from juggle_analysis import gaze as gz
 from juggle_analysis import stats
-from synthetic import headeye as he
-from test_gaze_calibration import _validation_rows
 
 
 def test_gaze_rows_build_tables_c1_and_c2():
@@ -20,8 +20,9 @@ def test_gaze_rows_build_tables_c1_and_c2():
     for eye in ("left", "right"):
         for q in ("Δθ", "Δ|α|"):
             # two independent poolings of the same per-recording rows (gaze pools samples, stats pools groups)
-            np.testing.assert_allclose(t2[(f"{q}_{eye}", "mean")].to_numpy(float),
-                                       ref[(f"{q}_{eye}", "mean")].to_numpy(float), atol=0.011)
+            np.testing.assert_allclose(
+                t2[(f"{q}_{eye}", "mean")].to_numpy(float), ref[(f"{q}_{eye}", "mean")].to_numpy(float), atol=0.011
+            )
     calib = pd.concat([gz.calibration_rows(cal, subject="01", session="1", run=r) for r in (1, 2, 3)])
     t1 = stats.table_c_1(calib)
     assert t1.shape == (2, 12)  # (θ, ϕ) × (3 calibrations × 2 eyes × mean/SD)

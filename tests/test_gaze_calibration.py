@@ -5,19 +5,20 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from juggle.synthetic import headeye as he
 
 from juggle_analysis import gaze as gz
-from synthetic import headeye as he
 
 ANTH = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
 TILT = 12.5
 RATE = 200.0
-OPTOTRAK_NOISE_M = 1e-4      # 0.1 mm, applied by the synth helper's sensor model in the real generator
+OPTOTRAK_NOISE_M = 1e-4  # 0.1 mm, applied by the synth helper's sensor model in the real generator
 
 
 def recording(p, rng, position="A", pattern=1, hold_s=3.0, noise=True, clock_s=0.0):
-    res, tgt = he.simulate_calibration(p, rng, position, pattern, 20.0, RATE, hold_s, TILT, ANTH,
-                                       noise=noise, clock_s=clock_s)
+    res, tgt = he.simulate_calibration(
+        p, rng, position, pattern, 20.0, RATE, hold_s, TILT, ANTH, noise=noise, clock_s=clock_s
+    )
     ta, tb, tc = res.markers_with_dropouts()
     if noise:
         ta, tb, tc = (m + rng.normal(0, OPTOTRAK_NOISE_M, m.shape) for m in (ta, tb, tc))
@@ -25,8 +26,21 @@ def recording(p, rng, position="A", pattern=1, hold_s=3.0, noise=True, clock_s=0
 
 
 def fit(res, tgt, ta, tb, tc, hold_s=3.0, **kw):
-    return gz.fit_calibration(ta, tb, tc, tgt, res.pupil_left_xy, res.pupil_right_xy, res.valid_left,
-                              res.valid_right, RATE, TILT, hold_s, ANTH, **kw)
+    return gz.fit_calibration(
+        ta,
+        tb,
+        tc,
+        tgt,
+        res.pupil_left_xy,
+        res.pupil_right_xy,
+        res.valid_left,
+        res.valid_right,
+        RATE,
+        TILT,
+        hold_s,
+        ANTH,
+        **kw,
+    )
 
 
 def rel_frobenius(A_fit, A_true):
@@ -45,8 +59,9 @@ def mapping_error_deg(A_fit, A_true, half_range_deg=30.0):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_A_recovered_within_3pct_with_exact_eye_centres(seed):
-    p = he.draw_headeye_subject(np.random.default_rng(seed), {"eyes": {"centre_offset_sd_m": 0.0},
-                                                               "helmet": {"led_cone_deg": [63.0, 65.0]}})
+    p = he.draw_headeye_subject(
+        np.random.default_rng(seed), {"eyes": {"centre_offset_sd_m": 0.0}, "helmet": {"led_cone_deg": [63.0, 65.0]}}
+    )
     rng = np.random.default_rng(1000 + seed)
     res, tgt, ta, tb, tc = recording(p, rng)
     # the recording really holds the nuisances the fit must cope with
@@ -70,8 +85,10 @@ def test_A_recovered_within_3pct_with_exact_eye_centres(seed):
 
 def test_fit_without_robust_exclusion_is_worse():
     """The automatic exclusion matters: OLS on all valid samples is biased by the saccades."""
-    p = he.draw_headeye_subject(np.random.default_rng(4), {"eyes": {"centre_offset_sd_m": 0.0},
-                                                             "fixation": {"microsaccade_rate_hz": [0.8, 0.8]}})
+    p = he.draw_headeye_subject(
+        np.random.default_rng(4),
+        {"eyes": {"centre_offset_sd_m": 0.0}, "fixation": {"microsaccade_rate_hz": [0.8, 0.8]}},
+    )
     rng = np.random.default_rng(44)
     res, tgt, ta, tb, tc = recording(p, rng)
     cal = fit(res, tgt, ta, tb, tc)
@@ -88,7 +105,7 @@ def test_fit_without_robust_exclusion_is_worse():
 def test_displaced_eye_centres_mapping_within_half_degree(seed):
     p = he.draw_headeye_subject(np.random.default_rng(seed))
     off = np.array([p["eyes"][e]["centre_offset_m"] for e in ("left", "right")])
-    assert np.abs(off).max() > 0.001          # centres really displaced by millimetres
+    assert np.abs(off).max() > 0.001  # centres really displaced by millimetres
     rng = np.random.default_rng(2000 + seed)
     cal = fit(*recording(p, rng))
     for eye in ("left", "right"):
@@ -102,10 +119,10 @@ def _validation_rows(p, rng, noise, cal=None):
     for pos in "ABCD":
         for pat in (1, 2, 3):
             res, tgt, ta, tb, tc = recording(p, rng, pos, pat, hold_s=0.0, noise=noise)
-            g = gz.compute_gaze(ta, tb, tc, res.pupil_left_xy, res.pupil_right_xy, res.valid_left,
-                                res.valid_right, cal, TILT, ANTH)
-            rows.append(gz.validate_gaze(g, tgt, TILT, RATE, subject="01", session="1", position=pos,
-                                         pattern=pat))
+            g = gz.compute_gaze(
+                ta, tb, tc, res.pupil_left_xy, res.pupil_right_xy, res.valid_left, res.valid_right, cal, TILT, ANTH
+            )
+            rows.append(gz.validate_gaze(g, tgt, TILT, RATE, subject="01", session="1", position=pos, pattern=pat))
     return cal, pd.concat(rows, ignore_index=True)
 
 
@@ -140,8 +157,7 @@ def test_validation_realistic_noise_and_tables():
     assert list(fc4.columns) == ["eye", "x_px", "y_px", "target_h", "target_v", "fitted_h", "fitted_v", "used"]
     # the thesis's columns
     top = list(dict.fromkeys(c[0] for c in t2.columns))
-    assert top == ["θ_h", "φ_h", "ψ_h", "Δθ_left", "Δφ_left", "Δ|α|_left", "Δθ_right", "Δφ_right",
-                   "Δ|α|_right"]
+    assert top == ["θ_h", "φ_h", "ψ_h", "Δθ_left", "Δφ_left", "Δ|α|_left", "Δθ_right", "Δφ_right", "Δ|α|_right"]
     # head ranges like Table C.2: ±35° yaw at A, shifted to the left at B, to the right at C; torsion in P3
     lo_b, hi_b = rows.query("position == 'B' and pattern == 1")[["head_theta_min_deg", "head_theta_max_deg"]].iloc[0]
     lo_c, hi_c = rows.query("position == 'C' and pattern == 1")[["head_theta_min_deg", "head_theta_max_deg"]].iloc[0]
@@ -150,8 +166,12 @@ def test_validation_realistic_noise_and_tables():
     psi1 = rows.query("pattern == 1")["head_psi_max_deg"]
     assert psi3.min() > 20 and psi1.max() < 12
     # Table C.1 with the thesis's rows (subject × θ/φ) and columns (calibration × eye × mean/SD)
-    crow = pd.concat([gz.calibration_rows(cal, subject="S1", session="1", calibration="first"),
-                      gz.calibration_rows(cal, subject="S1", session="1", calibration="second")])
+    crow = pd.concat(
+        [
+            gz.calibration_rows(cal, subject="S1", session="1", calibration="first"),
+            gz.calibration_rows(cal, subject="S1", session="1", calibration="second"),
+        ]
+    )
     t1 = gz.table_c1(crow, order=["first", "second"])
     assert list(t1.index) == [("S1", "θ"), ("S1", "φ")]
     assert t1.shape == (2, 8)
@@ -182,7 +202,9 @@ def test_session_calibrations_drift_and_interpolation():
     assert near is cals[1]
     A_true_at = np.array(p["eyes"]["left"]["A"])
     A_true_at[:, 2] += 0.75 * np.asarray(p["a_offset_drift_per_h"]["left"])
-    assert mapping_error_deg(mid.eyes["left"].A, A_true_at, 20) < mapping_error_deg(cals[0].eyes["left"].A, A_true_at, 20)
+    assert mapping_error_deg(mid.eyes["left"].A, A_true_at, 20) < mapping_error_deg(
+        cals[0].eyes["left"].A, A_true_at, 20
+    )
 
 
 def test_bad_inputs_raise():
@@ -190,10 +212,22 @@ def test_bad_inputs_raise():
     rng = np.random.default_rng(120)
     res, tgt, ta, tb, tc = recording(p, rng)
     with pytest.raises(ValueError):
-        fit(res, tgt, ta * np.nan, tb, tc)          # no valid hold sample
+        fit(res, tgt, ta * np.nan, tb, tc)  # no valid hold sample
     with pytest.raises(ValueError):
-        gz.fit_calibration(ta, tb, tc, np.zeros((5, 3)), res.pupil_left_xy, res.pupil_right_xy,
-                           res.valid_left, res.valid_right, RATE, TILT, 3.0, ANTH)
+        gz.fit_calibration(
+            ta,
+            tb,
+            tc,
+            np.zeros((5, 3)),
+            res.pupil_left_xy,
+            res.pupil_right_xy,
+            res.valid_left,
+            res.valid_right,
+            RATE,
+            TILT,
+            3.0,
+            ANTH,
+        )
 
 
 def test_subject_params_json_and_truth_keys():

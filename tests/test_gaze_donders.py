@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from juggle.synthetic import headeye as he
 
 from juggle_analysis import gaze as gz
-from synthetic import headeye as he
 
 ANTH = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
 TILT, RATE = 12.5, 200.0
@@ -14,6 +14,7 @@ def measured_quaternions(p, rng):
     """Head orientations of one session as the analysis measures them (markers + 0.1 mm noise,
     offset correction from the primary hold): calibration patterns 1 and 2 at A and a
     30-s juggling block.  Pattern 3 (deliberate torsion, off the surface) is not used."""
+
     def noisy(res):
         return [m + rng.normal(0, 1e-4, m.shape) for m in res.markers_with_dropouts()]
 
@@ -33,7 +34,7 @@ def measured_quaternions(p, rng):
         th, ph, ps = gz.head_fick_angles(a @ G.T, b @ G.T, c @ G.T, hold=hold)
         q.append(gz.donders_quaternions(th, ph, ps))
     q = np.vstack(q)
-    return q[3 * int(RATE):]        # drop the primary hold (a single orientation)
+    return q[3 * int(RATE) :]  # drop the primary hold (a single orientation)
 
 
 @pytest.mark.parametrize("seed", [0, 3])
@@ -76,12 +77,20 @@ def test_fit_donders_rejects_bad_input():
 
 def test_fit_donders_by_group():
     import pandas as pd
-    c = dict(zip(gz.COEFF_NAMES, he.DONDERS_TABLE1[3]))
+
+    c = dict(zip(gz.COEFF_NAMES, he.DONDERS_TABLE1[3], strict=True))
     rng = np.random.default_rng(1)
     th, ph = rng.uniform(-0.5, 0.5, 400), rng.uniform(-0.4, 0.4, 400)
     ps = gz.donders_torsion(th, ph, c)
-    df = pd.DataFrame({"subject": "01", "session": np.repeat(["1", "2"], 200), "head_theta_deg": np.rad2deg(th),
-                       "head_phi_deg": np.rad2deg(ph), "head_psi_deg": np.rad2deg(ps)})
+    df = pd.DataFrame(
+        {
+            "subject": "01",
+            "session": np.repeat(["1", "2"], 200),
+            "head_theta_deg": np.rad2deg(th),
+            "head_phi_deg": np.rad2deg(ph),
+            "head_psi_deg": np.rad2deg(ps),
+        }
+    )
     out = gz.fit_donders_by_group(df)
     assert list(out["session"]) == ["1", "2"] and (out["n"] == 200).all()
     np.testing.assert_allclose(out[list(gz.COEFF_NAMES)].to_numpy(), np.tile(he.DONDERS_TABLE1[3], (2, 1)), atol=1e-8)

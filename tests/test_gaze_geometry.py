@@ -1,18 +1,16 @@
 """Appendix C geometry against independent computations (scipy rotations, least squares)."""
 
 import numpy as np
-import pytest
 from scipy.spatial.transform import Rotation
 
-from juggle_analysis.gaze import geometry as geo
 from juggle_analysis.gaze import donders
+from juggle_analysis.gaze import geometry as geo
 
 RNG = np.random.default_rng(20240501)
 
 # helmet markers in the head frame (H1 fwd, H2 left, H3 up), relative to their barycentre
 W, H = 0.075, 0.06
-LOCAL = {"a": np.array([0.0, 0.0, -2 * H / 3]), "b": np.array([0.0, -W, H / 3]),
-         "c": np.array([0.0, W, H / 3])}
+LOCAL = {"a": np.array([0.0, 0.0, -2 * H / 3]), "b": np.array([0.0, -W, H / 3]), "c": np.array([0.0, W, H / 3])}
 
 
 def markers(R, origin):
@@ -85,7 +83,7 @@ def test_eye_centres_c18_c19_and_override():
     loc_r = R[0].T @ (er[0] - o[0])
     np.testing.assert_allclose(loc_l, [-0.09, W / 3 + 0.01, H / 9], atol=1e-12)
     np.testing.assert_allclose(loc_r, [-0.09, -W / 3 - 0.01, H / 9], atol=1e-12)
-    assert 0.06 < np.linalg.norm(el - er) < 0.08       # interocular distance ~0.07 m (C.3.1)
+    assert 0.06 < np.linalg.norm(el - er) < 0.08  # interocular distance ~0.07 m (C.3.1)
     ov = {"left": [-0.1, 0.03, 0.0], "right": [-0.1, -0.031, 0.002]}
     el2, er2 = geo.eye_centres(ta, tb, tc, override=ov)
     np.testing.assert_allclose(R[0].T @ (el2[0] - o[0]), ov["left"], atol=1e-12)
@@ -93,7 +91,7 @@ def test_eye_centres_c18_c19_and_override():
 
 
 def test_eye_in_head_roundtrip_and_c1_c2():
-    A = np.array([[0.0076, 0.0006, -0.0005], [-0.0002, 0.0089, -0.0013]])   # C.20
+    A = np.array([[0.0076, 0.0006, -0.0005], [-0.0002, 0.0089, -0.0013]])  # C.20
     n = 300
     th = RNG.uniform(-0.6, 0.6, n)
     ph = RNG.uniform(-0.5, 0.5, n)
@@ -152,8 +150,14 @@ def test_donders_quaternion_convention_and_fick_strategy():
     ph = RNG.uniform(-0.4, 0.4, 50)
     q = donders.donders_quaternions(th, ph, np.zeros(50))
     # seed 004 eq. 5
-    ref = np.column_stack([np.cos(th / 2) * np.cos(ph / 2), np.cos(th / 2) * np.sin(ph / 2),
-                           np.sin(th / 2) * np.cos(ph / 2), -np.sin(th / 2) * np.sin(ph / 2)])
+    ref = np.column_stack(
+        [
+            np.cos(th / 2) * np.cos(ph / 2),
+            np.cos(th / 2) * np.sin(ph / 2),
+            np.sin(th / 2) * np.cos(ph / 2),
+            -np.sin(th / 2) * np.sin(ph / 2),
+        ]
+    )
     np.testing.assert_allclose(q, ref, atol=1e-12)
     coeffs, rms = donders.fit_donders(q)
     np.testing.assert_allclose([coeffs[k] for k in donders.COEFF_NAMES], [0, 0, 0, 0, 0, -1], atol=1e-10)
@@ -161,15 +165,16 @@ def test_donders_quaternion_convention_and_fick_strategy():
 
 
 def test_donders_torsion_puts_orientation_on_surface():
-    c = dict(zip(donders.COEFF_NAMES, [-0.0087, -0.0611, 0.0628, -0.1434, -0.0067, -2.2738]))  # Table 1, set 2
+    c = dict(
+        zip(donders.COEFF_NAMES, [-0.0087, -0.0611, 0.0628, -0.1434, -0.0067, -2.2738], strict=True)
+    )  # Table 1, set 2
     th = RNG.uniform(-0.6, 0.6, 200)
     ph = RNG.uniform(-0.45, 0.45, 200)
     ps = donders.donders_torsion(th, ph, c)
     q = donders.donders_quaternions(th, ph, ps)
     assert np.max(np.abs(donders.donders_residuals(q, c))) < 1e-12
     got, rms = donders.fit_donders(q)
-    np.testing.assert_allclose([got[k] for k in donders.COEFF_NAMES], [c[k] for k in donders.COEFF_NAMES],
-                               atol=1e-9)
+    np.testing.assert_allclose([got[k] for k in donders.COEFF_NAMES], [c[k] for k in donders.COEFF_NAMES], atol=1e-9)
 
 
 def test_compute_gaze_fast_path_equals_general_functions():
@@ -182,16 +187,21 @@ def test_compute_gaze_fast_path_equals_general_functions():
     R = Rotation.from_euler("ZYX", true).as_matrix() @ off
     ga, gb, gc = markers(R, RNG.normal([-0.4, 0, 0.5], 0.01, (n, 3)))
     ta, tb, tc = (x @ G for x in (ga, gb, gc))
-    A = {"left": np.array([[0.0076, 0.0006, -0.0005], [-0.0002, 0.0089, -0.0013]]),
-         "right": np.array([[0.0081, -0.0004, 0.0003], [0.0003, 0.0085, 0.0009]])}
+    A = {
+        "left": np.array([[0.0076, 0.0006, -0.0005], [-0.0002, 0.0089, -0.0013]]),
+        "right": np.array([[0.0081, -0.0004, 0.0003], [0.0003, 0.0085, 0.0009]]),
+    }
     xy = {e: RNG.uniform(-40, 40, (n, 2)) for e in A}
     ok = {e: RNG.uniform(size=n) > 0.1 for e in A}
     anth = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
     cal = {"eyes": {e: {"A": A[e]} for e in A}, "hold": off}
     g = geo.compute_gaze(ta, tb, tc, xy["left"], xy["right"], ok["left"], ok["right"], cal, tilt, anth)
     th, ph, ps = geo.head_fick_angles(ga, gb, gc, hold=off)
-    np.testing.assert_allclose(g[["head_theta_deg", "head_phi_deg", "head_psi_deg"]].to_numpy(),
-                               np.rad2deg(np.column_stack([th, ph, ps])), atol=1e-9)
+    np.testing.assert_allclose(
+        g[["head_theta_deg", "head_phi_deg", "head_psi_deg"]].to_numpy(),
+        np.rad2deg(np.column_stack([th, ph, ps])),
+        atol=1e-9,
+    )
     np.testing.assert_allclose(np.rad2deg(np.column_stack([th, ph, ps])), np.rad2deg(true), atol=1e-9)
     el, er = geo.eye_centres(ga, gb, gc, hold=off, anthropometry=anth)
     Rc = geo.corrected_head_rotation(ga, gb, gc, off)
@@ -204,9 +214,13 @@ def test_compute_gaze_fast_path_equals_general_functions():
         np.testing.assert_allclose(g[f"{eye}_theta_deg"], np.rad2deg(tg), atol=1e-9)
         np.testing.assert_allclose(g[f"{eye}_phi_deg"], np.rad2deg(pp), atol=1e-9)
     both = ok["left"] & ok["right"]
-    v = geo.vergence_point(el, g[["left_gx", "left_gy", "left_gz"]].to_numpy(), er,
-                           g[["right_gx", "right_gy", "right_gz"]].to_numpy())
-    ahead = both & (np.sum((v - el) * g[["left_gx", "left_gy", "left_gz"]].to_numpy(), 1) > 0) & \
-        (np.sum((v - er) * g[["right_gx", "right_gy", "right_gz"]].to_numpy(), 1) > 0)
+    v = geo.vergence_point(
+        el, g[["left_gx", "left_gy", "left_gz"]].to_numpy(), er, g[["right_gx", "right_gy", "right_gz"]].to_numpy()
+    )
+    ahead = (
+        both
+        & (np.sum((v - el) * g[["left_gx", "left_gy", "left_gz"]].to_numpy(), 1) > 0)
+        & (np.sum((v - er) * g[["right_gx", "right_gy", "right_gz"]].to_numpy(), 1) > 0)
+    )
     np.testing.assert_allclose(g.loc[ahead, ["verg_x", "verg_y", "verg_z"]].to_numpy(), (v @ G)[ahead], atol=1e-9)
     assert (g["eyes_closed"] == ~(ok["left"] | ok["right"])).all()

@@ -1,9 +1,9 @@
 """The synthetic head–eye model: sensors invert C.1–C.2, helmet offset, Donders, drop-outs, truth."""
 
 import numpy as np
+from juggle.synthetic import headeye as he
 
 from juggle_analysis import gaze as gz
-from synthetic import headeye as he
 
 ANTH = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
 TILT, RATE = 12.5, 200.0
@@ -15,8 +15,10 @@ def test_pupils_are_inverse_of_c1_c2_and_markers_carry_the_helmet_offset():
     res, tgt = he.simulate_calibration(p, rng, "B", 2, 10.0, RATE, 0.0, TILT, ANTH, noise=False)
     G = gz.table_to_ground_matrix(TILT)
     R_true = gz.fick_rotation(*np.deg2rad(res.head_fick_deg.T))
-    for eye, xy, ok, los in (("left", res.pupil_left_xy, res.valid_left, res.los_left_g),
-                             ("right", res.pupil_right_xy, res.valid_right, res.los_right_g)):
+    for eye, xy, ok, los in (
+        ("left", res.pupil_left_xy, res.valid_left, res.los_left_g),
+        ("right", res.pupil_right_xy, res.valid_right, res.los_right_g),
+    ):
         p_head = gz.eye_in_head_direction(xy[ok], p["eyes"][eye]["A"])
         expected = np.einsum("nji,nj->ni", R_true[ok], los[ok])
         np.testing.assert_allclose(p_head, expected, atol=1e-9)
@@ -29,11 +31,15 @@ def test_pupils_are_inverse_of_c1_c2_and_markers_carry_the_helmet_offset():
     R_meas = gz.head_rotation(res.head_a @ G.T, res.head_b @ G.T, res.head_c @ G.T)
     np.testing.assert_allclose(R_meas, R_true @ off, atol=1e-12)
     # eye centres: planted offsets from C.18/C.19, reproduced by the override
-    el, er = gz.eye_centres(res.head_a @ G.T, res.head_b @ G.T, res.head_c @ G.T, hold=off,
-                            override={e: p["eyes"][e]["centre_head_m"] for e in ("left", "right")})
+    el, er = gz.eye_centres(
+        res.head_a @ G.T,
+        res.head_b @ G.T,
+        res.head_c @ G.T,
+        hold=off,
+        override={e: p["eyes"][e]["centre_head_m"] for e in ("left", "right")},
+    )
     np.testing.assert_allclose(el @ G, res.eye_left_table, atol=1e-12)
-    el_nom, _ = gz.eye_centres(res.head_a @ G.T, res.head_b @ G.T, res.head_c @ G.T, hold=off,
-                               anthropometry=ANTH)
+    el_nom, _ = gz.eye_centres(res.head_a @ G.T, res.head_b @ G.T, res.head_c @ G.T, hold=off, anthropometry=ANTH)
     d = np.linalg.norm(el_nom @ G - res.eye_left_table, axis=1)
     np.testing.assert_allclose(d, np.linalg.norm(p["eyes"]["left"]["centre_offset_m"]), atol=1e-12)
 
@@ -41,8 +47,7 @@ def test_pupils_are_inverse_of_c1_c2_and_markers_carry_the_helmet_offset():
 def test_tracker_noise_magnitude():
     p = he.draw_headeye_subject(np.random.default_rng(32))
     rng = np.random.default_rng(320)
-    res, _ = he.simulate_calibration(p, rng, "A", 1, 10.0, RATE, 0.0, TILT, ANTH,
-                                     noise=True)
+    res, _ = he.simulate_calibration(p, rng, "A", 1, 10.0, RATE, 0.0, TILT, ANTH, noise=True)
     R_true = gz.fick_rotation(*np.deg2rad(res.head_fick_deg.T))
     ok = res.valid_left
     th_m, ph_m = gz.eye_in_head_angles(res.pupil_left_xy[ok], p["eyes"]["left"]["A"])
@@ -59,11 +64,11 @@ def test_head_on_donders_surface_and_patterns():
     c = {k: p["donders"][k] for k in gz.COEFF_NAMES}
     d = gz.donders_residuals(q, c)
     sigma = np.deg2rad(p["donders"]["torsion_sd_deg"]) / 2
-    assert np.sqrt(np.mean(d ** 2)) < 2 * sigma
+    assert np.sqrt(np.mean(d**2)) < 2 * sigma
     # pattern 2 is a circle of ~±28° yaw, ±24° pitch at ~25 °/s
     th, ph = res.head_fick_deg[:, 0], res.head_fick_deg[:, 1]
     assert 20 < th.max() < 35 and 18 < ph.max() < 27
-    speed = np.hypot(np.gradient(th, 1 / RATE), np.gradient(ph, 1 / RATE))[int(RATE):]   # after the ramp
+    speed = np.hypot(np.gradient(th, 1 / RATE), np.gradient(ph, 1 / RATE))[int(RATE) :]  # after the ramp
     assert 18 < speed.mean() < 32
     # pattern 3 has deliberate torsion far off the surface
     res3, _ = he.simulate_calibration(p, rng, "A", 3, 20.0, RATE, 0.0, TILT, ANTH)
@@ -114,5 +119,5 @@ def test_calibration_schedule_follows_design():
     assert [(r["run"], r["after_block"]) for r in cal] == [(1, 0), (2, 3), (3, 6)]
     assert all(r["position"] == "A" and r["pattern"] == 1 and r["hold_s"] > 0 for r in cal)
     assert len(val) == 11 and ("A", 1) not in {(r["position"], r["pattern"]) for r in val}
-    assert s.index(val[0]) == 1                    # right after the beginning calibration
+    assert s.index(val[0]) == 1  # right after the beginning calibration
     assert len(he.calibration_schedule(3, False)) == 3

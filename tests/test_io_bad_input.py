@@ -7,8 +7,17 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from juggle_analysis.io import (MarkerData, RecordingFormatError, read_eye, read_events, read_markers, read_sidecar,
-                                read_study_json, validate_sidecar, write_markers)
+from juggle_analysis.io import (
+    MarkerData,
+    RecordingFormatError,
+    read_events,
+    read_eye,
+    read_markers,
+    read_sidecar,
+    read_study_json,
+    validate_sidecar,
+    write_markers,
+)
 from juggle_analysis.io.n3d import HEADER, HEADER_SIZE
 
 
@@ -85,28 +94,37 @@ def test_n3d_rate_disagrees_with_expected(tmp_path):
 TSV_HEAD = "Number of frames: 2\nFrequency: 50\nUnits: mm\n\nFrame\ta x\ta y\ta z\t\n"
 
 
-@pytest.mark.parametrize("body,match", [
-    ("1\t1.0\t2.0\t3.0\t\n2\t1.0\t2.0\t\n", "ragged row"),
-    ("1\t1.0\t2.0\t3.0\t\n2\t1.0\t2.0\t3.0\t4.0\t\n", "ragged row"),
-    ("1\t1.0\tabc\t3.0\t\n2\t1.0\t2.0\t3.0\t\n", "non-numeric"),
-    ("1\t1.0\t2.0\t3.0\t\n", "header says 2 frames but the file has 1"),
-    ("1\t1.0\t2.0\t3.0\t\n3\t1.0\t2.0\t3.0\t\n", "Frame column"),
-])
+@pytest.mark.parametrize(
+    "body,match",
+    [
+        ("1\t1.0\t2.0\t3.0\t\n2\t1.0\t2.0\t\n", "ragged row"),
+        ("1\t1.0\t2.0\t3.0\t\n2\t1.0\t2.0\t3.0\t4.0\t\n", "ragged row"),
+        ("1\t1.0\tabc\t3.0\t\n2\t1.0\t2.0\t3.0\t\n", "non-numeric"),
+        ("1\t1.0\t2.0\t3.0\t\n", "header says 2 frames but the file has 1"),
+        ("1\t1.0\t2.0\t3.0\t\n3\t1.0\t2.0\t3.0\t\n", "Frame column"),
+    ],
+)
 def test_tsv_bad_rows(tmp_path, body, match):
     path = tmp_path / "bad.tsv"
     path.write_text(TSV_HEAD + body)
     _raises(path, match, read_markers, path)
 
 
-@pytest.mark.parametrize("head,match", [
-    ("Frames: 2\nFrequency: 50\nUnits: mm\n\nFrame\ta x\ta y\ta z\t\n", "Number of frames"),
-    ("Number of frames: 2\nFrequency: fast\nUnits: mm\n\nFrame\ta x\ta y\ta z\t\n", "Frequency"),
-    ("Number of frames: 2\nFrequency: 50\nUnits: furlongs\n\nFrame\ta x\ta y\ta z\t\n", "unknown unit"),
-    ("Number of frames: 2\nFrequency: 50\nUnits: mm\n\nFrame\ta x\ta y\t\n", "multiple of 3"),
-    ("Number of frames: 2\nFrequency: 50\nUnits: mm\n\nFrame\ta x\ta y\tb z\t\n", "not x, y, z of one marker"),
-    ("Number of frames: 2\nFrequency: 50\nUnits: mm\n\nFrame\ta x\ta y\ta z\ta x\ta y\ta z\t\n", "duplicate marker"),
-    ("Number of frames: 2\nFrequency: 50\n", "truncated"),
-])
+@pytest.mark.parametrize(
+    "head,match",
+    [
+        ("Frames: 2\nFrequency: 50\nUnits: mm\n\nFrame\ta x\ta y\ta z\t\n", "Number of frames"),
+        ("Number of frames: 2\nFrequency: fast\nUnits: mm\n\nFrame\ta x\ta y\ta z\t\n", "Frequency"),
+        ("Number of frames: 2\nFrequency: 50\nUnits: furlongs\n\nFrame\ta x\ta y\ta z\t\n", "unknown unit"),
+        ("Number of frames: 2\nFrequency: 50\nUnits: mm\n\nFrame\ta x\ta y\t\n", "multiple of 3"),
+        ("Number of frames: 2\nFrequency: 50\nUnits: mm\n\nFrame\ta x\ta y\tb z\t\n", "not x, y, z of one marker"),
+        (
+            "Number of frames: 2\nFrequency: 50\nUnits: mm\n\nFrame\ta x\ta y\ta z\ta x\ta y\ta z\t\n",
+            "duplicate marker",
+        ),
+        ("Number of frames: 2\nFrequency: 50\n", "truncated"),
+    ],
+)
 def test_tsv_bad_header(tmp_path, head, match):
     path = tmp_path / "bad.tsv"
     path.write_text(head + "1\t1\t2\t3\t\n2\t1\t2\t3\t\n")
@@ -135,15 +153,18 @@ def test_unknown_extension(tmp_path):
 EYE_HEAD = "frame\ttime_s\tleft_x\tleft_y\tleft_valid\tright_x\tright_y\tright_valid\n"
 
 
-@pytest.mark.parametrize("text,match", [
-    ("frame\ttime\tleft_x\n0\t0\t1\n", "columns are"),
-    (EYE_HEAD + "0\t0.000\t1\t2\t1\t3\t4\t1\n1\t0.005\t1\t2\t1\t3\t4\n", "ragged row"),
-    (EYE_HEAD + "0\t0.000\t1\t2\t1\t3\t4\t1\n1\t0.005\tx\t2\t1\t3\t4\t1\n", "malformed"),
-    (EYE_HEAD + "0\t0.000\t\t\t1\t3\t4\t1\n", "valid but has no pupil"),
-    (EYE_HEAD + "0\t0.000\t1\t2\t2\t3\t4\t1\n", "must be 0 or 1"),
-    (EYE_HEAD + "0\t0.000\t1\t2\t1\t3\t4\t1\n2\t0.005\t1\t2\t1\t3\t4\t1\n", "without gaps"),
-    (EYE_HEAD + "0\t0.010\t1\t2\t1\t3\t4\t1\n1\t0.005\t1\t2\t1\t3\t4\t1\n", "does not increase"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("frame\ttime\tleft_x\n0\t0\t1\n", "columns are"),
+        (EYE_HEAD + "0\t0.000\t1\t2\t1\t3\t4\t1\n1\t0.005\t1\t2\t1\t3\t4\n", "ragged row"),
+        (EYE_HEAD + "0\t0.000\t1\t2\t1\t3\t4\t1\n1\t0.005\tx\t2\t1\t3\t4\t1\n", "malformed"),
+        (EYE_HEAD + "0\t0.000\t\t\t1\t3\t4\t1\n", "valid but has no pupil"),
+        (EYE_HEAD + "0\t0.000\t1\t2\t2\t3\t4\t1\n", "must be 0 or 1"),
+        (EYE_HEAD + "0\t0.000\t1\t2\t1\t3\t4\t1\n2\t0.005\t1\t2\t1\t3\t4\t1\n", "without gaps"),
+        (EYE_HEAD + "0\t0.010\t1\t2\t1\t3\t4\t1\n1\t0.005\t1\t2\t1\t3\t4\t1\n", "does not increase"),
+    ],
+)
 def test_eye_bad(tmp_path, text, match):
     path = tmp_path / "r_eye.tsv"
     path.write_text(text)
@@ -164,24 +185,38 @@ def test_events_bad(tmp_path):
 
 
 def _sidecar(**over):
-    base = {"subject": "01", "session": "1", "task": "juggle", "run": 1, "markers": ["puck"],
-            "optotrak_rate_hz": 200.0, "eye_rate_hz": 200.0, "eye_offset_s": 0.0,
-            "start_time": "2026-01-01T10:00:00", "tempo_ms": 400, "vision": True, "block": 1}
+    base = {
+        "subject": "01",
+        "session": "1",
+        "task": "juggle",
+        "run": 1,
+        "markers": ["puck"],
+        "optotrak_rate_hz": 200.0,
+        "eye_rate_hz": 200.0,
+        "eye_offset_s": 0.0,
+        "start_time": "2026-01-01T10:00:00",
+        "tempo_ms": 400,
+        "vision": True,
+        "block": 1,
+    }
     base.update(over)
     return {k: v for k, v in base.items() if v is not None}
 
 
-@pytest.mark.parametrize("over,match", [
-    ({"tempo_ms": None}, r"missing key\(s\) \['tempo_ms'\]"),
-    ({"vision": 1}, "'vision' must be bool"),
-    ({"run": "1"}, "'run' must be int"),
-    ({"task": "dance"}, "'task' is 'dance'"),
-    ({"markers": ["puck", "puck"]}, "duplicate"),
-    ({"start_time": "yesterday"}, "ISO 8601"),
-    ({"optotrak_rate_hz": -1}, "must be positive"),
-    ({"task": "calib", "position": "E", "pattern": 1, "primary_hold_s": 2.0}, "expected one of A–D"),
-    ({"task": "calib", "position": "A", "pattern": 1, "primary_hold_s": 2.0}, "target marker 'target'"),
-])
+@pytest.mark.parametrize(
+    "over,match",
+    [
+        ({"tempo_ms": None}, r"missing key\(s\) \['tempo_ms'\]"),
+        ({"vision": 1}, "'vision' must be bool"),
+        ({"run": "1"}, "'run' must be int"),
+        ({"task": "dance"}, "'task' is 'dance'"),
+        ({"markers": ["puck", "puck"]}, "duplicate"),
+        ({"start_time": "yesterday"}, "ISO 8601"),
+        ({"optotrak_rate_hz": -1}, "must be positive"),
+        ({"task": "calib", "position": "E", "pattern": 1, "primary_hold_s": 2.0}, "expected one of A–D"),
+        ({"task": "calib", "position": "A", "pattern": 1, "primary_hold_s": 2.0}, "target marker 'target'"),
+    ],
+)
 def test_sidecar_schema(tmp_path, over, match):
     path = tmp_path / "s.json"
     path.write_text(json.dumps(_sidecar(**over)))

@@ -3,13 +3,22 @@
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from juggle_analysis.io import (EyeData, EyeSide, MarkerData, RecordingFormatError, read_eye, read_events,
-                                read_markers, write_eye, write_events, write_markers)
+from juggle_analysis.io import (
+    EyeData,
+    EyeSide,
+    MarkerData,
+    read_events,
+    read_eye,
+    read_markers,
+    write_events,
+    write_eye,
+    write_markers,
+)
 from juggle_analysis.io.n3d import HEADER, HEADER_SIZE, MISSING
-
 
 
 def _markers(rng, frames=50, n=4, missing_frac=0.1):
@@ -42,7 +51,7 @@ def test_marker_round_trip(tmp_path, ext):
     np.testing.assert_array_equal(np.isnan(back.xyz), np.isnan(data.xyz))
     ok = ~np.isnan(data.xyz)
     # float32 in mm on disk (9 decimals in the text export)
-    tol = 1e-9 if ext in (".tsv", ".csv") else np.abs(data.xyz[ok]).max() * 1e3 * 2 ** -23 * 1e-3
+    tol = 1e-9 if ext in (".tsv", ".csv") else np.abs(data.xyz[ok]).max() * 1e3 * 2**-23 * 1e-3
     np.testing.assert_allclose(back.xyz[ok], data.xyz[ok], rtol=0, atol=tol)
 
 
@@ -55,9 +64,14 @@ def test_real_export_round_trips_through_every_format(tmp_path, ndi_export):
 
 
 @settings(max_examples=30, deadline=None)
-@given(xyz=arrays(np.float64, st.tuples(st.integers(0, 20), st.integers(1, 5), st.just(3)),
-                  elements=st.one_of(st.floats(-10.0, 10.0, width=32), st.just(np.nan))),
-       rate=st.floats(1.0, 2000.0, width=32))
+@given(
+    xyz=arrays(
+        np.float64,
+        st.tuples(st.integers(0, 20), st.integers(1, 5), st.just(3)),
+        elements=st.one_of(st.floats(-10.0, 10.0, width=32), st.just(np.nan)),
+    ),
+    rate=st.floats(1.0, 2000.0, width=32),
+)
 def test_n3d_round_trip_property(tmp_path_factory, xyz, rate):
     path = tmp_path_factory.mktemp("n3d") / "p.n3d"
     data = MarkerData([f"m{i}" for i in range(xyz.shape[1])], rate, xyz)
@@ -71,8 +85,13 @@ def test_n3d_round_trip_property(tmp_path_factory, xyz, rate):
 
 
 @settings(max_examples=20, deadline=None)
-@given(xyz=arrays(np.float64, st.tuples(st.integers(0, 15), st.integers(1, 4), st.just(3)),
-                  elements=st.one_of(st.floats(-5.0, 5.0), st.just(np.nan))))
+@given(
+    xyz=arrays(
+        np.float64,
+        st.tuples(st.integers(0, 15), st.integers(1, 4), st.just(3)),
+        elements=st.one_of(st.floats(-5.0, 5.0), st.just(np.nan)),
+    )
+)
 def test_tsv_round_trip_property(tmp_path_factory, xyz):
     path = tmp_path_factory.mktemp("tsv") / "p.tsv"
     data = MarkerData([f"marker {i}" for i in range(xyz.shape[1])], 100.0, xyz)

@@ -9,25 +9,57 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from juggle.pipelines.cli import main
+from juggle.pipelines.config import SCHEMA, ConfigError, load_config
 
-from juggle_analysis.io import EyeData, EyeSide, MarkerData
-from juggle_analysis.io import write_events, write_eye, write_markers, write_participants, write_sidecar, write_study_json
-from pipelines.cli import main
-from pipelines.config import ConfigError, SCHEMA, load_config
+from juggle_analysis.io import (
+    EyeData,
+    EyeSide,
+    MarkerData,
+    write_events,
+    write_eye,
+    write_markers,
+    write_participants,
+    write_sidecar,
+    write_study_json,
+)
 
 MARKERS_JUGGLE = ["head_a", "head_b", "head_c", "arm_left_tip", "arm_right_tip", "puck"]
 STUDY_META = {
     "name": "tiny",
-    "apparatus": {"tilt_deg": 12.5, "g_m_s2": 9.81, "restitution": 0.48, "puck_diameter_m": 0.072,
-                  "arm_length_m": 1.0, "pivot_x_m": [-0.05, 0.05], "optotrak_rate_hz": 200.0, "eye_rate_hz": 200.0},
-    "design": {"subjects": 1, "sessions": 1, "blocks_ms": [400, 1000], "block_s": 1.0,
-               "calibrations_per_session": 1, "validation_protocol": False},
+    "apparatus": {
+        "tilt_deg": 12.5,
+        "g_m_s2": 9.81,
+        "restitution": 0.48,
+        "puck_diameter_m": 0.072,
+        "arm_length_m": 1.0,
+        "pivot_x_m": [-0.05, 0.05],
+        "optotrak_rate_hz": 200.0,
+        "eye_rate_hz": 200.0,
+    },
+    "design": {
+        "subjects": 1,
+        "sessions": 1,
+        "blocks_ms": [400, 1000],
+        "block_s": 1.0,
+        "calibrations_per_session": 1,
+        "validation_protocol": False,
+    },
 }
 
 
 def _sc(task, run, markers, **kw):
-    d = {"subject": "01", "session": "1", "task": task, "run": run, "markers": markers, "optotrak_rate_hz": 200.0,
-         "eye_rate_hz": 200.0, "eye_offset_s": 0.0, "start_time": f"2026-01-01T10:{run:02d}:00"}
+    d = {
+        "subject": "01",
+        "session": "1",
+        "task": task,
+        "run": run,
+        "markers": markers,
+        "optotrak_rate_hz": 200.0,
+        "eye_rate_hz": 200.0,
+        "eye_offset_s": 0.0,
+        "start_time": f"2026-01-01T10:{run:02d}:00",
+    }
     d.update(kw)
     return d
 
@@ -37,27 +69,35 @@ def build_tiny_study(root: Path, n=200, corrupt_run=None) -> Path:
     ses = root / "sub-01" / "ses-1"
     ses.mkdir(parents=True)
     write_study_json(root / "study.json", STUDY_META)
-    write_participants(root / "participants.tsv", pd.DataFrame(
-        {"participant_id": ["sub-01"], "sex": ["F"], "age": [25], "handedness": ["R"]}))
+    write_participants(
+        root / "participants.tsv",
+        pd.DataFrame({"participant_id": ["sub-01"], "sex": ["F"], "age": [25], "handedness": ["R"]}),
+    )
     stem = "sub-01_ses-1_task-table_run-01"
     tm = ["table_pivot_left", "table_pivot_right", "table_top"]
     write_markers(ses / f"{stem}_optotrak.n3d", MarkerData(tm, 200.0, rng.normal(size=(n, 3, 3))))
     write_sidecar(ses / f"{stem}.json", _sc("table", 1, tm))
-    eye = EyeData(np.arange(n) / 200.0, EyeSide(rng.normal(size=n), rng.normal(size=n), np.ones(n, bool)),
-                  EyeSide(rng.normal(size=n), rng.normal(size=n), np.ones(n, bool)))
+    eye = EyeData(
+        np.arange(n) / 200.0,
+        EyeSide(rng.normal(size=n), rng.normal(size=n), np.ones(n, bool)),
+        EyeSide(rng.normal(size=n), rng.normal(size=n), np.ones(n, bool)),
+    )
     stem = "sub-01_ses-1_task-calib_acq-A_pattern-1_run-01"
     cm = ["head_a", "head_b", "head_c", "target"]
     write_markers(ses / f"{stem}_optotrak.n3d", MarkerData(cm, 200.0, rng.normal(size=(n, 4, 3))))
     write_eye(ses / f"{stem}_eye.tsv", eye)
-    write_sidecar(ses / f"{stem}.json", _sc("calib", 1, cm, position="A", pattern=1, primary_hold_s=0.2,
-                                            purpose="calibration"))
+    write_sidecar(
+        ses / f"{stem}.json", _sc("calib", 1, cm, position="A", pattern=1, primary_hold_s=0.2, purpose="calibration")
+    )
     for run, tempo, vision in ((1, 400, True), (2, 400, False), (3, 1000, True)):
         stem = f"sub-01_ses-1_task-juggle_run-{run:02d}"
         write_markers(ses / f"{stem}_optotrak.n3d", MarkerData(MARKERS_JUGGLE, 200.0, rng.normal(size=(n, 6, 3))))
         write_eye(ses / f"{stem}_eye.tsv", eye)
         write_events(ses / f"{stem}_events.tsv", pd.DataFrame({"onset_s": [0.1, 0.5], "type": ["beep", "beep"]}))
-        write_sidecar(ses / f"{stem}.json", _sc("juggle", run, MARKERS_JUGGLE, tempo_ms=tempo, vision=vision,
-                                                block=(run + 1) // 2))
+        write_sidecar(
+            ses / f"{stem}.json",
+            _sc("juggle", run, MARKERS_JUGGLE, tempo_ms=tempo, vision=vision, block=(run + 1) // 2),
+        )
         if run == corrupt_run:
             p = ses / f"{stem}.json"
             p.write_text(p.read_text().replace('"tempo_ms": 400', '"tempo_ms": 450'))  # outside the design
@@ -65,7 +105,9 @@ def build_tiny_study(root: Path, n=200, corrupt_run=None) -> Path:
 
 
 def digest(d: Path) -> dict:
-    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.rglob("*")) if p.is_file()
+    }
 
 
 def test_config_defaults_documented_and_validated(tmp_path):
@@ -79,15 +121,17 @@ def test_config_defaults_documented_and_validated(tmp_path):
     assert cfg["filter.arm_cutoff_hz"] == 10.0 and cfg["filter.head_cutoff_hz"] == 48.0
     assert cfg["selection.min_run"] == 4 and cfg["selection.eyes_closed_min_frac"] == 0.8
     bad = tmp_path / "bad.toml"
-    for body, match in (("[filter]\narm_cutof_hz = 8.0\n", r"filter\.arm_cutof_hz.*did you mean 'arm_cutoff_hz'"),
-                        ("[filtre]\n", r"unknown section \[filtre\].*did you mean 'filter'"),
-                        ("[filter]\narm_cutoff_hz = 'ten'\n", r"filter\.arm_cutoff_hz must be float"),
-                        ("[filter]\narm_cutoff_hz = -1.0\n", r"filter\.arm_cutoff_hz = -1\.0 must be >"),
-                        ("[gaze]\ncalibration_assignment = 'closest'\n", r"not one of"),
-                        ("[gaze]\neye_centres = { \"01\" = { eye_bak_m = 0.1 } }\n", r"eye_centres\.01\.eye_bak_m"),
-                        ("[stats]\ndecoupled_threshold = 0.8\n", r"decoupled_threshold .* must be below"),
-                        ("[stats]\nnormalise_by = ['subject', 'tempo']\n", r"'tempo' is not one of"),
-                        ("[filter\n", r"not valid TOML")):
+    for body, match in (
+        ("[filter]\narm_cutof_hz = 8.0\n", r"filter\.arm_cutof_hz.*did you mean 'arm_cutoff_hz'"),
+        ("[filtre]\n", r"unknown section \[filtre\].*did you mean 'filter'"),
+        ("[filter]\narm_cutoff_hz = 'ten'\n", r"filter\.arm_cutoff_hz must be float"),
+        ("[filter]\narm_cutoff_hz = -1.0\n", r"filter\.arm_cutoff_hz = -1\.0 must be >"),
+        ("[gaze]\ncalibration_assignment = 'closest'\n", r"not one of"),
+        ('[gaze]\neye_centres = { "01" = { eye_bak_m = 0.1 } }\n', r"eye_centres\.01\.eye_bak_m"),
+        ("[stats]\ndecoupled_threshold = 0.8\n", r"decoupled_threshold .* must be below"),
+        ("[stats]\nnormalise_by = ['subject', 'tempo']\n", r"'tempo' is not one of"),
+        ("[filter\n", r"not valid TOML"),
+    ):
         bad.write_text(body)
         with pytest.raises(ConfigError, match=match):
             load_config(bad)
@@ -102,7 +146,7 @@ def test_config_matches_the_analysis_and_gaze_parameters():
     import dataclasses
     import inspect
 
-    from pipelines.stages import _gaze_kwargs, analysis_config
+    from juggle.pipelines.stages import _gaze_kwargs, analysis_config
 
     ra = pytest.importorskip("juggle_analysis.recording")
     cfg = load_config()
@@ -143,7 +187,10 @@ def test_run_never_writes_study_and_refuses_out_inside(tmp_path):
     r = CliRunner().invoke(main, ["run", str(root), "--out", str(root / "derivatives"), "--no-progress"])
     assert r.exit_code != 0 and "read-only" in r.output
     deriv = tmp_path / "deriv"
-    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress", "--skip", "stats", "--skip", "report"])
+    r = CliRunner().invoke(
+        main,
+        ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress", "--skip", "stats", "--skip", "report"],
+    )
     assert r.exit_code == 1  # some stage failed: truncated file, and pieces that have not landed
     assert digest(root) == before
     rec = pd.read_csv(deriv / "recordings.csv", dtype={"session": str, "subject": str})
@@ -152,18 +199,22 @@ def test_run_never_writes_study_and_refuses_out_inside(tmp_path):
     assert bad["status"] == "failed" and "run-02.json" in bad["error"] and "450" in bad["error"]
     assert (deriv / "juggle_run.log").is_file()
     # a second run recomputes nothing and says so
-    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress", "--skip", "stats", "--skip", "report"])
+    r = CliRunner().invoke(
+        main,
+        ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress", "--skip", "stats", "--skip", "report"],
+    )
     assert "0 computed" in r.output and "up to date" in r.output
-    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--dry-run", "--skip", "stats",
-                                  "--skip", "report"])
+    r = CliRunner().invoke(
+        main, ["run", str(root), "--out", str(deriv), "--dry-run", "--skip", "stats", "--skip", "report"]
+    )
     assert r.exit_code == 0 and "0 of" in r.output
 
 
 def test_missing_subcommand_module_says_not_available(monkeypatch):
-    import pipelines.cli as C
+    import juggle.pipelines.cli as C
 
-    monkeypatch.setitem(C.LAZY, "synth", ("synthetic.no_such_cli", "synth", "writes a synthetic study"))
+    monkeypatch.setitem(C.LAZY, "synth", ("juggle.synthetic.no_such_cli", "synth", "writes a synthetic study"))
     r = CliRunner().invoke(main, ["synth", "x", "--subjects", "2"])
-    assert r.exit_code == 2 and "not available yet" in r.output and "synthetic.no_such_cli" in r.output
+    assert r.exit_code == 2 and "not available yet" in r.output and "juggle.synthetic.no_such_cli" in r.output
     r = CliRunner().invoke(main, ["--help"])
     assert "NOT AVAILABLE YET" in r.output

@@ -11,27 +11,31 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-pytest.importorskip("synthetic.cli")
+pytest.importorskip("juggle.synthetic.cli")
 pytest.importorskip("juggle_analysis.recording")
 
-from pipelines.cli import main  # noqa: E402
-from pipelines.config import load_config  # noqa: E402
-from pipelines.runner import DaskExecutor, LocalProcessExecutor, Runner, SerialExecutor  # noqa: E402
-from pipelines.stages import build_pipeline  # noqa: E402
+from juggle.pipelines.cli import main  # noqa: E402
+from juggle.pipelines.config import load_config  # noqa: E402
+from juggle.pipelines.runner import DaskExecutor, LocalProcessExecutor, Runner, SerialExecutor  # noqa: E402
+from juggle.pipelines.stages import build_pipeline  # noqa: E402
 
 STUDY_STAGES = {"stats", "report"}  # slow study-level stages, left out where a test does not need them
 
 
 def digest(d: Path, skip=("cache", "juggle_run.log", "validation.csv")) -> dict:
-    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.rglob("*"))
-            if p.is_file() and p.relative_to(d).parts[0] not in skip}
+    return {
+        str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(d.rglob("*"))
+        if p.is_file() and p.relative_to(d).parts[0] not in skip
+    }
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     root = tmp_path_factory.mktemp("s") / "study"
-    r = CliRunner().invoke(main, ["synth", str(root), "--subjects", "1", "--sessions", "1", "--block-s", "6",
-                                  "--seed", "3"])
+    r = CliRunner().invoke(
+        main, ["synth", str(root), "--subjects", "1", "--sessions", "1", "--block-s", "6", "--seed", "3"]
+    )
     assert r.exit_code == 0, r.output
     return root
 
@@ -74,7 +78,9 @@ def test_cache_unchanged_touched_changed_file_and_config(study, tmp_path):
     r = runner_for(root, deriv)
     r.run(SerialExecutor())
     assert computed(r) == ["database/study", "recording/sub-01_ses-1_task-juggle_run-05"]
-    assert r.states["recording/sub-01_ses-1_task-juggle_run-05"].reason.startswith("input changed: sub-01_ses-1_task-juggle_run-05_events.tsv")
+    assert r.states["recording/sub-01_ses-1_task-juggle_run-05"].reason.startswith(
+        "input changed: sub-01_ses-1_task-juggle_run-05_events.tsv"
+    )
     # a selection value: recordings and the database, not the session
     r = runner_for(root, deriv, overrides={"selection.min_run": 5})
     r.run(SerialExecutor())
@@ -98,7 +104,7 @@ def test_local_processes_and_dask_give_identical_outputs(study, tmp_path):
     finally:
         ex.close()
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None) as cl:
-        ex = DaskExecutor(cl.scheduler_address, check_code=["juggle_analysis", "pipelines.stages"])
+        ex = DaskExecutor(cl.scheduler_address, check_code=["juggle_analysis", "juggle.pipelines.stages"])
         try:
             s2 = runner_for(study, tmp_path / "dask").run(ex)
         finally:
@@ -114,8 +120,10 @@ def test_corrupted_recording_among_good_ones_and_resume(study, tmp_path):
     bad.write_bytes(bad.read_bytes()[: 256 + 1000])  # truncated data block
     before = digest(root, skip=())
     deriv = tmp_path / "deriv"
-    r = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--jobs", "2", "--no-progress",
-                                  "--skip", "stats", "--skip", "report"])
+    r = CliRunner().invoke(
+        main,
+        ["run", str(root), "--out", str(deriv), "--jobs", "2", "--no-progress", "--skip", "stats", "--skip", "report"],
+    )
     assert r.exit_code == 1, r.output
     assert "sub-01_ses-1_task-juggle_run-03" in r.output
     rec = pd.read_csv(deriv / "recordings.csv", dtype={"subject": str, "session": str}).set_index("stem")
@@ -130,8 +138,10 @@ def test_corrupted_recording_among_good_ones_and_resume(study, tmp_path):
     for m in list((deriv / "cache" / "recording").glob("*run-0[57]*/manifest.json")):
         m.unlink()
     (deriv / "cycles.parquet").unlink()
-    r2 = CliRunner().invoke(main, ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress",
-                                   "--skip", "stats", "--skip", "report"])
+    r2 = CliRunner().invoke(
+        main,
+        ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress", "--skip", "stats", "--skip", "report"],
+    )
     assert r2.exit_code == 1
     assert re.search(r"recording\s+2 computed\s+10 cached", r2.output), r2.output
     assert pd.read_parquet(deriv / "cycles.parquet").equals(cyc)
@@ -145,8 +155,23 @@ def _fast_stats(tmp_path) -> Path:
 
 def test_demo_end_to_end_tiny(tmp_path):
     out = tmp_path / "demo"
-    r = CliRunner().invoke(main, ["demo", "--out", str(out), "--subjects", "3", "--block-s", "5", "--no-progress",
-                                  "--jobs", "2", "--config", str(_fast_stats(tmp_path))])
+    r = CliRunner().invoke(
+        main,
+        [
+            "demo",
+            "--out",
+            str(out),
+            "--subjects",
+            "3",
+            "--block-s",
+            "5",
+            "--no-progress",
+            "--jobs",
+            "2",
+            "--config",
+            str(_fast_stats(tmp_path)),
+        ],
+    )
     assert "report: " in r.output and "verdict:" in r.output, r.output
     deriv = out / "derivatives"
     assert (deriv / "report.html").is_file() and (deriv / "validation.csv").is_file()
@@ -158,12 +183,25 @@ def test_demo_end_to_end_tiny(tmp_path):
     assert {p.stem for p in (deriv / "stats").glob("*.csv")} == set(tables)
     for name, df in tables.items():
         assert (deriv / "stats" / f"{name}.csv").read_bytes() == df.to_csv(index=False, lineterminator="\n").encode()
-    rep_files = (deriv / "cache" / "report" / "study" / "files")
+    rep_files = deriv / "cache" / "report" / "study" / "files"
     assert (rep_files / "report.html").is_file() and not (rep_files / "stats").exists()
     val = pd.read_csv(deriv / "validation.csv")
     assert r.exit_code == (0 if val["pass"].all() else 1)
     assert ("verdict: PASS" in r.output) == bool(val["pass"].all())
     # a second demo reuses the study and the cache
-    r2 = CliRunner().invoke(main, ["demo", "--out", str(out), "--subjects", "3", "--block-s", "5", "--no-progress",
-                                   "--config", str(_fast_stats(tmp_path))])
+    r2 = CliRunner().invoke(
+        main,
+        [
+            "demo",
+            "--out",
+            str(out),
+            "--subjects",
+            "3",
+            "--block-s",
+            "5",
+            "--no-progress",
+            "--config",
+            str(_fast_stats(tmp_path)),
+        ],
+    )
     assert "reused (same settings)" in r2.output and "nothing to recompute" in r2.output

@@ -1,7 +1,7 @@
 """The gaze stages (calibration, validation, calibration per block) on recordings written through io.
 
 The synthetic study (``juggle synth``) is extended with calibration and validation recordings
-simulated by ``synthetic.headeye.simulate_calibration`` with planted gains A, written in the lab frame
+simulated by ``juggle.synthetic.headeye.simulate_calibration`` with planted gains A, written in the lab frame
 of the session's table recording; the planted A go into truth/subjects.json. The pipeline must recover
 them (issue 4 tolerances via ``juggle validate``) and write calibration.csv, gaze_validation.csv and the
 Fig. C.4 / C.5 data.
@@ -17,17 +17,22 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-he = pytest.importorskip("synthetic.headeye")
+he = pytest.importorskip("juggle.synthetic.headeye")
 pytest.importorskip("juggle_analysis.recording")
+
+from juggle.pipelines.cli import main  # noqa: E402
+from juggle.pipelines.validate import validate_derivatives  # noqa: E402
 
 from juggle_analysis.io import EyeData, EyeSide, MarkerData, scan_study, write_eye, write_markers, write_sidecar  # noqa: E402
 from juggle_analysis.recording import SessionContext  # noqa: E402
-from pipelines.cli import main  # noqa: E402
-from pipelines.validate import validate_derivatives  # noqa: E402
 
 CALIBS = [  # (acq, pattern, run, purpose, minutes relative to the first juggling block)
-    ("A", 1, 1, "calibration", -3.0), ("A", 1, 2, "calibration", 13.0), ("A", 1, 3, "calibration", 40.0),
-    ("A", 2, 1, "validation", -2.0), ("A", 3, 1, "validation", -1.5), ("B", 1, 1, "validation", -1.0),
+    ("A", 1, 1, "calibration", -3.0),
+    ("A", 1, 2, "calibration", 13.0),
+    ("A", 1, 3, "calibration", 40.0),
+    ("A", 2, 1, "validation", -2.0),
+    ("A", 3, 1, "validation", -1.5),
+    ("B", 1, 1, "validation", -1.0),
 ]
 
 
@@ -45,10 +50,16 @@ def add_calibration_recordings(root, seed=5, duration_s=8.0):
         truth[f"sub-{subject}"]["eyes"] = {e: {"A": p["eyes"][e]["A"]} for e in ("left", "right")}
         ses = root / f"sub-{subject}" / f"ses-{session}"
         for acq, pat, run, purpose, minutes in CALIBS:
-            res, tgt = he.simulate_calibration(p, rng, position=acq, pattern=pat,
-                                               duration_s=20.0 if purpose == "calibration" else duration_s,
-                                               hold_s=2.0 if purpose == "calibration" else 0.0, tilt_deg=tilt,
-                                               anthropometry=anth)
+            res, tgt = he.simulate_calibration(
+                p,
+                rng,
+                position=acq,
+                pattern=pat,
+                duration_s=20.0 if purpose == "calibration" else duration_s,
+                hold_s=2.0 if purpose == "calibration" else 0.0,
+                tilt_deg=tilt,
+                anthropometry=anth,
+            )
             heads = res.markers_with_dropouts()
             n = res.time_s.size
             table_xyz = np.stack(list(heads) + [np.broadcast_to(tgt, (n, 3))], 1)
@@ -57,15 +68,33 @@ def add_calibration_recordings(root, seed=5, duration_s=8.0):
             stem = f"sub-{subject}_ses-{session}_task-calib_acq-{acq}_pattern-{pat}_run-{run:02d}"
             labels = ["head_a", "head_b", "head_c", "target"]
             write_markers(ses / f"{stem}_optotrak.n3d", MarkerData(labels, 200.0, lab))
-            write_eye(ses / f"{stem}_eye.tsv", EyeData(
-                res.time_s, EyeSide(res.pupil_left_xy[:, 0], res.pupil_left_xy[:, 1], res.valid_left),
-                EyeSide(res.pupil_right_xy[:, 0], res.pupil_right_xy[:, 1], res.valid_right)))
-            write_sidecar(ses / f"{stem}.json", {
-                "subject": subject, "session": session, "task": "calib", "run": run, "markers": labels,
-                "optotrak_rate_hz": 200.0, "eye_rate_hz": 200.0, "eye_offset_s": 0.0,
-                "start_time": (t_first + timedelta(minutes=minutes)).isoformat(), "position": acq,
-                "pattern": pat, "primary_hold_s": 2.0 if purpose == "calibration" else 0.0,
-                "target_marker": "target", "purpose": purpose})
+            write_eye(
+                ses / f"{stem}_eye.tsv",
+                EyeData(
+                    res.time_s,
+                    EyeSide(res.pupil_left_xy[:, 0], res.pupil_left_xy[:, 1], res.valid_left),
+                    EyeSide(res.pupil_right_xy[:, 0], res.pupil_right_xy[:, 1], res.valid_right),
+                ),
+            )
+            write_sidecar(
+                ses / f"{stem}.json",
+                {
+                    "subject": subject,
+                    "session": session,
+                    "task": "calib",
+                    "run": run,
+                    "markers": labels,
+                    "optotrak_rate_hz": 200.0,
+                    "eye_rate_hz": 200.0,
+                    "eye_offset_s": 0.0,
+                    "start_time": (t_first + timedelta(minutes=minutes)).isoformat(),
+                    "position": acq,
+                    "pattern": pat,
+                    "primary_hold_s": 2.0 if purpose == "calibration" else 0.0,
+                    "target_marker": "target",
+                    "purpose": purpose,
+                },
+            )
     (root / "truth" / "subjects.json").write_text(json.dumps(truth))
     return root
 
@@ -73,8 +102,9 @@ def add_calibration_recordings(root, seed=5, duration_s=8.0):
 @pytest.fixture(scope="module")
 def gaze_study(tmp_path_factory):
     root = tmp_path_factory.mktemp("g") / "study"
-    r = CliRunner().invoke(main, ["synth", str(root), "--subjects", "1", "--sessions", "1", "--block-s", "6",
-                                  "--seed", "4"])
+    r = CliRunner().invoke(
+        main, ["synth", str(root), "--subjects", "1", "--sessions", "1", "--block-s", "6", "--seed", "4"]
+    )
     assert r.exit_code == 0, r.output
     if list(root.rglob("*task-calib*")):
         return root  # the generator writes calibration recordings itself (planted A in truth/subjects.json)
@@ -84,8 +114,22 @@ def gaze_study(tmp_path_factory):
 @pytest.fixture(scope="module")
 def gaze_deriv(gaze_study, tmp_path_factory):
     deriv = tmp_path_factory.mktemp("gd") / "deriv"
-    r = CliRunner().invoke(main, ["run", str(gaze_study), "--out", str(deriv), "--jobs", "2", "--no-progress",
-                                  "--skip", "stats", "--skip", "report"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "run",
+            str(gaze_study),
+            "--out",
+            str(deriv),
+            "--jobs",
+            "2",
+            "--no-progress",
+            "--skip",
+            "stats",
+            "--skip",
+            "report",
+        ],
+    )
     assert "calibration" in r.output, r.output
     return deriv
 
@@ -103,8 +147,9 @@ def test_calibration_and_validation_stages(gaze_study, gaze_deriv, tmp_path):
     cal = pd.read_csv(deriv / "calibration.csv", dtype={"subject": str, "session": str})
     assert sorted(cal["run"].unique()) == [1, 2, 3] and set(cal["eye"]) == {"left", "right"}
     val = pd.read_csv(deriv / "gaze_validation.csv")
-    assert sorted(zip(val["position"], val["pattern"], val["check"])) == sorted(
-        [("A", 1, "validation"), ("A", 1, "end")] + [(a, p, "validation") for a, p in valid])
+    assert sorted(zip(val["position"], val["pattern"], val["check"], strict=True)) == sorted(
+        [("A", 1, "validation"), ("A", 1, "end")] + [(a, p, "validation") for a, p in valid]
+    )
     c4 = pd.read_parquet(deriv / "examples" / "fig_c_4.parquet")
     assert list(c4.columns) == ["eye", "x_px", "y_px", "target_h", "target_v", "fitted_h", "fitted_v", "used"]
     c5 = pd.read_parquet(deriv / "examples" / "fig_c_5.parquet")
@@ -116,8 +161,22 @@ def test_calibration_and_validation_stages(gaze_study, gaze_deriv, tmp_path):
     # changing a gaze key recomputes the gaze stages and the blocks, not the session context
     cfg = tmp_path / "g.toml"
     cfg.write_text("[gaze]\nsaccade_velocity_dps = 20.0\n")
-    r = CliRunner().invoke(main, ["run", str(gaze_study), "--out", str(deriv), "--config", str(cfg), "--dry-run",
-                                  "--skip", "stats", "--skip", "report"])
+    r = CliRunner().invoke(
+        main,
+        [
+            "run",
+            str(gaze_study),
+            "--out",
+            str(deriv),
+            "--config",
+            str(cfg),
+            "--dry-run",
+            "--skip",
+            "stats",
+            "--skip",
+            "report",
+        ],
+    )
     lines = [ln.split()[0] for ln in r.output.splitlines()[1:] if ln.startswith("  ")]
     assert "session/sub-01_ses-1" not in lines
     assert {ln.split("/")[0] for ln in lines} == {"calibration", "validation", "recording", "database", "examples"}

@@ -9,8 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
-from pipelines.runner import (
+from juggle.pipelines.runner import (
     DaskExecutor,
     LocalProcessExecutor,
     Runner,
@@ -38,8 +37,9 @@ def toy_recording(spec, upstream):
     sess = next(v for k, v in upstream.items() if k.startswith("session/"))
     scale = json.loads(sess["result"]["scale.json"])["scale"]
     vals = [float(x) for x in text.split()]
-    df = pd.DataFrame({"stem": spec["stem"], "i": range(len(vals)),
-                       "value": [v * scale + spec["cfg"]["toy.offset"] for v in vals]})
+    df = pd.DataFrame(
+        {"stem": spec["stem"], "i": range(len(vals)), "value": [v * scale + spec["cfg"]["toy.offset"] for v in vals]}
+    )
     buf = io.BytesIO()
     df.to_parquet(buf, index=False)
     return {"rows.parquet": buf.getvalue()}, {"n": len(vals)}
@@ -59,15 +59,17 @@ def toy_database(spec, upstream):
     db = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
     buf = io.BytesIO()
     db.to_parquet(buf, index=False)
-    return {"all.parquet": buf.getvalue(),
-            "recordings.csv": pd.DataFrame(rows).to_csv(index=False).encode()}
+    return {"all.parquet": buf.getvalue(), "recordings.csv": pd.DataFrame(rows).to_csv(index=False).encode()}
 
 
 def toy_stats(spec, upstream):
     db = pd.read_parquet(io.BytesIO(upstream["database/study"]["result"]["all.parquet"]))
     q = spec["cfg"]["toy.quantile"]
-    return {"stats/summary.csv": pd.DataFrame({"mean": [db["value"].mean()],
-                                               "q": [db["value"].quantile(q)]}).to_csv(index=False).encode()}
+    return {
+        "stats/summary.csv": pd.DataFrame({"mean": [db["value"].mean()], "q": [db["value"].quantile(q)]})
+        .to_csv(index=False)
+        .encode()
+    }
 
 
 def make_study(root: Path, n_sessions=2, n_rec=3, corrupt=None):
@@ -87,13 +89,34 @@ def toy_tasks(root: Path, cfg: dict) -> list[Task]:
     tasks, rec_ids = [], []
     for d in sorted(root.glob("ses-*")):
         sid = f"session/{d.name}"
-        tasks.append(Task("session", d.name, toy_session, spec={"table": str(d / "table.txt"), "cfg": {"toy.gain": cfg["toy.gain"]}},
-                          inputs=[d / "table.txt"], config={"toy.gain": cfg["toy.gain"]}, code=["pipelines.runner"], remote=True))
+        tasks.append(
+            Task(
+                "session",
+                d.name,
+                toy_session,
+                spec={"table": str(d / "table.txt"), "cfg": {"toy.gain": cfg["toy.gain"]}},
+                inputs=[d / "table.txt"],
+                config={"toy.gain": cfg["toy.gain"]},
+                code=["juggle.pipelines.runner"],
+                remote=True,
+            )
+        )
         for f in sorted(d.glob("rec-*.txt")):
             unit = f"{d.name}_{f.stem}"
             c = {"toy.offset": cfg["toy.offset"]}
-            tasks.append(Task("recording", unit, toy_recording, spec={"path": str(f), "stem": unit, "cfg": c},
-                              inputs=[f], config=c, code=["pipelines.runner"], deps=[sid], remote=True))
+            tasks.append(
+                Task(
+                    "recording",
+                    unit,
+                    toy_recording,
+                    spec={"path": str(f), "stem": unit, "cfg": c},
+                    inputs=[f],
+                    config=c,
+                    code=["juggle.pipelines.runner"],
+                    deps=[sid],
+                    remote=True,
+                )
+            )
             rec_ids.append(f"recording/{unit}")
     tasks.append(Task("database", "study", toy_database, deps=rec_ids, required=[], publish=True))
     c = {"toy.quantile": cfg["toy.quantile"]}
@@ -115,8 +138,11 @@ def computed(r):
 
 
 def tree_digest(d: Path, skip=("cache",)) -> dict:
-    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(d.rglob("*")) if p.is_file() and p.relative_to(d).parts[0] not in skip}
+    return {
+        str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(d.rglob("*"))
+        if p.is_file() and p.relative_to(d).parts[0] not in skip
+    }
 
 
 # ----------------------------------------------------------------------------- tests
@@ -159,8 +185,14 @@ def test_dry_run_lists_what_and_why(tmp_path):
     r = Runner(toy_tasks(root, CFG), deriv, protect=[root], progress=False)
     plan = r.plan()
     todo = {st.task.id: st.reason for st in plan if st.status == "pending"}
-    assert set(todo) == {"session/ses-0", "recording/ses-0_rec-0", "recording/ses-0_rec-1",
-                         "recording/ses-0_rec-2", "database/study", "stats/study"}
+    assert set(todo) == {
+        "session/ses-0",
+        "recording/ses-0_rec-0",
+        "recording/ses-0_rec-1",
+        "recording/ses-0_rec-2",
+        "database/study",
+        "stats/study",
+    }
     assert todo["session/ses-0"].startswith("input changed")
     assert todo["recording/ses-0_rec-0"].startswith("upstream changed: session/ses-0")
     # planning wrote nothing but the hash memo
@@ -182,13 +214,12 @@ def test_local_processes_and_dask_identical(tmp_path):
     finally:
         ex.close()
     outs["local"] = tree_digest(tmp_path / "local")
-    import cloudpickle
-
     import sys
 
+    import cloudpickle
+
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         ex = DaskExecutor(cluster.scheduler_address)
         try:
             r, s = run(root, tmp_path / "dask", executor=ex)
@@ -238,7 +269,7 @@ def test_interrupted_run_resumes(tmp_path, monkeypatch):
     clean = tmp_path / "clean"
     run(root, clean)
     n = {"k": 0}
-    import pipelines.runner as R
+    import juggle.pipelines.runner as R
 
     real = R.atomic_write_bytes
 
@@ -290,8 +321,7 @@ def toy_publish(spec, upstream):
 def test_published_files_follow_the_result(tmp_path):
     deriv = tmp_path / "d"
     for names in (["a", "b"], ["a"], ["a", "c"]):
-        Runner([Task("pub", "study", toy_publish, spec={"names": names}, publish=True)], deriv,
-               progress=False).run()
+        Runner([Task("pub", "study", toy_publish, spec={"names": names}, publish=True)], deriv, progress=False).run()
         assert sorted(p.name for p in (deriv / "out").iterdir()) == [f"{n}.txt" for n in names]
 
 

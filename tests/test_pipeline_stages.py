@@ -7,14 +7,13 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-
-from pipelines import stages as S
-from pipelines.config import load_config
+from juggle.pipelines import stages as S
+from juggle.pipelines.config import load_config
 
 
 @pytest.fixture(scope="module")
 def fake_deriv(tmp_path_factory):
-    fabricate = pytest.importorskip("reports.fabricate")
+    fabricate = pytest.importorskip("juggle.reports.fabricate")
     d = tmp_path_factory.mktemp("deriv")
     fabricate.write_fake_deriv(d, n_subjects=3, sessions=1, cycles_per_recording=25)
     return d
@@ -36,7 +35,7 @@ def test_stats_stage_keys_are_run_all_stats_keys():
 
 def test_report_reuses_the_stats_tables(fake_deriv, monkeypatch):
     """The report stage hands build_report the stats stage's tables instead of recomputing them."""
-    import reports.build as rb
+    import juggle.reports.build as rb
 
     seen = {}
 
@@ -47,11 +46,13 @@ def test_report_reuses_the_stats_tables(fake_deriv, monkeypatch):
         (Path(out_dir) / "stats" / "x.csv").write_text("from the report")
         (Path(out_dir) / "report.html").write_text("<html></html>")
 
-    monkeypatch.setattr("reports.build_report", fake_build_report)
+    monkeypatch.setattr("juggle.reports.build_report", fake_build_report)
     tables = {"modes": pd.DataFrame({"a": [1]})}
     cfg = load_config().subset(S.STAGE_KEYS["report"])
-    out = S.task_report({"deriv": str(fake_deriv), "config": cfg},
-                        {"stats/study": {"status": "ok", "result": {"_stats.pkl": pickle.dumps(tables)}}})
+    out = S.task_report(
+        {"deriv": str(fake_deriv), "config": cfg},
+        {"stats/study": {"status": "ok", "result": {"_stats.pkl": pickle.dumps(tables)}}},
+    )
     assert set(out) == {"report.html"}  # stats/ belongs to the stats stage
     assert seen["tables"]["modes"].equals(tables["modes"]) and seen["config"]["alpha"] == 0.05
     assert rb.build_report is not fake_build_report
@@ -61,11 +62,21 @@ def test_missing_analysis_is_an_explicit_error(monkeypatch):
     import sys
 
     monkeypatch.setitem(sys.modules, "juggle_analysis.recording", None)  # import raises ImportError
-    spec = {"subject": "01", "session": "1", "task": "juggle", "run": 1, "acq": None, "pattern": None,
-            "stem": "sub-01_ses-1_task-juggle_run-01", "paths": {}, "sidecar": {}, "errors": []}
+    spec = {
+        "subject": "01",
+        "session": "1",
+        "task": "juggle",
+        "run": 1,
+        "acq": None,
+        "pattern": None,
+        "stem": "sub-01_ses-1_task-juggle_run-01",
+        "paths": {},
+        "sidecar": {},
+        "errors": [],
+    }
     with pytest.raises(S.StageUnavailable, match="per-recording analysis is not available yet"):
         S.task_recording({"recording": spec, "session_task": "session/x", "config": {}}, {})
-    from pipelines.runner import execute_task
+    from juggle.pipelines.runner import execute_task
 
     res = execute_task(S.task_recording, {"recording": spec, "session_task": "session/x", "config": {}}, {})
     assert res["status"] == "failed" and "StageUnavailable" in res["error"]
@@ -79,17 +90,28 @@ def test_database_stage_lists_failures_and_concatenates():
         df.to_parquet(b, index=False)
         return b.getvalue()
 
-    cyc = pd.DataFrame({"subject": "01", "session": "1", "run": 1, "impact_time_s": [1.0, 1.4], "selected": [True, False]})
+    cyc = pd.DataFrame(
+        {"subject": "01", "session": "1", "run": 1, "impact_time_s": [1.0, 1.4], "selected": [True, False]}
+    )
     imp = pd.DataFrame({"subject": "01", "session": "1", "run": 1, "time_s": [1.0, 1.4]})
-    up = {"recording/a": {"status": "ok", "result": {"cycles.parquet": pq(cyc), "impacts.parquet": pq(imp)},
-                          "summary": {"n_impacts": 2, "n_cycles": 2, "n_selected": 1}},
-          "recording/b": {"status": "failed", "error": "RecordingFormatError: x.n3d: truncated", "summary": {}},
-          "session/s": {"status": "ok", "result": {}, "summary": {}}}
-    spec = {"units": {"recording/a": {"subject": "01", "session": "1", "run": 1, "task": "juggle"},
-                      "recording/b": {"subject": "01", "session": "1", "run": 2, "task": "juggle"},
-                      "session/s": {"subject": "01", "session": "1", "run": 0, "task": "session"}},
-            "problems": [{"file": "junk.txt", "error": "junk.txt: file name does not parse"}],
-            "tables": [{"subject": "01", "session": "1", "run": 1, "stem": "t", "session_task": "session/s"}]}
+    up = {
+        "recording/a": {
+            "status": "ok",
+            "result": {"cycles.parquet": pq(cyc), "impacts.parquet": pq(imp)},
+            "summary": {"n_impacts": 2, "n_cycles": 2, "n_selected": 1},
+        },
+        "recording/b": {"status": "failed", "error": "RecordingFormatError: x.n3d: truncated", "summary": {}},
+        "session/s": {"status": "ok", "result": {}, "summary": {}},
+    }
+    spec = {
+        "units": {
+            "recording/a": {"subject": "01", "session": "1", "run": 1, "task": "juggle"},
+            "recording/b": {"subject": "01", "session": "1", "run": 2, "task": "juggle"},
+            "session/s": {"subject": "01", "session": "1", "run": 0, "task": "session"},
+        },
+        "problems": [{"file": "junk.txt", "error": "junk.txt: file name does not parse"}],
+        "tables": [{"subject": "01", "session": "1", "run": 1, "stem": "t", "session_task": "session/s"}],
+    }
     files, summ = S.task_database(spec, up)
     import io
 

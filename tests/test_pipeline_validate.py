@@ -10,14 +10,23 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from juggle.pipelines.cli import main
+from juggle.pipelines.validate import MATCH_WINDOW_S, TOLERANCES, match_times, validate_derivatives
 
-from pipelines.cli import main
-from pipelines.validate import MATCH_WINDOW_S, TOLERANCES, match_times, validate_derivatives
-
-A_TRUE = {"left": [[0.0076, 0.0006, -0.0005], [-0.0002, 0.0089, -0.0013]],
-          "right": [[0.0074, -0.0004, 0.0007], [0.0003, 0.0091, 0.0010]]}
-CYCLE_COLS = ["theta_impact_deg", "r_impact_m", "flight_time_s", "arm_velocity_impact_dps",
-              "energy_midflight_m2s2", "sync_index", "activity_period_pct", "arm_sq_velocity_dps2"]
+A_TRUE = {
+    "left": [[0.0076, 0.0006, -0.0005], [-0.0002, 0.0089, -0.0013]],
+    "right": [[0.0074, -0.0004, 0.0007], [0.0003, 0.0091, 0.0010]],
+}
+CYCLE_COLS = [
+    "theta_impact_deg",
+    "r_impact_m",
+    "flight_time_s",
+    "arm_velocity_impact_dps",
+    "energy_midflight_m2s2",
+    "sync_index",
+    "activity_period_pct",
+    "arm_sq_velocity_dps2",
+]
 
 
 def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.005, seed=0):
@@ -26,16 +35,32 @@ def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.005, seed=0):
     (study / "truth").mkdir(parents=True)
     deriv.mkdir()
     (deriv / "recordings.csv").write_text("subject,session,run,task,stem,status,error\n")
-    json.dump({"sub-01": {"eyes": {e: {"A": a} for e, a in A_TRUE.items()}}}, open(study / "truth" / "subjects.json", "w"))
+    json.dump(
+        {"sub-01": {"eyes": {e: {"A": a} for e, a in A_TRUE.items()}}}, open(study / "truth" / "subjects.json", "w")
+    )
     t = 0.4 * np.arange(n) + 1.0 + rng.normal(0, 0.01, n)
-    truth = pd.DataFrame({
-        "subject": "01", "session": "1", "run": 1, "tempo_ms": 400, "vision": "with",
-        "impact_index": np.arange(n), "impact_time_s": t, "arm": np.where(np.arange(n) % 2, "right", "left"),
-        "flight_time_s": np.r_[np.nan, np.diff(t)], "theta_impact_deg": 21.6 + rng.normal(0, 1, n),
-        "r_impact_m": 0.58 + rng.normal(0, 0.02, n), "arm_velocity_impact_dps": 60 + rng.normal(0, 5, n),
-        "energy_midflight_m2s2": 1.3 + rng.normal(0, 0.05, n), "sync_index": rng.uniform(0.5, 1, n),
-        "activity_period_pct": rng.uniform(40, 90, n), "arm_sq_velocity_dps2": 900 + rng.normal(0, 50, n),
-        "mode": "sustained", "steady_state": (np.arange(n) >= 3) & (np.arange(n) < n - 2)})
+    truth = pd.DataFrame(
+        {
+            "subject": "01",
+            "session": "1",
+            "run": 1,
+            "tempo_ms": 400,
+            "vision": "with",
+            "impact_index": np.arange(n),
+            "impact_time_s": t,
+            "arm": np.where(np.arange(n) % 2, "right", "left"),
+            "flight_time_s": np.r_[np.nan, np.diff(t)],
+            "theta_impact_deg": 21.6 + rng.normal(0, 1, n),
+            "r_impact_m": 0.58 + rng.normal(0, 0.02, n),
+            "arm_velocity_impact_dps": 60 + rng.normal(0, 5, n),
+            "energy_midflight_m2s2": 1.3 + rng.normal(0, 0.05, n),
+            "sync_index": rng.uniform(0.5, 1, n),
+            "activity_period_pct": rng.uniform(40, 90, n),
+            "arm_sq_velocity_dps2": 900 + rng.normal(0, 50, n),
+            "mode": "sustained",
+            "steady_state": (np.arange(n) >= 3) & (np.arange(n) < n - 2),
+        }
+    )
     truth.to_csv(study / "truth" / "sub-01_ses-1_task-juggle_run-01_cycles.tsv", sep="\t", index=False)
     der = truth.drop(columns=["mode", "steady_state"]).copy()
     der["impact_time_s"] = t + dt_s * rng.choice([-1, 1], n)
@@ -48,17 +73,46 @@ def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.005, seed=0):
     rows = []
     for eye, a in A_TRUE.items():
         a = np.asarray(a) * (1 + gain_err)
-        rows.append({"subject": "01", "session": "1", "run": 1, "eye": eye,
-                     **{f"a{i + 1}{j + 1}": a[i, j] for i in range(2) for j in range(3)}})
+        rows.append(
+            {
+                "subject": "01",
+                "session": "1",
+                "run": 1,
+                "eye": eye,
+                **{f"a{i + 1}{j + 1}": a[i, j] for i in range(2) for j in range(3)},
+            }
+        )
     pd.DataFrame(rows).to_csv(deriv / "calibration.csv", index=False)
     dth = 0.9 if gain_err > 0.03 else 0.2
-    pd.DataFrame([{"subject": "01", "session": "1", "position": pos, "pattern": 1, "check": "validation",
-                   "left_dalpha_mean_deg": 0.7, "right_dalpha_mean_deg": 0.5,
-                   "left_dtheta_mean_deg": -dth, "right_dtheta_mean_deg": 0.1} for pos in "ABCD"]
-                 + [{"subject": "01", "session": "1", "position": "A", "pattern": 1, "check": "end",
-                     "left_dalpha_mean_deg": 5.0, "right_dalpha_mean_deg": 5.0,
-                     "left_dtheta_mean_deg": 5.0, "right_dtheta_mean_deg": 5.0}]
-                 ).to_csv(deriv / "gaze_validation.csv", index=False)
+    pd.DataFrame(
+        [
+            {
+                "subject": "01",
+                "session": "1",
+                "position": pos,
+                "pattern": 1,
+                "check": "validation",
+                "left_dalpha_mean_deg": 0.7,
+                "right_dalpha_mean_deg": 0.5,
+                "left_dtheta_mean_deg": -dth,
+                "right_dtheta_mean_deg": 0.1,
+            }
+            for pos in "ABCD"
+        ]
+        + [
+            {
+                "subject": "01",
+                "session": "1",
+                "position": "A",
+                "pattern": 1,
+                "check": "end",
+                "left_dalpha_mean_deg": 5.0,
+                "right_dalpha_mean_deg": 5.0,
+                "left_dtheta_mean_deg": 5.0,
+                "right_dtheta_mean_deg": 5.0,
+            }
+        ]
+    ).to_csv(deriv / "gaze_validation.csv", index=False)
     return study, deriv
 
 
@@ -83,10 +137,10 @@ def test_all_pass_on_small_errors_and_cli_exit_zero(tmp_path):
 def test_planted_faults_fail_the_right_rows(tmp_path):
     study, deriv = make_pair(tmp_path, dt_s=0.0015, gain_err=0.05)
     cyc = pd.read_parquet(deriv / "cycles.parquet")
-    cyc = cyc.drop(index=[10, 20]).reset_index(drop=True)          # two steady impacts missed
+    cyc = cyc.drop(index=[10, 20]).reset_index(drop=True)  # two steady impacts missed
     cyc.loc[5, "arm"] = "left" if cyc.loc[5, "arm"] == "right" else "right"  # one mis-attributed
     extra = cyc.iloc[[30]].copy()
-    extra["impact_time_s"] += 0.2                                   # a false detection mid-flight
+    extra["impact_time_s"] += 0.2  # a false detection mid-flight
     extra["selected"] = True
     cyc = pd.concat([cyc, extra], ignore_index=True)
     cyc.to_parquet(deriv / "cycles.parquet", index=False)

@@ -7,8 +7,7 @@ CI=true a missing Chromium is a failure (.ci/run installs it).
 import os
 
 import pytest
-
-from reports.chromium import check_page, find_chromium
+from juggle.reports.chromium import check_page, find_chromium
 
 CHROMIUM = find_chromium()
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
@@ -26,8 +25,8 @@ def chromium():
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     pytest.importorskip("juggle_analysis.stats", reason="juggle_analysis.stats (branch `stats`) not merged")
-    from reports import build_report
-    from reports.fabricate import write_fake_deriv
+    from juggle.reports import build_report
+    from juggle.reports.fabricate import write_fake_deriv
 
     d = write_fake_deriv(tmp_path_factory.mktemp("deriv"), n_subjects=3, sessions=1, cycles_per_recording=20)
     return build_report(d)
@@ -36,9 +35,11 @@ def report(tmp_path_factory):
 def test_page_checker_detects_errors_and_broken_images(chromium, tmp_path):
     """Negative control: the checker must see a console error, an exception and a broken image."""
     page = tmp_path / "bad.html"
-    page.write_text('<!DOCTYPE html><html><body><img id="ok" src="data:image/gif;base64,'
-                    'R0lGODlhAQABAIAAAAAAAP///yH5BAEAAAAALAAAAAABAAEAAAIBRAA7"><img id="bad" src="nothere.png">'
-                    '<script>console.error("boom"); throw new Error("uncaught");</script></body></html>')
+    page.write_text(
+        '<!DOCTYPE html><html><body><img id="ok" src="data:image/gif;base64,'
+        'R0lGODlhAQABAIAAAAAAAP///yH5BAEAAAAALAAAAAABAAEAAAIBRAA7"><img id="bad" src="nothere.png">'
+        '<script>console.error("boom"); throw new Error("uncaught");</script></body></html>'
+    )
     r = check_page(page, chromium=chromium)
     assert r.loaded
     assert any("boom" in e for e in r.console_errors)

@@ -9,14 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from juggle.reports import build_report, thesis
+from juggle.reports.compare import independent_values
+from juggle.reports.fabricate import FAILED_ERROR, write_fake_deriv
 
-stats = pytest.importorskip("juggle_analysis.stats", reason="juggle_analysis.stats (branch `stats`) not merged")
-
-from juggle_analysis.io.errors import RecordingFormatError  # noqa: E402
-from reports import build_report  # noqa: E402
-from reports import thesis  # noqa: E402
-from reports.compare import independent_values  # noqa: E402
-from reports.fabricate import FAILED_ERROR, write_fake_deriv  # noqa: E402
+import juggle_analysis.stats as stats
+from juggle_analysis.io.errors import RecordingFormatError
 
 FIGS = ["fig_8_2", "fig_8_3", "fig_8_4", "fig_8_5", "fig_8_6", "fig_8_7", "fig_c_4", "fig_c_5"]
 TABLES = ["table_8_1", "table_8_2", "table_8_3", "table_c_1", "table_c_2"]
@@ -27,8 +25,12 @@ def built(tmp_path_factory):
     d = write_fake_deriv(tmp_path_factory.mktemp("deriv"), n_subjects=3, sessions=1, cycles_per_recording=30)
     # a hostile recording stem and subject-like text in recordings.csv
     rec = pd.read_csv(d / "recordings.csv", dtype=str, keep_default_na=False)
-    rec.loc[len(rec)] = {**rec.iloc[-1].to_dict(), "stem": "sub-<img src=x onerror=alert(1)>", "run": "14",
-                         "error": "bad & <script>alert('x')</script>"}
+    rec.loc[len(rec)] = {
+        **rec.iloc[-1].to_dict(),
+        "stem": "sub-<img src=x onerror=alert(1)>",
+        "run": "14",
+        "error": "bad & <script>alert('x')</script>",
+    }
     rec.to_csv(d / "recordings.csv", index=False)
     out1 = tmp_path_factory.mktemp("out1")
     out2 = tmp_path_factory.mktemp("out2")
@@ -108,18 +110,20 @@ def test_qc_section_counts(built):
     n_bad = int((rec.status != "ok").sum())
     assert n_bad == 2
     assert f"{int((rec.status == 'ok').sum())} recording(s) ok" in html and f"{n_bad} failed" in html
-    qc = html[html.index('id="qc"'):html.index('id="tables"')]
+    qc = html[html.index('id="qc"') : html.index('id="tables"')]
     g = cyc[cyc.tempo_ms == 800]
     g = g[g.vision == "without"]
     # the row "800 | without | cycles | selected | subjects | ..."
-    assert re.search(rf"<td class=\"t\">800</td><td class=\"t\">without</td><td>{len(g)}</td><td>{int(g.selected.sum())}</td>", qc)
+    assert re.search(
+        rf"<td class=\"t\">800</td><td class=\"t\">without</td><td>{len(g)}</td><td>{int(g.selected.sum())}</td>", qc
+    )
     for reason, n in cyc.loc[~cyc.selected, "exclusion_reason"].value_counts().items():
         assert re.search(rf"<td class=\"t\">{reason}</td><td>{n}</td>", qc), reason
 
 
 def test_tests_are_written_in_words(built):
     html = built[3].read_text()
-    sec = html[html.index('id="tests"'):html.index('id="thesis"')]
+    sec = html[html.index('id="tests"') : html.index('id="thesis"')]
     assert re.search(r"tempo_ms: F\(3, \d+\) = [-0-9.e+]+, p (=|&lt;) [0-9.]+, η²p = ", sec)
     assert "pooled_cycles" in sec and "subject_means" in sec
 
@@ -127,20 +131,20 @@ def test_tests_are_written_in_words(built):
 def test_comparison_has_every_published_number_and_ours(built):
     d, _, _, p, _ = built
     html = p.read_text()
-    sec = html[html.index('id="thesis"'):]
+    sec = html[html.index('id="thesis"') :]
     pub = thesis.published()
     assert sec.count("<tr>") - 1 == len(pub)
-    for (t, v), (dt, th) in thesis.TABLE_8_1.items():
-        assert f"<td class=\"t\">{dt:g}</td>" in sec and f"<td class=\"t\">{th:g}</td>" in sec
-    for t, f in thesis.TABLE_8_3_F_RATIO.items():
-        assert f"<td class=\"t\">{f:g}</td>" in sec
+    for (_t, _v), (dt, th) in thesis.TABLE_8_1.items():
+        assert f'<td class="t">{dt:g}</td>' in sec and f'<td class="t">{th:g}</td>' in sec
+    for _t, f in thesis.TABLE_8_3_F_RATIO.items():
+        assert f'<td class="t">{f:g}</td>' in sec
     assert "-1.15 to -1" in sec and "≈ -0.66" in sec and "&gt; 0.63" in sec and "&gt; 0.8" in sec
     assert "not available" not in sec
 
 
 def test_comparison_from_stats_agrees_with_independent_computation(built):
     d, out = built[0], built[1]
-    from reports.compare import from_stats
+    from juggle.reports.compare import from_stats
 
     cyc = pd.read_parquet(d / "cycles.parquet")
     written = {q.stem: pd.read_csv(q, dtype={"vision": str, "mode": str}) for q in (out / "stats").glob("*.csv")}
@@ -156,17 +160,24 @@ def test_missing_optional_inputs_are_reported_in_place(tmp_path):
     shutil.rmtree(d / "examples")
     for f in ("calibration.csv", "impacts.parquet", "recordings.csv"):
         (d / f).unlink()
-    (d / "gaze_validation.csv").write_text("not,a\n\"broken")  # unreadable
+    (d / "gaze_validation.csv").write_text('not,a\n"broken')  # unreadable
     # the statistics are not what this test is about: tables from the real module, no tidy tests
-    shim = types.SimpleNamespace(run_all_stats=lambda c, cfg=None: {}, describe=stats.describe,
-                                 to_markdown=stats.to_markdown,
-                                 **{t: getattr(stats, t) for t in TABLES})
+    shim = types.SimpleNamespace(
+        run_all_stats=lambda c, cfg=None: {},
+        describe=stats.describe,
+        to_markdown=stats.to_markdown,
+        **{t: getattr(stats, t) for t in TABLES},
+    )
     html = build_report(d, stats_module=shim).read_text()
     assert "The comparison could not be computed" in html
-    for text in ("Figure 8.2 not drawn", "Figure C.4 not drawn", "Figure C.5 not drawn",
-                 "calibration.csv is absent or unreadable: no Table C.1",
-                 "gaze_validation.csv is absent or unreadable: no Table C.2",
-                 "recordings.csv is absent or unreadable"):
+    for text in (
+        "Figure 8.2 not drawn",
+        "Figure C.4 not drawn",
+        "Figure C.5 not drawn",
+        "calibration.csv is absent or unreadable: no Table C.1",
+        "gaze_validation.csv is absent or unreadable: no Table C.2",
+        "recordings.csv is absent or unreadable",
+    ):
         assert text in html, text
     assert html.count('<img class="figure"') == 5
     assert re.search(r"examples/fig_c_4.parquet</td><td class=\"t\">absent", html)
@@ -179,15 +190,15 @@ def test_missing_cycles_is_an_error(tmp_path):
 
 
 def test_cli_report_command(tmp_path):
-    from reports.cli import report
+    from juggle.reports.cli import report
 
     r = CliRunner().invoke(report, [str(tmp_path)])
     assert r.exit_code != 0 and "cycles.parquet" in r.output
 
 
 def test_cli_report_passes_deriv_and_out(tmp_path, monkeypatch):
-    import reports.build
-    from reports.cli import report
+    import juggle.reports.build
+    from juggle.reports.cli import report
 
     seen = {}
 
@@ -195,7 +206,7 @@ def test_cli_report_passes_deriv_and_out(tmp_path, monkeypatch):
         seen.update(deriv=deriv, out=out)
         return out / "report.html"
 
-    monkeypatch.setattr(reports.build, "build_report", fake)
+    monkeypatch.setattr(juggle.reports.build, "build_report", fake)
     r = CliRunner().invoke(report, [str(tmp_path), "--out", str(tmp_path / "o")])
     assert r.exit_code == 0, r.output
     assert seen == {"deriv": tmp_path, "out": tmp_path / "o"}

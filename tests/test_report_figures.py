@@ -3,12 +3,10 @@
 import hashlib
 
 import numpy as np
-import pandas as pd
 import pytest
+from juggle.reports import figures as F
+from juggle.reports.fabricate import fake_cycles
 from scipy import stats as sps
-
-from reports import figures as F
-from reports.fabricate import fake_cycles
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +89,7 @@ def test_missing_columns_and_data_raise_figure_unavailable(cycles):
 
 
 def test_fig_8_2_one_side_and_no_impacts_notes():
-    from reports.fabricate import _example_block
+    from juggle.reports.fabricate import _example_block
 
     ex, _, _ = _example_block(400, True, 0)
     fig, notes = F.fig_8_2(None, ex, None)

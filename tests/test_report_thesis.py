@@ -4,8 +4,7 @@ import re
 from pathlib import Path
 
 import pytest
-
-from reports import thesis
+from juggle.reports import thesis
 
 THESIS = Path("/work/shared/seeds/001_3f46c8138d47d798.txt")
 
@@ -21,7 +20,7 @@ def _row(text, start, label):
     """Numbers of the tab-separated row beginning with ``label`` after ``start``."""
     i = text.index(start)
     line = next(ln for ln in text[i:].splitlines() if ln.startswith(label))
-    return [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?", line[len(label):])]
+    return [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?", line[len(label) :])]
 
 
 def test_table_8_1(text):
@@ -44,9 +43,9 @@ def test_table_8_3(text):
     wo = _row(text, "Table 8.3:", "without vFB")
     # with row: mean, SD, F-r. per tempo; without row: mean, SD per tempo
     for k, t in enumerate(thesis.TEMPI_MS):
-        assert thesis.TABLE_8_3[(t, "with")] == tuple(w[3 * k:3 * k + 2])
+        assert thesis.TABLE_8_3[(t, "with")] == tuple(w[3 * k : 3 * k + 2])
         assert thesis.TABLE_8_3_F_RATIO[t] == w[3 * k + 2]
-        assert thesis.TABLE_8_3[(t, "without")] == tuple(wo[2 * k:2 * k + 2])
+        assert thesis.TABLE_8_3[(t, "without")] == tuple(wo[2 * k : 2 * k + 2])
 
 
 def test_text_numbers(text):

@@ -2,6 +2,7 @@
 the statistics must recover the direction and significance of the thesis's findings."""
 
 import functools
+import itertools
 
 import numpy as np
 import pytest
@@ -12,16 +13,27 @@ from juggle_analysis.stats.fabricate import _theta_deg, fabricate_cycles
 TEMPI = (400, 600, 800, 1000)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _study():
     cycles, truth = fabricate_cycles(n_subjects=9, n_sessions=2, cycles_per_run=12, seed=11)
     # the variables the acceptance criteria name (the other variables run the same code paths)
-    res = run_all_stats(cycles, {
-        "variables": ["flight_time_s", "theta_impact_deg", "sync_index", "activity_period_pct",
-                      "arm_sq_velocity_dps2", "arm_velocity_impact_dps", "arm_acceleration_impact_dps2",
-                      "energy_midflight_m2s2"],
-        "tukey_variables": ["arm_sq_velocity_dps2", "arm_acceleration_impact_dps2"],
-        "mixed_model_variables": ["sync_index", "activity_period_pct"]})
+    res = run_all_stats(
+        cycles,
+        {
+            "variables": [
+                "flight_time_s",
+                "theta_impact_deg",
+                "sync_index",
+                "activity_period_pct",
+                "arm_sq_velocity_dps2",
+                "arm_velocity_impact_dps",
+                "arm_acceleration_impact_dps2",
+                "energy_midflight_m2s2",
+            ],
+            "tukey_variables": ["arm_sq_velocity_dps2", "arm_acceleration_impact_dps2"],
+            "mixed_model_variables": ["sync_index", "activity_period_pct"],
+        },
+    )
     return cycles, truth, res
 
 
@@ -37,7 +49,7 @@ def test_sync_and_activity_decrease_with_tempo_and_are_higher_without_vision(var
     m = _means(res, var)
     for vis in ("with", "without"):
         seq = [m[(t, vis)] for t in TEMPI]
-        assert all(a > b for a, b in zip(seq, seq[1:])), (vis, seq)
+        assert all(a > b for a, b in itertools.pairwise(seq)), (vis, seq)
     for t in TEMPI:
         assert m[(t, "without")] > m[(t, "with")]
     kw = res["kruskal_wallis"]
@@ -61,7 +73,7 @@ def test_energy_loop_slope_twice_as_steep_with_vision():
         wo = el[(el.tempo_ms == t) & (el.vision == "without")].iloc[0]
         assert w.statistic < 0 and wo.statistic < 0 and w.p < 1e-4 and wo.p < 1e-4
         assert 1.4 < w.statistic / wo.statistic < 2.8
-        assert w.r < wo.r < 0          # tighter with vision
+        assert w.r < wo.r < 0  # tighter with vision
     hs = res["homogeneity_of_slopes"]
     allt = hs[(hs.level == "pooled_cycles") & (hs.condition == "all tempi")].iloc[0]
     assert allt.p < 0.001
@@ -78,8 +90,7 @@ def test_f_ratio_exceeds_one_at_every_tempo():
     assert (fr.statistic > 1).all() and (fr.p < 0.01).all()
     t83 = table_8_3(cycles)
     for t in TEMPI:
-        assert t83.loc["with vFB", (f"{t}ms", "F-r.")] == pytest.approx(
-            fr.loc[fr.tempo_ms == t, "statistic"].iloc[0])
+        assert t83.loc["with vFB", (f"{t}ms", "F-r.")] == pytest.approx(fr.loc[fr.tempo_ms == t, "statistic"].iloc[0])
         assert t83.loc["without vFB", (f"{t}ms", "SD")] > t83.loc["with vFB", (f"{t}ms", "SD")]
 
 
@@ -110,7 +121,7 @@ def test_impact_acceleration_more_negative_at_400_ms_and_without_vision():
     assert (tk.p < 0.05).all()
     rm = res["rm_anova"]
     rm = rm[(rm.variable == "arm_acceleration_impact_dps2") & (rm.level == "subject_means")].set_index("effect")
-    assert (rm.p < 0.05).all()   # tempo, vision and their interaction (thesis Fig. 8.7)
+    assert (rm.p < 0.05).all()  # tempo, vision and their interaction (thesis Fig. 8.7)
 
 
 def test_table_8_1_within_2_deg_and_3_percent_of_truth():

@@ -9,8 +9,6 @@
   F(3, 15) = 6.79, p = 0.0041, partial eta² = 0.576.
 """
 
-import numpy as np
-import pandas as pd
 import pingouin as pg
 import pytest
 from scipy import stats as sps

@@ -5,8 +5,17 @@ import pandas as pd
 import pytest
 import scipy.stats as sps
 
-from juggle_analysis.stats import (classify, describe, make_config, run_all_stats, table_8_1, table_8_2,
-                                   table_c_1, table_c_2, to_markdown)
+from juggle_analysis.stats import (
+    classify,
+    describe,
+    make_config,
+    run_all_stats,
+    table_8_1,
+    table_8_2,
+    table_c_1,
+    table_c_2,
+    to_markdown,
+)
 from juggle_analysis.stats.fabricate import fabricate_cycles
 from juggle_analysis.stats.tidy import row
 
@@ -45,34 +54,73 @@ def test_table_8_2_counts_subjects_with_configurable_thresholds():
 
 
 def test_to_markdown_renders_multiindex_nan_and_pipes():
-    df = pd.DataFrame([[1.234, np.nan], [2.0, 3.5]],
-                      index=pd.MultiIndex.from_tuples([("A", "P1"), ("A", "P2")], names=["position", "pattern"]),
-                      columns=pd.MultiIndex.from_tuples([("Δ|α|", "mean"), ("Δ|α|", "SD")]))
+    df = pd.DataFrame(
+        [[1.234, np.nan], [2.0, 3.5]],
+        index=pd.MultiIndex.from_tuples([("A", "P1"), ("A", "P2")], names=["position", "pattern"]),
+        columns=pd.MultiIndex.from_tuples([("Δ|α|", "mean"), ("Δ|α|", "SD")]),
+    )
     md = to_markdown(df, digits=2)
     lines = md.strip().splitlines()
     assert lines[0] == "| position | pattern | Δ\\|α\\| mean | Δ\\|α\\| SD |"
     assert lines[1] == "|---|---|---|---|"
     assert lines[2] == "| A | P1 | 1.23 |  |"
-    assert lines[3] == "|  | P2 | 2 | 3.5 |"     # repeated group label blanked
+    assert lines[3] == "|  | P2 | 2 | 3.5 |"  # repeated group label blanked
     assert all(l.count("|") - l.count("\\|") == 5 for l in lines)
 
 
 def test_describe_formats_results_in_words():
-    r = row(effect="tempo", statistic=12.3, statistic_name="F", df1=3, df2=24, p=0.0004,
-            effect_size=0.612, effect_size_name="np2")
+    r = row(
+        effect="tempo",
+        statistic=12.3,
+        statistic_name="F",
+        df1=3,
+        df2=24,
+        p=0.0004,
+        effect_size=0.612,
+        effect_size_name="np2",
+    )
     assert describe(r) == "tempo: F(3, 24) = 12.30, p < 0.001, η²p = 0.612"
     r = row(condition="tempo_ms=400", statistic=1.67, statistic_name="F", df1=2000, df2=2100, p=0.0123)
     assert describe(pd.Series(r)) == "tempo_ms=400: F(2000, 2100) = 1.67, p = 0.012"
     r = row(effect="vision", statistic=9.0, statistic_name="chi2", df1=1, p=0.0027, n=9)
     assert describe(r) == "vision: χ²(1) = 9.00, p = 0.003, n = 9"
-    r = row(effect="tempo_ms", condition="vision=with", statistic=51.2, statistic_name="H", df1=3, p=2e-9,
-            effect_size=0.31, effect_size_name="epsilon2")
+    r = row(
+        effect="tempo_ms",
+        condition="vision=with",
+        statistic=51.2,
+        statistic_name="H",
+        df1=3,
+        p=2e-9,
+        effect_size=0.31,
+        effect_size_name="epsilon2",
+    )
     assert describe(r) == "tempo_ms (vision=with): H(3) = 51.20, p < 0.001, ε² = 0.31"
-    r = dict(row(effect="vision within tempo_ms", condition="tempo_ms=400", statistic=-4.59, statistic_name="t",
-                 df1=8, p=0.0236, effect_size=-1.2, effect_size_name="hedges_g"), A="with", B="without")
+    r = dict(
+        row(
+            effect="vision within tempo_ms",
+            condition="tempo_ms=400",
+            statistic=-4.59,
+            statistic_name="t",
+            df1=8,
+            p=0.0236,
+            effect_size=-1.2,
+            effect_size_name="hedges_g",
+        ),
+        A="with",
+        B="without",
+    )
     assert describe(r) == "with vs without (tempo_ms=400): t(8) = -4.59, p = 0.024, g = -1.20"
-    r = row(effect="slope", condition="tempo_ms=400, vision=with", statistic=-1.077, statistic_name="slope",
-            df1=2655, p=1e-300, effect_size=-0.66, effect_size_name="r", n=2657)
+    r = row(
+        effect="slope",
+        condition="tempo_ms=400, vision=with",
+        statistic=-1.077,
+        statistic_name="slope",
+        df1=2655,
+        p=1e-300,
+        effect_size=-0.66,
+        effect_size_name="r",
+        n=2657,
+    )
     assert describe(r) == "slope (tempo_ms=400, vision=with): b = -1.08, p < 0.001, r = -0.66, n = 2657"
 
 
@@ -81,16 +129,27 @@ def test_table_c_1_layout_and_session_pooling():
     for ses, off in (("1", 0.0), ("2", 0.2)):
         for run in (1, 2):
             for eye in ("left", "right"):
-                rows.append({"subject": "01", "session": ses, "run": run, "eye": eye,
-                             "theta_res_mean_deg": 0.1 * run + off, "theta_res_sd_deg": 0.3 if ses == "1" else 0.4,
-                             "phi_res_mean_deg": 0.0, "phi_res_sd_deg": 0.5})
+                rows.append(
+                    {
+                        "subject": "01",
+                        "session": ses,
+                        "run": run,
+                        "eye": eye,
+                        "theta_res_mean_deg": 0.1 * run + off,
+                        "theta_res_sd_deg": 0.3 if ses == "1" else 0.4,
+                        "phi_res_mean_deg": 0.0,
+                        "phi_res_sd_deg": 0.5,
+                    }
+                )
     cal = pd.DataFrame(rows)
     t = table_c_1(cal)
     assert list(t.index) == [("S1", "θ"), ("S1", "ϕ")]
     assert t.columns[0] == ("first calibration", "Left eye [deg]", "mean")
     assert t.columns.get_level_values(0).unique().tolist() == ["first calibration", "second calibration"]
     assert t.loc[("S1", "θ"), ("second calibration", "Right eye [deg]", "mean")] == pytest.approx(0.3)
-    assert t.loc[("S1", "θ"), ("first calibration", "Left eye [deg]", "SD")] == pytest.approx(np.sqrt((0.09 + 0.16) / 2))
+    assert t.loc[("S1", "θ"), ("first calibration", "Left eye [deg]", "SD")] == pytest.approx(
+        np.sqrt((0.09 + 0.16) / 2)
+    )
     tb = table_c_1(cal, by_session=True)
     assert len(tb) == 4
     with pytest.raises(ValueError, match="lacks"):
@@ -105,9 +164,18 @@ def test_table_c_2_pools_subjects_exactly():
             n = int(rng.integers(50, 200))
             x = {q: rng.normal(rng.normal(0, 0.5), 1.0, n) for q in ("dtheta", "dphi", "dalpha")}
             raw.setdefault(eye, []).append(x)
-            rows.append({"subject": sub, "session": "1", "position": "B", "pattern": 2, "eye": eye, "n": n,
-                         **{f"{q}_mean_deg": v.mean() for q, v in x.items()},
-                         **{f"{q}_sd_deg": v.std(ddof=1) for q, v in x.items()}})
+            rows.append(
+                {
+                    "subject": sub,
+                    "session": "1",
+                    "position": "B",
+                    "pattern": 2,
+                    "eye": eye,
+                    "n": n,
+                    **{f"{q}_mean_deg": v.mean() for q, v in x.items()},
+                    **{f"{q}_sd_deg": v.std(ddof=1) for q, v in x.items()},
+                }
+            )
     t = table_c_2(pd.DataFrame(rows))
     assert list(t.index) == [("B", "P2")]
     for eye in ("left", "right"):
@@ -133,6 +201,7 @@ def test_bad_input_raises_clear_errors():
 
 def test_normalise_by_is_configurable():
     from juggle_analysis.stats import energy_loop, normalised_energy_loop, selected_cycles
+
     cy = _small()
     out = []
     for by in (["subject", "tempo_ms", "vision"], ["tempo_ms", "vision"]):
@@ -147,43 +216,67 @@ def test_normalise_by_is_configurable():
 
 def test_energy_loop_points_reproduce_the_regression_slopes():
     from juggle_analysis.stats import energy_loop_points
+
     cy = _small()
     pts = energy_loop_points(cy)
     assert len(pts) == int(cy.selected.sum())
-    el = run_all_stats(cy, {"variables": ["energy_midflight_m2s2"], "tukey_variables": [],
-                            "mixed_model_variables": []})["energy_loop"]
+    el = run_all_stats(
+        cy, {"variables": ["energy_midflight_m2s2"], "tukey_variables": [], "mixed_model_variables": []}
+    )["energy_loop"]
     r = el[(el.level == "pooled_cycles") & (el.tempo_ms == 600) & (el.vision == "without")].iloc[0]
     g = pts[(pts.tempo_ms == 600) & (pts.vision == "without")]
     assert np.polyfit(g.d_energy_pct, g.d_velocity_pct, 1)[0] == pytest.approx(r.statistic, rel=1e-9)
 
 
 def test_to_markdown_never_rounds_a_p_value_to_zero():
-    df = pd.DataFrame({("400ms", "F-r."): [1.67], ("400ms", "p"): [1e-40], ("600ms", "p"): [0.0123]},
-                      index=["with vFB"])
+    df = pd.DataFrame(
+        {("400ms", "F-r."): [1.67], ("400ms", "p"): [1e-40], ("600ms", "p"): [0.0123]}, index=["with vFB"]
+    )
     md = to_markdown(df)
     assert "< 0.001" in md and "0.012" in md
     assert "| 0 |" not in md and "| 0.0 |" not in md
 
 
 def test_describe_condition_means_row_gives_the_mean_ci_and_condition():
-    cyc = pd.DataFrame({"subject": ["01", "01", "02", "02"], "session": "1", "tempo_ms": 400.0,
-                        "vision": "with", "selected": True, "activity_period_pct": [99.0, 98.0, 97.0, 96.0]})
+    cyc = pd.DataFrame(
+        {
+            "subject": ["01", "01", "02", "02"],
+            "session": "1",
+            "tempo_ms": 400.0,
+            "vision": "with",
+            "selected": True,
+            "activity_period_pct": [99.0, 98.0, 97.0, 96.0],
+        }
+    )
     cfg = make_config({"variables": ["activity_period_pct"]})
     from juggle_analysis.stats import condition_means
+
     cm = condition_means(cyc, cfg)
     pooled = cm[cm["level"] == "pooled_cycles"].iloc[0]
     h = sps.t.ppf(0.975, 3) * np.std([99.0, 98.0, 97.0, 96.0], ddof=1) / 2
-    assert describe(pooled) == (f"activity_period_pct (tempo_ms=400, vision=with): mean = 97.50, "
-                                f"95 % CI [{97.5 - h:.2f}, {97.5 + h:.2f}], n = 4")
+    assert describe(pooled) == (
+        f"activity_period_pct (tempo_ms=400, vision=with): mean = 97.50, "
+        f"95 % CI [{97.5 - h:.2f}, {97.5 + h:.2f}], n = 4"
+    )
     one = cm[cm["level"] == "subject_means"].iloc[0]
     assert describe(one).endswith("n = 2") and "mean = 97.50" in describe(one)
 
 
 def test_describe_database_counts_and_exclusion_rows():
     from juggle_analysis.stats import database_counts, exclusion_reasons
-    cyc = pd.DataFrame({"subject": ["01"] * 4, "session": "1", "run": 1, "tempo_ms": 600.0, "vision": "without",
-                        "selected": [True, True, True, False],
-                        "exclusion_reason": ["", "", "", "flight_time"], "activity_period_pct": 99.0})
+
+    cyc = pd.DataFrame(
+        {
+            "subject": ["01"] * 4,
+            "session": "1",
+            "run": 1,
+            "tempo_ms": 600.0,
+            "vision": "without",
+            "selected": [True, True, True, False],
+            "exclusion_reason": ["", "", "", "flight_time"],
+            "activity_period_pct": 99.0,
+        }
+    )
     cfg = make_config()
     dc = database_counts(cyc, cfg).iloc[0]
     assert describe(dc) == "subject=01, tempo_ms=600, vision=without: 3 of 4 cycles selected (75.0 %), 1 recording"

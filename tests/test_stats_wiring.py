@@ -10,17 +10,24 @@ import statsmodels.formula.api as smf
 from scipy import stats as sps
 from statsmodels.stats.anova import AnovaRM
 
-from juggle_analysis.stats import make_config, run_all_stats, normalise
+from juggle_analysis.stats import make_config, normalise, run_all_stats
 from juggle_analysis.stats.database import selected_cycles, subject_means
 from juggle_analysis.stats.energy import DE, DV, energy_loop, homogeneity_of_slopes, normalised_energy_loop
 from juggle_analysis.stats.fabricate import fabricate_cycles
-from juggle_analysis.stats.tests_anova import (anova_table, f_ratio_table, friedman_table,
-                                               kruskal_wallis_table, lilliefors_table, mixed_model_rows,
-                                               posthoc_paired_table, posthoc_tukey_table)
+from juggle_analysis.stats.tests_anova import (
+    anova_table,
+    f_ratio_table,
+    friedman_table,
+    kruskal_wallis_table,
+    lilliefors_table,
+    mixed_model_rows,
+    posthoc_paired_table,
+    posthoc_tukey_table,
+)
 from juggle_analysis.stats.tidy import TIDY_COLUMNS, frame
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _db():
     cycles, truth = fabricate_cycles(n_subjects=6, n_sessions=2, cycles_per_run=10, seed=3)
     cfg = make_config()
@@ -53,7 +60,7 @@ def test_energy_loop_slopes_match_numpy_polyfit():
         assert (r.ci_low, r.ci_high) == pytest.approx((ci[0], ci[1]), rel=1e-9)
         assert r.slope == r.statistic
         # slope x reverse slope = r²
-        assert r.statistic * r.reverse_slope == pytest.approx(r.r ** 2, rel=1e-9)
+        assert r.statistic * r.reverse_slope == pytest.approx(r.r**2, rel=1e-9)
         assert r.n == len(g)
 
 
@@ -73,9 +80,12 @@ def test_homogeneity_of_slopes_equals_nested_model_f_test():
     g = loop[loop.tempo_ms == 600]
     x, y, w = g[DE].to_numpy(), g[DV].to_numpy(), (g.vision == "without").to_numpy(float)
     one = np.ones_like(x)
-    X0 = np.column_stack([one, x, w])            # common slope
-    X1 = np.column_stack([one, x, w, x * w])     # separate slopes
-    rss = lambda X: float(np.sum((y - X @ np.linalg.lstsq(X, y, rcond=None)[0]) ** 2))
+    X0 = np.column_stack([one, x, w])  # common slope
+    X1 = np.column_stack([one, x, w, x * w])  # separate slopes
+
+    def rss(X):
+        return float(np.sum((y - X @ np.linalg.lstsq(X, y, rcond=None)[0]) ** 2))
+
     F = (rss(X0) - rss(X1)) / (rss(X1) / (len(y) - 4))
     assert r.statistic == pytest.approx(F, rel=1e-8)
     assert (r.df1, r.df2) == (1, len(y) - 4)
@@ -127,7 +137,10 @@ def test_pooled_factorial_anova_matches_nested_model_type2_ss_and_pingouin():
     W = (sel.vision == "without").to_numpy(float)[:, None]
     one = np.ones((len(y), 1))
     TW = T * W
-    rss = lambda *blocks: float(np.sum((y - (X := np.hstack(blocks)) @ np.linalg.lstsq(X, y, rcond=None)[0]) ** 2))
+
+    def rss(*blocks):
+        return float(np.sum((y - (X := np.hstack(blocks)) @ np.linalg.lstsq(X, y, rcond=None)[0]) ** 2))
+
     rss_full = rss(one, T, W, TW)
     df_res = len(y) - 8
     ms_res = rss_full / df_res
@@ -218,8 +231,14 @@ def test_lilliefors_statistic_is_ks_distance_with_estimated_parameters():
     assert r.statistic == pytest.approx(D, rel=1e-9)
     # a clearly non-normal sample is flagged, a normal one is not
     rng = np.random.default_rng(0)
-    df = pd.DataFrame({"subject": "01", "tempo_ms": 400, "vision": ["with"] * 300 + ["without"] * 300,
-                       "y": np.r_[rng.normal(size=300), rng.exponential(size=300)]})
+    df = pd.DataFrame(
+        {
+            "subject": "01",
+            "tempo_ms": 400,
+            "vision": ["with"] * 300 + ["without"] * 300,
+            "y": np.r_[rng.normal(size=300), rng.exponential(size=300)],
+        }
+    )
     t = lilliefors_table(df, make_config({"variables": ["y"]})).set_index("condition")
     assert t.loc["tempo_ms=400, vision=without", "p"] < 0.01
     assert t.loc["tempo_ms=400, vision=with", "p"] > 0.05
@@ -245,11 +264,20 @@ def test_mixed_model_recovers_planted_effects_and_wald_matches_statsmodels():
         for t, bt in ((400, 3.0), (800, 0.0), (1000, -1.0)):
             for vis, bv in (("with", 0.0), ("without", 1.5)):
                 n = 40
-                rows.append(pd.DataFrame({"subject": f"{s:02d}", "tempo_ms": t, "vision": vis,
-                                          "y": 10 + u + bt + bv + rng.normal(0, 1.0, n)}))
+                rows.append(
+                    pd.DataFrame(
+                        {
+                            "subject": f"{s:02d}",
+                            "tempo_ms": t,
+                            "vision": vis,
+                            "y": 10 + u + bt + bv + rng.normal(0, 1.0, n),
+                        }
+                    )
+                )
     d = pd.concat(rows, ignore_index=True)
-    tab = frame(mixed_model_rows(d, "y", ["tempo_ms", "vision"], "subject", vision="vision",
-                                 vision_levels=["with", "without"]))
+    tab = frame(
+        mixed_model_rows(d, "y", ["tempo_ms", "vision"], "subject", vision="vision", vision_levels=["with", "without"])
+    )
     simple = tab[tab.statistic_name == "z"].set_index("condition")
     for t in (400, 800, 1000):
         assert simple.loc[f"tempo_ms={t}", "estimate"] == pytest.approx(1.5, abs=0.25)
@@ -257,15 +285,16 @@ def test_mixed_model_recovers_planted_effects_and_wald_matches_statsmodels():
     terms = tab[tab.statistic_name == "chi2"].set_index("effect")
     assert terms.loc["tempo_ms", "df1"] == 2 and terms.loc["tempo_ms * vision", "df1"] == 2
     assert terms.loc["tempo_ms", "p"] < 1e-10
-    assert terms.loc["tempo_ms * vision", "p"] > 0.001   # no planted interaction
+    assert terms.loc["tempo_ms * vision", "p"] > 0.001  # no planted interaction
     assert (terms["subject_var"].iloc[0]) == pytest.approx(4.0, rel=0.8)
     # Wald χ² of the vision term against statsmodels' own wald_test
     # vision main effect (sum coding: averaged over tempi): Wald χ² against statsmodels' own
     # wald_test on a treatment-coded fit of the same model, contrast = mean over tempi of the
     # without - with cell differences
     d2 = d.assign(tempo_ms=d.tempo_ms.astype(str))
-    fit = smf.mixedlm("y ~ C(tempo_ms, Treatment('400')) * C(vision, Treatment('with'))", d2,
-                      groups=d2.subject).fit(reml=True, method=["lbfgs", "powell"])
+    fit = smf.mixedlm("y ~ C(tempo_ms, Treatment('400')) * C(vision, Treatment('with'))", d2, groups=d2.subject).fit(
+        reml=True, method=["lbfgs", "powell"]
+    )
     names = list(fit.params.index)
     L = np.zeros((1, len(names)))
     L[0, names.index("C(vision, Treatment('with'))[T.without]")] = 1
@@ -274,21 +303,33 @@ def test_mixed_model_recovers_planted_effects_and_wald_matches_statsmodels():
     ref = fit.wald_test(L, scalar=True)
     assert terms.loc["vision", "statistic"] == pytest.approx(float(ref.statistic), rel=1e-3)
     # simple effect at 800 ms = the treatment-coded vision coefficient + its interaction
-    est = fit.params["C(vision, Treatment('with'))[T.without]"] + \
-        fit.params["C(tempo_ms, Treatment('400'))[T.800]:C(vision, Treatment('with'))[T.without]"]
+    est = (
+        fit.params["C(vision, Treatment('with'))[T.without]"]
+        + fit.params["C(tempo_ms, Treatment('400'))[T.800]:C(vision, Treatment('with'))[T.without]"]
+    )
     assert simple.loc["tempo_ms=800", "estimate"] == pytest.approx(est, rel=1e-4)
 
 
 def test_every_table_is_tidy_and_labelled():
     cycles, truth, cfg, sel = _db()
-    res = run_all_stats(cycles, {"variables": ["sync_index", "arm_sq_velocity_dps2", "energy_midflight_m2s2",
-                                               "arm_velocity_impact_dps", "gaze_error_lt5_frac"],
-                                 "tukey_variables": ["arm_sq_velocity_dps2"],
-                                 "mixed_model_variables": ["sync_index", "gaze_error_lt5_frac"]})
+    res = run_all_stats(
+        cycles,
+        {
+            "variables": [
+                "sync_index",
+                "arm_sq_velocity_dps2",
+                "energy_midflight_m2s2",
+                "arm_velocity_impact_dps",
+                "gaze_error_lt5_frac",
+            ],
+            "tukey_variables": ["arm_sq_velocity_dps2"],
+            "mixed_model_variables": ["sync_index", "gaze_error_lt5_frac"],
+        },
+    )
     for name, tab in res.items():
         if name in ("database_counts", "exclusion_reasons", "condition_means"):
             continue
-        assert list(tab.columns[:len(TIDY_COLUMNS)]) == TIDY_COLUMNS, name
+        assert list(tab.columns[: len(TIDY_COLUMNS)]) == TIDY_COLUMNS, name
         assert len(tab) > 0, name
         assert set(tab["level"]) <= {"pooled_cycles", "subject_means", "mixed_model"}, name
         assert (tab["test"] != "").all(), name

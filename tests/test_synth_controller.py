@@ -5,14 +5,13 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from juggle.synthetic.config import load_defaults
+from juggle.synthetic.controller import simulate_recording, steady_state
+from juggle.synthetic.physics import Apparatus, FixedArm, Wiper
+from juggle.synthetic.subject import SubjectParams, draw_population
+from juggle.synthetic.trajectories import MixedArm, SineChain, StrokeChain
+from juggle.synthetic.truth import cycles_table
 from scipy import stats
-
-from synthetic.controller import simulate_recording, steady_state
-from synthetic.physics import Apparatus, FixedArm, Wiper
-from synthetic.subject import SubjectParams, draw_population
-from synthetic.config import load_defaults
-from synthetic.trajectories import SineChain, StrokeChain, MixedArm
-from synthetic.truth import cycles_table
 
 META = dict(subject="01", session="1", run=1)
 
@@ -48,6 +47,7 @@ def test_steady_state_follows_tilt_and_restitution():
     # stronger in-plane gravity: the same flight time needs a wider wedge,
     # sin(theta) tan(theta) = g_eff dt^2 / (4 r) (SPEC §1, point puck from the origin)
     from scipy.optimize import brentq
+
     for app, ss in ((Apparatus(), base), (Apparatus(tilt_deg=25.0), steep)):
         th = brentq(lambda x: math.sin(x) * math.tan(x) - app.g_eff * 0.36 / (4 * 0.58), 0.01, 1.5)
         assert ss.theta_c == pytest.approx(th, abs=math.radians(1.0))
@@ -113,9 +113,15 @@ def _typical_subject(**kw):
         if not isinstance(spec, dict):
             continue
         d = spec["dist"]
-        par[name] = (spec["value"] if d == "const" else spec["mean"] if d == "normal"
-                     else spec.get("offset", 0.0) + spec["median"] if d == "lognormal"
-                     else 0.5 * (spec["low"] + spec["high"]))
+        par[name] = (
+            spec["value"]
+            if d == "const"
+            else spec["mean"]
+            if d == "normal"
+            else spec.get("offset", 0.0) + spec["median"]
+            if d == "lognormal"
+            else 0.5 * (spec["low"] + spec["high"])
+        )
     par.update(kw)
     return SubjectParams(**par)
 
@@ -190,13 +196,14 @@ def test_eyes_closed_timing_loop_answers_a_short_flight_with_a_faster_arm_and_a_
     # the direction of a stroke's immediate effect: a short flight -> a faster arm (more energy,
     # a longer next flight), a long flight -> a slower one; by gain * |S_t| * (T - flight); and
     # into the aim: a short flight -> wider arms (a steeper launch)
-    from synthetic.controller import Controller
+    from juggle.synthetic.controller import Controller
+
     app = Apparatus()
     subj = SubjectParams(timing_adapt_gain=0.05, aperture_adapt_gain=0.01)
     ss = steady_state(app, subj.r_star_m, tempo)
     for flight, sign in ((0.9 * tempo, 1.0), (1.1 * tempo, -1.0)):
         ctl = Controller(app, subj, ss, False, 1.0, np.arange(0.0, 10.0, tempo), [], np.random.default_rng(1))
-        assert ctl.S_t < 0                       # the steady orbits: a longer period needs a slower arm
+        assert ctl.S_t < 0  # the steady orbits: a longer period needs a slower arm
         ctl.plan(1.0, ss.point("right"), ss.out_velocity("right"), "left", "right")
         assert ctl.timing_bias == 0.0
         ctl.plan(1.0 + flight, ss.point("left"), ss.out_velocity("left"), "right", "left")
@@ -207,7 +214,7 @@ def test_eyes_closed_timing_loop_answers_a_short_flight_with_a_faster_arm_and_a_
         assert ctl.aim_bias == pytest.approx(subj.aperture_adapt_gain * (tempo - flight) / tempo, rel=1e-12)
         rng_state, bias = ctl.rng.bit_generator.state, ctl.aim_bias
         plans = []
-        for b in (bias, 0.0):      # the next plan, same noise, with and without the learned aperture
+        for b in (bias, 0.0):  # the next plan, same noise, with and without the learned aperture
             ctl.rng.bit_generator.state = rng_state
             ctl.aim_bias, ctl.last_t = b, None
             plans.append(ctl.plan(5.0, ss.point("right"), ss.out_velocity("right"), "left", "right")["mu_plan"])

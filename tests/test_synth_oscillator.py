@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from juggle.synthetic.controller import Controller, steady_state
+from juggle.synthetic.physics import Apparatus
+from juggle.synthetic.subject import SubjectParams
+from juggle.synthetic.trajectories import SineChain
 
-from synthetic.controller import Controller, steady_state
-from synthetic.physics import Apparatus
-from synthetic.subject import SubjectParams
-from synthetic.trajectories import SineChain
-
-W = math.pi / 0.4           # 400-ms tempo: omega = pi / dt*
+W = math.pi / 0.4  # 400-ms tempo: omega = pi / dt*
 T_BLEND, WIDTH = 1.0, 0.3
 
 
@@ -20,7 +19,7 @@ def _chain(blend, dphase_deg, a1=0.12, dc=0.0):
     """Two sinusoid plans, the second phase-shifted by dphase (deg), blended over [1.0, 1.3] s."""
     sc = SineChain(0.3)
     sc.add_plan(0.0, 0.01, 0.3, 0.08, W, 0.2, 0.2, blend="position")
-    r1 = 0.2 - math.radians(dphase_deg) / W        # psi_1 - psi_0 = dphase
+    r1 = 0.2 - math.radians(dphase_deg) / W  # psi_1 - psi_0 = dphase
     sc.add_plan(T_BLEND, WIDTH, 0.3 + dc, a1, W, r1, 0.2, blend=blend)
     return sc
 
@@ -39,8 +38,9 @@ def test_oscillator_blend_derivatives_and_end_states(dphase):
     c1, a1, w1, r1, p1 = sc.P[2]
     for tt, (c, amp, r, p) in ((0.9, (c0, a0, r0, p0)), (1.35, (c1, a1, r1, p1))):
         x = W * (tt - r) + p
-        assert sc.eval(tt) == pytest.approx((c + amp * math.sin(x), amp * W * math.cos(x),
-                                             -amp * W * W * math.sin(x)), abs=1e-12)
+        assert sc.eval(tt) == pytest.approx(
+            (c + amp * math.sin(x), amp * W * math.cos(x), -amp * W * W * math.sin(x)), abs=1e-12
+        )
 
 
 def test_oscillator_phase_takes_the_shorter_way_round():
@@ -59,7 +59,7 @@ def test_oscillator_phase_takes_the_shorter_way_round():
 def test_plans_fall_back_to_position_blend_when_the_oscillator_is_undefined():
     sc = SineChain(0.0)
     sc.add_plan(0.0, 0.01, 0.0, 0.1, W, 0.0, 0.0)
-    sc.add_plan(1.0, 0.3, 0.0, 0.1, 1.1 * W, 0.0, 0.0, blend="oscillator")   # another frequency
+    sc.add_plan(1.0, 0.3, 0.0, 0.1, 1.1 * W, 0.0, 0.0, blend="oscillator")  # another frequency
     sc.add_plan(2.0, 0.3, 0.0, -0.1, 1.1 * W, 0.0, 0.0, blend="oscillator")  # amplitude changes sign
     assert sc.K == ["position", "position", "position", "position"]
     with pytest.raises(ValueError):
@@ -71,8 +71,9 @@ def test_controller_blends_by_vision(vision):
     app = Apparatus()
     subj = SubjectParams(switch_tempo_ms=5000.0)
     ss = steady_state(app, subj.r_star_m, 0.4)
-    c = Controller(app, subj, ss, vision, 1.0, np.arange(0.1, 10, 0.4), [(0.0, 10.0)] if vision else [],
-                   np.random.default_rng(0))
+    c = Controller(
+        app, subj, ss, vision, 1.0, np.arange(0.1, 10, 0.4), [(0.0, 10.0)] if vision else [], np.random.default_rng(0)
+    )
     p, v = ss.point("left"), ss.out_velocity("left")
     c.plan(0.0, p, v, "right", "left")
     kinds = c.sine["right"].K[1:] + c.sine["left"].K[1:]
@@ -88,18 +89,19 @@ def test_other_arm_centre_follows_the_re_aim_by_the_coupling(vision, coupling):
     kw = {"aim_coupling": coupling} if vision else {"aim_coupling_novision": coupling}
     subj = SubjectParams(switch_tempo_ms=5000.0, aim_noise_deg=1.5, aim_gain=0.5, aim_gain_novision=0.5, **kw)
     ss = steady_state(app, subj.r_star_m, 0.4)
-    c = Controller(app, subj, ss, vision, 1.0, np.arange(0.1, 10, 0.4), [(0.0, 10.0)] if vision else [],
-                   np.random.default_rng(3))
+    c = Controller(
+        app, subj, ss, vision, 1.0, np.arange(0.1, 10, 0.4), [(0.0, 10.0)] if vision else [], np.random.default_rng(3)
+    )
     p, v = ss.point("left"), ss.out_velocity("left") * 1.08
     info = c.plan(0.0, p, v, "right", "left")
     d_aim = info["mu_plan"] - ss.arm_angle("right")
-    assert abs(d_aim) > math.radians(0.2)           # a real re-aim to follow
+    assert abs(d_aim) > math.radians(0.2)  # a real re-aim to follow
     c_side, a_side = c.sine["right"].P[-1][:2]
     c_other, a_other = c.sine["left"].P[-1][:2]
     phi = c.phi
     # side: centre such that the arm is at mu_imp at the impact phase
     assert c_side + a_side * math.sin(phi) == pytest.approx(info["mu_plan"], abs=1e-12)
-    assert a_other == pytest.approx(-a_side)       # same speed, mirrored push
+    assert a_other == pytest.approx(-a_side)  # same speed, mirrored push
     expected = ss.arm_angle("left") + a_side * math.sin(phi) + coupling * d_aim
     assert c_other == pytest.approx(expected, abs=1e-12)
 
@@ -114,8 +116,9 @@ def test_learned_aperture_opens_both_arms_and_is_not_coupled_as_a_parallel_shift
     centre close by the bias each half-cycle and open again at its own
     re-plan.)"""
     app = Apparatus()
-    subj = SubjectParams(switch_tempo_ms=5000.0, aim_noise_deg=1.5, aim_gain_novision=0.5,
-                         aim_coupling_novision=coupling)
+    subj = SubjectParams(
+        switch_tempo_ms=5000.0, aim_noise_deg=1.5, aim_gain_novision=0.5, aim_coupling_novision=coupling
+    )
     ss = steady_state(app, subj.r_star_m, 0.4)
     bias = 0.02
     out = {}
@@ -129,7 +132,7 @@ def test_learned_aperture_opens_both_arms_and_is_not_coupled_as_a_parallel_shift
     mu1, c_other1, a_other1, _ = out[bias]
     # the right arm (negative angle) opens by the bias: its angle at impact is more negative
     assert mu1 - mu0 == pytest.approx(-bias, abs=1e-9)
-    d_aim = mu1 - ss.arm_angle("right")              # the whole re-aim, bias included
+    d_aim = mu1 - ss.arm_angle("right")  # the whole re-aim, bias included
     # the left arm's centre: wider by the bias (+), plus the parallel part of the re-aim only
     expected = ss.arm_angle("left") + bias - a_other1 * math.sin(phi) + coupling * (d_aim + bias)
     assert c_other1 == pytest.approx(expected, abs=1e-12)
@@ -139,7 +142,8 @@ def test_learned_aperture_opens_both_arms_and_is_not_coupled_as_a_parallel_shift
 
 @pytest.mark.parametrize("r", [0.1, 0.2, 0.4])
 def test_phase_ramp_is_c2_with_an_even_rate(r):
-    from synthetic.trajectories import _phase_ramp
+    from juggle.synthetic.trajectories import _phase_ramp
+
     s = np.linspace(0.0, 1.0, 200001)
     u, g, dg = _phase_ramp(s, r)
     assert u[0] == 0.0 and u[-1] == pytest.approx(1.0, abs=1e-12)

@@ -4,10 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
-from synthetic.bouncing_ball import BouncingBall, period_one, stability_bounds
-from synthetic.physics import (Apparatus, FixedArm, FunctionArm, Wiper, arm_frame,
-                               newton_impact, period_one_state)
+from juggle.synthetic.bouncing_ball import BouncingBall, period_one, stability_bounds
+from juggle.synthetic.physics import Apparatus, FixedArm, FunctionArm, Wiper, arm_frame, newton_impact, period_one_state
 
 
 def _apex_of_centre_wedge(app, theta):
@@ -101,11 +99,13 @@ def _spectral_radius_of_map(bb, phi, s, v, eps=1e-7):
     """Jacobian of the simulated Poincaré map at the fixed point (state: phase
     of impact, post-impact velocity), by central differences."""
     w = bb.w
+
     def F(x):
         t0 = x[0] / w
         b0 = bb.A * math.sin(w * t0)
         t1, s1, v1 = bb.step(t0, b0, x[1])
         return np.array([w * t1 - 2 * math.pi, v1])
+
     x0 = np.array([phi, v])
     np.testing.assert_allclose(F(x0), x0, atol=1e-8)  # it is a fixed point of the simulation
     J = np.zeros((2, 2))
@@ -120,24 +120,24 @@ def _spectral_radius_of_map(bb, phi, s, v, eps=1e-7):
 def test_bouncing_ball_period_one_stability_bounds(e):
     g, w = 9.81, 2 * math.pi * 2.0
     lo, hi = stability_bounds(e, g)
-    for factor in (1.02, 1.2, 1.5):           # inside, above the lower bound
+    for factor in (1.02, 1.2, 1.5):  # inside, above the lower bound
         A = factor * lo / w**2
         if A * w * w >= hi:
             continue
         bb = BouncingBall(A, w, e, g)
         phi, s, v = period_one(A, w, e, g)
         assert _spectral_radius_of_map(bb, phi, s, v) < 1
-    for factor in (0.98, 0.9, 0.8):           # inside, below the upper bound
+    for factor in (0.98, 0.9, 0.8):  # inside, below the upper bound
         A = factor * hi / w**2
         bb = BouncingBall(A, w, e, g)
         phi, s, v = period_one(A, w, e, g)
         assert _spectral_radius_of_map(bb, phi, s, v) < 1
-    for factor in (1.02, 1.1, 1.3):           # above the upper bound: unstable
+    for factor in (1.02, 1.1, 1.3):  # above the upper bound: unstable
         A = factor * hi / w**2
         bb = BouncingBall(A, w, e, g)
         phi, s, v = period_one(A, w, e, g)
         assert _spectral_radius_of_map(bb, phi, s, v) > 1
-    for factor in (0.98, 0.9, 0.7):           # below the lower bound: no period-one orbit
+    for factor in (0.98, 0.9, 0.7):  # below the lower bound: no period-one orbit
         A = factor * lo / w**2
         with pytest.raises(ValueError):
             period_one(A, w, e, g)

@@ -5,26 +5,38 @@ import math
 
 import numpy as np
 import pytest
-
-from synthetic.controller import Controller, steady_state
-from synthetic.physics import Apparatus
-from synthetic.subject import SubjectParams
+from juggle.synthetic.controller import Controller, steady_state
+from juggle.synthetic.physics import Apparatus
+from juggle.synthetic.subject import SubjectParams
 
 T_MS = 600.0
 
 
 def _ctl(vision, rhythm=1.0, accel_ratio=1.0, seed=0, **kw):
     app = Apparatus()
-    subj = SubjectParams(switch_tempo_ms=5000.0, timing_noise_novision_s=0.0, timing_noise_vision_s=0.0,
-                         motor_noise=0.0, motor_noise_novision=0.0, energy_noise_vision=0.0,
-                         energy_noise_novision=0.0, aim_noise_deg=0.0, lapse_rate_vision=0.0,
-                         lapse_rate_novision=0.0, rhythm_weight_novision=rhythm,
-                         accel_ratio_novision=accel_ratio, **kw)
+    subj = SubjectParams(
+        switch_tempo_ms=5000.0,
+        timing_noise_novision_s=0.0,
+        timing_noise_vision_s=0.0,
+        motor_noise=0.0,
+        motor_noise_novision=0.0,
+        energy_noise_vision=0.0,
+        energy_noise_novision=0.0,
+        aim_noise_deg=0.0,
+        lapse_rate_vision=0.0,
+        lapse_rate_novision=0.0,
+        rhythm_weight_novision=rhythm,
+        accel_ratio_novision=accel_ratio,
+        **kw,
+    )
     ss = steady_state(app, subj.r_star_m, T_MS / 1000)
     beeps = np.arange(0.1, 30.0, T_MS / 1000)
     w = subj.sustained_weight(T_MS, vision)
-    return Controller(app, subj, ss, vision, w, beeps, [] if not vision else [(0.0, 30.0)],
-                      np.random.default_rng(seed)), ss, subj
+    return (
+        Controller(app, subj, ss, vision, w, beeps, [] if not vision else [(0.0, 30.0)], np.random.default_rng(seed)),
+        ss,
+        subj,
+    )
 
 
 def _perturbed_state(ss, scale):
@@ -75,7 +87,7 @@ def test_eyes_closed_energy_feedback_is_proportional_with_the_subject_gain():
         p, v = _perturbed_state(ss, scale)
         info = ctl.plan(5.0, p, v, "right", "left", v_pred=v)
         E = ctl.g * p[1] + 0.5 * float(v @ v)
-        base = ss.mu_dot * info["base_scale"]   # timing offset is zero on a first impact
+        base = ss.mu_dot * info["base_scale"]  # timing offset is zero on a first impact
         out[scale] = (info["v_plan"], base * (1 + subj.gain_novision * (E / ss.energy - 1)))
     for vp, expected in out.values():
         assert vp == pytest.approx(expected, rel=1e-9)
@@ -87,7 +99,10 @@ def test_eyes_closed_sustained_impact_is_deeper_in_the_deceleration():
     c2, _, _ = _ctl(vision=False, accel_ratio=1.3)
     cv, _, _ = _ctl(vision=True, accel_ratio=1.3)
     e, g = ss.e, c1.g
-    gam = lambda phi, c: c.omega * c.omega * c.amp_star * math.sin(phi)   # |mu''| at impact
+
+    def gam(phi, c):
+        return c.omega * c.omega * c.amp_star * math.sin(phi)  # |mu''| at impact
+
     assert cv.phi == pytest.approx(c1.phi)
     assert c2.phi > c1.phi
     # |mu''| at impact = accel factor x gamma_stat (eq. 4.20) in mu units
@@ -125,11 +140,11 @@ def test_sustained_impact_acceleration_is_omega_mu_dot_tan_phase(phase_deg):
     for t_ms in (400.0, 600.0, 800.0, 1000.0):
         ss = steady_state(app, subj.r_star_m, t_ms / 1000)
         c = Controller(app, subj, ss, True, 1.0, np.array([]), [], np.random.default_rng(0))
-        a = c.amp_star * c.omega ** 2 * math.sin(c.phi)        # |mu''| of the planned sinusoid
-        v = c.amp_star * c.omega * math.cos(c.phi)             # its velocity at impact
+        a = c.amp_star * c.omega**2 * math.sin(c.phi)  # |mu''| of the planned sinusoid
+        v = c.amp_star * c.omega * math.cos(c.phi)  # its velocity at impact
         assert v == pytest.approx(ss.mu_dot, rel=1e-12)
         expected = c.omega * ss.mu_dot * math.tan(math.radians(phase_deg))
-        g_stat = (1 + ss.e ** 2) / (1 + ss.e) ** 2 * c.g * math.sin(ss.mu) / ss.s_contact
+        g_stat = (1 + ss.e**2) / (1 + ss.e) ** 2 * c.g * math.sin(ss.mu) / ss.s_contact
         if expected < 1.9 * g_stat:
             assert a == pytest.approx(expected, rel=1e-9)
         mudd[t_ms] = a
@@ -142,10 +157,10 @@ def test_sustained_impact_acceleration_is_capped_inside_the_stable_range():
     subj = SubjectParams(impact_phase_deg=40.0)
     ss = steady_state(app, subj.r_star_m, 0.4)
     c = Controller(app, subj, ss, True, 1.0, np.array([]), [], np.random.default_rng(0))
-    a = c.amp_star * c.omega ** 2 * math.sin(c.phi)
-    g_stat = (1 + ss.e ** 2) / (1 + ss.e) ** 2 * c.g * math.sin(ss.mu) / ss.s_contact
+    a = c.amp_star * c.omega**2 * math.sin(c.phi)
+    g_stat = (1 + ss.e**2) / (1 + ss.e) ** 2 * c.g * math.sin(ss.mu) / ss.s_contact
     assert a / g_stat == pytest.approx(1.9, rel=1e-9)
-    assert c.omega * ss.mu_dot * math.tan(math.radians(40.0)) > 2 * g_stat   # the cap was needed
+    assert c.omega * ss.mu_dot * math.tan(math.radians(40.0)) > 2 * g_stat  # the cap was needed
 
 
 # ------------------------------------------------- eyes-closed plan: aim and speed
@@ -166,7 +181,8 @@ def test_speed_through_sends_the_puck_through_the_opposite_impact_point(t_ms, sc
     """Independent check of _speed_through: the contact on the held arm, the
     impact of eq. 5.2 at the returned speed and the free parabola pass through
     the other arm's steady impact point."""
-    from synthetic.physics import arm_frame, newton_impact
+    from juggle.synthetic.physics import arm_frame, newton_impact
+
     app = Apparatus()
     subj = SubjectParams()
     ss = steady_state(app, subj.r_star_m, t_ms / 1000)
@@ -179,15 +195,22 @@ def test_speed_through_sends_the_puck_through_the_opposite_impact_point(t_ms, sc
     u, n = arm_frame(mu, "right")
     P = app.pivot("right")
     g = app.g_eff
-    pos = lambda t: p + v * t - np.array([0.0, 0.5 * g * t * t])
+
+    def pos(t):
+        return p + v * t - np.array([0.0, 0.5 * g * t * t])
+
     ts = np.linspace(1e-3, 2 * ss.tempo_s, 200001)
     # signed distance of the puck centre from the arm's line, minus the radius
     d_line = np.array([math.cos(mu), math.sin(mu)])
-    gap_at = lambda t: -float((pos(t) - P) @ d_line) - app.radius   # right arm: NSIGN = -1
+
+    def gap_at(t):
+        return -float((pos(t) - P) @ d_line) - app.radius  # right arm: NSIGN = -1
+
     gap = np.array([gap_at(t) for t in ts])
     k = int(np.argmax(gap <= 0))
     assert k > 0 and gap[0] > 0
     from scipy.optimize import brentq
+
     tc = brentq(gap_at, ts[k - 1], ts[k])
     pc, vm = pos(tc), v - np.array([0.0, g * tc])
     s_c = float((pc - P) @ u)
@@ -211,8 +234,11 @@ def test_orbit_timing_sensitivity_matches_the_period_one_family(t_ms):
     c = Controller(app, subj, ss, False, 1.0, np.array([]), [], np.random.default_rng(0))
     out = []
     for T in (ss.tempo_s * 0.995, ss.tempo_s * 1.005):
-        lo, hi = 0.5 * ss.r_c, 1.5 * ss.r_c          # mu grows with r at a fixed flight time? find sign
-        f = lambda r: steady_state(app, r, T).mu - ss.mu
+        lo, hi = 0.5 * ss.r_c, 1.5 * ss.r_c  # mu grows with r at a fixed flight time? find sign
+
+        def f(r):
+            return steady_state(app, r, T).mu - ss.mu
+
         assert f(lo) * f(hi) < 0
         for _ in range(80):
             mid = 0.5 * (lo + hi)
@@ -223,4 +249,4 @@ def test_orbit_timing_sensitivity_matches_the_period_one_family(t_ms):
         out.append(steady_state(app, 0.5 * (lo + hi), T).mu_dot)
     fd = (out[1] - out[0]) / (0.01 * ss.tempo_s)
     assert c.S_t == pytest.approx(fd, rel=2e-3)
-    assert c.S_t < 0   # a longer flight at the same aperture: higher in the wedge, slower arm
+    assert c.S_t < 0  # a longer flight at the same aperture: higher in the wedge, slower arm

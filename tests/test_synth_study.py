@@ -9,12 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from juggle.synthetic.cli import synth
+from juggle.synthetic.study import write_study
+from juggle.synthetic.summary import by_condition, energy_loop, load_truth_cycles, table_8_1
+from juggle.synthetic.truth import CYCLE_COLUMNS
 
-from juggle_analysis.io import read_eye, read_events, read_sidecar, scan_study
-from synthetic.cli import synth
-from synthetic.study import write_study
-from synthetic.summary import by_condition, energy_loop, load_truth_cycles, table_8_1
-from synthetic.truth import CYCLE_COLUMNS
+from juggle_analysis.io import read_events, read_eye, read_sidecar, scan_study
 
 TABLE_8_1_THETA = {400: (21.6, 22.1), 600: (31.9, 32.2), 800: (42.3, 42.5), 1000: (49.9, 51.5)}
 SMALL = {"design": {"subjects": 3, "sessions": 1, "blocks_ms": [400, 600, 800, 1000], "block_s": 40.0}}
@@ -52,15 +52,20 @@ def test_layout_and_sidecars(study):
                 side = read_sidecar(ses / f"sub-02_ses-1_task-calib_acq-{pos}_pattern-{pat}_run-01.json")
                 assert side["purpose"] == "validation"
     starts = {p.stem: read_sidecar(p)["start_time"] for p in ses.glob("*.json")}
-    assert (starts["sub-02_ses-1_task-calib_acq-A_pattern-1_run-01"] < starts["sub-02_ses-1_task-juggle_run-01"]
-            < starts["sub-02_ses-1_task-calib_acq-A_pattern-1_run-02"] < starts["sub-02_ses-1_task-juggle_run-05"]
-            < starts["sub-02_ses-1_task-calib_acq-A_pattern-1_run-03"])
+    assert (
+        starts["sub-02_ses-1_task-calib_acq-A_pattern-1_run-01"]
+        < starts["sub-02_ses-1_task-juggle_run-01"]
+        < starts["sub-02_ses-1_task-calib_acq-A_pattern-1_run-02"]
+        < starts["sub-02_ses-1_task-juggle_run-05"]
+        < starts["sub-02_ses-1_task-calib_acq-A_pattern-1_run-03"]
+    )
     st = scan_study(study)
     assert not st.problems
     assert len(st.find(task="juggle")) == 3 * 8 and len(st.find(task="table")) == 3
     # randomised block order: each session holds every tempo of the design
-    tempi = sorted(read_sidecar(ses / f"sub-02_ses-1_task-juggle_run-{2 * b - 1:02d}.json")["tempo_ms"]
-                   for b in range(1, 5))
+    tempi = sorted(
+        read_sidecar(ses / f"sub-02_ses-1_task-juggle_run-{2 * b - 1:02d}.json")["tempo_ms"] for b in range(1, 5)
+    )
     assert tempi == [400, 600, 800, 1000]
     subj = json.loads((study / "truth" / "subjects.json").read_text())
     A = np.array(subj["sub-01"]["eyes"]["left"]["A"])
@@ -88,25 +93,25 @@ def test_markers_in_lab_frame_recover_the_table_geometry(study):
     ok = np.isfinite(tip[:, 0])
     assert ok.mean() > 0.9
     d = np.linalg.norm(tip[ok, :2] - np.array([-0.05, 0.0]), axis=1)
-    np.testing.assert_allclose(d, 1.0, atol=1e-3)               # 1-m arm about its pivot
-    assert np.all(np.abs(tip[ok, 2] - 0.015) < 1e-3)           # IRED height above the table
+    np.testing.assert_allclose(d, 1.0, atol=1e-3)  # 1-m arm about its pivot
+    assert np.all(np.abs(tip[ok, 2] - 0.015) < 1e-3)  # IRED height above the table
     puck = (md["puck"] - o) @ R.T
     okp = np.isfinite(puck[:, 0])
-    assert 0.3 < okp.mean() < 1.0                               # hidden while held, drop-outs
+    assert 0.3 < okp.mean() < 1.0  # hidden while held, drop-outs
     imp = pd.read_csv(study / "truth" / f"{rec.stem}_impacts.tsv", sep="\t")
     # the puck centre at a true impact (interpolated from the raw file) is where the truth says;
     # a normal impact (no frame contact within the sample interval) with the puck seen in the
     # samples on both sides (not interpolated across a gap)
     t = np.arange(md.n_frames) / md.rate_hz
     i = np.searchsorted(t, imp.time_s.to_numpy())
-    seen = np.array([0 < j < md.n_frames - 1 and okp[j - 1:j + 1].all() for j in i]) & ~imp.abnormal.to_numpy()
+    seen = np.array([0 < j < md.n_frames - 1 and okp[j - 1 : j + 1].all() for j in i]) & ~imp.abnormal.to_numpy()
     k = imp.index[seen][int(seen.sum()) // 2]
     xy = [np.interp(imp.time_s[k], t[okp], puck[okp, j]) for j in range(2)]
     th = math.degrees(math.atan2(-xy[0], xy[1]))
     assert th == pytest.approx(imp.theta_deg[k], abs=0.5)
     eye = read_eye(rec.paths["eye"])
     assert eye.n_frames == md.n_frames
-    assert np.nanmax(np.abs(eye.left.x)) < 200                  # pupils near the centre
+    assert np.nanmax(np.abs(eye.left.x)) < 200  # pupils near the centre
     ev = read_events(rec.paths["events"])
     assert np.allclose(np.diff(ev.onset_s), 0.4 if rec.sidecar["tempo_ms"] == 400 else np.diff(ev.onset_s)[0])
 
@@ -162,9 +167,25 @@ def test_same_seed_same_bytes(tmp_path):
 
 def test_cli_with_config_file(tmp_path):
     conf = tmp_path / "c.toml"
-    conf.write_text('[apparatus]\ntilt_deg = 15.0\nrestitution = 0.55\n[design]\nblocks_ms = [800]\n')
-    res = CliRunner().invoke(synth, [str(tmp_path / "s"), "--subjects", "1", "--sessions", "1",
-                                     "--block-s", "6", "--seed", "3", "--config", str(conf), "--jobs", "1"])
+    conf.write_text("[apparatus]\ntilt_deg = 15.0\nrestitution = 0.55\n[design]\nblocks_ms = [800]\n")
+    res = CliRunner().invoke(
+        synth,
+        [
+            str(tmp_path / "s"),
+            "--subjects",
+            "1",
+            "--sessions",
+            "1",
+            "--block-s",
+            "6",
+            "--seed",
+            "3",
+            "--config",
+            str(conf),
+            "--jobs",
+            "1",
+        ],
+    )
     assert res.exit_code == 0, res.output
     meta = json.loads((tmp_path / "s" / "study.json").read_text())
     assert meta["apparatus"]["tilt_deg"] == 15.0 and meta["apparatus"]["restitution"] == 0.55

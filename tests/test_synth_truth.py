@@ -5,13 +5,13 @@ import dataclasses
 import numpy as np
 import pandas as pd
 import pytest
+from juggle.synthetic.config import load_defaults
+from juggle.synthetic.controller import simulate_recording
+from juggle.synthetic.physics import Apparatus
+from juggle.synthetic.subject import SubjectParams
+from juggle.synthetic.truth import TRUTH_RULES_DEFAULT, cycles_table
 
 from juggle_analysis.selection import SelectionConfig, select_cycles
-from synthetic.config import load_defaults
-from synthetic.controller import simulate_recording
-from synthetic.physics import Apparatus
-from synthetic.subject import SubjectParams
-from synthetic.truth import TRUTH_RULES_DEFAULT, cycles_table
 
 
 def test_truth_thresholds_are_the_analysis_defaults():
@@ -39,8 +39,12 @@ def _ideal_analyst_table(sim, cyc):
             lab.append("same_arm")
         if nxt == "lost":
             lab.append("drop")
-        rows.append({"previous_event": {"impact": "arm", "frame": "frame", "launch": "frame"}.get(prev, "")
-                     if k > 0 else "", "abnormal": ";".join(lab)})
+        rows.append(
+            {
+                "previous_event": {"impact": "arm", "frame": "frame", "launch": "frame"}.get(prev, "") if k > 0 else "",
+                "abnormal": ";".join(lab),
+            }
+        )
     df = pd.DataFrame(rows)
     for c in ("flight_time_s", "arm_velocity_impact_dps", "eyes_closed_frac"):
         df[c] = cyc[c].to_numpy()
@@ -58,11 +62,23 @@ def test_ideal_analyst_reproduces_truth_selection(tempo, vision, seed):
 
 
 def test_truth_exclusion_reasons_are_physical():
-    sim = simulate_recording(Apparatus(), SubjectParams(lapse_rate_vision=0.1), 600, True, 60.0,
-                             np.random.default_rng(7))
+    sim = simulate_recording(
+        Apparatus(), SubjectParams(lapse_rate_vision=0.1), 600, True, 60.0, np.random.default_rng(7)
+    )
     cyc = cycles_table(sim, dict(subject="01", session="1", run=1, tempo_ms=600, vision=True))
-    allowed = {"", "no_previous_impact", "drop", "relaunch", "previous_not_arm", "same_arm", "weak_stroke",
-               "flight_time", "short_run", "run_start", "run_end"}
+    allowed = {
+        "",
+        "no_previous_impact",
+        "drop",
+        "relaunch",
+        "previous_not_arm",
+        "same_arm",
+        "weak_stroke",
+        "flight_time",
+        "short_run",
+        "run_start",
+        "run_end",
+    }
     assert set(cyc["exclusion_reason"]) <= allowed
     s = cyc[cyc["steady_state"]]
     assert ((s.flight_time_s - 0.6).abs() <= 0.4 * 0.6).all()

@@ -39,8 +39,15 @@ import pandas as pd
 
 from . import geometry as geo
 
-__all__ = ["EyeCalibration", "CalibrationResult", "fit_calibration", "target_in_head",
-           "calibration_for_time", "calibration_drift", "calibration_rows"]
+__all__ = [
+    "EyeCalibration",
+    "CalibrationResult",
+    "fit_calibration",
+    "target_in_head",
+    "calibration_for_time",
+    "calibration_drift",
+    "calibration_rows",
+]
 
 
 @dataclass
@@ -74,12 +81,14 @@ class CalibrationResult:
     hold: np.ndarray
     anthropometry: dict
     eye_centre_override: dict | None = None
-    time_s: float | None = None      # when the calibration was recorded (session clock), if known
+    time_s: float | None = None  # when the calibration was recorded (session clock), if known
 
     def as_dict(self) -> dict:
-        return {"eyes": {e: {"A": np.asarray(c.A).tolist()} for e, c in self.eyes.items()},
-                "hold": np.asarray(self.hold).tolist(),
-                "eye_centre_override": self.eye_centre_override}
+        return {
+            "eyes": {e: {"A": np.asarray(c.A).tolist()} for e, c in self.eyes.items()},
+            "hold": np.asarray(self.hold).tolist(),
+            "eye_centre_override": self.eye_centre_override,
+        }
 
 
 def target_in_head(ta_g, tb_g, tc_g, target_g, hold, anthropometry, override=None):
@@ -88,12 +97,11 @@ def target_in_head(ta_g, tb_g, tc_g, target_g, hold, anthropometry, override=Non
     Returns {"left": (N, 3), "right": (N, 3)}; (h, v) = components 2–3.
     """
     R = geo.corrected_head_rotation(ta_g, tb_g, tc_g, hold)
-    el, er = geo.eye_centres(ta_g, tb_g, tc_g, hold=hold, anthropometry=anthropometry,
-                             override=override)
+    el, er = geo.eye_centres(ta_g, tb_g, tc_g, hold=hold, anthropometry=anthropometry, override=override)
     tgt = np.broadcast_to(np.asarray(target_g, float), el.shape)
     out = {}
     for eye, e in (("left", el), ("right", er)):
-        cf = np.einsum("nji,nj->ni", R, tgt - e)        # R_hᵀ (C − E)   (C.16)
+        cf = np.einsum("nji,nj->ni", R, tgt - e)  # R_hᵀ (C − E)   (C.16)
         out[eye] = geo.unit(cf)
     return out
 
@@ -111,8 +119,8 @@ def _fill_short_gaps(mask: np.ndarray, max_gap: int) -> np.ndarray:
         return mask
     m = mask.copy()
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)     # runs [start, end)
-    for e, s2 in zip(ends[:-1], starts[1:]):
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)  # runs [start, end)
+    for e, s2 in zip(ends[:-1], starts[1:], strict=True):
         if s2 - e <= max_gap:
             m[e:s2] = True
     return m
@@ -121,6 +129,7 @@ def _fill_short_gaps(mask: np.ndarray, max_gap: int) -> np.ndarray:
 def _sg_derivative(x: np.ndarray, rate_hz: float, window: int) -> np.ndarray:
     """Savitzky–Golay first derivative (per second) of a signal with NaNs (NaN-propagating)."""
     from scipy.signal import savgol_coeffs
+
     w = max(5, window | 1)
     c = savgol_coeffs(w, 2, deriv=1, delta=1.0 / rate_hz, use="conv")
     xf = np.where(np.isfinite(x), x, 0.0)
@@ -133,14 +142,34 @@ def _sg_derivative(x: np.ndarray, rate_hz: float, window: int) -> np.ndarray:
 def _robust_fit(X, y, norm, start=None):
     """Tukey-biweight (or other norm) M-estimate with statsmodels' RLM; (params, weights)."""
     import statsmodels.api as sm
+
     res = sm.RLM(y, X, M=norm).fit(maxiter=50, tol=1e-7, conv="coefs", start_params=start)
     return res.params, res.weights
 
 
-def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_left, valid_right,
-                    rate_hz, tilt_deg, hold_s, anthropometry, eye_centre_override=None, *,
-                    blink_margin_s=0.05, saccade_velocity_dps=15.0, saccade_margin_s=0.02,
-                    max_eccentricity_deg=40.0, derivative_window_s=0.045, saccade_pair_s=0.5, time_s=None):
+def fit_calibration(
+    ta,
+    tb,
+    tc,
+    target,
+    pupil_left_xy,
+    pupil_right_xy,
+    valid_left,
+    valid_right,
+    rate_hz,
+    tilt_deg,
+    hold_s,
+    anthropometry,
+    eye_centre_override=None,
+    *,
+    blink_margin_s=0.05,
+    saccade_velocity_dps=15.0,
+    saccade_margin_s=0.02,
+    max_eccentricity_deg=40.0,
+    derivative_window_s=0.045,
+    saccade_pair_s=0.5,
+    time_s=None,
+):
     """Fit the gains A of both eyes from one calibration recording (C.14–C.17, C.B).
 
     Parameters
@@ -196,7 +225,7 @@ def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_lef
             raise ValueError(f"{eye} eye: only {int(base.sum())} usable calibration samples")
         X = np.column_stack([xy[:, 0], xy[:, 1], np.ones(n)])
         sel = base.copy()
-        ph = np.linalg.lstsq(X[sel], h_t[sel], rcond=None)[0]       # preliminary: OLS
+        ph = np.linalg.lstsq(X[sel], h_t[sel], rcond=None)[0]  # preliminary: OLS
         pv = np.linalg.lstsq(X[sel], v_t[sel], rcond=None)[0]
         wh = wv = None
         for _ in range(2):
@@ -213,13 +242,12 @@ def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_lef
             sacc = _fill_short_gaps(sacc, int(round(saccade_pair_s * rate_hz)))
             sel = base & ~sacc & (ecc <= max_eccentricity_deg)
             if sel.sum() < 10:
-                raise ValueError(f"{eye} eye: only {int(sel.sum())} calibration samples left "
-                                 "after blink/saccade exclusion")
+                raise ValueError(
+                    f"{eye} eye: only {int(sel.sum())} calibration samples left after blink/saccade exclusion"
+                )
             start = None if wh is None else (ph, pv)
-            ph, wh = _robust_fit(X[sel], h_t[sel], sm.robust.norms.TukeyBiweight(),
-                                 None if start is None else start[0])
-            pv, wv = _robust_fit(X[sel], v_t[sel], sm.robust.norms.TukeyBiweight(),
-                                 None if start is None else start[1])
+            ph, wh = _robust_fit(X[sel], h_t[sel], sm.robust.norms.TukeyBiweight(), None if start is None else start[0])
+            pv, wv = _robust_fit(X[sel], v_t[sel], sm.robust.norms.TukeyBiweight(), None if start is None else start[1])
         A = np.vstack([ph, pv])
         used = np.zeros(n, bool)
         idx = np.flatnonzero(sel)
@@ -230,12 +258,21 @@ def fit_calibration(ta, tb, tc, target, pupil_left_xy, pupil_right_xy, valid_lef
         dth = np.rad2deg(th_t - th_e)[used]
         dph = np.rad2deg(ph_t - ph_e)[used]
         eyes[eye] = EyeCalibration(
-            A=A, resid_mean_theta_deg=float(np.mean(dth)), resid_sd_theta_deg=float(np.std(dth, ddof=1)),
-            resid_mean_phi_deg=float(np.mean(dph)), resid_sd_phi_deg=float(np.std(dph, ddof=1)),
-            n_used=int(used.sum()), used=used, target_h=h_t, target_v=v_t,
-            fitted_h=p[:, 1], fitted_v=p[:, 2])
-    return CalibrationResult(eyes=eyes, hold=hold, anthropometry=dict(anthropometry),
-                             eye_centre_override=eye_centre_override, time_s=time_s)
+            A=A,
+            resid_mean_theta_deg=float(np.mean(dth)),
+            resid_sd_theta_deg=float(np.std(dth, ddof=1)),
+            resid_mean_phi_deg=float(np.mean(dph)),
+            resid_sd_phi_deg=float(np.std(dph, ddof=1)),
+            n_used=int(used.sum()),
+            used=used,
+            target_h=h_t,
+            target_v=v_t,
+            fitted_h=p[:, 1],
+            fitted_v=p[:, 2],
+        )
+    return CalibrationResult(
+        eyes=eyes, hold=hold, anthropometry=dict(anthropometry), eye_centre_override=eye_centre_override, time_s=time_s
+    )
 
 
 def calibration_rows(result: CalibrationResult, **keys) -> pd.DataFrame:
@@ -249,10 +286,20 @@ def calibration_rows(result: CalibrationResult, **keys) -> pd.DataFrame:
     for eye, c in result.eyes.items():
         A = np.asarray(c.A)
         r = dict(keys)
-        r.update(eye=eye, a11=A[0, 0], a12=A[0, 1], a13=A[0, 2], a21=A[1, 0], a22=A[1, 1], a23=A[1, 2],
-                 theta_res_mean_deg=c.resid_mean_theta_deg, theta_res_sd_deg=c.resid_sd_theta_deg,
-                 phi_res_mean_deg=c.resid_mean_phi_deg, phi_res_sd_deg=c.resid_sd_phi_deg,
-                 n_used=c.n_used)
+        r.update(
+            eye=eye,
+            a11=A[0, 0],
+            a12=A[0, 1],
+            a13=A[0, 2],
+            a21=A[1, 0],
+            a22=A[1, 1],
+            a23=A[1, 2],
+            theta_res_mean_deg=c.resid_mean_theta_deg,
+            theta_res_sd_deg=c.resid_sd_theta_deg,
+            phi_res_mean_deg=c.resid_mean_phi_deg,
+            phi_res_sd_deg=c.resid_sd_phi_deg,
+            n_used=c.n_used,
+        )
         rows.append(r)
     return pd.DataFrame(rows)
 
@@ -285,12 +332,23 @@ def calibration_for_time(calibrations, t_s: float, method: str = "interpolate") 
     eyes = {}
     for eye in c0.eyes:
         A = (1 - w) * np.asarray(c0.eyes[eye].A) + w * np.asarray(c1.eyes[eye].A)
-        eyes[eye] = EyeCalibration(A=A, resid_mean_theta_deg=np.nan, resid_sd_theta_deg=np.nan,
-                                   resid_mean_phi_deg=np.nan, resid_sd_phi_deg=np.nan, n_used=0,
-                                   used=np.zeros(0, bool))
+        eyes[eye] = EyeCalibration(
+            A=A,
+            resid_mean_theta_deg=np.nan,
+            resid_sd_theta_deg=np.nan,
+            resid_mean_phi_deg=np.nan,
+            resid_sd_phi_deg=np.nan,
+            n_used=0,
+            used=np.zeros(0, bool),
+        )
     hold = geo._project_rotation((1 - w) * np.asarray(c0.hold) + w * np.asarray(c1.hold))
-    return CalibrationResult(eyes=eyes, hold=hold, anthropometry=c0.anthropometry,
-                             eye_centre_override=c0.eye_centre_override, time_s=float(t_s))
+    return CalibrationResult(
+        eyes=eyes,
+        hold=hold,
+        anthropometry=c0.anthropometry,
+        eye_centre_override=c0.eye_centre_override,
+        time_s=float(t_s),
+    )
 
 
 def _grid_pupils(A, half_range_deg=20.0, step_deg=5.0):
@@ -313,16 +371,21 @@ def calibration_drift(calibrations, labels=None, half_range_deg=20.0) -> pd.Data
     rows = []
     for i in range(len(cals) - 1):
         c0, c1 = cals[i], cals[i + 1]
-        dM = np.rad2deg(np.arccos(np.clip((np.trace(np.asarray(c0.hold).T @ np.asarray(c1.hold)) - 1) / 2,
-                                          -1, 1)))
+        dM = np.rad2deg(np.arccos(np.clip((np.trace(np.asarray(c0.hold).T @ np.asarray(c1.hold)) - 1) / 2, -1, 1)))
         for eye in c0.eyes:
             A0, A1 = np.asarray(c0.eyes[eye].A), np.asarray(c1.eyes[eye].A)
             xy = _grid_pupils(A0, half_range_deg)
-            d = np.rad2deg(geo.angle_between(geo.eye_in_head_direction(xy, A0),
-                                             geo.eye_in_head_direction(xy, A1)))
-            rows.append(dict(from_calibration=labels[i], to_calibration=labels[i + 1], eye=eye,
-                             mean_drift_deg=float(np.nanmean(d)), max_drift_deg=float(np.nanmax(d)),
-                             hold_change_deg=float(dM)))
+            d = np.rad2deg(geo.angle_between(geo.eye_in_head_direction(xy, A0), geo.eye_in_head_direction(xy, A1)))
+            rows.append(
+                dict(
+                    from_calibration=labels[i],
+                    to_calibration=labels[i + 1],
+                    eye=eye,
+                    mean_drift_deg=float(np.nanmean(d)),
+                    max_drift_deg=float(np.nanmax(d)),
+                    hold_change_deg=float(dM),
+                )
+            )
     return pd.DataFrame(rows)
 
 
@@ -334,7 +397,18 @@ def calibration_samples(result: CalibrationResult, pupil_left_xy, pupil_right_xy
     for eye, xy in (("left", pupil_left_xy), ("right", pupil_right_xy)):
         c = result.eyes[eye]
         xy = np.asarray(xy, float)
-        parts.append(pd.DataFrame({"eye": eye, "x_px": xy[:, 0], "y_px": xy[:, 1], "target_h": c.target_h,
-                                   "target_v": c.target_v, "fitted_h": c.fitted_h, "fitted_v": c.fitted_v,
-                                   "used": c.used}))
+        parts.append(
+            pd.DataFrame(
+                {
+                    "eye": eye,
+                    "x_px": xy[:, 0],
+                    "y_px": xy[:, 1],
+                    "target_h": c.target_h,
+                    "target_v": c.target_v,
+                    "fitted_h": c.fitted_h,
+                    "fitted_v": c.fitted_v,
+                    "used": c.used,
+                }
+            )
+        )
     return pd.concat(parts, ignore_index=True)

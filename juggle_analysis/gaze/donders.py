@@ -31,12 +31,13 @@ def donders_quaternions(theta, phi, psi) -> np.ndarray:
     Sign fixed so that q0 ≥ 0.
     """
     from scipy.spatial.transform import Rotation
+
     R = geo.fick_rotation(theta, phi, psi)
     R = np.asarray(R).reshape(-1, 3, 3)
     q = np.full((R.shape[0], 4), np.nan)
     ok = np.isfinite(R).all(axis=(1, 2))
     if ok.any():
-        xyzw = Rotation.from_matrix(R[ok]).as_quat()      # (x=H1, y=H2, z=H3, w)
+        xyzw = Rotation.from_matrix(R[ok]).as_quat()  # (x=H1, y=H2, z=H3, w)
         q[ok] = np.column_stack([xyzw[:, 3], xyzw[:, 1], xyzw[:, 2], xyzw[:, 0]])
     q *= np.where(q[:, :1] < 0, -1.0, 1.0)
     return q
@@ -83,7 +84,7 @@ def fit_donders(quaternions):
     qb = q[:, 1:] / q[:, :1]
     X = _design(qb[:, 0], qb[:, 1])
     c, *_ = np.linalg.lstsq(X, qb[:, 2], rcond=None)
-    coeffs = dict(zip(COEFF_NAMES, map(float, c)))
+    coeffs = dict(zip(COEFF_NAMES, map(float, c), strict=True))
     d = donders_residuals(q, c)
     return coeffs, float(np.sqrt(np.mean(d * d)))
 
@@ -97,7 +98,7 @@ def donders_torsion(theta, phi, coeffs) -> np.ndarray:
     h0, h1x2, h2x2, h11, h22, h12x2 = c
     th, ph = np.broadcast_arrays(np.asarray(theta, float), np.asarray(phi, float))
     c1, s1, c2, s2 = np.cos(th / 2), np.sin(th / 2), np.cos(ph / 2), np.sin(ph / 2)
-    w, x, y, z = c1 * c2, -s1 * s2, c1 * s2, s1 * c2            # q_f in (w, H1, H2, H3)
+    w, x, y, z = c1 * c2, -s1 * s2, c1 * s2, s1 * c2  # q_f in (w, H1, H2, H3)
     # Q_i = a_i + t b_i in seed-004 order
     a = [w, y, z, x]
     b = [-x, z, -y, w]
@@ -105,8 +106,15 @@ def donders_torsion(theta, phi, coeffs) -> np.ndarray:
     def prod(i, j):
         return (a[i] * a[j], a[i] * b[j] + b[i] * a[j], b[i] * b[j])
 
-    terms = [(1.0, prod(0, 3)), (-h0, prod(0, 0)), (-h1x2, prod(0, 1)), (-h2x2, prod(0, 2)),
-             (-h11, prod(1, 1)), (-h22, prod(2, 2)), (-h12x2, prod(1, 2))]
+    terms = [
+        (1.0, prod(0, 3)),
+        (-h0, prod(0, 0)),
+        (-h1x2, prod(0, 1)),
+        (-h2x2, prod(0, 2)),
+        (-h11, prod(1, 1)),
+        (-h22, prod(2, 2)),
+        (-h12x2, prod(1, 2)),
+    ]
     k0 = sum(k * p[0] for k, p in terms)
     k1 = sum(k * p[1] for k, p in terms)
     k2 = sum(k * p[2] for k, p in terms)
@@ -141,7 +149,7 @@ def fit_donders_by_group(head_angles: pd.DataFrame, by=("subject", "session")) -
     for key, g in head_angles.groupby(list(by), sort=True):
         q = donders_quaternions(*np.deg2rad(g[["head_theta_deg", "head_phi_deg", "head_psi_deg"]].to_numpy().T))
         ok = np.isfinite(q).all(axis=1)
-        r = dict(zip(by, key if isinstance(key, tuple) else (key,)))
+        r = dict(zip(by, key if isinstance(key, tuple) else (key,), strict=True))
         if ok.sum() >= 6:
             coeffs, rms = fit_donders(q)
             r.update(coeffs)

@@ -20,12 +20,26 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "table_to_ground_matrix", "table_to_ground", "ground_to_table",
-    "fick_rotation", "fick_angles_from_matrix", "direction_fick_angles",
-    "head_axes", "head_rotation", "head_fick_angles", "hold_matrix",
-    "corrected_head_rotation", "corrected_points", "eye_centres",
-    "eye_in_head_direction", "eye_in_head_angles", "pupil_from_direction",
-    "line_of_sight", "vergence_point", "table_intersection", "angle_between",
+    "table_to_ground_matrix",
+    "table_to_ground",
+    "ground_to_table",
+    "fick_rotation",
+    "fick_angles_from_matrix",
+    "direction_fick_angles",
+    "head_axes",
+    "head_rotation",
+    "head_fick_angles",
+    "hold_matrix",
+    "corrected_head_rotation",
+    "corrected_points",
+    "eye_centres",
+    "eye_in_head_direction",
+    "eye_in_head_angles",
+    "pupil_from_direction",
+    "line_of_sight",
+    "vergence_point",
+    "table_intersection",
+    "angle_between",
     "unit",
 ]
 
@@ -46,6 +60,7 @@ def unit(v: np.ndarray) -> np.ndarray:
 
 # --------------------------------------------------------------------------- frames
 
+
 def table_to_ground_matrix(tilt_deg: float) -> np.ndarray:
     """Rotation M with v_G = M @ v_table (columns: table x, y, z in G).
 
@@ -56,9 +71,7 @@ def table_to_ground_matrix(tilt_deg: float) -> np.ndarray:
     if not np.isfinite(tau):
         raise ValueError(f"tilt_deg must be finite, got {tilt_deg}")
     c, s = np.cos(tau), np.sin(tau)
-    return np.array([[0.0, c, -s],
-                     [-1.0, 0.0, 0.0],
-                     [0.0, s, c]])
+    return np.array([[0.0, c, -s], [-1.0, 0.0, 0.0], [0.0, s, c]])
 
 
 def table_to_ground(xyz_table, tilt_deg: float) -> np.ndarray:
@@ -72,6 +85,7 @@ def ground_to_table(xyz_ground, tilt_deg: float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- Fick
+
 
 def fick_rotation(theta, phi, psi) -> np.ndarray:
     """Fick rotation R = Rz(θ)·Ry(φ)·Rx(ψ), radians, shape (..., 3, 3). Thesis C.8."""
@@ -112,6 +126,7 @@ def direction_fick_angles(p) -> tuple[np.ndarray, np.ndarray]:
 
 # --------------------------------------------------------------------------- head
 
+
 def head_axes(ta, tb, tc):
     """H1 (C.3), unit forehead vector F = unit(T_c − T_b) and barycentre B_T.
 
@@ -136,12 +151,12 @@ def head_fick_angles(ta, tb, tc, hold=None):
     if hold is not None:
         return fick_angles_from_matrix(corrected_head_rotation(ta, tb, tc, hold))
     h1, f, _ = head_axes(ta, tb, tc)
-    theta = np.arctan2(h1[..., 1], h1[..., 0])                      # C.4
-    phi = -np.arcsin(np.clip(h1[..., 2], -1.0, 1.0))                # C.5
+    theta = np.arctan2(h1[..., 1], h1[..., 0])  # C.4
+    phi = -np.arcsin(np.clip(h1[..., 2], -1.0, 1.0))  # C.5
     ct, st, cp, sp = np.cos(theta), np.sin(theta), np.cos(phi), np.sin(phi)
     num = ct * sp * f[..., 0] + st * sp * f[..., 1] + cp * f[..., 2]
     den = -st * f[..., 0] + ct * f[..., 1]
-    psi = np.arctan2(num, den)                                      # C.7
+    psi = np.arctan2(num, den)  # C.7
     return theta, phi, psi
 
 
@@ -152,7 +167,7 @@ def head_rotation(ta, tb, tc) -> np.ndarray:
     computed without trigonometry.
     """
     h1, f, _ = head_axes(ta, tb, tc)
-    f = unit(f - np.sum(f * h1, axis=-1, keepdims=True) * h1)   # exact ⟂ against rounding
+    f = unit(f - np.sum(f * h1, axis=-1, keepdims=True) * h1)  # exact ⟂ against rounding
     h3 = np.cross(h1, f)
     return np.stack([h1, f, h3], axis=-1)
 
@@ -225,12 +240,13 @@ def eye_centres(ta, tb, tc, hold=None, anthropometry=None, override=None):
     else:
         tbp, tcp = tb, tc
     h1, f = R[..., :, 0], R[..., :, 1]
-    left = (2.0 * b + tcp) / 3.0 - back * h1 + lat * f        # C.18
-    right = (2.0 * b + tbp) / 3.0 - back * h1 - lat * f       # C.19
+    left = (2.0 * b + tcp) / 3.0 - back * h1 + lat * f  # C.18
+    right = (2.0 * b + tbp) / 3.0 - back * h1 - lat * f  # C.19
     return left, right
 
 
 # --------------------------------------------------------------------------- eye
+
 
 def eye_in_head_direction(pupil_xy, A) -> np.ndarray:
     """Unit eye-in-head vector P (N, 3) from pupil pixels and gains A (2×3).
@@ -278,7 +294,7 @@ def vergence_point(e_l, p_l, e_r, p_r) -> np.ndarray:
     c = np.cross(p_l, p_r)
     n2 = np.sum(c * c, axis=-1)
     d = e_r - e_l
-    det_l = np.sum(np.cross(d, p_r) * c, axis=-1)     # det(d, P_r, c) = (d × P_r)·c
+    det_l = np.sum(np.cross(d, p_r) * c, axis=-1)  # det(d, P_r, c) = (d × P_r)·c
     det_r = np.sum(np.cross(d, p_l) * c, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         s_l = det_l / n2
@@ -310,6 +326,7 @@ def angle_between(u, v) -> np.ndarray:
 
 # --------------------------------------------------------------------------- per-sample gaze
 
+
 def _calib_parts(calibration):
     """(A_left, A_right, hold, override) from a CalibrationResult or a plain dict."""
     if isinstance(calibration, dict):
@@ -317,8 +334,12 @@ def _calib_parts(calibration):
         a_l = _arr(eyes["left"]["A"])
         a_r = _arr(eyes["right"]["A"])
         return a_l, a_r, calibration.get("hold"), calibration.get("eye_centre_override")
-    return (_arr(calibration.eyes["left"].A), _arr(calibration.eyes["right"].A),
-            calibration.hold, getattr(calibration, "eye_centre_override", None))
+    return (
+        _arr(calibration.eyes["left"].A),
+        _arr(calibration.eyes["right"].A),
+        calibration.hold,
+        getattr(calibration, "eye_centre_override", None),
+    )
 
 
 def _nan_quiet(fn):
@@ -329,12 +350,14 @@ def _nan_quiet(fn):
     def wrapper(*args, **kwargs):
         with np.errstate(invalid="ignore", divide="ignore"):
             return fn(*args, **kwargs)
+
     return wrapper
 
 
 @_nan_quiet
-def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_right,
-                 calibration, tilt_deg, anthropometry):
+def compute_gaze(
+    ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_right, calibration, tilt_deg, anthropometry
+):
     """Per-sample gaze of one recording (thesis C.2.1 "Summary of the procedure").
 
     Parameters
@@ -381,30 +404,36 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
     # functions above (tested equal), written for speed on long recordings.
     P = [t @ Mtg.T for t in (ta, tb, tc)]
     ga, gb, gc = ([x[:, 0], x[:, 1], x[:, 2]] for x in P)
-    dot = lambda u, v: u[0] * v[0] + u[1] * v[1] + u[2] * v[2]             # noqa: E731
-    cross = lambda u, v: [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],  # noqa: E731
-                          u[0] * v[1] - u[1] * v[0]]
-    sub = lambda u, v: [u[0] - v[0], u[1] - v[1], u[2] - v[2]]                # noqa: E731
+    dot = lambda u, v: u[0] * v[0] + u[1] * v[1] + u[2] * v[2]  # noqa: E731
+
+    def cross(u, v):
+        return [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],  # noqa: E731
+            u[0] * v[1] - u[1] * v[0],
+        ]
+
+    sub = lambda u, v: [u[0] - v[0], u[1] - v[1], u[2] - v[2]]  # noqa: E731
 
     def nrm(u):
         with np.errstate(invalid="ignore", divide="ignore"):
             k = 1.0 / np.sqrt(dot(u, u))
         return [u[0] * k, u[1] * k, u[2] * k]
 
-    h1 = nrm(cross(sub(gc, ga), sub(gb, ga)))                               # C.3
+    h1 = nrm(cross(sub(gc, ga), sub(gb, ga)))  # C.3
     f = sub(gc, gb)
     fh = dot(f, h1)
-    f = nrm([f[j] - fh * h1[j] for j in range(3)])                          # F = unit(T_c − T_b)
+    f = nrm([f[j] - fh * h1[j] for j in range(3)])  # F = unit(T_c − T_b)
     h3 = cross(h1, f)
-    cols = (h1, f, h3)                                                      # R_h = [H1, F, H1×F]
+    cols = (h1, f, h3)  # R_h = [H1, F, H1×F]
     # corrected orientation R_c = R_h Mᵀ: column j = Σ_k R_h[:, k] M[j, k]
     rc = [[sum(cols[k][r] * hold[j, k] for k in range(3)) for r in range(3)] for j in range(3)]
-    th = np.arctan2(rc[0][1], rc[0][0])                                     # C.4 (corrected)
-    ph = -np.arcsin(np.clip(rc[0][2], -1.0, 1.0))                           # C.5
-    ps = np.arctan2(rc[1][2], rc[2][2])                                     # C.7
+    th = np.arctan2(rc[0][1], rc[0][0])  # C.4 (corrected)
+    ph = -np.arcsin(np.clip(rc[0][2], -1.0, 1.0))  # C.5
+    ps = np.arctan2(rc[1][2], rc[2][2])  # C.7
     bary = [(ga[j] + gb[j] + gc[j]) / 3.0 for j in range(3)]
 
-    def in_corrected(v):                                # R_c @ v for per-sample local v
+    def in_corrected(v):  # R_c @ v for per-sample local v
         return [rc[0][r] * v[0] + rc[1][r] * v[1] + rc[2][r] * v[2] for r in range(3)]
 
     if override is not None:
@@ -421,8 +450,7 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
             loc[e] = [lc[0] - back, lc[1] + sgn * lat, lc[2]]
     eye = {e: [bary[r] + v for r, v in enumerate(in_corrected(loc[e]))] for e in ("left", "right")}
 
-    out = {"head_theta_deg": np.rad2deg(th), "head_phi_deg": np.rad2deg(ph),
-           "head_psi_deg": np.rad2deg(ps)}
+    out = {"head_theta_deg": np.rad2deg(th), "head_phi_deg": np.rad2deg(ph), "head_psi_deg": np.rad2deg(ps)}
     los = {}
     valid = {}
     for e, xy, ok, A in (("left", pupil_left_xy, valid_left, a_l), ("right", pupil_right_xy, valid_right, a_r)):
@@ -436,16 +464,16 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
         if A.shape not in ((2, 3), (3, 3)):
             raise ValueError(f"A must be 2x3 (or 3x3), got shape {A.shape}")
         x, y = xy[:, 0], xy[:, 1]
-        h = A[0, 0] * x + A[0, 1] * y + A[0, 2]                            # C.1, C.2, C.27
+        h = A[0, 0] * x + A[0, 1] * y + A[0, 2]  # C.1, C.2, C.27
         v = A[1, 0] * x + A[1, 1] * y + A[1, 2]
         with np.errstate(invalid="ignore"):
             p1 = np.sqrt(1.0 - h * h - v * v)
         p1[~ok] = np.nan
-        h = h + 0.0 * p1                                                    # NaN where p1 is NaN
+        h = h + 0.0 * p1  # NaN where p1 is NaN
         v = v + 0.0 * p1
         out[f"{e}_eih_theta_deg"] = np.rad2deg(np.arctan2(h, p1))
         out[f"{e}_eih_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(v, -1, 1)))
-        pg = in_corrected([p1, h, v])                                       # C.8
+        pg = in_corrected([p1, h, v])  # C.8
         fin = np.isfinite(pg[0]) & np.isfinite(pg[1]) & np.isfinite(pg[2])
         pg = [np.where(fin, q, np.nan) for q in pg]
         valid[e] = fin
@@ -475,7 +503,7 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
     los["cyc"] = pc
     eye["cyc"] = ec
 
-    T = Mtg.T          # G → table: v_t = Mᵀ v_G
+    T = Mtg.T  # G → table: v_t = Mᵀ v_G
 
     def to_table(u):
         return [T[r, 0] * u[0] + T[r, 1] * u[1] + T[r, 2] * u[2] for r in range(3)]
@@ -486,8 +514,8 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
         out[f"{e}_ex"], out[f"{e}_ey"], out[f"{e}_ez"] = et
         out[f"{e}_gx"], out[f"{e}_gy"], out[f"{e}_gz"] = g
         out[f"{e}_tx"], out[f"{e}_ty"], out[f"{e}_tz"] = pt
-        out[f"{e}_theta_deg"] = np.rad2deg(np.arctan2(g[1], g[0]))                 # C.12
-        out[f"{e}_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(g[2], -1, 1)))         # C.13
+        out[f"{e}_theta_deg"] = np.rad2deg(np.arctan2(g[1], g[0]))  # C.12
+        out[f"{e}_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(g[2], -1, 1)))  # C.13
     out["verg_x"], out["verg_y"], out["verg_z"] = to_table(vp)
     o, d = out, [out["cyc_tx"], out["cyc_ty"], out["cyc_tz"]]
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -497,9 +525,14 @@ def compute_gaze(ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_ri
     out["table_y"] = o["cyc_ey"] + s * d[1]
     out["gaze_table_theta_deg"] = np.rad2deg(np.arctan2(-out["table_x"], out["table_y"]))
     out["eyes_closed"] = ~(np.asarray(valid_left, bool) | np.asarray(valid_right, bool))
-    order = (["head_theta_deg", "head_phi_deg", "head_psi_deg"]
-             + [f"{e}_{k}" for e in ("left", "right") for k in ("eih_theta_deg", "eih_phi_deg", "valid")]
-             + [f"{e}_{k}" for e in ("left", "right", "cyc")
-                for k in ("ex", "ey", "ez", "gx", "gy", "gz", "tx", "ty", "tz", "theta_deg", "phi_deg")]
-             + ["verg_x", "verg_y", "verg_z", "table_x", "table_y", "gaze_table_theta_deg", "eyes_closed"])
+    order = (
+        ["head_theta_deg", "head_phi_deg", "head_psi_deg"]
+        + [f"{e}_{k}" for e in ("left", "right") for k in ("eih_theta_deg", "eih_phi_deg", "valid")]
+        + [
+            f"{e}_{k}"
+            for e in ("left", "right", "cyc")
+            for k in ("ex", "ey", "ez", "gx", "gy", "gz", "tx", "ty", "tz", "theta_deg", "phi_deg")
+        ]
+        + ["verg_x", "verg_y", "verg_z", "table_x", "table_y", "gaze_table_theta_deg", "eyes_closed"]
+    )
     return pd.DataFrame({k: out[k] for k in order})

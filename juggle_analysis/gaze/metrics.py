@@ -33,6 +33,7 @@ __all__ = ["flight_gaze_metrics", "gaze_puck_angle", "angular_velocity"]
 
 def _sg_deriv_vec(u, dt, window):
     from scipy.signal import savgol_coeffs
+
     w = max(5, window | 1)
     c = savgol_coeffs(w, 2, deriv=1, delta=dt, use="conv")
     out = np.empty_like(u)
@@ -61,9 +62,17 @@ def gaze_puck_angle(gaze_df: pd.DataFrame, puck_xyz_table) -> np.ndarray:
     return np.rad2deg(geo.angle_between(g, np.asarray(puck_xyz_table, float) - e))
 
 
-def flight_gaze_metrics(time_s, gaze_df: pd.DataFrame, puck_xyz_table, impact_times_s, *,
-                        threshold_deg=5.0, derivative_window_s=0.03, saccade_dps=50.0,
-                        mid_fraction=0.2) -> pd.DataFrame:
+def flight_gaze_metrics(
+    time_s,
+    gaze_df: pd.DataFrame,
+    puck_xyz_table,
+    impact_times_s,
+    *,
+    threshold_deg=5.0,
+    derivative_window_s=0.03,
+    saccade_dps=50.0,
+    mid_fraction=0.2,
+) -> pd.DataFrame:
     """One row per flight k−1 → k, indexed by ``impact_index`` k (1 … K−1; impacts numbered 0…K−1).
 
     Parameters: ``time_s`` (N,) sample times (s, same clock as the impact
@@ -104,10 +113,16 @@ def flight_gaze_metrics(time_s, gaze_df: pd.DataFrame, puck_xyz_table, impact_ti
     rows = []
     for k in range(1, imp.size):
         t0, t1 = imp[k - 1], imp[k]
-        i0, i1 = np.searchsorted(t, [t0, t1], side="left")            # samples t0 <= t < t1
+        i0, i1 = np.searchsorted(t, [t0, t1], side="left")  # samples t0 <= t < t1
         nm = int(i1 - i0)
-        r = dict(impact_index=k, flight_start_s=t0, flight_end_s=t1,
-                 gaze_error_lt5_frac=np.nan, pursuit_gain_mid=np.nan, eyes_closed_frac=np.nan)
+        r = dict(
+            impact_index=k,
+            flight_start_s=t0,
+            flight_end_s=t1,
+            gaze_error_lt5_frac=np.nan,
+            pursuit_gain_mid=np.nan,
+            eyes_closed_frac=np.nan,
+        )
         if nm > 0:
             nf = c_n_fin[i1] - c_n_fin[i0]
             if nf >= 0.5 * nm:
@@ -116,13 +131,17 @@ def flight_gaze_metrics(time_s, gaze_df: pd.DataFrame, puck_xyz_table, impact_ti
             tm = 0.5 * (t0 + t1)
             half = 0.5 * mid_fraction * (t1 - t0)
             j0 = np.searchsorted(t, tm - half, side="left")
-            j1 = np.searchsorted(t, tm + half, side="right")          # tm − half <= t <= tm + half
+            j1 = np.searchsorted(t, tm + half, side="right")  # tm − half <= t <= tm + half
             nw = int(j1 - j0)
             nok = c_ok[j1] - c_ok[j0]
             den = c_tt[j1] - c_tt[j0]
             if nw > 0 and nok >= 0.5 * nw and den > 0:
                 r["pursuit_gain_mid"] = float((c_dot[j1] - c_dot[j0]) / den)
         rows.append(r)
-    return pd.DataFrame(rows).set_index("impact_index") if rows else pd.DataFrame(
-        columns=["flight_start_s", "flight_end_s", "gaze_error_lt5_frac", "pursuit_gain_mid",
-                 "eyes_closed_frac"]).rename_axis("impact_index")
+    return (
+        pd.DataFrame(rows).set_index("impact_index")
+        if rows
+        else pd.DataFrame(
+            columns=["flight_start_s", "flight_end_s", "gaze_error_lt5_frac", "pursuit_gain_mid", "eyes_closed_frac"]
+        ).rename_axis("impact_index")
+    )

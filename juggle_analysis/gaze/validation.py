@@ -21,9 +21,18 @@ from .calibration import _dilate, _sg_derivative
 __all__ = ["validate_gaze", "gaze_errors", "table_c1", "table_c2"]
 
 
-def gaze_errors(gaze_df: pd.DataFrame, target, tilt_deg, rate_hz, *, blink_margin_s=0.05,
-                exclude_saccades=True, saccade_velocity_dps=15.0, saccade_margin_s=0.02,
-                derivative_window_s=0.045) -> pd.DataFrame:
+def gaze_errors(
+    gaze_df: pd.DataFrame,
+    target,
+    tilt_deg,
+    rate_hz,
+    *,
+    blink_margin_s=0.05,
+    exclude_saccades=True,
+    saccade_velocity_dps=15.0,
+    saccade_margin_s=0.02,
+    derivative_window_s=0.045,
+) -> pd.DataFrame:
     """Per-sample errors of both eyes against the target (table frame, m).
 
     Columns: ``{eye}_dtheta_deg``, ``{eye}_dphi_deg``, ``{eye}_dalpha_deg`` and
@@ -45,12 +54,14 @@ def gaze_errors(gaze_df: pd.DataFrame, target, tilt_deg, rate_hz, *, blink_margi
         th_g, ph_g = geo.direction_fick_angles(p)
         dth = np.rad2deg(np.angle(np.exp(1j * (th_t - th_g))))
         dph = np.rad2deg(ph_t - ph_g)
-        dal = np.rad2deg(geo.angle_between(c, p))              # C.21
+        dal = np.rad2deg(geo.angle_between(c, p))  # C.21
         ok = gaze_df[f"{eye}_valid"].to_numpy(bool) & np.isfinite(dal)
         ok &= ~_dilate(~gaze_df[f"{eye}_valid"].to_numpy(bool), kb)
         if exclude_saccades:
-            vel = np.hypot(_sg_derivative(np.where(ok, dth, np.nan), rate_hz, win),
-                           _sg_derivative(np.where(ok, dph, np.nan), rate_hz, win))
+            vel = np.hypot(
+                _sg_derivative(np.where(ok, dth, np.nan), rate_hz, win),
+                _sg_derivative(np.where(ok, dph, np.nan), rate_hz, win),
+            )
             ok &= ~_dilate(~(vel <= saccade_velocity_dps) & ok, ks)
         out[f"{eye}_dtheta_deg"] = np.where(ok, dth, np.nan)
         out[f"{eye}_dphi_deg"] = np.where(ok, dph, np.nan)
@@ -97,7 +108,7 @@ def _pooled(n, mean, sd):
     if N < 2:
         return np.nan, np.nan
     m = np.sum(n * mean) / N
-    ss = np.sum((n - 1) * sd ** 2 + n * (mean - m) ** 2)
+    ss = np.sum((n - 1) * sd**2 + n * (mean - m) ** 2)
     return float(m), float(np.sqrt(ss / (N - 1)))
 
 
@@ -132,7 +143,8 @@ def table_c2(rows: pd.DataFrame) -> pd.DataFrame:
         groups.append(((pos, f"P{int(pat)} (end)"), g))
     cols = pd.MultiIndex.from_tuples(
         [("θ_h", ""), ("φ_h", ""), ("ψ_h", "")]
-        + [(f"{q}_{eye}", s) for eye in ("left", "right") for q in ("Δθ", "Δφ", "Δ|α|") for s in ("mean", "SD")])
+        + [(f"{q}_{eye}", s) for eye in ("left", "right") for q in ("Δθ", "Δφ", "Δ|α|") for s in ("mean", "SD")]
+    )
     data, index = [], []
     for key, g in groups:
         r = []
@@ -144,8 +156,7 @@ def table_c2(rows: pd.DataFrame) -> pd.DataFrame:
                 r += [round(m, 2), round(s, 2)]
         data.append(r)
         index.append(key)
-    return pd.DataFrame(data, index=pd.MultiIndex.from_tuples(index, names=["position", "pattern"]),
-                        columns=cols)
+    return pd.DataFrame(data, index=pd.MultiIndex.from_tuples(index, names=["position", "pattern"]), columns=cols)
 
 
 def table_c1(calib_rows: pd.DataFrame, order=None) -> pd.DataFrame:
@@ -162,22 +173,25 @@ def table_c1(calib_rows: pd.DataFrame, order=None) -> pd.DataFrame:
         raise ValueError("no calibration rows")
     labels = order or list(dict.fromkeys(calib_rows["calibration"]))
     subjects = sorted(calib_rows["subject"].unique(), key=str)
-    cols = pd.MultiIndex.from_tuples([(c, f"{e.capitalize()} eye [deg]", s)
-                                      for c in labels for e in ("left", "right") for s in ("mean", "SD")])
+    cols = pd.MultiIndex.from_tuples(
+        [(c, f"{e.capitalize()} eye [deg]", s) for c in labels for e in ("left", "right") for s in ("mean", "SD")]
+    )
     data, index = [], []
     for sub in subjects:
         for ang, name in (("theta", "θ"), ("phi", "φ")):
             r = []
             for c in labels:
                 for e in ("left", "right"):
-                    g = calib_rows[(calib_rows["subject"] == sub) & (calib_rows["calibration"] == c)
-                                   & (calib_rows["eye"] == e)]
+                    g = calib_rows[
+                        (calib_rows["subject"] == sub) & (calib_rows["calibration"] == c) & (calib_rows["eye"] == e)
+                    ]
                     if g.empty:
                         r += [np.nan, np.nan]
                     else:
-                        r += [round(float(g[f"{ang}_res_mean_deg"].mean()), 2),
-                              round(float(np.sqrt((g[f"{ang}_res_sd_deg"] ** 2).mean())), 2)]
+                        r += [
+                            round(float(g[f"{ang}_res_mean_deg"].mean()), 2),
+                            round(float(np.sqrt((g[f"{ang}_res_sd_deg"] ** 2).mean())), 2),
+                        ]
             data.append(r)
             index.append((sub, name))
-    return pd.DataFrame(data, index=pd.MultiIndex.from_tuples(index, names=["subject", "angle"]),
-                        columns=cols)
+    return pd.DataFrame(data, index=pd.MultiIndex.from_tuples(index, names=["subject", "angle"]), columns=cols)

@@ -11,15 +11,42 @@ Public API: :func:`read_markers`, :func:`write_markers`, :func:`read_eye`,
 
 from .data import EyeData, EyeSide, MarkerData
 from .errors import RecordingFormatError
-from .eye import read_eye, read_events, write_eye, write_events
+from .eye import read_events, read_eye, write_events, write_eye
 from .markers import read_markers, read_markers_header, sidecar_path_for, write_markers
-from .sidecar import (read_participants, read_sidecar, read_study_json, validate_sidecar, validate_study_json,
-                      write_participants, write_sidecar, write_study_json)
+from .sidecar import (
+    read_participants,
+    read_sidecar,
+    read_study_json,
+    validate_sidecar,
+    validate_study_json,
+    write_participants,
+    write_sidecar,
+    write_study_json,
+)
 from .study import Recording, Study, scan_study
 
 __all__ = [
-    "EyeData", "EyeSide", "MarkerData", "RecordingFormatError", "Recording", "Study",
-    "read_eye", "read_events", "read_markers", "read_markers_header", "read_participants", "read_sidecar",
-    "read_study_json", "scan_study", "sidecar_path_for", "validate_sidecar", "validate_study_json",
-    "write_eye", "write_events", "write_markers", "write_participants", "write_sidecar", "write_study_json",
+    "EyeData",
+    "EyeSide",
+    "MarkerData",
+    "RecordingFormatError",
+    "Recording",
+    "Study",
+    "read_eye",
+    "read_events",
+    "read_markers",
+    "read_markers_header",
+    "read_participants",
+    "read_sidecar",
+    "read_study_json",
+    "scan_study",
+    "sidecar_path_for",
+    "validate_sidecar",
+    "validate_study_json",
+    "write_eye",
+    "write_events",
+    "write_markers",
+    "write_participants",
+    "write_sidecar",
+    "write_study_json",
 ]

@@ -37,8 +37,9 @@ def _read_table(path: Path, columns: list[str], dtypes: dict) -> pd.DataFrame:
         counts = np.array([ln.rstrip("\r\n").count("\t") for ln in fh if ln.strip()], dtype=np.int64)
     bad = np.flatnonzero(counts != len(columns) - 1)
     if bad.size:
-        raise RecordingFormatError(path, f"line {int(bad[0]) + 1}: ragged row with {int(counts[bad[0]]) + 1} cells, "
-                                         f"expected {len(columns)}")
+        raise RecordingFormatError(
+            path, f"line {int(bad[0]) + 1}: ragged row with {int(counts[bad[0]]) + 1} cells, expected {len(columns)}"
+        )
     return df
 
 
@@ -92,12 +93,13 @@ def write_eye(path: str | os.PathLike, data: EyeData) -> None:
         s = data.eye(side)
         valid = np.asarray(s.valid, bool)
         for k, arr in (("x", np.round(s.x, 4)), ("y", np.round(s.y, 4))):
-            cols[f"{side}_{k}"] = pa.array(arr, mask=~valid | np.isnan(arr))   # empty, never "nan"
+            cols[f"{side}_{k}"] = pa.array(arr, mask=~valid | np.isnan(arr))  # empty, never "nan"
         cols[f"{side}_valid"] = pa.array(valid.astype(np.int64))
     with open(path, "wb") as fh:
         fh.write(("\t".join(cols) + "\n").encode())
-        pacsv.write_csv(pa.table(cols), fh, pacsv.WriteOptions(include_header=False, delimiter="\t",
-                                                                quoting_style="none"))
+        pacsv.write_csv(
+            pa.table(cols), fh, pacsv.WriteOptions(include_header=False, delimiter="\t", quoting_style="none")
+        )
 
 
 def read_events(path: str | os.PathLike) -> pd.DataFrame:

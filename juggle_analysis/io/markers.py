@@ -44,8 +44,9 @@ def read_markers_header(path: str | os.PathLike) -> dict:
     return {"labels": labels, "n_markers": len(labels), "rate_hz": rate, "frames": xyz.shape[0]}
 
 
-def read_markers(path: str | os.PathLike, labels: list[str] | None = None, *,
-                 expected_rate_hz: float | None = None) -> MarkerData:
+def read_markers(
+    path: str | os.PathLike, labels: list[str] | None = None, *, expected_rate_hz: float | None = None
+) -> MarkerData:
     """Read a marker file (``.n3d``, NDI ``.tsv``/``.csv`` export, or ``.c3d``) into metres.
 
     For ``.n3d`` (no labels in the file) the labels come from ``labels`` or,
@@ -68,11 +69,15 @@ def read_markers(path: str | os.PathLike, labels: list[str] | None = None, *,
         xyz, rate = read_n3d(path)
         if labels is None:
             if sidecar is None:
-                raise RecordingFormatError(path, "an .n3d file has no labels: pass labels= or put its sidecar JSON beside it")
+                raise RecordingFormatError(
+                    path, "an .n3d file has no labels: pass labels= or put its sidecar JSON beside it"
+                )
             labels = sidecar["markers"]
         labels = list(labels)
         if len(labels) != xyz.shape[1]:
-            raise RecordingFormatError(path, f"the file holds {xyz.shape[1]} markers but {len(labels)} labels were given")
+            raise RecordingFormatError(
+                path, f"the file holds {xyz.shape[1]} markers but {len(labels)} labels were given"
+            )
         file_labels = labels
     else:
         file_labels, xyz, rate = read_ndi_tsv(path) if ext in (".tsv", ".csv") else read_c3d(path)

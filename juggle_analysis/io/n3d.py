@@ -99,8 +99,16 @@ def _field(s: str, size: int) -> bytes:
     return s.encode("latin-1", "replace")[:size]
 
 
-def write_n3d(path: str | os.PathLike, xyz_m: np.ndarray, rate_hz: float, *, description: str = "",
-              user_comments: str = "", collection_time: str = "", collection_date: str = "") -> None:
+def write_n3d(
+    path: str | os.PathLike,
+    xyz_m: np.ndarray,
+    rate_hz: float,
+    *,
+    description: str = "",
+    user_comments: str = "",
+    collection_time: str = "",
+    collection_date: str = "",
+) -> None:
     """Write metres (frames × markers × 3) as an ``.n3d`` file in mm, NaN → NDI's missing value."""
     xyz_m = np.asarray(xyz_m, dtype=np.float64)
     if xyz_m.ndim != 3 or xyz_m.shape[2] != 3:
@@ -108,9 +116,21 @@ def write_n3d(path: str | os.PathLike, xyz_m: np.ndarray, rate_hz: float, *, des
     frames, items, _ = xyz_m.shape
     if items > 32767:
         raise ValueError(f"{items} markers do not fit the int16 item count of an n3d header")
-    header = HEADER.pack(FILE_TYPE, items, 3, frames, float(rate_hz), _field(user_comments, 60),
-                         _field("juggle-analysis", 60), _field(description, 30), 0,
-                         _field(collection_time, 8), b"\0\0", _field(collection_date, 8), b"")
+    header = HEADER.pack(
+        FILE_TYPE,
+        items,
+        3,
+        frames,
+        float(rate_hz),
+        _field(user_comments, 60),
+        _field("juggle-analysis", 60),
+        _field(description, 30),
+        0,
+        _field(collection_time, 8),
+        b"\0\0",
+        _field(collection_date, 8),
+        b"",
+    )
     data = (xyz_m * 1e3).astype("<f4")
     data[np.isnan(xyz_m).any(axis=2)] = MISSING
     with open(path, "wb") as fh:

@@ -72,12 +72,12 @@ def _parse_header(path: Path, line: str, delim: str) -> list[str]:
     labels = []
     for j in range(0, len(coords), 3):
         names = []
-        for axis, cell in zip("xyz", coords[j:j + 3]):
+        for axis, cell in zip("xyz", coords[j : j + 3], strict=True):
             if not cell.endswith(f" {axis}"):
                 raise RecordingFormatError(path, f"line 5: column {cell!r} should be '<marker> {axis}'")
             names.append(cell[:-2])
         if len(set(names)) != 1 or not names[0]:
-            raise RecordingFormatError(path, f"line 5: columns {coords[j:j + 3]} are not x, y, z of one marker")
+            raise RecordingFormatError(path, f"line 5: columns {coords[j : j + 3]} are not x, y, z of one marker")
         labels.append(names[0])
     dup = sorted({s for s in labels if labels.count(s) > 1})
     if dup:
@@ -128,12 +128,21 @@ def read_ndi_tsv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, float]
     if bad.size:
         i = int(bad[0])
         raise RecordingFormatError(
-            path, f"line {i + 6}: ragged row with {int(cells[i])} cells, the header has {n_cols} columns")
+            path, f"line {i + 6}: ragged row with {int(cells[i])} cells, the header has {n_cols} columns"
+        )
     if n_frames == 0:
         return labels, np.zeros((0, len(labels), 3)), rate
     try:
-        table = pd.read_csv(io.StringIO("\n".join(rows)), sep=delim, header=None, usecols=range(n_cols),
-                            dtype=np.float64, engine="c", na_values=[""], keep_default_na=False)
+        table = pd.read_csv(
+            io.StringIO("\n".join(rows)),
+            sep=delim,
+            header=None,
+            usecols=range(n_cols),
+            dtype=np.float64,
+            engine="c",
+            na_values=[""],
+            keep_default_na=False,
+        )
     except ValueError as exc:
         raise RecordingFormatError(path, f"non-numeric cell in the data rows ({exc})") from None
     values = table.to_numpy()

@@ -32,8 +32,13 @@ _BOOL = "bool"
 _LIST_STR = "list[str]"
 
 COMMON_KEYS = {
-    "subject": _STR, "session": _STR, "task": _STR, "run": _INT, "markers": _LIST_STR,
-    "optotrak_rate_hz": _NUMBER, "start_time": _STR,
+    "subject": _STR,
+    "session": _STR,
+    "task": _STR,
+    "run": _INT,
+    "markers": _LIST_STR,
+    "optotrak_rate_hz": _NUMBER,
+    "start_time": _STR,
 }
 EYE_KEYS = {"eye_rate_hz": _NUMBER, "eye_offset_s": _NUMBER}
 TASK_KEYS = {
@@ -58,7 +63,7 @@ def _type_ok(value, kind: str) -> bool:
     raise AssertionError(kind)
 
 
-def validate_sidecar(meta: dict, path: str | os.PathLike | None = None) -> dict:
+def validate_sidecar(meta: dict, path: str | os.PathLike | None = None) -> dict:  # noqa: C901
     """Check a sidecar dict against the schema; return a copy with defaults filled in."""
     if not isinstance(meta, dict):
         raise RecordingFormatError(path, "sidecar must be a JSON object")
@@ -105,7 +110,9 @@ def validate_sidecar(meta: dict, path: str | os.PathLike | None = None) -> dict:
             raise RecordingFormatError(path, "sidecar 'primary_hold_s' must be ≥ 0")
         out.setdefault("target_marker", "target")
         if out["target_marker"] not in labels:
-            raise RecordingFormatError(path, f"target marker {out['target_marker']!r} is not among the markers {labels}")
+            raise RecordingFormatError(
+                path, f"target marker {out['target_marker']!r} is not among the markers {labels}"
+            )
     return out
 
 
@@ -139,16 +146,28 @@ def write_sidecar(path: str | os.PathLike, meta: dict) -> None:
 # ---- study.json -------------------------------------------------------------------------------
 
 APPARATUS_KEYS = {
-    "tilt_deg": _NUMBER, "restitution": _NUMBER, "puck_diameter_m": _NUMBER, "arm_length_m": _NUMBER,
-    "optotrak_rate_hz": _NUMBER, "eye_rate_hz": _NUMBER,
+    "tilt_deg": _NUMBER,
+    "restitution": _NUMBER,
+    "puck_diameter_m": _NUMBER,
+    "arm_length_m": _NUMBER,
+    "optotrak_rate_hz": _NUMBER,
+    "eye_rate_hz": _NUMBER,
 }
 DESIGN_KEYS = {
-    "subjects": _INT, "sessions": _INT, "blocks_ms": "list[number]", "block_s": _NUMBER,
-    "calibrations_per_session": _INT, "validation_protocol": _BOOL,
+    "subjects": _INT,
+    "sessions": _INT,
+    "blocks_ms": "list[number]",
+    "block_s": _NUMBER,
+    "calibrations_per_session": _INT,
+    "validation_protocol": _BOOL,
 }
 DEFAULT_MARKERS = {
-    "head": ["head_a", "head_b", "head_c"], "arm_left_tip": "arm_left_tip", "arm_right_tip": "arm_right_tip",
-    "puck": "puck", "target": "target", "table": ["table_pivot_left", "table_pivot_right", "table_top"],
+    "head": ["head_a", "head_b", "head_c"],
+    "arm_left_tip": "arm_left_tip",
+    "arm_right_tip": "arm_right_tip",
+    "puck": "puck",
+    "target": "target",
+    "table": ["table_pivot_left", "table_pivot_right", "table_top"],
 }
 DEFAULT_ANTHROPOMETRY = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}  # thesis C.18, C.19
 
@@ -186,7 +205,9 @@ def validate_study_json(meta: dict, path: str | os.PathLike | None = None) -> di
     app.setdefault("g_m_s2", 9.81)
     piv = app.get("pivot_x_m")
     if not (isinstance(piv, list) and len(piv) == 2 and all(_type_ok(x, _NUMBER) for x in piv) and piv[0] < piv[1]):
-        raise RecordingFormatError(path, f"study.json apparatus.pivot_x_m must be [left, right] with left < right, got {piv!r}")
+        raise RecordingFormatError(
+            path, f"study.json apparatus.pivot_x_m must be [left, right] with left < right, got {piv!r}"
+        )
     for k in ("restitution", "puck_diameter_m", "arm_length_m", "optotrak_rate_hz", "eye_rate_hz", "g_m_s2"):
         if not app[k] > 0:
             raise RecordingFormatError(path, f"study.json apparatus.{k} must be positive, got {app[k]}")
@@ -219,8 +240,13 @@ PARTICIPANT_COLUMNS = ["participant_id", "sex", "age", "handedness"]
 def read_participants(path: str | os.PathLike) -> pd.DataFrame:
     path = Path(path)
     try:
-        df = pd.read_csv(path, sep="\t", dtype={"participant_id": str, "sex": str, "handedness": str},
-                         keep_default_na=False, na_values=[""])
+        df = pd.read_csv(
+            path,
+            sep="\t",
+            dtype={"participant_id": str, "sex": str, "handedness": str},
+            keep_default_na=False,
+            na_values=[""],
+        )
     except (OSError, ValueError, pd.errors.ParserError) as exc:
         raise RecordingFormatError(path, f"cannot read participants table ({str(exc).splitlines()[0]})") from None
     missing = [c for c in PARTICIPANT_COLUMNS if c not in df.columns]
@@ -234,4 +260,5 @@ def read_participants(path: str | os.PathLike) -> pd.DataFrame:
 
 def write_participants(path: str | os.PathLike, df: pd.DataFrame) -> None:
     df[PARTICIPANT_COLUMNS + [c for c in df.columns if c not in PARTICIPANT_COLUMNS]].to_csv(
-        path, sep="\t", index=False, lineterminator="\n")
+        path, sep="\t", index=False, lineterminator="\n"
+    )

@@ -17,7 +17,7 @@ import pandas as pd
 
 from .data import EyeData, MarkerData
 from .errors import RecordingFormatError
-from .eye import read_eye, read_events
+from .eye import read_events, read_eye
 from .markers import MARKER_EXTENSIONS, read_markers, read_markers_header
 from .sidecar import known_marker_labels, read_participants, read_sidecar, read_study_json
 
@@ -28,8 +28,11 @@ NAME = re.compile(
 )
 PART_OF = {("optotrak", ext): "optotrak" for ext in (e[1:] for e in MARKER_EXTENSIONS)}
 PART_OF.update({("eye", "tsv"): "eye", ("events", "tsv"): "events", (None, "json"): "sidecar"})
-REQUIRED_PARTS = {"juggle": ("optotrak", "eye", "events", "sidecar"), "calib": ("optotrak", "eye", "sidecar"),
-                  "table": ("optotrak", "sidecar")}
+REQUIRED_PARTS = {
+    "juggle": ("optotrak", "eye", "events", "sidecar"),
+    "calib": ("optotrak", "eye", "sidecar"),
+    "table": ("optotrak", "sidecar"),
+}
 IGNORED_DIRS = {"truth", "derivatives", "sourcedata", "code"}
 
 
@@ -58,8 +61,9 @@ class Recording:
 
     def load_markers(self) -> MarkerData:
         self._check_ok()
-        return read_markers(self.paths["optotrak"], self.sidecar["markers"],
-                            expected_rate_hz=self.sidecar["optotrak_rate_hz"])
+        return read_markers(
+            self.paths["optotrak"], self.sidecar["markers"], expected_rate_hz=self.sidecar["optotrak_rate_hz"]
+        )
 
     def load_eye(self) -> EyeData | None:
         self._check_ok()
@@ -79,8 +83,10 @@ class Recording:
             dur_eye = eye.n_frames / self.sidecar["eye_rate_hz"]
             if abs(dur_opto - dur_eye) > 2.0 / min(markers.rate_hz, self.sidecar["eye_rate_hz"]):
                 raise RecordingFormatError(
-                    self.paths["eye"], f"eye-tracker length {eye.n_frames} samples ({dur_eye:.3f} s) disagrees with the "
-                    f"Optotrak length {markers.n_frames} frames ({dur_opto:.3f} s)")
+                    self.paths["eye"],
+                    f"eye-tracker length {eye.n_frames} samples ({dur_eye:.3f} s) disagrees with the "
+                    f"Optotrak length {markers.n_frames} frames ({dur_opto:.3f} s)",
+                )
         return markers, eye, events
 
 
@@ -96,9 +102,13 @@ class Study:
         return sorted({(r.subject, r.session) for r in self.recordings}, key=_natural_key)
 
     def find(self, subject: str | None = None, session: str | None = None, task: str | None = None) -> list[Recording]:
-        return [r for r in self.recordings
-                if (subject is None or r.subject == subject) and (session is None or r.session == session)
-                and (task is None or r.task == task)]
+        return [
+            r
+            for r in self.recordings
+            if (subject is None or r.subject == subject)
+            and (session is None or r.session == session)
+            and (task is None or r.task == task)
+        ]
 
 
 def _natural_key(x):
@@ -106,7 +116,7 @@ def _natural_key(x):
     return tuple(int(p) if str(p).isdigit() else str(p) for p in parts)
 
 
-def scan_study(path: str | os.PathLike) -> Study:
+def scan_study(path: str | os.PathLike) -> Study:  # noqa: C901
     """Index a study folder (SPEC §3). Never writes into it."""
     root = Path(path)
     if not root.is_dir():
@@ -126,21 +136,31 @@ def scan_study(path: str | os.PathLike) -> Study:
     groups: dict[str, dict] = {}
     for dirpath, dirnames, filenames in os.walk(root):
         rel = Path(dirpath).relative_to(root)
-        dirnames[:] = sorted(d for d in dirnames if not d.startswith(".") and not (rel == Path(".") and d in IGNORED_DIRS))
+        dirnames[:] = sorted(
+            d for d in dirnames if not d.startswith(".") and not (rel == Path(".") and d in IGNORED_DIRS)
+        )
         for name in sorted(filenames):
             if not name.startswith("sub-"):
                 continue  # README, study.json, … are not recordings
             fpath = Path(dirpath) / name
             m = NAME.match(name)
             if not m:
-                problems.append(RecordingFormatError(fpath, "file name does not parse as "
-                                "sub-<id>_ses-<n>_task-<task>[_acq-<pos>][_pattern-<p>]_run-<nn>_<suffix>.<ext>"))
+                problems.append(
+                    RecordingFormatError(
+                        fpath,
+                        "file name does not parse as "
+                        "sub-<id>_ses-<n>_task-<task>[_acq-<pos>][_pattern-<p>]_run-<nn>_<suffix>.<ext>",
+                    )
+                )
                 continue
             g = m.groupdict()
             part = PART_OF.get((g["suffix"], g["ext"].lower()))
             if part is None:
-                problems.append(RecordingFormatError(fpath, f"unknown recording file kind (suffix {g['suffix']!r}, "
-                                                            f"extension {g['ext']!r})"))
+                problems.append(
+                    RecordingFormatError(
+                        fpath, f"unknown recording file kind (suffix {g['suffix']!r}, extension {g['ext']!r})"
+                    )
+                )
                 continue
             expected_dir = Path(f"sub-{g['subject']}") / f"ses-{g['session']}"
             if rel != expected_dir:
@@ -149,8 +169,11 @@ def scan_study(path: str | os.PathLike) -> Study:
             stem = re.sub(r"_(optotrak|eye|events)$", "", fpath.stem)
             grp = groups.setdefault(stem, {"g": g, "parts": {}, "errors": []})
             if part in grp["parts"]:
-                grp["errors"].append(RecordingFormatError(
-                    fpath, f"two files claim the same recording {stem} ({grp['parts'][part].name} and {name})"))
+                grp["errors"].append(
+                    RecordingFormatError(
+                        fpath, f"two files claim the same recording {stem} ({grp['parts'][part].name} and {name})"
+                    )
+                )
                 continue
             grp["parts"][part] = fpath
 
@@ -160,16 +183,25 @@ def scan_study(path: str | os.PathLike) -> Study:
     for stem in sorted(groups, key=lambda s: _natural_key(s)):
         grp = groups[stem]
         g, parts, errors = grp["g"], grp["parts"], list(grp["errors"])
-        rec = Recording(subject=g["subject"], session=g["session"], task=g["task"], run=int(g["run"]), acq=g["acq"],
-                        pattern=None if g["pattern"] is None else int(g["pattern"]), stem=stem,
-                        paths={k: parts.get(k) for k in ("optotrak", "eye", "events", "sidecar")})
+        rec = Recording(
+            subject=g["subject"],
+            session=g["session"],
+            task=g["task"],
+            run=int(g["run"]),
+            acq=g["acq"],
+            pattern=None if g["pattern"] is None else int(g["pattern"]),
+            stem=stem,
+            paths={k: parts.get(k) for k in ("optotrak", "eye", "events", "sidecar")},
+        )
         anchor = parts.get("sidecar") or parts.get("optotrak") or next(iter(parts.values()))
         if rec.task not in REQUIRED_PARTS:
             errors.append(RecordingFormatError(anchor, f"unknown task {rec.task!r} (expected juggle, calib or table)"))
         else:
             missing = [p for p in REQUIRED_PARTS[rec.task] if p not in parts]
             if missing:
-                errors.append(RecordingFormatError(anchor, f"recording {stem} is missing its {', '.join(missing)} file(s)"))
+                errors.append(
+                    RecordingFormatError(anchor, f"recording {stem} is missing its {', '.join(missing)} file(s)")
+                )
         if "sidecar" in parts and not errors:
             try:
                 rec.sidecar = read_sidecar(parts["sidecar"])
@@ -193,7 +225,9 @@ def _check_consistency(rec: Recording, known: set[str], tempi: set[float]) -> li
         if rec.acq is not None and sc["position"] != rec.acq:
             errs.append(RecordingFormatError(side, f"sidecar position {sc['position']!r} disagrees with acq-{rec.acq}"))
         if rec.pattern is not None and sc["pattern"] != rec.pattern:
-            errs.append(RecordingFormatError(side, f"sidecar pattern {sc['pattern']} disagrees with pattern-{rec.pattern}"))
+            errs.append(
+                RecordingFormatError(side, f"sidecar pattern {sc['pattern']} disagrees with pattern-{rec.pattern}")
+            )
     if rec.task == "juggle" and float(sc["tempo_ms"]) not in tempi:
         errs.append(RecordingFormatError(side, f"tempo {sc['tempo_ms']} ms is outside the design {sorted(tempi)}"))
     unknown = [m for m in sc["markers"] if m not in known]
@@ -205,11 +239,19 @@ def _check_consistency(rec: Recording, known: set[str], tempi: set[float]) -> li
         return errs + [exc]
     opto = rec.paths["optotrak"]
     if head["n_markers"] != len(sc["markers"]):
-        errs.append(RecordingFormatError(opto, f"the file holds {head['n_markers']} markers but the sidecar lists "
-                                               f"{len(sc['markers'])}"))
+        errs.append(
+            RecordingFormatError(
+                opto, f"the file holds {head['n_markers']} markers but the sidecar lists {len(sc['markers'])}"
+            )
+        )
     elif head["labels"] is not None and head["labels"] != sc["markers"]:
-        errs.append(RecordingFormatError(opto, f"marker labels {head['labels']} differ from the sidecar's {sc['markers']}"))
+        errs.append(
+            RecordingFormatError(opto, f"marker labels {head['labels']} differ from the sidecar's {sc['markers']}")
+        )
     if abs(head["rate_hz"] - sc["optotrak_rate_hz"]) > 1e-6 * sc["optotrak_rate_hz"]:
-        errs.append(RecordingFormatError(opto, f"the file's rate is {head['rate_hz']:g} Hz but the sidecar says "
-                                               f"{sc['optotrak_rate_hz']:g} Hz"))
+        errs.append(
+            RecordingFormatError(
+                opto, f"the file's rate is {head['rate_hz']:g} Hz but the sidecar says {sc['optotrak_rate_hz']:g} Hz"
+            )
+        )
     return errs

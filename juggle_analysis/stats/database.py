@@ -13,13 +13,29 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-
 REQUIRED_COLUMNS = [
-    "subject", "session", "run", "tempo_ms", "vision", "impact_index", "impact_time_s", "arm",
-    "flight_time_s", "theta_impact_deg", "r_impact_m", "arm_velocity_impact_dps",
-    "arm_acceleration_impact_dps2", "energy_midflight_m2s2", "sync_index", "activity_period_pct",
-    "arm_sq_velocity_dps2", "gaze_error_lt5_frac", "pursuit_gain_mid", "eyes_closed_frac",
-    "selected", "exclusion_reason",
+    "subject",
+    "session",
+    "run",
+    "tempo_ms",
+    "vision",
+    "impact_index",
+    "impact_time_s",
+    "arm",
+    "flight_time_s",
+    "theta_impact_deg",
+    "r_impact_m",
+    "arm_velocity_impact_dps",
+    "arm_acceleration_impact_dps2",
+    "energy_midflight_m2s2",
+    "sync_index",
+    "activity_period_pct",
+    "arm_sq_velocity_dps2",
+    "gaze_error_lt5_frac",
+    "pursuit_gain_mid",
+    "eyes_closed_frac",
+    "selected",
+    "exclusion_reason",
 ]
 
 
@@ -66,8 +82,11 @@ def database_counts(cycles: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
     out["n_selected"] = out["n_selected"].astype(int)
     out["n_excluded"] = out["n_total"] - out["n_selected"]
     out["selected_frac"] = out["n_selected"] / out["n_total"]
-    cols = keys + [c for c in ("n_recordings",) if c in out.columns] + [
-        "n_total", "n_selected", "n_excluded", "selected_frac"]
+    cols = (
+        keys
+        + [c for c in ("n_recordings",) if c in out.columns]
+        + ["n_total", "n_selected", "n_excluded", "selected_frac"]
+    )
     return out[cols]
 
 
@@ -86,8 +105,7 @@ def exclusion_reasons(cycles: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame
     ex["reason"] = ex["reason"].astype(str).str.strip().replace("", "(unspecified)")
     cols = ["reason", t, v, "n", "frac_of_excluded"]
     if ex.empty:
-        return pd.DataFrame({c: pd.Series(dtype=float if c in ("n", "frac_of_excluded") else object)
-                             for c in cols})
+        return pd.DataFrame({c: pd.Series(dtype=float if c in ("n", "frac_of_excluded") else object) for c in cols})
     per = ex.groupby([t, v, "reason"], observed=True).size().rename("n").reset_index()
     n_ex = cycles.loc[~cycles["selected"].astype(bool)].groupby([t, v], observed=True).size()
     per["frac_of_excluded"] = per["n"] / n_ex.reindex(pd.MultiIndex.from_frame(per[[t, v]])).to_numpy()
@@ -131,7 +149,7 @@ def condition_means(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
     ``subject_means``: over the subject cell means (n = subjects).
     Columns: variable, tempo_ms, vision, level, mean, sd, ci_low, ci_high, ci_level, n.
     """
-    s, t, v = cfg["subject"], cfg["tempo"], cfg["vision"]
+    _s, t, v = cfg["subject"], cfg["tempo"], cfg["vision"]
     variables = [x for x in cfg["variables"] if x in sel.columns]
     sm = subject_means(sel, variables, cfg)
     rows = []
@@ -143,8 +161,18 @@ def condition_means(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
                 m, sd, lo, hi, n = mean_ci(data.to_numpy(float), lev)
                 if n == 0:
                     continue
-                rows.append({"variable": var, t: int(tempo), v: vis, "level": level, "mean": m, "sd": sd,
-                             "ci_low": lo, "ci_high": hi, "ci_level": lev, "n": n})
-    return pd.DataFrame(rows, columns=["variable", t, v, "level", "mean", "sd", "ci_low", "ci_high",
-                                       "ci_level", "n"])
-
+                rows.append(
+                    {
+                        "variable": var,
+                        t: int(tempo),
+                        v: vis,
+                        "level": level,
+                        "mean": m,
+                        "sd": sd,
+                        "ci_low": lo,
+                        "ci_high": hi,
+                        "ci_level": lev,
+                        "n": n,
+                    }
+                )
+    return pd.DataFrame(rows, columns=["variable", t, v, "level", "mean", "sd", "ci_low", "ci_high", "ci_level", "n"])

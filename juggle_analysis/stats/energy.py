@@ -61,10 +61,16 @@ def ols_fit(x: np.ndarray, y: np.ndarray, ci_level: float) -> dict[str, float]:
     res = sps.linregress(x, y)
     n = len(x)
     q = float(sps.t.ppf(0.5 + ci_level / 2, n - 2))
-    return {"slope": float(res.slope), "intercept": float(res.intercept), "r": float(res.rvalue),
-            "p": float(res.pvalue), "slope_se": float(res.stderr),
-            "ci_low": float(res.slope - q * res.stderr), "ci_high": float(res.slope + q * res.stderr),
-            "n": n}
+    return {
+        "slope": float(res.slope),
+        "intercept": float(res.intercept),
+        "r": float(res.rvalue),
+        "p": float(res.pvalue),
+        "slope_se": float(res.stderr),
+        "ci_low": float(res.slope - q * res.stderr),
+        "ci_high": float(res.slope + q * res.stderr),
+        "n": n,
+    }
 
 
 def energy_loop(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
@@ -88,14 +94,34 @@ def energy_loop(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
         x, y = g[DE].to_numpy(float), g[DV].to_numpy(float)
         f = ols_fit(x, y, lev)
         rv = ols_fit(y, x, lev)
-        rows.append(row(test="OLS regression", level="pooled_cycles", variable=variable,
-                        condition=condition_label(**{t: int(tempo), vis: vv}), effect="slope",
-                        statistic=f["slope"], statistic_name="slope", df1=f["n"] - 2, p=f["p"],
-                        effect_size=f["r"], effect_size_name="r", n=f["n"], **{t: int(tempo), vis: vv},
-                        slope=f["slope"], intercept=f["intercept"], slope_se=f["slope_se"], ci_low=f["ci_low"],
-                        ci_high=f["ci_high"], r=f["r"], reverse_slope=rv["slope"],
-                        reverse_intercept=rv["intercept"], reverse_ci_low=rv["ci_low"],
-                        reverse_ci_high=rv["ci_high"], reverse_p=rv["p"]))
+        rows.append(
+            row(
+                test="OLS regression",
+                level="pooled_cycles",
+                variable=variable,
+                condition=condition_label(**{t: int(tempo), vis: vv}),
+                effect="slope",
+                statistic=f["slope"],
+                statistic_name="slope",
+                df1=f["n"] - 2,
+                p=f["p"],
+                effect_size=f["r"],
+                effect_size_name="r",
+                n=f["n"],
+                **{t: int(tempo), vis: vv},
+                slope=f["slope"],
+                intercept=f["intercept"],
+                slope_se=f["slope_se"],
+                ci_low=f["ci_low"],
+                ci_high=f["ci_high"],
+                r=f["r"],
+                reverse_slope=rv["slope"],
+                reverse_intercept=rv["intercept"],
+                reverse_ci_low=rv["ci_low"],
+                reverse_ci_high=rv["ci_high"],
+                reverse_p=rv["p"],
+            )
+        )
         per = []
         for _, gs in g.groupby(s, sort=True, observed=True):
             if len(gs) >= cfg["min_n"]:
@@ -105,14 +131,27 @@ def energy_loop(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
             sl = np.array([p[0] for p in per])
             tt = sps.ttest_1samp(sl, 0.0)
             h = float(sps.t.ppf(0.5 + lev / 2, len(sl) - 1)) * sl.std(ddof=1) / np.sqrt(len(sl))
-            rows.append(row(test="per-subject OLS slopes, one-sample t test", level="subject_means",
-                            variable=variable, condition=condition_label(**{t: int(tempo), vis: vv}),
-                            effect="slope", statistic=float(sl.mean()), statistic_name="slope",
-                            df1=len(sl) - 1, p=float(tt.pvalue),
-                            effect_size=float(np.mean([p[1] for p in per])), effect_size_name="r",
-                            n=len(sl), **{t: int(tempo), vis: vv}, ci_low=float(sl.mean() - h),
-                            ci_high=float(sl.mean() + h), r=float(np.mean([p[1] for p in per])),
-                            t_statistic=float(tt.statistic)))
+            rows.append(
+                row(
+                    test="per-subject OLS slopes, one-sample t test",
+                    level="subject_means",
+                    variable=variable,
+                    condition=condition_label(**{t: int(tempo), vis: vv}),
+                    effect="slope",
+                    statistic=float(sl.mean()),
+                    statistic_name="slope",
+                    df1=len(sl) - 1,
+                    p=float(tt.pvalue),
+                    effect_size=float(np.mean([p[1] for p in per])),
+                    effect_size_name="r",
+                    n=len(sl),
+                    **{t: int(tempo), vis: vv},
+                    ci_low=float(sl.mean() - h),
+                    ci_high=float(sl.mean() + h),
+                    r=float(np.mean([p[1] for p in per])),
+                    t_statistic=float(tt.statistic),
+                )
+            )
     return frame(rows)
 
 
@@ -120,9 +159,14 @@ def _ancova_interaction(d: pd.DataFrame, formula: str, term: str) -> dict[str, f
     fit = smf.ols(formula, data=d).fit()
     tab = anova_lm(fit, typ=2)
     ss, ss_res = float(tab.loc[term, "sum_sq"]), float(tab.loc["Residual", "sum_sq"])
-    return {"F": float(tab.loc[term, "F"]), "df1": float(tab.loc[term, "df"]),
-            "df2": float(tab.loc["Residual", "df"]), "p": float(tab.loc[term, "PR(>F)"]),
-            "np2": ss / (ss + ss_res), "n": int(fit.nobs)}
+    return {
+        "F": float(tab.loc[term, "F"]),
+        "df1": float(tab.loc[term, "df"]),
+        "df2": float(tab.loc["Residual", "df"]),
+        "p": float(tab.loc[term, "PR(>F)"]),
+        "np2": ss / (ss + ss_res),
+        "n": int(fit.nobs),
+    }
 
 
 def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
@@ -156,11 +200,26 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
             continue
         a = _ancova_interaction(g, f"{DV} ~ {DE} * vision", f"{DE}:vision")
         sl = slopes(g)
-        rows.append(row(test="homogeneity of slopes (ANCOVA ΔE × vision)", level="pooled_cycles",
-                        variable=f"{DV} ~ {DE}", condition=condition_label(**{t: int(tempo)}),
-                        effect=f"{DE} × {vis}", statistic=a["F"], statistic_name="F", df1=a["df1"],
-                        df2=a["df2"], p=a["p"], effect_size=a["np2"], effect_size_name="np2", n=a["n"],
-                        slope_with=sl[lw], slope_without=sl[lwo], slope_ratio=sl[lwo] / sl[lw]))
+        rows.append(
+            row(
+                test="homogeneity of slopes (ANCOVA ΔE × vision)",
+                level="pooled_cycles",
+                variable=f"{DV} ~ {DE}",
+                condition=condition_label(**{t: int(tempo)}),
+                effect=f"{DE} × {vis}",
+                statistic=a["F"],
+                statistic_name="F",
+                df1=a["df1"],
+                df2=a["df2"],
+                p=a["p"],
+                effect_size=a["np2"],
+                effect_size_name="np2",
+                n=a["n"],
+                slope_with=sl[lw],
+                slope_without=sl[lwo],
+                slope_ratio=sl[lwo] / sl[lw],
+            )
+        )
     if d["vision"].nunique() == 2 and len(d) >= 2 * cfg["min_n"]:
         if d["tempo"].nunique() > 1:
             formula = f"{DV} ~ {DE} * vision + {DE} * tempo"
@@ -168,17 +227,33 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
             formula = f"{DV} ~ {DE} * vision"
         a = _ancova_interaction(d, formula, f"{DE}:vision")
         sl = slopes(d)
-        rows.append(row(test="homogeneity of slopes (ANCOVA ΔE × vision)", level="pooled_cycles",
-                        variable=f"{DV} ~ {DE}", condition="all tempi", effect=f"{DE} × {vis}",
-                        statistic=a["F"], statistic_name="F", df1=a["df1"], df2=a["df2"], p=a["p"],
-                        effect_size=a["np2"], effect_size_name="np2", n=a["n"],
-                        slope_with=sl[lw], slope_without=sl[lwo], slope_ratio=sl[lwo] / sl[lw]))
+        rows.append(
+            row(
+                test="homogeneity of slopes (ANCOVA ΔE × vision)",
+                level="pooled_cycles",
+                variable=f"{DV} ~ {DE}",
+                condition="all tempi",
+                effect=f"{DE} × {vis}",
+                statistic=a["F"],
+                statistic_name="F",
+                df1=a["df1"],
+                df2=a["df2"],
+                p=a["p"],
+                effect_size=a["np2"],
+                effect_size_name="np2",
+                n=a["n"],
+                slope_with=sl[lw],
+                slope_without=sl[lwo],
+                slope_ratio=sl[lwo] / sl[lw],
+            )
+        )
     # subject level: per-subject slopes, RM-ANOVA within tempo x vision
     per = []
     for (sub, tempo, vv), g in d.groupby(["subject", "tempo", "vision"], sort=True):
         if len(g) >= cfg["min_n"]:
-            per.append({"subject": sub, "tempo": tempo, "vision": vv,
-                        "slope": float(sps.linregress(g[DE], g[DV]).slope)})
+            per.append(
+                {"subject": sub, "tempo": tempo, "vision": vv, "slope": float(sps.linregress(g[DE], g[DV]).slope)}
+            )
     per = pd.DataFrame(per)
     if not per.empty and per["vision"].nunique() == 2:
         per = _complete_subjects(per, ["tempo", "vision"])
@@ -187,16 +262,27 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
             from .tests_anova import _quiet_pingouin
 
             with _quiet_pingouin():
-                aov = pg.rm_anova(data=per, dv="slope", within=within, subject="subject",
-                                  detailed=True, effsize="np2")
+                aov = pg.rm_anova(data=per, dv="slope", within=within, subject="subject", detailed=True, effsize="np2")
             nsub = per["subject"].nunique()
             for r in aov.itertuples():
                 eff = str(r.Source).replace("tempo", t).replace("vision", vis)
-                rows.append(row(test="RM-ANOVA of per-subject slopes", level="subject_means",
-                                variable=f"slope({DV} ~ {DE})", condition="all tempi", effect=eff,
-                                statistic=float(r.F), statistic_name="F", df1=float(r.ddof1),
-                                df2=float(r.ddof2), p=float(r.p_unc), effect_size=float(r.np2),
-                                effect_size_name="np2", n=nsub))
+                rows.append(
+                    row(
+                        test="RM-ANOVA of per-subject slopes",
+                        level="subject_means",
+                        variable=f"slope({DV} ~ {DE})",
+                        condition="all tempi",
+                        effect=eff,
+                        statistic=float(r.F),
+                        statistic_name="F",
+                        df1=float(r.ddof1),
+                        df2=float(r.ddof2),
+                        p=float(r.p_unc),
+                        effect_size=float(r.np2),
+                        effect_size_name="np2",
+                        n=nsub,
+                    )
+                )
     return frame(rows)
 
 
@@ -219,6 +305,7 @@ def energy_loop_points(cycles: pd.DataFrame, config: dict[str, Any] | None = Non
     cfg = make_config(config)
     check_cycles(cycles, cfg)
     loop = normalised_energy_loop(selected_cycles(cycles, cfg), cfg)
-    keep = [c for c in (cfg["subject"], "session", "run", cfg["tempo"], cfg["vision"], "impact_index")
-            if c in loop.columns]
+    keep = [
+        c for c in (cfg["subject"], "session", "run", cfg["tempo"], cfg["vision"], "impact_index") if c in loop.columns
+    ]
     return loop[keep + [DE, DV]].reset_index(drop=True)

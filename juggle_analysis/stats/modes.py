@@ -39,10 +39,18 @@ def modes_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
     rows = []
     for (sub, tempo), g in d.groupby([s, t], sort=True, observed=True):
         m = float(g[var].mean())
-        rows.append(row(test="behaviour mode (mean sync index)", level="subject_means", variable=var,
-                        condition=condition_label(**{s: sub, t: int(tempo), v: cfg["mode_vision"]}),
-                        statistic=m, statistic_name="mean", n=len(g), **{s: sub, t: int(tempo),
-                                                                         v: cfg["mode_vision"]},
-                        sd=float(g[var].std(ddof=1)) if len(g) > 1 else np.nan,
-                        mode=classify(m, cfg["sync_threshold"], cfg["decoupled_threshold"])))
+        rows.append(
+            row(
+                test="behaviour mode (mean sync index)",
+                level="subject_means",
+                variable=var,
+                condition=condition_label(**{s: sub, t: int(tempo), v: cfg["mode_vision"]}),
+                statistic=m,
+                statistic_name="mean",
+                n=len(g),
+                **{s: sub, t: int(tempo), v: cfg["mode_vision"]},
+                sd=float(g[var].std(ddof=1)) if len(g) > 1 else np.nan,
+                mode=classify(m, cfg["sync_threshold"], cfg["decoupled_threshold"]),
+            )
+        )
     return frame(rows)

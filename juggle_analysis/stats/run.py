@@ -3,29 +3,50 @@
 from __future__ import annotations
 
 import time
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import pandas as pd
 
-from .database import (check_cycles, condition_means, database_counts, exclusion_reasons,
-                       selected_cycles, subject_means)
+from .database import check_cycles, condition_means, database_counts, exclusion_reasons, selected_cycles, subject_means
 from .energy import energy_loop, homogeneity_of_slopes, normalised_energy_loop
 from .modes import modes_table
-from .tests_anova import (anova_table, f_ratio_table, friedman_table, kruskal_wallis_table,
-                          lilliefors_table, mixed_models_table, per_subject_sync_anova,
-                          posthoc_paired_table, posthoc_tukey_table)
+from .tests_anova import (
+    anova_table,
+    f_ratio_table,
+    friedman_table,
+    kruskal_wallis_table,
+    lilliefors_table,
+    mixed_models_table,
+    per_subject_sync_anova,
+    posthoc_paired_table,
+    posthoc_tukey_table,
+)
 from .tidy import make_config
 
 #: names of the tables returned by run_all_stats (written as stats/<name>.csv)
 TABLE_NAMES = [
-    "database_counts", "exclusion_reasons", "energy_loop", "homogeneity_of_slopes", "lilliefors",
-    "kruskal_wallis", "rm_anova", "posthoc_tukey", "posthoc_paired_holm", "f_ratio",
-    "per_subject_sync_anova", "friedman", "mixed_models", "condition_means", "modes",
+    "database_counts",
+    "exclusion_reasons",
+    "energy_loop",
+    "homogeneity_of_slopes",
+    "lilliefors",
+    "kruskal_wallis",
+    "rm_anova",
+    "posthoc_tukey",
+    "posthoc_paired_holm",
+    "f_ratio",
+    "per_subject_sync_anova",
+    "friedman",
+    "mixed_models",
+    "condition_means",
+    "modes",
 ]
 
 
-def run_all_stats(cycles: pd.DataFrame, config: Mapping[str, Any] | None = None,
-                  timings: dict[str, float] | None = None) -> dict[str, pd.DataFrame]:
+def run_all_stats(
+    cycles: pd.DataFrame, config: Mapping[str, Any] | None = None, timings: dict[str, float] | None = None
+) -> dict[str, pd.DataFrame]:
     """All statistics of the study from the cycle table (SPEC §4.7; the selected rows are used).
 
     ``config`` overrides :data:`tidy.DEFAULT_CONFIG` (unknown keys raise).  Returns

@@ -9,7 +9,8 @@ mode (:mod:`.modes`).
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -110,8 +111,16 @@ def table_c_1(calibration: pd.DataFrame, by_session: bool = False) -> pd.DataFra
     Input: calibration.csv (SPEC §6).  With ``by_session=False`` the sessions are
     pooled: the mean of the means and the root-mean-square of the SDs.
     """
-    need = {"subject", "session", "run", "eye", "theta_res_mean_deg", "theta_res_sd_deg",
-            "phi_res_mean_deg", "phi_res_sd_deg"}
+    need = {
+        "subject",
+        "session",
+        "run",
+        "eye",
+        "theta_res_mean_deg",
+        "theta_res_sd_deg",
+        "phi_res_mean_deg",
+        "phi_res_sd_deg",
+    }
     missing = sorted(need - set(calibration.columns))
     if missing:
         raise ValueError(f"calibration table lacks column(s) {missing} (SPEC §6)")
@@ -128,9 +137,14 @@ def table_c_1(calibration: pd.DataFrame, by_session: bool = False) -> pd.DataFra
         base = tuple(_subject_label(key[0]) if i == 0 else key[i] for i in range(len(keys)))
         calib, eye = key[-2], key[-1]
         for ang, lab in (("theta", "θ"), ("phi", "ϕ")):
-            recs.append({"row": base + (lab,), "col_m": (key[len(keys)], calib, eye, "mean"),
-                         "m": float(g[f"{ang}_res_mean_deg"].mean()),
-                         "sd": float(np.sqrt(np.mean(np.square(g[f"{ang}_res_sd_deg"]))))})
+            recs.append(
+                {
+                    "row": base + (lab,),
+                    "col_m": (key[len(keys)], calib, eye, "mean"),
+                    "m": float(g[f"{ang}_res_mean_deg"].mean()),
+                    "sd": float(np.sqrt(np.mean(np.square(g[f"{ang}_res_sd_deg"])))),
+                }
+            )
     data: dict = {}
     for r in recs:
         k, calib, eye, _ = r["col_m"]
@@ -141,7 +155,9 @@ def table_c_1(calibration: pd.DataFrame, by_session: bool = False) -> pd.DataFra
     out.columns = pd.MultiIndex.from_tuples([c_[1:] for c_ in out.columns], names=["calibration", "eye", ""])
     subj_order = sorted(c["subject"].unique(), key=lambda s: (len(s), s))
     lab_order = {_subject_label(s): i for i, s in enumerate(subj_order)}
-    out = out.loc[sorted(out.index, key=lambda r: (lab_order[r[0]],) + tuple(str(x) for x in r[1:-1]) + (r[-1] != "θ",))]
+    out = out.loc[
+        sorted(out.index, key=lambda r: (lab_order[r[0]],) + tuple(str(x) for x in r[1:-1]) + (r[-1] != "θ",))
+    ]
     out.index = pd.MultiIndex.from_tuples(out.index, names=keys[:1] + keys[1:] + ["angle"])
     return out
 
@@ -156,7 +172,7 @@ def _pooled(means: np.ndarray, sds: np.ndarray, ns: np.ndarray) -> tuple[float, 
     mu = float((n * m).sum() / N)
     if N < 2:
         return mu, np.nan
-    ss = ((n - 1) * s ** 2).sum() + (n * (m - mu) ** 2).sum()
+    ss = ((n - 1) * s**2).sum() + (n * (m - mu) ** 2).sum()
     return mu, float(np.sqrt(ss / (N - 1)))
 
 
@@ -196,14 +212,24 @@ def table_c_2(validation: pd.DataFrame) -> pd.DataFrame:
     """
     if "left_dtheta_mean_deg" in validation.columns and "eye" not in validation.columns:
         validation = validation_long(validation)
-    need = {"position", "pattern", "eye", "dtheta_mean_deg", "dtheta_sd_deg", "dphi_mean_deg",
-            "dphi_sd_deg", "dalpha_mean_deg", "dalpha_sd_deg", "n"}
+    need = {
+        "position",
+        "pattern",
+        "eye",
+        "dtheta_mean_deg",
+        "dtheta_sd_deg",
+        "dphi_mean_deg",
+        "dphi_sd_deg",
+        "dalpha_mean_deg",
+        "dalpha_sd_deg",
+        "n",
+    }
     missing = sorted(need - set(validation.columns))
     if missing:
         raise ValueError(f"validation table lacks column(s) {missing} (SPEC §6, Table C.2)")
     v = validation.copy()
     end = v["check"].astype(str).eq("end") if "check" in v.columns else pd.Series(False, index=v.index)
-    v["pattern_label"] = ["P" + str(int(p)) + (" (end)" if e else "") for p, e in zip(v["pattern"], end)]
+    v["pattern_label"] = ["P" + str(int(p)) + (" (end)" if e else "") for p, e in zip(v["pattern"], end, strict=True)]
     data: dict = {}
     for (pos, pat), g in v.groupby(["position", "pattern_label"], sort=True):
         key = (str(pos), pat)
@@ -218,8 +244,9 @@ def table_c_2(validation: pd.DataFrame) -> pd.DataFrame:
                 if ge.empty:
                     m = s = np.nan
                 else:
-                    m, s = _pooled(ge[f"{q}_mean_deg"].to_numpy(float), ge[f"{q}_sd_deg"].to_numpy(float),
-                                   ge["n"].to_numpy(float))
+                    m, s = _pooled(
+                        ge[f"{q}_mean_deg"].to_numpy(float), ge[f"{q}_sd_deg"].to_numpy(float), ge["n"].to_numpy(float)
+                    )
                 data.setdefault((f"{sym}_{eye}", "mean"), {})[key] = m
                 data.setdefault((f"{sym}_{eye}", "SD"), {})[key] = s
     out = pd.DataFrame(data)
@@ -230,6 +257,7 @@ def table_c_2(validation: pd.DataFrame) -> pd.DataFrame:
 
 
 # ----------------------------------------------------------------------------- Markdown
+
 
 def _fmt(x: Any, digits: int) -> str:
     if x is None:
@@ -268,6 +296,7 @@ def to_markdown(df: pd.DataFrame, digits: int = 2, index: bool = True) -> str:
     zeros dropped; NaN prints empty. Columns named ``p`` print "< 0.001" or three
     decimals, never a p rounded to 0.
     """
+
     def colname(c):
         if isinstance(c, tuple):
             return " ".join(str(x) for x in c if str(x) != "").strip()
@@ -279,7 +308,7 @@ def to_markdown(df: pd.DataFrame, digits: int = 2, index: bool = True) -> str:
         headers += [str(n) if n is not None else "" for n in names]
     headers += [colname(c).replace("|", "\\|") for c in df.columns]
     prev: tuple = ()
-    for idx, (_, r) in zip(df.index, df.iterrows()):
+    for idx, (_, r) in zip(df.index, df.iterrows(), strict=True):
         cells = []
         if index:
             lab = idx if isinstance(idx, tuple) else (idx,)
@@ -290,7 +319,9 @@ def to_markdown(df: pd.DataFrame, digits: int = 2, index: bool = True) -> str:
                 shown.append("" if same else _fmt(x, digits))
             prev = lab
             cells += shown
-        cells += [_fmt_p(x) if _is_p_column(c) else _fmt(x, digits) for c, x in zip(df.columns, r.tolist())]
+        cells += [
+            _fmt_p(x) if _is_p_column(c) else _fmt(x, digits) for c, x in zip(df.columns, r.tolist(), strict=True)
+        ]
         body.append(cells)
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
     lines += ["| " + " | ".join(c) + " |" for c in body]

@@ -56,6 +56,7 @@ def complete_subjects(df: pd.DataFrame, subject: str, within: list[str]) -> pd.D
 
 # ----------------------------------------------------------------------------- normality
 
+
 def lilliefors_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
     """Lilliefors (Kolmogorov-Smirnov with estimated mean and SD) per variable x tempo x vision.
 
@@ -73,14 +74,25 @@ def lilliefors_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
             if len(x) < max(cfg["min_n"], 5) or np.ptp(x) == 0:
                 continue
             stat, p = _lilliefors(x, dist="norm", pvalmethod=cfg["lilliefors_pvalmethod"])
-            rows.append(row(test="Lilliefors", level="pooled_cycles", variable=var,
-                            condition=condition_label(**{t: int(tempo), v: vis}), statistic=float(stat),
-                            statistic_name="D", p=float(p), n=len(x), normal=bool(p > cfg["alpha"]),
-                            **{t: int(tempo), v: vis}))
+            rows.append(
+                row(
+                    test="Lilliefors",
+                    level="pooled_cycles",
+                    variable=var,
+                    condition=condition_label(**{t: int(tempo), v: vis}),
+                    statistic=float(stat),
+                    statistic_name="D",
+                    p=float(p),
+                    n=len(x),
+                    normal=bool(p > cfg["alpha"]),
+                    **{t: int(tempo), v: vis},
+                )
+            )
     return frame(rows)
 
 
 # ----------------------------------------------------------------------------- Kruskal-Wallis
+
 
 def kruskal_wallis_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
     """Kruskal-Wallis on the pooled cycles, in both directions (§8.2.3).
@@ -96,8 +108,11 @@ def kruskal_wallis_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame
         d = _finite(sel, var)
         for fixed, factor in ((v, t), (t, v)):
             for lvl, g in d.groupby(fixed, sort=True, observed=True):
-                groups = [gg[var].to_numpy(float) for _, gg in g.groupby(factor, sort=True, observed=True)
-                          if len(gg) >= cfg["min_n"]]
+                groups = [
+                    gg[var].to_numpy(float)
+                    for _, gg in g.groupby(factor, sort=True, observed=True)
+                    if len(gg) >= cfg["min_n"]
+                ]
                 if len(groups) < 2:
                     continue
                 allx = np.concatenate(groups)
@@ -106,17 +121,31 @@ def kruskal_wallis_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame
                 h, p = sps.kruskal(*groups)
                 n = len(allx)
                 lvl = int(lvl) if fixed == t else lvl
-                rows.append(row(test="Kruskal-Wallis", level="pooled_cycles", variable=var,
-                                condition=condition_label(**{fixed: lvl}), effect=factor,
-                                statistic=float(h), statistic_name="H", df1=len(groups) - 1, p=float(p),
-                                effect_size=float(h) / (n - 1), effect_size_name="epsilon2", n=n))
+                rows.append(
+                    row(
+                        test="Kruskal-Wallis",
+                        level="pooled_cycles",
+                        variable=var,
+                        condition=condition_label(**{fixed: lvl}),
+                        effect=factor,
+                        statistic=float(h),
+                        statistic_name="H",
+                        df1=len(groups) - 1,
+                        p=float(p),
+                        effect_size=float(h) / (n - 1),
+                        effect_size_name="epsilon2",
+                        n=n,
+                    )
+                )
     return frame(rows)
 
 
 # ----------------------------------------------------------------------------- ANOVAs
 
-def rm_anova_rows(data: pd.DataFrame, dv: str, within: list[str] | str, subject: str,
-                  variable: str | None = None, condition: str = "") -> list[dict]:
+
+def rm_anova_rows(
+    data: pd.DataFrame, dv: str, within: list[str] | str, subject: str, variable: str | None = None, condition: str = ""
+) -> list[dict]:
     """pingouin.rm_anova (detailed, partial η²) as tidy rows; one- or two-way, long format.
 
     ``p`` is the uncorrected p; ``p_gg`` (Greenhouse-Geisser) and ``eps`` are extra
@@ -124,8 +153,14 @@ def rm_anova_rows(data: pd.DataFrame, dv: str, within: list[str] | str, subject:
     """
     within = [within] if isinstance(within, str) else list(within)
     with _quiet_pingouin():
-        aov = pg.rm_anova(data=data, dv=dv, within=within if len(within) > 1 else within[0],
-                          subject=subject, detailed=True, effsize="np2")
+        aov = pg.rm_anova(
+            data=data,
+            dv=dv,
+            within=within if len(within) > 1 else within[0],
+            subject=subject,
+            detailed=True,
+            effsize="np2",
+        )
     nsub = complete_subjects(data.dropna(subset=[dv]), subject, within)[subject].nunique()
     rows = []
     for r in aov.to_dict("records"):
@@ -133,18 +168,33 @@ def rm_anova_rows(data: pd.DataFrame, dv: str, within: list[str] | str, subject:
             continue
         df1 = r.get("ddof1", r.get("DF"))
         df2 = r.get("ddof2", np.nan)
-        if not np.isfinite(df2):   # one-way detailed table: error df on the "Error" row
+        if not np.isfinite(df2):  # one-way detailed table: error df on the "Error" row
             df2 = float(aov.loc[aov["Source"] == "Error", "DF"].iloc[0])
-        rows.append(row(test="repeated-measures ANOVA", level="subject_means", variable=variable or dv,
-                        condition=condition, effect=str(r["Source"]), statistic=float(r["F"]),
-                        statistic_name="F", df1=float(df1), df2=float(df2), p=float(r["p_unc"]),
-                        effect_size=float(r["np2"]), effect_size_name="np2", n=nsub,
-                        p_gg=float(r.get("p_GG_corr", r["p_unc"])), eps=float(r.get("eps", np.nan))))
+        rows.append(
+            row(
+                test="repeated-measures ANOVA",
+                level="subject_means",
+                variable=variable or dv,
+                condition=condition,
+                effect=str(r["Source"]),
+                statistic=float(r["F"]),
+                statistic_name="F",
+                df1=float(df1),
+                df2=float(df2),
+                p=float(r["p_unc"]),
+                effect_size=float(r["np2"]),
+                effect_size_name="np2",
+                n=nsub,
+                p_gg=float(r.get("p_GG_corr", r["p_unc"])),
+                eps=float(r.get("eps", np.nan)),
+            )
+        )
     return rows
 
 
-def factorial_anova_rows(data: pd.DataFrame, dv: str, between: list[str] | str,
-                         variable: str | None = None, condition: str = "") -> list[dict]:
+def factorial_anova_rows(
+    data: pd.DataFrame, dv: str, between: list[str] | str, variable: str | None = None, condition: str = ""
+) -> list[dict]:
     """Factorial ANOVA (Type II SS; statsmodels OLS + anova_lm) on independent observations.
 
     Effects are named like pingouin ("tempo_ms", "tempo_ms * vision"); effect size
@@ -163,11 +213,23 @@ def factorial_anova_rows(data: pd.DataFrame, dv: str, between: list[str] | str,
         if name == "Residual":
             continue
         eff = re.sub(r"C\((\w+)\)", r"\1", str(name)).replace(":", " * ")
-        rows.append(row(test="factorial ANOVA (cycles as observations)", level="pooled_cycles",
-                        variable=variable or dv, condition=condition, effect=eff,
-                        statistic=float(r["F"]), statistic_name="F", df1=float(r["df"]), df2=df2,
-                        p=float(r["PR(>F)"]), effect_size=float(r["sum_sq"]) / (float(r["sum_sq"]) + ss_res),
-                        effect_size_name="np2", n=len(d)))
+        rows.append(
+            row(
+                test="factorial ANOVA (cycles as observations)",
+                level="pooled_cycles",
+                variable=variable or dv,
+                condition=condition,
+                effect=eff,
+                statistic=float(r["F"]),
+                statistic_name="F",
+                df1=float(r["df"]),
+                df2=df2,
+                p=float(r["PR(>F)"]),
+                effect_size=float(r["sum_sq"]) / (float(r["sum_sq"]) + ss_res),
+                effect_size_name="np2",
+                n=len(d),
+            )
+        )
     return rows
 
 
@@ -202,8 +264,9 @@ def anova_table(sel: pd.DataFrame, sm: pd.DataFrame, cfg: dict[str, Any]) -> pd.
     return frame(rows)
 
 
-def tukey_rows(data: pd.DataFrame, dv: str, between: str, variable: str | None = None,
-               effect: str = "", condition: str = "") -> list[dict]:
+def tukey_rows(
+    data: pd.DataFrame, dv: str, between: str, variable: str | None = None, effect: str = "", condition: str = ""
+) -> list[dict]:
     """pingouin.pairwise_tukey (Tukey-Kramer HSD) as tidy rows.
 
     statistic = T = diff / se (pingouin); the studentised range q = T·√2 is the
@@ -215,12 +278,29 @@ def tukey_rows(data: pd.DataFrame, dv: str, between: str, variable: str | None =
     k = int(data.loc[data[dv].notna(), between].nunique())
     rows = []
     for r in tk.to_dict("records"):
-        rows.append(row(test="Tukey HSD", level="pooled_cycles", variable=variable or dv,
-                        condition=condition, effect=effect or between, statistic=float(r["T"]),
-                        statistic_name="t", df2=float(n - k), p=float(r["p_tukey"]),
-                        effect_size=float(r["hedges"]), effect_size_name="hedges_g", n=n,
-                        A=str(r["A"]), B=str(r["B"]), mean_A=float(r["mean_A"]), mean_B=float(r["mean_B"]),
-                        diff=float(r["diff"]), se=float(r["se"]), q=float(r["T"]) * np.sqrt(2)))
+        rows.append(
+            row(
+                test="Tukey HSD",
+                level="pooled_cycles",
+                variable=variable or dv,
+                condition=condition,
+                effect=effect or between,
+                statistic=float(r["T"]),
+                statistic_name="t",
+                df2=float(n - k),
+                p=float(r["p_tukey"]),
+                effect_size=float(r["hedges"]),
+                effect_size_name="hedges_g",
+                n=n,
+                A=str(r["A"]),
+                B=str(r["B"]),
+                mean_A=float(r["mean_A"]),
+                mean_B=float(r["mean_B"]),
+                diff=float(r["diff"]),
+                se=float(r["se"]),
+                q=float(r["T"]) * np.sqrt(2),
+            )
+        )
     return rows
 
 
@@ -255,8 +335,9 @@ def posthoc_tukey_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
     return frame(rows)
 
 
-def _paired_family(m: pd.DataFrame, var: str, subject: str, factor: str, fixed: str | None,
-                   fixed_levels: list | None) -> list[dict]:
+def _paired_family(
+    m: pd.DataFrame, var: str, subject: str, factor: str, fixed: str | None, fixed_levels: list | None
+) -> list[dict]:
     """Paired t tests (scipy.stats.ttest_rel) of every pair of ``factor`` levels, within each
     level of ``fixed`` (or on the subject marginal means over the other factor when
     ``fixed`` is None); Holm-adjusted (pingouin.multicomp) over the whole family."""
@@ -271,17 +352,26 @@ def _paired_family(m: pd.DataFrame, var: str, subject: str, factor: str, fixed: 
                 if len(x) < 2:
                     continue
                 tt = sps.ttest_rel(x, y)
-                out.append({"fixed_level": lv, "A": levels[i], "B": levels[j], "T": float(tt.statistic),
-                            "dof": len(x) - 1, "p_unc": float(tt.pvalue),
-                            "hedges": float(pg.compute_effsize(x, y, paired=True, eftype="hedges")),
-                            "mean_A": float(x.mean()), "mean_B": float(y.mean())})
+                out.append(
+                    {
+                        "fixed_level": lv,
+                        "A": levels[i],
+                        "B": levels[j],
+                        "T": float(tt.statistic),
+                        "dof": len(x) - 1,
+                        "p_unc": float(tt.pvalue),
+                        "hedges": float(pg.compute_effsize(x, y, paired=True, eftype="hedges")),
+                        "mean_A": float(x.mean()),
+                        "mean_B": float(y.mean()),
+                    }
+                )
     if out:
         ps = np.array([r["p_unc"] for r in out])
         ok = np.isfinite(ps)
         adj = np.full_like(ps, np.nan)
         if ok.any():
             adj[ok] = pg.multicomp(ps[ok], method="holm")[1]
-        for r, pa in zip(out, adj):
+        for r, pa in zip(out, adj, strict=True):
             r["p_holm"] = float(pa)
     return out
 
@@ -315,11 +405,27 @@ def posthoc_paired_table(sm: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
             levels = sorted(m[fixed].unique()) if fixed else None
             for r in _paired_family(m, var, s, factor, fixed, levels):
                 cond = condition_label(**{fixed: _py(r["fixed_level"])}) if fixed else ""
-                rows.append(row(test="paired t test (Holm)", level="subject_means", variable=var,
-                                condition=cond, effect=effect, statistic=r["T"], statistic_name="t",
-                                df1=r["dof"], p=r["p_holm"], effect_size=r["hedges"],
-                                effect_size_name="hedges_g", n=r["dof"] + 1, A=str(r["A"]), B=str(r["B"]),
-                                mean_A=r["mean_A"], mean_B=r["mean_B"], p_unc=r["p_unc"]))
+                rows.append(
+                    row(
+                        test="paired t test (Holm)",
+                        level="subject_means",
+                        variable=var,
+                        condition=cond,
+                        effect=effect,
+                        statistic=r["T"],
+                        statistic_name="t",
+                        df1=r["dof"],
+                        p=r["p_holm"],
+                        effect_size=r["hedges"],
+                        effect_size_name="hedges_g",
+                        n=r["dof"] + 1,
+                        A=str(r["A"]),
+                        B=str(r["B"]),
+                        mean_A=r["mean_A"],
+                        mean_B=r["mean_B"],
+                        p_unc=r["p_unc"],
+                    )
+                )
     return frame(rows)
 
 
@@ -328,6 +434,7 @@ def _py(x):
 
 
 # ----------------------------------------------------------------------------- variances
+
 
 def f_ratio_test(x_without: np.ndarray, x_with: np.ndarray) -> dict[str, float]:
     """Variance ratio F = s²_without / s²_with with df (n_wo - 1, n_w - 1) and scipy.stats.f p-values.
@@ -339,9 +446,16 @@ def f_ratio_test(x_without: np.ndarray, x_with: np.ndarray) -> dict[str, float]:
     F = a.var(ddof=1) / b.var(ddof=1)
     d1, d2 = a.size - 1, b.size - 1
     sf, cdf = sps.f.sf(F, d1, d2), sps.f.cdf(F, d1, d2)
-    return {"F": float(F), "df1": d1, "df2": d2, "p": float(min(1.0, 2 * min(sf, cdf))),
-            "p_greater": float(sf), "n": a.size + b.size,
-            "var_without": float(a.var(ddof=1)), "var_with": float(b.var(ddof=1))}
+    return {
+        "F": float(F),
+        "df1": d1,
+        "df2": d2,
+        "p": float(min(1.0, 2 * min(sf, cdf))),
+        "p_greater": float(sf),
+        "n": a.size + b.size,
+        "var_without": float(a.var(ddof=1)),
+        "var_with": float(b.var(ddof=1)),
+    }
 
 
 def f_ratio_table(sel: pd.DataFrame, cfg: dict[str, Any], variable: str | None = None) -> pd.DataFrame:
@@ -361,12 +475,27 @@ def f_ratio_table(sel: pd.DataFrame, cfg: dict[str, Any], variable: str | None =
         if min(a.size, b.size) < cfg["min_n"]:
             continue
         f = f_ratio_test(a, b)
-        rows.append(row(test="F-ratio of variances", level="pooled_cycles", variable=var,
-                        condition=condition_label(**{t: int(tempo)}), effect=f"{v}: {lwo} / {lw}",
-                        statistic=f["F"], statistic_name="F", df1=f["df1"], df2=f["df2"], p=f["p"],
-                        effect_size=f["F"], effect_size_name="variance_ratio", n=f["n"],
-                        p_greater=f["p_greater"], var_without=f["var_without"], var_with=f["var_with"],
-                        **{t: int(tempo)}))
+        rows.append(
+            row(
+                test="F-ratio of variances",
+                level="pooled_cycles",
+                variable=var,
+                condition=condition_label(**{t: int(tempo)}),
+                effect=f"{v}: {lwo} / {lw}",
+                statistic=f["F"],
+                statistic_name="F",
+                df1=f["df1"],
+                df2=f["df2"],
+                p=f["p"],
+                effect_size=f["F"],
+                effect_size_name="variance_ratio",
+                n=f["n"],
+                p_greater=f["p_greater"],
+                var_without=f["var_without"],
+                var_with=f["var_with"],
+                **{t: int(tempo)},
+            )
+        )
         logs = []
         for _, gs in g.groupby(s, sort=True, observed=True):
             a, b = gs.loc[gs[v] == lwo, var].to_numpy(float), gs.loc[gs[v] == lw, var].to_numpy(float)
@@ -374,23 +503,41 @@ def f_ratio_table(sel: pd.DataFrame, cfg: dict[str, Any], variable: str | None =
                 logs.append(np.log(a.var(ddof=1) / b.var(ddof=1)))
         if len(logs) >= 2:
             tt = sps.ttest_1samp(logs, 0.0)
-            rows.append(row(test="per-subject variance ratios, t test of log ratio", level="subject_means",
-                            variable=var, condition=condition_label(**{t: int(tempo)}),
-                            effect=f"{v}: {lwo} / {lw}", statistic=float(tt.statistic), statistic_name="t",
-                            df1=len(logs) - 1, p=float(tt.pvalue), effect_size=float(np.exp(np.mean(logs))),
-                            effect_size_name="variance_ratio", n=len(logs), **{t: int(tempo)}))
+            rows.append(
+                row(
+                    test="per-subject variance ratios, t test of log ratio",
+                    level="subject_means",
+                    variable=var,
+                    condition=condition_label(**{t: int(tempo)}),
+                    effect=f"{v}: {lwo} / {lw}",
+                    statistic=float(tt.statistic),
+                    statistic_name="t",
+                    df1=len(logs) - 1,
+                    p=float(tt.pvalue),
+                    effect_size=float(np.exp(np.mean(logs))),
+                    effect_size_name="variance_ratio",
+                    n=len(logs),
+                    **{t: int(tempo)},
+                )
+            )
     return frame(rows)
 
 
 # ----------------------------------------------------------------------------- per subject
+
 
 def oneway_anova(data: pd.DataFrame, dv: str, between: str) -> dict[str, float]:
     """One-way between-groups ANOVA (pingouin.anova): F, df1, df2, p, η² (= partial η² one-way)."""
     with _quiet_pingouin():
         aov = pg.anova(data=data, dv=dv, between=between, detailed=True, effsize="np2")
     r = aov.iloc[0]
-    return {"F": float(r["F"]), "df1": float(r["DF"]), "df2": float(aov.iloc[1]["DF"]),
-            "p": float(r["p_unc"]), "eta2": float(r["np2"])}
+    return {
+        "F": float(r["F"]),
+        "df1": float(r["DF"]),
+        "df2": float(aov.iloc[1]["DF"]),
+        "p": float(r["p_unc"]),
+        "eta2": float(r["np2"]),
+    }
 
 
 def per_subject_sync_anova(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
@@ -413,16 +560,34 @@ def per_subject_sync_anova(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
         slope = float(sps.linregress(g[t].to_numpy(float) / 100.0, g[var].to_numpy(float)).slope)
         rho = float(sps.spearmanr(g[t], g[var]).statistic)
         means = g.groupby(t)[var].mean()
-        rows.append(row(test="one-way ANOVA (cycles as observations)", level="pooled_cycles", variable=var,
-                        condition=condition_label(**{s: sub, v: vis}), effect=t, statistic=a["F"],
-                        statistic_name="F", df1=a["df1"], df2=a["df2"], p=a["p"], effect_size=a["eta2"],
-                        effect_size_name="eta2", n=len(g), **{s: sub, v: vis}, trend_slope=slope,
-                        spearman_rho=rho, mean_fastest=float(means.iloc[0]), mean_slowest=float(means.iloc[-1]),
-                        decreases=bool(a["p"] < cfg["alpha"] and slope < 0)))
+        rows.append(
+            row(
+                test="one-way ANOVA (cycles as observations)",
+                level="pooled_cycles",
+                variable=var,
+                condition=condition_label(**{s: sub, v: vis}),
+                effect=t,
+                statistic=a["F"],
+                statistic_name="F",
+                df1=a["df1"],
+                df2=a["df2"],
+                p=a["p"],
+                effect_size=a["eta2"],
+                effect_size_name="eta2",
+                n=len(g),
+                **{s: sub, v: vis},
+                trend_slope=slope,
+                spearman_rho=rho,
+                mean_fastest=float(means.iloc[0]),
+                mean_slowest=float(means.iloc[-1]),
+                decreases=bool(a["p"] < cfg["alpha"] and slope < 0),
+            )
+        )
     return frame(rows)
 
 
 # ----------------------------------------------------------------------------- Friedman
+
 
 def friedman_table(sm: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
     """Friedman tests on the subject means (pingouin.friedman), both directions like the
@@ -447,15 +612,27 @@ def friedman_table(sm: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
                     fr = pg.friedman(data=g, dv=var, within=factor, subject=s)
                 r = fr.iloc[0]
                 lvl = int(lvl) if fixed == t else lvl
-                rows.append(row(test="Friedman", level="subject_means", variable=var,
-                                condition=condition_label(**{fixed: lvl}), effect=factor,
-                                statistic=float(r["Q"]), statistic_name="chi2", df1=float(r["ddof1"]),
-                                p=float(r["p_unc"]), effect_size=float(r["W"]),
-                                effect_size_name="kendall_w", n=int(g[s].nunique())))
+                rows.append(
+                    row(
+                        test="Friedman",
+                        level="subject_means",
+                        variable=var,
+                        condition=condition_label(**{fixed: lvl}),
+                        effect=factor,
+                        statistic=float(r["Q"]),
+                        statistic_name="chi2",
+                        df1=float(r["ddof1"]),
+                        p=float(r["p_unc"]),
+                        effect_size=float(r["W"]),
+                        effect_size_name="kendall_w",
+                        n=int(g[s].nunique()),
+                    )
+                )
     return frame(rows)
 
 
 # ----------------------------------------------------------------------------- mixed models
+
 
 def _wald(b: np.ndarray, V: np.ndarray, L: np.ndarray) -> tuple[float, int, float]:
     Lb = L @ b
@@ -464,8 +641,14 @@ def _wald(b: np.ndarray, V: np.ndarray, L: np.ndarray) -> tuple[float, int, floa
     return W, df, float(sps.chi2.sf(W, df))
 
 
-def mixed_model_rows(data: pd.DataFrame, dv: str, factors: list[str], subject: str,
-                     vision: str | None = None, vision_levels: list[str] | None = None) -> list[dict]:
+def mixed_model_rows(
+    data: pd.DataFrame,
+    dv: str,
+    factors: list[str],
+    subject: str,
+    vision: str | None = None,
+    vision_levels: list[str] | None = None,
+) -> list[dict]:
     """Linear mixed model ``dv ~ C(f1, Sum) * C(f2, Sum)`` with a random intercept per subject
     (statsmodels MixedLM, REML).
 
@@ -496,8 +679,12 @@ def mixed_model_rows(data: pd.DataFrame, dv: str, factors: list[str], subject: s
     info = model.data.orig_exog.design_info
     rows = []
     n, nsub = len(d), d[subject].nunique()
-    common = dict(converged=bool(fit.converged), subject_var=float(fit.cov_re.iloc[0, 0]),
-                  resid_var=float(fit.scale), n_subjects=nsub)
+    common = dict(
+        converged=bool(fit.converged),
+        subject_var=float(fit.cov_re.iloc[0, 0]),
+        resid_var=float(fit.scale),
+        n_subjects=nsub,
+    )
     for term, sl in info.term_name_slices.items():
         if term == "Intercept":
             continue
@@ -505,9 +692,20 @@ def mixed_model_rows(data: pd.DataFrame, dv: str, factors: list[str], subject: s
         L[np.arange(sl.stop - sl.start), np.arange(sl.start, sl.stop)] = 1.0
         W, df, p = _wald(b, V, L)
         eff = re.sub(r"C\((\w+), Sum\)", r"\1", term).replace(":", " * ")
-        rows.append(row(test="linear mixed model (subject random intercept), Wald χ²", level="mixed_model",
-                        variable=dv, effect=eff, statistic=W, statistic_name="chi2", df1=df, p=p, n=n,
-                        **common))
+        rows.append(
+            row(
+                test="linear mixed model (subject random intercept), Wald χ²",
+                level="mixed_model",
+                variable=dv,
+                effect=eff,
+                statistic=W,
+                statistic_name="chi2",
+                df1=df,
+                p=p,
+                n=n,
+                **common,
+            )
+        )
     if vision in factors and vision_levels and len(order[vision]) == 2:
         other = [f for f in factors if f != vision]
         levels = order[other[0]] if other else [None]
@@ -520,12 +718,22 @@ def mixed_model_rows(data: pd.DataFrame, dv: str, factors: list[str], subject: s
             est = float(L @ b)
             se = float(np.sqrt(L @ V @ L))
             z = est / se
-            rows.append(row(test="linear mixed model (subject random intercept), simple effect z",
-                            level="mixed_model", variable=dv,
-                            condition=condition_label(**({other[0]: _py(lvl)} if other else {})),
-                            effect=f"{vision}: {order[vision][1]} - {order[vision][0]}", statistic=z,
-                            statistic_name="z", p=float(2 * sps.norm.sf(abs(z))), n=n,
-                            estimate=est, se=se, **common))
+            rows.append(
+                row(
+                    test="linear mixed model (subject random intercept), simple effect z",
+                    level="mixed_model",
+                    variable=dv,
+                    condition=condition_label(**({other[0]: _py(lvl)} if other else {})),
+                    effect=f"{vision}: {order[vision][1]} - {order[vision][0]}",
+                    statistic=z,
+                    statistic_name="z",
+                    p=float(2 * sps.norm.sf(abs(z))),
+                    n=n,
+                    estimate=est,
+                    se=se,
+                    **common,
+                )
+            )
     return rows
 
 
@@ -540,6 +748,5 @@ def mixed_models_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
         fac = _factors(d, cfg)
         if not fac or d[s].nunique() < 2:
             continue
-        rows += mixed_model_rows(d, var, fac, s, vision=v if v in fac else None,
-                                 vision_levels=cfg["vision_levels"])
+        rows += mixed_model_rows(d, var, fac, s, vision=v if v in fac else None, vision_levels=cfg["vision_levels"])
     return frame(rows)

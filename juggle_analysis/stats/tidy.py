@@ -18,15 +18,26 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import Any, Iterable, Mapping
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 TIDY_COLUMNS = [
-    "test", "level", "variable", "condition", "effect",
-    "statistic", "statistic_name", "df1", "df2", "p",
-    "effect_size", "effect_size_name", "n",
+    "test",
+    "level",
+    "variable",
+    "condition",
+    "effect",
+    "statistic",
+    "statistic_name",
+    "df1",
+    "df2",
+    "p",
+    "effect_size",
+    "effect_size_name",
+    "n",
 ]
 _STR_COLS = {"test", "level", "variable", "condition", "effect", "statistic_name", "effect_size_name"}
 _NUM_COLS = [c for c in TIDY_COLUMNS if c not in _STR_COLS]
@@ -35,9 +46,17 @@ LEVELS = ("pooled_cycles", "subject_means", "mixed_model")
 
 #: variables analysed by default (cycle-table columns, SPEC §4.7)
 DEFAULT_VARIABLES = [
-    "flight_time_s", "theta_impact_deg", "r_impact_m", "sync_index", "activity_period_pct",
-    "arm_sq_velocity_dps2", "arm_velocity_impact_dps", "arm_acceleration_impact_dps2",
-    "energy_midflight_m2s2", "gaze_error_lt5_frac", "pursuit_gain_mid",
+    "flight_time_s",
+    "theta_impact_deg",
+    "r_impact_m",
+    "sync_index",
+    "activity_period_pct",
+    "arm_sq_velocity_dps2",
+    "arm_velocity_impact_dps",
+    "arm_acceleration_impact_dps2",
+    "energy_midflight_m2s2",
+    "gaze_error_lt5_frac",
+    "pursuit_gain_mid",
 ]
 
 DEFAULT_CONFIG: dict[str, Any] = {
@@ -45,18 +64,21 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "subject": "subject",
     "tempo": "tempo_ms",
     "vision": "vision",
-    "vision_levels": ["with", "without"],     # order: reference first
+    "vision_levels": ["with", "without"],  # order: reference first
     "variables": DEFAULT_VARIABLES,
     # variables tested with the parametric factorial / RM ANOVAs (the others are
     # tested non-parametrically only).  None = every variable.
     "anova_variables": None,
     # Tukey HSD on the pooled cycles (each p needs a studentised-range integral, ~20 ms):
     # the thesis's normal variables (Table 8.1, Figs 8.6, 8.7)
-    "tukey_variables": ["flight_time_s", "theta_impact_deg", "arm_sq_velocity_dps2",
-                        "arm_acceleration_impact_dps2"],
+    "tukey_variables": ["flight_time_s", "theta_impact_deg", "arm_sq_velocity_dps2", "arm_acceleration_impact_dps2"],
     "mixed_model_variables": [
-        "flight_time_s", "theta_impact_deg", "sync_index", "activity_period_pct",
-        "arm_sq_velocity_dps2", "arm_acceleration_impact_dps2",
+        "flight_time_s",
+        "theta_impact_deg",
+        "sync_index",
+        "activity_period_pct",
+        "arm_sq_velocity_dps2",
+        "arm_acceleration_impact_dps2",
     ],
     "alpha": 0.05,
     "ci_level": 0.95,
@@ -67,8 +89,8 @@ DEFAULT_CONFIG: dict[str, Any] = {
     # behaviour modes (Table 8.2)
     "mode_variable": "sync_index",
     "mode_vision": "with",
-    "sync_threshold": 0.7,        # mean sync index >= this: synchronised
-    "decoupled_threshold": 0.3,   # mean sync index <= this: decoupled
+    "sync_threshold": 0.7,  # mean sync index >= this: synchronised
+    "decoupled_threshold": 0.3,  # mean sync index <= this: decoupled
     # Lilliefors p-value method of statsmodels ("table": bounded to [0.001, 0.2]; "approx")
     "lilliefors_pvalmethod": "table",
     # minimum cycles per group for a test to be run
@@ -127,13 +149,32 @@ def condition_label(**levels: Any) -> str:
 # ----------------------------------------------------------------------------- words
 
 _STAT_SYMBOL = {
-    "F": "F", "H": "H", "chi2": "χ²", "Q": "χ²", "t": "t", "W": "W", "D": "D",
-    "slope": "b", "r": "r", "z": "z", "T": "t", "ratio": "F",
+    "F": "F",
+    "H": "H",
+    "chi2": "χ²",
+    "Q": "χ²",
+    "t": "t",
+    "W": "W",
+    "D": "D",
+    "slope": "b",
+    "r": "r",
+    "z": "z",
+    "T": "t",
+    "ratio": "F",
 }
 _ES_SYMBOL = {
-    "np2": "η²p", "partial_eta2": "η²p", "eta2": "η²", "ng2": "η²G", "kendall_w": "W",
-    "epsilon2": "ε²", "hedges_g": "g", "cohen_d": "d", "r": "r", "r2": "R²",
-    "variance_ratio": "F-ratio", "rank_biserial": "r_rb",
+    "np2": "η²p",
+    "partial_eta2": "η²p",
+    "eta2": "η²",
+    "ng2": "η²G",
+    "kendall_w": "W",
+    "epsilon2": "ε²",
+    "hedges_g": "g",
+    "cohen_d": "d",
+    "r": "r",
+    "r2": "R²",
+    "variance_ratio": "F-ratio",
+    "rank_biserial": "r_rb",
 }
 
 
@@ -165,7 +206,7 @@ def _df(x: float) -> str:
     return str(int(round(x))) if abs(x - round(x)) < 1e-9 else f"{x:.1f}"
 
 
-def describe(r: Mapping[str, Any] | pd.Series) -> str:
+def describe(r: Mapping[str, Any] | pd.Series) -> str:  # noqa: C901
     """A tidy result row in words, e.g. ``"tempo_ms: F(3, 24) = 12.30, p < 0.001, η²p = 0.61"``.
 
     The label is the ``effect`` with the ``condition`` in parentheses (or
@@ -188,7 +229,7 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:
             x = get(k)
             if x is None or (isinstance(x, float) and np.isnan(x)) or (isinstance(x, str) and not x.strip()):
                 continue
-            try:      # 400.0 or "400.0" -> 400
+            try:  # 400.0 or "400.0" -> 400
                 lv[k] = int(float(x)) if k != "subject" and float(x).is_integer() else x
             except (TypeError, ValueError):
                 lv[k] = x
@@ -218,7 +259,7 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:
             parts.append(f"n = {int(get('n'))}")
         return f"{label}: " + ", ".join(parts) if label else ", ".join(parts)
 
-    if s("A") and s("B"):                      # a pairwise comparison
+    if s("A") and s("B"):  # a pairwise comparison
         label = f"{s('A')} vs {s('B')}"
         if s("condition") and s("condition") not in label:
             label += f" ({s('condition')})"
@@ -230,7 +271,7 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:
     sym = _STAT_SYMBOL.get(sname, sname or "stat")
     df1, df2 = get("df1"), get("df2")
     dfs = [d for d in (df1, df2) if d is not None and isinstance(d, (int, float)) and np.isfinite(d)]
-    if sname in ("slope", "mean", "n"):        # descriptive statistics: no degrees of freedom shown
+    if sname in ("slope", "mean", "n"):  # descriptive statistics: no degrees of freedom shown
         dfs = []
     dft = f"({', '.join(_df(d) for d in dfs)})" if dfs else ""
     parts = [f"{sym}{dft} = {_num(float(get('statistic')))}" if get("statistic") is not None else sym]
