@@ -57,7 +57,7 @@ timing ('fit' | 'coarse'), abnormal.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -65,27 +65,54 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.signal import find_peaks
 
 from .frames import Apparatus, arm_direction, arm_normal, polar
+from .signals import nan_runs
 
 __all__ = ["ImpactConfig", "ArmKinematics", "ImpactResult", "detect_impacts", "noise_sigma"]
 
 
+def _param(default, unit: str, doc: str):
+    """A configuration field: its default, unit and one-line documentation (``field.metadata``)."""
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
 @dataclass(frozen=True)
 class ImpactConfig:
-    """Impact-detection parameters (documented defaults; not from the thesis, which gives none)."""
+    """Impact-detection parameters (not from the thesis, which gives none).
 
-    window_samples: int = 8  # LS window each side of a candidate gap
-    min_dv_m_s: float = 0.05  # smallest velocity jump taken as an event (m/s)
-    z_threshold: float = 8.0  # jump / its standard error
-    min_fit_samples: int = 4  # fewer samples in a flight: coarse timing
-    lost_gap_s: float = 0.4  # NaN run longer than this: puck lost (flight broken)
-    gap_min_samples: int = 2  # shorter NaN runs are left to the kink detector
-    contact_tol_m: float = 0.02  # |puck-to-arm distance − puck radius| for attribution (m)
-    accel_tol_frac: float = 0.25  # |fitted a − (0, −g_eff)| > frac·g_eff ...
-    accel_z: float = 5.0  # ... and > accel_z standard errors: bad_acceleration
-    fit_rms_factor: float = 5.0  # known-g residual RMS > factor·σ: bad_fit
-    wedge_margin_m: float = 0.03  # puck this far outside the wedge: drop
-    noise_floor_m: float = 1e-5  # lower bound on the estimated marker noise σ (m)
-    merge_rms_factor: float = 1.5  # a cut is dropped when one free parabola fits both sides to 1.5 σ
+    Each field carries its unit and documentation in ``dataclasses.fields(ImpactConfig)[i].metadata``
+    (keys ``unit``, ``doc``).
+    """
+
+    window_samples: int = _param(8, "samples", "least-squares flight-fit window each side of a candidate")
+    min_dv_m_s: float = _param(0.05, "m/s", "smallest puck velocity jump taken as an event")
+    z_threshold: float = _param(
+        8.0, "1", "velocity jump / its standard error needed for an event (also its prominence)"
+    )
+    min_fit_samples: int = _param(4, "samples", "fewer samples than this in a flight: coarse timing")
+    lost_gap_s: float = _param(0.4, "s", "a puck gap longer than this breaks the flight (puck lost)")
+    gap_min_samples: int = _param(2, "samples", "shorter tracking gaps are left to the kink detector")
+    contact_tol_m: float = _param(0.02, "m", "|puck-to-arm distance − puck radius| for arm attribution")
+    accel_tol_frac: float = _param(0.25, "1", "bad_acceleration when |fitted a − (0, −g_eff)| > this × g_eff …")
+    accel_z: float = _param(5.0, "1", "… and > this many standard errors")
+    fit_rms_factor: float = _param(5.0, "1", "bad_fit when the known-g residual RMS > this × the marker noise σ")
+    wedge_margin_m: float = _param(0.03, "m", "puck this far outside the wedge: drop")
+    noise_floor_m: float = _param(1e-5, "m", "lower bound on the estimated marker noise σ")
+    merge_rms_factor: float = _param(
+        1.5, "1", "a cut is dropped when one free parabola fits both sides to this × σ (spurious impact)"
+    )
+    prominence_windows: int = _param(
+        4, "windows", "the candidate's prominence is taken within ± this many fit windows (wlen = 2·this·window + 1)"
+    )
+    search_half_width_samples: float = _param(
+        1.5, "samples", "a kink's impact time is searched within its sample gap ± this many samples"
+    )
+    max_merge_passes: int = _param(12, "passes", "at most this many passes of the spurious-cut merge")
+    max_refine_passes: int = _param(
+        4, "passes", "at most this many fits of the flights while cuts move to the sample before their impact"
+    )
+    intersection_grid_points: int = _param(
+        161, "points", "grid over the search window for intersections with a free-acceleration flight"
+    )
 
 
 @dataclass
@@ -121,7 +148,7 @@ class ImpactResult:
         return np.stack([x, y], -1), np.stack([vx, vy], -1)
 
 
-def noise_sigma(xy: np.ndarray, floor: float = 1e-5) -> float:
+def noise_sigma(xy: np.ndarray, floor: float = ImpactConfig.noise_floor_m) -> float:
     """Robust per-coordinate marker noise σ (m) from second differences (MAD; σ_d2 = √6 σ)."""
     d2 = xy[2:] - 2 * xy[1:-1] + xy[:-2]
     d2 = d2[np.isfinite(d2)]
@@ -324,13 +351,33 @@ def _cuts_to_fid(N, ok, cut_after, lost_runs):
     return fid
 
 
-def detect_impacts(  # noqa: C901
+def detect_impacts(
     t: np.ndarray, puck_xy: np.ndarray, arms: ArmKinematics, apparatus: Apparatus, config: ImpactConfig = ImpactConfig()
 ) -> ImpactResult:
-    """Detect and characterise puck events (module docstring).
+    """Detect and characterise the puck events of one recording (method in the module docstring).
 
-    t : (N,) uniform sample times (s); puck_xy : (N, 2) table-frame puck centre (m), NaN missing;
-    arms : arm kinematics on the same samples. Returns an ``ImpactResult``.
+    Parameters
+    ----------
+    t : (N,) ndarray
+        Uniform sample times (s).
+    puck_xy : (N, 2) ndarray
+        Table-frame puck centre (m), NaN where missing.
+    arms : ArmKinematics
+        Filtered arm angles and their derivatives on the same samples.
+    apparatus : Apparatus
+        Geometry and effective gravity of the table.
+    config : ImpactConfig
+        Detection parameters.
+
+    Returns
+    -------
+    ImpactResult
+        The event table, the flight table and the marker noise σ (m).
+
+    Raises
+    ------
+    ValueError
+        When ``puck_xy`` does not match ``t`` or the puck is visible in too few samples.
     """
     t = np.asarray(t, dtype=float)
     xy = np.asarray(puck_xy, dtype=float)[:, :2]
@@ -339,24 +386,68 @@ def detect_impacts(  # noqa: C901
         raise ValueError(f"puck_xy must be ({N}, 2), got {xy.shape}")
     cfg = config
     g = apparatus.g_eff
-    R = apparatus.puck_radius_m
-    L = apparatus.arm_length_m
-    piv = {"left": apparatus.pivot_left_xy, "right": apparatus.pivot_right_xy}
     dt = float(np.median(np.diff(t))) if N > 1 else 1.0
     ok = np.all(np.isfinite(xy), axis=1)
-    n = int(cfg.window_samples)
-    if ok.sum() < 2 * n + 2:
+    if ok.sum() < 2 * int(cfg.window_samples) + 2:
         raise ValueError(f"the puck is visible in only {int(ok.sum())} samples: no flights to analyse")
-
-    tl = t - t[0]
-    q = xy.copy()
-    q[:, 1] = q[:, 1] + 0.5 * g * tl**2
-    q0 = np.where(ok[:, None], q, 0.0)
     sigma = noise_sigma(xy, cfg.noise_floor_m)
 
-    # 1. candidates: for gap i (between i and i+1): left window starts i-n+1, right window starts i+1
+    kinks = kink_candidates(t, xy, ok, g, sigma, cfg)
+    lost, gaps, lost_n = tracking_gaps(ok, dt, cfg)
+    cuts = _cut_windows(kinks, gaps, int(cfg.window_samples), cfg.search_half_width_samples)
+    cuts, flights = merge_spurious_cuts(t, xy, ok, cuts, lost, g, sigma, cfg)
+    cuts, flights, timing = refine_impact_times(t, xy, ok, cuts, lost, flights, g, sigma, cfg, dt)
+
+    p_b, v_b = _eval(flights.fits, flights.fb, timing.tstar, g, timing.free)
+    p_a, v_a = _eval(flights.fits, flights.fa, timing.tstar, g, timing.free)
+    pos = _impact_positions(xy, cuts.cut, p_b, p_a, timing.coarse)
+    att = attribute_impacts(t, timing.tstar, pos, v_b, v_a, arms, apparatus, lost_n, cfg)
+
+    fits = flights.fits
+    rms_used = np.where(timing.free, fits["rms_free_m"], fits["rms_m"])
+    bad_fit = rms_used > cfg.fit_rms_factor * sigma
+    outside = _outside_wedge(xy, flights.fid, flights.nfl, arms, apparatus, cfg)
+    labels = impact_labels(flights, lost, N, att, timing.coarse, timing.bad_acc, bad_fit, outside)
+
+    ev = _event_table(timing, flights.fb, pos, v_b, v_a, att, labels)
+    fits_df = _flight_table(t, flights)
+    fits_df["acc_dev_m_s2"] = timing.acc_dev
+    fits_df["outside_wedge"] = outside
+    return ImpactResult(ev, fits_df, sigma)
+
+
+def kink_candidates(t: np.ndarray, xy: np.ndarray, ok: np.ndarray, g_eff: float, sigma: float, cfg: ImpactConfig):
+    """Candidate impacts: kinks of the gravity-corrected puck path (module docstring, step 1).
+
+    Parameters
+    ----------
+    t : (N,) ndarray
+        Sample times (s), uniform.
+    xy : (N, 2) ndarray
+        Puck centre, table frame (m).
+    ok : (N,) bool ndarray
+        Samples where the puck is tracked.
+    g_eff : float
+        In-plane gravity (m/s²).
+    sigma : float
+        Marker noise σ per coordinate (m), see :func:`noise_sigma`.
+    cfg : ImpactConfig
+        Uses ``window_samples``, ``min_dv_m_s``, ``z_threshold`` and ``prominence_windows``.
+
+    Returns
+    -------
+    ndarray of int
+        Sample index i of each candidate: the kink lies between samples i and i + 1.
+    """
+    N = t.shape[0]
+    n = int(cfg.window_samples)
+    dt = float(np.median(np.diff(t))) if N > 1 else 1.0
+    tl = t - t[0]
+    q = xy.copy()
+    q[:, 1] = q[:, 1] + 0.5 * g_eff * tl**2
+    q0 = np.where(ok[:, None], q, 0.0)
+    # for gap i (between i and i+1): the left window starts at i-n+1, the right one at i+1
     slope, D = _window_slopes(q0, ok.astype(float), n, dt)
-    M = slope.shape[0]
     stat = np.zeros(N - 1)
     dv = np.zeros(N - 1)
     gi = np.arange(n - 1, N - n)  # gaps with both windows inside
@@ -369,21 +460,42 @@ def detect_impacts(  # noqa: C901
         stat[gi[good]] = z[good]
         dv[gi[good]] = mag[good]
     score = np.where(dv >= cfg.min_dv_m_s, stat, 0.0)
-    # prominence (within ±4 windows), not only height: a flight with the wrong acceleration (a held
-    # puck, an abnormal flight) gives a plateau of the statistic, a kink gives a peak
+    # prominence, not only height: a flight with the wrong acceleration (a held puck, an abnormal
+    # flight) gives a plateau of the statistic, a kink gives a peak
     peaks, _ = find_peaks(
         np.concatenate([[0.0], score, [0.0]]),
         height=cfg.z_threshold,
         distance=n,
         prominence=cfg.z_threshold,
-        wlen=8 * n + 1,
+        wlen=2 * int(cfg.prominence_windows) * n + 1,
     )
-    cuts = peaks - 1
-    del M
+    return peaks - 1
 
-    # tracking: long NaN runs = puck lost (flight broken); shorter interior gaps may hide an impact,
-    # so each becomes a candidate cut whose impact time is searched over the whole gap
-    nan_s, nan_e = _runs(~ok)
+
+def tracking_gaps(ok: np.ndarray, dt: float, cfg: ImpactConfig):
+    """Tracking gaps of the puck: the long ones (puck lost) and the interior ones that may hide an impact.
+
+    Parameters
+    ----------
+    ok : (N,) bool ndarray
+        Samples where the puck is tracked.
+    dt : float
+        Sample interval (s).
+    cfg : ImpactConfig
+        Uses ``lost_gap_s`` and ``gap_min_samples``.
+
+    Returns
+    -------
+    lost : list of (int, int)
+        NaN runs [start, stop) longer than ``lost_gap_s``: the flight is broken there.
+    gaps : (k, 2) ndarray of int
+        Interior NaN runs [start, stop) of ``gap_min_samples`` up to ``lost_gap_s``: each becomes a
+        candidate cut whose impact time is searched over the whole gap.
+    lost_n : int
+        ``lost_gap_s`` in samples.
+    """
+    N = ok.shape[0]
+    nan_s, nan_e = nan_runs(~ok)
     lost_n = int(round(cfg.lost_gap_s / dt))
     lost = [(s, e) for s, e in zip(nan_s, nan_e, strict=True) if (e - s) > lost_n]
     gaps = np.array(
@@ -394,95 +506,229 @@ def detect_impacts(  # noqa: C901
         ],
         dtype=int,
     ).reshape(-1, 2)
+    return lost, gaps, lost_n
+
+
+@dataclass
+class _Cuts:
+    """Cuts between flights, time-ordered: ``cut`` (the last sample of the flight before),
+    ``ext`` (half-width in samples added to the search window), ``lo`` / ``hi`` (last valid
+    sample before, first valid sample after)."""
+
+    cut: np.ndarray
+    ext: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def keep(self, mask: np.ndarray) -> _Cuts:
+        return _Cuts(self.cut[mask], self.ext[mask], self.lo[mask], self.hi[mask])
+
+    def windows(self, t: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Search window [lo, hi] (s) of each cut's impact time."""
+        N = t.size
+        return (
+            t[np.clip(self.lo, 0, N - 1)] - self.ext * dt,
+            t[np.clip(self.hi, 0, N - 1)] + self.ext * dt,
+        )
+
+
+def _cut_windows(kinks: np.ndarray, gaps: np.ndarray, n: int, half_width: float) -> _Cuts:
+    """Cuts from the kink candidates and the interior gaps: a kink next to a gap is replaced by the
+    gap's cut; a kink is searched within its sample gap ± ``half_width`` samples, a gap ± ``n``."""
+    cuts = kinks
     if gaps.size:
-        # kink cuts next to a gap are replaced by the gap's cut
         near = np.zeros(cuts.size, dtype=bool)
         for gs, ge in gaps:
             near |= (cuts >= gs - 1 - n) & (cuts <= ge + n - 1)
         cuts = cuts[~near]
-    lo_ext = np.concatenate([np.full(cuts.size, 1.5), np.full(len(gaps), float(n))])
-    gap_lo = np.concatenate([cuts, gaps[:, 0] - 1])  # last valid sample before the window
-    gap_hi = np.concatenate([cuts + 1, gaps[:, 1]])  # first valid sample after
-    cuts = gap_lo.copy()
-    order = np.argsort(cuts, kind="stable")
-    cuts, lo_ext, gap_lo, gap_hi = cuts[order], lo_ext[order], gap_lo[order], gap_hi[order]
+    ext = np.concatenate([np.full(cuts.size, float(half_width)), np.full(len(gaps), float(n))])
+    lo = np.concatenate([cuts, gaps[:, 0] - 1])  # last valid sample before the window
+    hi = np.concatenate([cuts + 1, gaps[:, 1]])  # first valid sample after
+    order = np.argsort(lo, kind="stable")
+    return _Cuts(lo.copy(), ext, lo, hi).keep(order)
 
-    def windows():
-        return t[np.clip(gap_lo, 0, N - 1)] - lo_ext * dt, t[np.clip(gap_hi, 0, N - 1)] + lo_ext * dt
 
-    # 2. spurious cuts: two neighbouring flights that one free quadratic fits to the noise level
-    # (a gap with no impact in it; a flight flown with the wrong acceleration, which looks curved
-    # after the gravity correction)
-    fits = None
-    for _ in range(12):
-        fid = _cuts_to_fid(N, ok, cuts, lost)
-        nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
-        fb = _flight_at_or_before(fid, cuts)
-        fa = _flight_at_or_after(fid, cuts + 1)
-        fits = _fit_flights(t, xy, fid, nfl, g, sigma)
-        merged_rms = np.full(cuts.size, np.inf)
-        merged_n = np.zeros(cuts.size)
+@dataclass
+class _Flights:
+    """Flights between cuts: flight id per sample (−1 untracked), their number, the flight before
+    (``fb``) and after (``fa``) each cut, and the fits (:func:`_fit_flights`)."""
+
+    fid: np.ndarray
+    nfl: int
+    fb: np.ndarray
+    fa: np.ndarray
+    fits: dict
+
+
+def _flights(t, xy, ok, cut, lost, g, sigma) -> _Flights:
+    """Cut the samples into flights and fit them."""
+    N = t.shape[0]
+    fid = _cuts_to_fid(N, ok, cut, lost)
+    nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
+    fb = _flight_at_or_before(fid, cut)
+    fa = _flight_at_or_after(fid, cut + 1)
+    return _Flights(fid, nfl, fb, fa, _fit_flights(t, xy, fid, nfl, g, sigma))
+
+
+def merge_spurious_cuts(t, xy, ok, cuts: _Cuts, lost, g_eff: float, sigma: float, cfg: ImpactConfig):
+    """Drop the cuts between two flights that one free quadratic fits to the noise level (step 2).
+
+    A gap with no impact in it, or a flight flown with the wrong acceleration (curved after the
+    gravity correction), gives such cuts. Two neighbouring cuts are never dropped in one pass.
+
+    Parameters
+    ----------
+    t, xy, ok
+        Sample times (s), puck centre (m) and tracked mask, as in :func:`detect_impacts`.
+    cuts : _Cuts
+        Candidate cuts.
+    lost : list of (int, int)
+        Lost-puck runs (:func:`tracking_gaps`).
+    g_eff : float
+        In-plane gravity (m/s²).
+    sigma : float
+        Marker noise σ (m).
+    cfg : ImpactConfig
+        Uses ``merge_rms_factor``, ``min_fit_samples`` and ``max_merge_passes``.
+
+    Returns
+    -------
+    cuts : _Cuts
+        The cuts kept.
+    flights : _Flights or None
+        The flights of the kept cuts, or None when the last pass dropped cuts (not yet refitted).
+    """
+    for _ in range(int(cfg.max_merge_passes)):
+        fl = _flights(t, xy, ok, cuts.cut, lost, g_eff, sigma)
+        fb, fa = fl.fb, fl.fa
+        merged_rms = np.full(cuts.cut.size, np.inf)
+        merged_n = np.zeros(cuts.cut.size)
         sel = (fb >= 0) & (fa == fb + 1)
         if sel.any():
-            merged_rms[sel], merged_n[sel] = _merged_free_rms(fits, fb[sel], fa[sel])
+            merged_rms[sel], merged_n[sel] = _merged_free_rms(fl.fits, fb[sel], fa[sel])
         spurious = (merged_rms <= cfg.merge_rms_factor * sigma) & (merged_n >= 2 * cfg.min_fit_samples)
         if not spurious.any():
-            break
-        # never merge two neighbours at once in one pass: drop only cuts whose left neighbour stays
+            return cuts, fl
+        # drop only cuts whose left neighbour stays
         drop = spurious & ~np.concatenate([[False], spurious[:-1]])
-        keep = ~drop
-        cuts, lo_ext, gap_lo, gap_hi = cuts[keep], lo_ext[keep], gap_lo[keep], gap_hi[keep]
-        fits = None
+        cuts = cuts.keep(~drop)
+    return cuts, None
 
-    # 3. flights and sub-sample times; cuts are moved to the sample before the intersection and
-    # the fits redone (a few passes)
-    for it in range(4):
-        if fits is None:
-            fid = _cuts_to_fid(N, ok, cuts, lost)
-            nfl = int(fid.max()) + 1 if (fid >= 0).any() else 0
-            fb = _flight_at_or_before(fid, cuts)
-            fa = _flight_at_or_after(fid, cuts + 1)
-            fits = _fit_flights(t, xy, fid, nfl, g, sigma)
-        acc_dev = np.hypot(fits["ax_fit"], fits["ay_fit"] + g)
-        bad_acc = (acc_dev > cfg.accel_tol_frac * g) & (acc_dev > cfg.accel_z * fits["acc_se"])
+
+@dataclass
+class _Timing:
+    """Impact times (s) of the cuts, the coarse-timing flags, and per flight the deviation of the
+    fitted acceleration (m/s²), the bad-acceleration flag and whether its free quadratic is used."""
+
+    tstar: np.ndarray
+    coarse: np.ndarray
+    acc_dev: np.ndarray
+    bad_acc: np.ndarray
+    free: np.ndarray
+
+
+def refine_impact_times(t, xy, ok, cuts: _Cuts, lost, flights, g_eff: float, sigma: float, cfg: ImpactConfig, dt):
+    """Sub-sample impact times from the intersections of neighbouring flight fits (step 3).
+
+    Each cut is moved to the sample before its intersection and the flights refitted, until the
+    cuts stay put or ``max_refine_passes`` fits were made.
+
+    Parameters
+    ----------
+    t, xy, ok
+        Sample times (s), puck centre (m) and tracked mask, as in :func:`detect_impacts`.
+    cuts : _Cuts
+        Cuts after :func:`merge_spurious_cuts`.
+    lost : list of (int, int)
+        Lost-puck runs (:func:`tracking_gaps`).
+    flights : _Flights or None
+        Flights of ``cuts`` if already fitted.
+    g_eff : float
+        In-plane gravity (m/s²).
+    sigma : float
+        Marker noise σ (m).
+    cfg : ImpactConfig
+        Uses ``accel_tol_frac``, ``accel_z``, ``min_fit_samples``, ``max_refine_passes`` and
+        ``intersection_grid_points``.
+    dt : float
+        Sample interval (s).
+
+    Returns
+    -------
+    cuts : _Cuts
+    flights : _Flights
+    timing : _Timing
+    """
+    N = t.shape[0]
+    passes = int(cfg.max_refine_passes)
+    if passes < 1:
+        raise ValueError(f"max_refine_passes must be >= 1, got {passes}")
+    for it in range(passes):
+        if flights is None:
+            flights = _flights(t, xy, ok, cuts.cut, lost, g_eff, sigma)
+        fits = flights.fits
+        acc_dev = np.hypot(fits["ax_fit"], fits["ay_fit"] + g_eff)
+        bad_acc = (acc_dev > cfg.accel_tol_frac * g_eff) & (acc_dev > cfg.accel_z * fits["acc_se"])
         free = np.nan_to_num(bad_acc, nan=0).astype(bool)
-        wlo, whi = windows()
-        tstar, coarse = _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free, wlo, whi)
-        if it == 3:
+        wlo, whi = cuts.windows(t, dt)
+        tstar, coarse = _intersections(t, cuts.cut, flights.fb, flights.fa, fits, g_eff, cfg, free, wlo, whi)
+        if it == passes - 1:
             break
         new = np.clip(np.searchsorted(t, tstar, side="right") - 1, 0, N - 2)
-        new = np.where(coarse, cuts, new)
-        if np.array_equal(new, cuts):
+        new = np.where(coarse, cuts.cut, new)
+        if np.array_equal(new, cuts.cut):
             break
         keep = np.concatenate([[True], np.diff(new) > 0])
-        cuts, lo_ext, gap_lo, gap_hi = new[keep], lo_ext[keep], gap_lo[keep], gap_hi[keep]
-        fits = None
+        cuts = _Cuts(new[keep], cuts.ext[keep], cuts.lo[keep], cuts.hi[keep])
+        flights = None
+    return cuts, flights, _Timing(tstar, coarse, acc_dev, bad_acc, free)
 
-    ne = cuts.size
-    fits_df = pd.DataFrame({k: v for k, v in fits.items() if not k.startswith("_")})
-    fits_df.index.name = "flight"
-    # flight extents and outside-wedge flags
-    valid_s = fid >= 0
-    fidv = fid[valid_s]
-    tv = t[valid_s]
-    t_first = np.full(nfl, np.inf)
-    t_last = np.full(nfl, -np.inf)
-    if nfl:
-        np.minimum.at(t_first, fidv, tv)
-        np.maximum.at(t_last, fidv, tv)
-    fits_df["t_first_s"] = t_first
-    fits_df["t_last_s"] = t_last
 
-    # positions at impact: mean of the two parabolas (or samples when coarse)
-    p_b, v_b = _eval(fits, fb, tstar, g, free)
-    p_a, v_a = _eval(fits, fa, tstar, g, free)
+def _impact_positions(xy, cut, p_b, p_a, coarse):
+    """Puck centre at each impact: the mean of the two flights' fits, or the mid-point of the cut's
+    samples when the timing is coarse."""
+    N = xy.shape[0]
     pos = 0.5 * (p_b + p_a)
-    cl = np.clip(cuts, 0, N - 2)
+    cl = np.clip(cut, 0, N - 2)
     lin = xy[cl] + (xy[cl + 1] - xy[cl]) * 0.5
-    pos = np.where(coarse[:, None] | ~np.isfinite(pos), lin, pos)
-    theta, r = polar(pos)
+    return np.where(coarse[:, None] | ~np.isfinite(pos), lin, pos)
 
-    # arm kinematics at impact (linear interpolation on the sample grid)
+
+def attribute_impacts(t, tstar, pos, v_b, v_a, arms: ArmKinematics, apparatus: Apparatus, lost_n, cfg):
+    """Arm attribution, arm kinematics and restitution at each impact (step 4).
+
+    Parameters
+    ----------
+    t : (N,) ndarray
+        Sample times (s).
+    tstar : (k,) ndarray
+        Impact times (s).
+    pos : (k, 2) ndarray
+        Puck centre at the impacts (m).
+    v_b, v_a : (k, 2) ndarray
+        Puck velocity before and after each impact (m/s).
+    arms : ArmKinematics
+        Arm angles (rad) and derivatives on the samples ``t``.
+    apparatus : Apparatus
+        Pivots, arm length and puck radius.
+    lost_n : int
+        Arm-marker gaps up to this many samples are interpolated for the attribution only.
+    cfg : ImpactConfig
+        Uses ``contact_tol_m``.
+
+    Returns
+    -------
+    dict
+        ``is_arm`` (bool), ``is_left`` (bool: the left arm is the closer one), ``arm``
+        ('left' | 'right' | ''), ``unattributed`` (both arm angles missing), ``contact_gap_m``,
+        ``mu``, ``dmu``, ``ddmu`` (rad, rad/s, rad/s² of the closer arm), ``speed``,
+        ``speed_rate`` (towards the puck, rad/s, rad/s²), ``restitution`` (NaN for non-arm
+        events); arrays of length k.
+    """
+    R, L = apparatus.puck_radius_m, apparatus.arm_length_m
+    piv = {"left": apparatus.pivot_left_xy, "right": apparatus.pivot_right_xy}
+    ne = tstar.size
+
     def at(x):
         return np.interp(tstar, t, x) if ne else np.zeros(0)
 
@@ -493,30 +739,22 @@ def detect_impacts(  # noqa: C901
             at(getattr(arms, f"dmu_{side}")),
             at(getattr(arms, f"ddmu_{side}")),
         )
-    gaps = {}
-    along = {}
+    gaps, along = {}, {}
     for side, sgn in (("left", 1.0), ("right", -1.0)):
-        mu = kin[side][0]
         rel = pos - piv[side]
-        gaps[side] = sgn * np.einsum("ij,ij->i", rel, arm_normal(mu)) - R
-        along[side] = np.einsum("ij,ij->i", rel, arm_direction(mu))
-    on_l = (along["left"] > -R) & (along["left"] < L + R)
-    on_r = (along["right"] > -R) & (along["right"] < L + R)
-    score_l = np.where(np.isfinite(gaps["left"]) & on_l, np.abs(gaps["left"]), np.inf)
-    score_r = np.where(np.isfinite(gaps["right"]) & on_r, np.abs(gaps["right"]), np.inf)
-    is_left = score_l <= score_r
-    best = np.where(is_left, score_l, score_r)
-    unattributed = ~np.isfinite(gaps["left"]) & ~np.isfinite(gaps["right"])
+        gaps[side] = sgn * np.einsum("ij,ij->i", rel, arm_normal(kin[side][0])) - R
+        along[side] = np.einsum("ij,ij->i", rel, arm_direction(kin[side][0]))
+    score = {
+        side: np.where(np.isfinite(gaps[side]) & (along[side] > -R) & (along[side] < L + R), np.abs(gaps[side]), np.inf)
+        for side in ("left", "right")
+    }
+    is_left = score["left"] <= score["right"]
+    best = np.where(is_left, score["left"], score["right"])
     is_arm = np.isfinite(best) & (best <= cfg.contact_tol_m)
-    arm = np.where(is_arm, np.where(is_left, "left", "right"), "")
-    mu = np.where(is_left, kin["left"][0], kin["right"][0])
-    dmu = np.where(is_left, kin["left"][1], kin["right"][1])
-    ddmu = np.where(is_left, kin["left"][2], kin["right"][2])
-    towards = np.where(is_left, -1.0, 1.0)  # left arm pushes with μ decreasing
-    speed = towards * dmu
-    speed_rate = towards * ddmu
+    mu, dmu, ddmu = (np.where(is_left, kin["left"][i], kin["right"][i]) for i in range(3))
+    towards = np.where(is_left, -1.0, 1.0)  # the left arm pushes with μ decreasing
 
-    # restitution: normal (into the wedge) relative velocities
+    # restitution: normal (into the wedge) relative velocities at the contact point
     n_in = np.where(is_left[:, None], arm_normal(kin["left"][0]), -arm_normal(kin["right"][0]))
     pv = np.where(is_left[:, None], piv["left"], piv["right"])
     c = pos - R * n_in
@@ -525,16 +763,51 @@ def detect_impacts(  # noqa: C901
     vout = np.einsum("ij,ij->i", v_a - w, n_in)
     with np.errstate(invalid="ignore", divide="ignore"):
         rest = np.where(is_arm & (vin < 0), -vout / vin, np.nan)
+    return {
+        "is_arm": is_arm,
+        "is_left": is_left,
+        "arm": np.where(is_arm, np.where(is_left, "left", "right"), ""),
+        "unattributed": ~np.isfinite(gaps["left"]) & ~np.isfinite(gaps["right"]),
+        "contact_gap_m": np.where(is_left, gaps["left"], gaps["right"]),
+        "mu": mu,
+        "dmu": dmu,
+        "ddmu": ddmu,
+        "speed": towards * dmu,
+        "speed_rate": towards * ddmu,
+        "restitution": rest,
+    }
 
-    # flight quality (residuals of the model used: known g, or free for bad-acceleration flights)
-    rms_used = np.where(free, fits["rms_free_m"], fits["rms_m"])
-    bad_fit = rms_used > cfg.fit_rms_factor * sigma
-    outside = _outside_wedge(xy, fid, nfl, arms, apparatus, cfg)
 
+def impact_labels(flights: _Flights, lost, N: int, att: dict, coarse, bad_acc, bad_fit, outside) -> list[str]:
+    """The ``abnormal`` labels of each event (step 5, module docstring).
+
+    Parameters
+    ----------
+    flights : _Flights
+        Flights and the flight before / after each event.
+    lost : list of (int, int)
+        Lost-puck runs [start, stop) (:func:`tracking_gaps`).
+    N : int
+        Number of samples.
+    att : dict
+        :func:`attribute_impacts` output (``is_arm``, ``arm``, ``unattributed``).
+    coarse : (k,) bool ndarray
+        Events timed coarsely.
+    bad_acc, bad_fit, outside : (n_flights,) bool ndarray
+        Flights with a bad acceleration, a bad fit, a sample outside the wedge.
+
+    Returns
+    -------
+    list of str
+        Per event, its labels joined by ';' (empty when normal).
+    """
+    fid, fb, fa = flights.fid, flights.fb, flights.fa
+    is_arm, arm, unattributed = att["is_arm"], att["arm"], att["unattributed"]
+    ne = fb.size
     labels = [[] for _ in range(ne)]
     lost_state = False
     prev_arm = ""
-    # flights that follow a tracking loss (their first sample ends a lost run)
+    # flights that follow a tracking loss (their first sample ends a lost run), and that precede one
     lost_after = {int(fid[e]) for s, e in lost if e < N and fid[e] >= 0}
     lost_before = {int(fid[s - 1]) for s, e in lost if s > 0 and fid[s - 1] >= 0}
     for j in range(ne):
@@ -558,32 +831,37 @@ def detect_impacts(  # noqa: C901
                 labels[j].append("bad_acceleration")
             if bad_fit[f_before]:
                 labels[j].append("bad_fit")
-        # drop: the flight after this event ends in a tracking loss, or leaves
-        # the wedge and never comes back to a tracked event (a flight that
-        # leaves past the arm tips and bounces off the table frame back into
-        # play is a frame contact at its end, not a drop here)
+        # drop: the flight after this event ends in a tracking loss, or leaves the wedge and never
+        # comes back to a tracked event (a flight that leaves past the arm tips and bounces off the
+        # table frame back into play is a frame contact at its end, not a drop here)
         ends_lost = f_after in lost_before
         comes_back = j + 1 < ne and int(fb[j + 1]) == f_after and not ends_lost
         if f_after >= 0 and (ends_lost or (outside[f_after] and not comes_back)):
             labels[j].append("drop")
+    return [";".join(lab) for lab in labels]
 
+
+def _event_table(timing: _Timing, fb, pos, v_b, v_a, att: dict, labels: list[str]) -> pd.DataFrame:
+    """The event table (columns in the module docstring)."""
+    tstar = timing.tstar
+    theta, r = polar(pos)
     tprev = np.concatenate([[np.nan], tstar[:-1]])
-    ev = pd.DataFrame(
+    return pd.DataFrame(
         {
-            "event_index": np.arange(ne),
+            "event_index": np.arange(tstar.size),
             "time_s": tstar,
-            "kind": np.where(is_arm, "arm", "frame"),
-            "arm": arm,
+            "kind": np.where(att["is_arm"], "arm", "frame"),
+            "arm": att["arm"],
             "theta_deg": np.rad2deg(theta),
             "r_m": r,
             "x_m": pos[:, 0],
             "y_m": pos[:, 1],
-            "arm_angle_deg": np.rad2deg(mu),
-            "arm_angular_velocity_dps": np.rad2deg(dmu),
-            "arm_velocity_dps": np.rad2deg(speed),
-            "arm_acceleration_dps2": np.rad2deg(speed_rate),
-            "restitution": rest,
-            "contact_gap_m": np.where(is_left, gaps["left"], gaps["right"]),
+            "arm_angle_deg": np.rad2deg(att["mu"]),
+            "arm_angular_velocity_dps": np.rad2deg(att["dmu"]),
+            "arm_velocity_dps": np.rad2deg(att["speed"]),
+            "arm_acceleration_dps2": np.rad2deg(att["speed_rate"]),
+            "restitution": att["restitution"],
+            "contact_gap_m": att["contact_gap_m"],
             "dv_m_s": np.linalg.norm(v_a - v_b, axis=1),
             "vx_in_m_s": v_b[:, 0],
             "vy_in_m_s": v_b[:, 1],
@@ -591,13 +869,26 @@ def detect_impacts(  # noqa: C901
             "vy_out_m_s": v_a[:, 1],
             "flight_before_s": tstar - tprev,
             "flight_before": fb,
-            "timing": np.where(coarse, "coarse", "fit"),
-            "abnormal": [";".join(lab) for lab in labels],
+            "timing": np.where(timing.coarse, "coarse", "fit"),
+            "abnormal": labels,
         }
     )
-    fits_df["acc_dev_m_s2"] = acc_dev
-    fits_df["outside_wedge"] = outside
-    return ImpactResult(ev, fits_df, sigma)
+
+
+def _flight_table(t, flights: _Flights) -> pd.DataFrame:
+    """The flight table: the fits and each flight's first and last tracked sample time (s)."""
+    fid, nfl = flights.fid, flights.nfl
+    fits_df = pd.DataFrame({k: v for k, v in flights.fits.items() if not k.startswith("_")})
+    fits_df.index.name = "flight"
+    valid = fid >= 0
+    t_first = np.full(nfl, np.inf)
+    t_last = np.full(nfl, -np.inf)
+    if nfl:
+        np.minimum.at(t_first, fid[valid], t[valid])
+        np.maximum.at(t_last, fid[valid], t[valid])
+    fits_df["t_first_s"] = t_first
+    fits_df["t_last_s"] = t_last
+    return fits_df
 
 
 def _fill_gaps(x, max_len):
@@ -608,17 +899,11 @@ def _fill_gaps(x, max_len):
         return x
     y = x.copy()
     idx = np.arange(x.size)
-    s, e = _runs(bad)
+    s, e = nan_runs(bad)
     for a, b in zip(s, e, strict=True):
         if a > 0 and b < x.size and (b - a) <= max_len:
             y[a:b] = np.interp(idx[a:b], [a - 1, b], [x[a - 1], x[b]])
     return y
-
-
-def _runs(mask):
-    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
-    d = np.diff(m.astype(np.int8))
-    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
 def _flight_at_or_before(fid, idx):
@@ -668,13 +953,13 @@ def _eval(fits, fl, tq, g, free=None):
     return p, v
 
 
-def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free, wlo, whi):
+def _intersections(t, cuts, fb, fa, fits, g, cfg, free, wlo, whi):
     """Least-squares intersection of neighbouring flight fits.
 
     Two known-g parabolas differ by an exactly linear function of time (closed form). When a
     neighbour is modelled by its free quadratic (abnormal acceleration), the squared distance is
-    minimised on a fine grid over the search window [wlo, whi] (the sample gap ± 1.5 samples, or a
-    tracking gap ± the detection window), refined by a parabola through the minimum.
+    minimised on a fine grid over the search window [wlo, whi] (the sample gap ± ``search_half_width_samples``,
+    or a tracking gap ± the detection window), refined by a parabola through the minimum.
     """
     N = t.size
     c = np.clip(cuts, 0, N - 2)
@@ -695,7 +980,7 @@ def _intersections(t, cuts, fb, fa, fits, g, cfg, dt, free, wlo, whi):
     nonlin = enough & (free[fbc] | free[fac])
     if nonlin.any():
         k = np.flatnonzero(nonlin)
-        grid = np.linspace(0.0, 1.0, 161)
+        grid = np.linspace(0.0, 1.0, int(cfg.intersection_grid_points))
         tg = wlo[k, None] + (whi - wlo)[k, None] * grid[None, :]
         fbk = np.repeat(fb[k], grid.size)
         fak = np.repeat(fa[k], grid.size)
