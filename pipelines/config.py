@@ -102,6 +102,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
         ),
         "wedge_margin_m": Key(float, "puck this far outside the wedge (m): dropped", min=0),
         "noise_floor_m": Key(float, "lower bound on the estimated marker noise σ (m)", min=0, min_exclusive=True),
+        "prominence_windows": Key(int, "a candidate's prominence is taken within ± this many fit windows", min=1),
+        "search_half_width_samples": Key(
+            float, "a kink's impact time is searched within its sample gap ± this many samples", min=0
+        ),
+        "max_merge_passes": Key(int, "at most this many passes of the spurious-cut merge", min=0),
+        "max_refine_passes": Key(int, "at most this many flight fits while the cuts move to their impacts", min=1),
+        "intersection_grid_points": Key(
+            int, "grid points over the search window for intersections with a free-acceleration flight", min=3
+        ),
     },
     "metrics": {
         "rest_velocity_dps": Key(float, "the arm is active when |v| > this (°/s) … (§8.2.2, SPEC §4.7)", min=0),
