@@ -8,7 +8,9 @@ import tomllib
 from pathlib import Path
 
 DEFAULTS_PATH = Path(__file__).with_name("defaults.toml")
-SECTIONS = ("apparatus", "design", "physics", "sensors", "population", "truth")
+SECTIONS = ("apparatus", "design", "physics", "sensors", "population", "truth", "controller")
+# tables whose keys are fixed by defaults.toml (an unknown key is an error)
+STRICT = ("apparatus", "design", "physics", "sensors", "truth", "controller")
 
 
 def load_defaults() -> dict:
@@ -18,13 +20,13 @@ def load_defaults() -> dict:
 
 def merge(base: dict, over: dict, path: str = "") -> dict:
     """Deep merge ``over`` into a copy of ``base``; unknown top-level tables
-    and unknown keys of [apparatus]/[design]/[physics]/[sensors] are errors."""
+    and unknown keys of the ``STRICT`` tables are errors."""
     out = copy.deepcopy(base)
     for k, v in over.items():
         where = f"{path}{k}"
         if not path and k not in SECTIONS:
             raise ValueError(f"config: unknown table [{k}] (known: {', '.join(SECTIONS)})")
-        if path and path.rstrip(".") in ("apparatus", "design", "physics", "sensors", "truth") and k not in base:
+        if path and path.rstrip(".") in STRICT and k not in base:
             raise ValueError(f"config: unknown key {where}")
         if isinstance(v, dict) and isinstance(out.get(k), dict) and path.rstrip(".") != "population":
             out[k] = merge(out[k], v, where + ".")

@@ -106,16 +106,61 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from scipy.optimize import brentq
 
+from .config import load_defaults
 from .physics import NSIGN, PUSH, Apparatus, Wiper, arm_frame, arm_point_velocity, newton_impact
 from .subject import SubjectParams
 from .trajectories import MixedArm, SineChain, StrokeChain
 
 MJ_PEAK = 1.875  # peak / mean velocity of a minimum-jerk step
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """The planner's fixed parts, the same for every subject: the ``[controller]`` table of the
+    generator configuration (``synthetic/defaults.toml``, where each value is documented with its
+    unit). Build with :meth:`from_dict` (every key required, unknown keys rejected) or
+    :meth:`defaults`."""
+
+    vision_window_frac: float
+    vision_open_frac: float
+    aim_limit_deg: float
+    speed_through_range: tuple[float, float]
+    learn_target_range: tuple[float, float]
+    base_scale_range: tuple[float, float]
+    timing_flight_tol_frac: float
+    timing_bias_limit: float
+    aperture_bias_limit_deg: float
+    arm_speed_range: tuple[float, float]
+    min_plan_lead_s: float
+    lapse_kinds: tuple[str, ...]
+    lapse_probabilities: tuple[float, ...]
+    lapse_mistime_s: tuple[float, float]
+    lapse_weak_factor: tuple[float, float]
+    impact_phase_max_deg: float
+    accel_factor_max: float
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ControllerParams:
+        """From the ``[controller]`` table; a missing or unknown key is a ValueError."""
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(d) - set(names))
+        missing = [n for n in names if n not in d]
+        if unknown or missing:
+            raise ValueError(f"config [controller]: unknown keys {unknown}, missing keys {missing}")
+        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        if len(kw["lapse_kinds"]) != len(kw["lapse_probabilities"]):
+            raise ValueError("config [controller]: lapse_kinds and lapse_probabilities differ in length")
+        return cls(**kw)
+
+    @classmethod
+    def defaults(cls) -> ControllerParams:
+        """The values of ``synthetic/defaults.toml``."""
+        return cls.from_dict(load_defaults()["controller"])
 
 
 @dataclass
@@ -261,8 +306,10 @@ class Controller:
         rng: np.random.Generator,
         base_scale0: float | None = None,
         timing_bias0: float | None = None,
+        params: ControllerParams | None = None,
     ):
         self.app, self.subj, self.ss, self.vision = app, subj, ss, vision
+        self.prm = ControllerParams.defaults() if params is None else params
         self.w = weight
         self.beeps = beeps
         self.eyes_open = eyes_open
@@ -281,11 +328,11 @@ class Controller:
         # condition of sensorless control, §8.4). Either way the acceleration
         # is kept inside the stable range (0, 2) gamma_stat of eq. 3.19 (eq.
         # 4.20 in the local normal coordinate S = s/sin(theta), §7.3.2)
-        tan_phi = math.tan(math.radians(min(max(subj.impact_phase_deg, 0.0), 80.0)))
+        tan_phi = math.tan(math.radians(min(max(subj.impact_phase_deg, 0.0), self.prm.impact_phase_max_deg)))
         tan_phi *= 1.0 if vision else subj.accel_ratio_novision
         mudd = self.omega * ss.mu_dot * tan_phi  # |mu''| rad/s^2
         g_stat = (1 + e * e) / (1 + e) ** 2 * self.g * math.sin(ss.mu) / ss.s_contact
-        self.accel_factor = min(mudd / g_stat, 1.9)  # |mu''| / gamma_stat
+        self.accel_factor = min(mudd / g_stat, self.prm.accel_factor_max)  # |mu''| / gamma_stat
         mudd = self.accel_factor * g_stat
         self.phi = math.atan2(mudd, self.omega * ss.mu_dot)
         self.amp_star = ss.mu_dot / (self.omega * math.cos(self.phi))
@@ -478,143 +525,53 @@ class Controller:
         return float(d[np.argmin(np.abs(d))])
 
     # ------------------------------------------------------------ planning
-    def plan(self, t_now, p, v, side, hit_side, v_pred=None):  # noqa: C901
-        """Plan the next impact of ``side`` after an event at t_now leaving the
-        puck at (p, v). ``v_pred``: the post-impact velocity the subject's
-        internal model predicts (Newton's law with the mean restitution, the
-        incoming puck and its own arm speed: efference copy and the heard /
-        felt impact, thesis §8.4); used instead of the seen velocity when the
-        eyes are closed during the flight. Returns a dict describing the plan
-        (for the truth)."""
-        subj, ss, rng = self.subj, self.ss, self.rng
+    def plan(self, t_now, p, v, side, hit_side, v_pred=None):
+        """Plan the next impact of ``side`` after an event at ``t_now``.
+
+        Parameters
+        ----------
+        t_now : float
+            Time of the event (s).
+        p, v : (2,) ndarray
+            Puck position (m) and velocity (m/s) leaving the event, table frame.
+        side : {'left', 'right'}
+            The arm that makes the coming impact.
+        hit_side : {'left', 'right'} or None
+            The arm of the event just made (None after a launch or a frame contact).
+        v_pred : (2,) ndarray, optional
+            The post-impact velocity the subject's internal model predicts (Newton's law with the
+            mean restitution, the incoming puck and its own arm speed: efference copy and the heard
+            / felt impact, thesis §8.4); used instead of the seen velocity when the eyes are closed
+            during the flight.
+
+        Returns
+        -------
+        dict
+            The plan, for the truth: ``t_pred`` (s), ``mu_plan`` (rad), ``v_plan`` (rad/s),
+            ``lapse``, ``energy_est`` (m²/s²), ``t_des`` (s), ``base_scale``, ``vd_scale``.
+        """
+        subj, rng = self.subj, self.rng
         other = "right" if side == "left" else "left"
-        eyes = _open_fraction(self.eyes_open, t_now, t_now + 0.5 * self.T) > 0.5
-        vis = eyes  # the estimate is good when the eyes were open during the flight
+        vis = self._eyes_open_during(t_now)  # the estimate is good when the eyes were open during the flight
         if not vis and v_pred is not None:
-            # eyes closed: the subject plans from its prediction of the puck,
-            # whose error is the restitution's variation (a noisy estimate of the
-            # energy whose reliability dilutes the observed energy-loop slope)
+            # eyes closed: the subject plans from its prediction of the puck, whose error is the
+            # restitution's variation (a noisy estimate of the energy whose reliability dilutes the
+            # observed energy-loop slope)
             v = np.asarray(v_pred, float)
         en_sd = subj.energy_noise_vision if vis else subj.energy_noise_novision
-        t_sd = subj.timing_noise_vision_s if vis else subj.timing_noise_novision_s
         # noisy estimate of the puck state: relative energy error on the kinetic part
         E = self.g * p[1] + 0.5 * float(v @ v)
         E_hat = E * (1 + en_sd * rng.standard_normal())
-        # metronome loop: the flight after the coming impact is aimed at a beep
-        mu_s = ss.arm_angle(side)
-        tau0 = self._contact_fixed(p, v, mu_s, side) or self.T
-        ph = self._phase_error(t_now + tau0 + self.T)
-        t_des = self.T * (1 - subj.metronome_gain * ph / self.T)
-        # where and when: deadbeat aim at the opposite steady impact point
-        # from the tracked puck (partial gain, noise)
-        plan = self._aim(p, v, side, t_des)
-        mu_d, V_d, tau_d = (mu_s, ss.mu_dot, self.T) if plan is None else plan
-        mu_imp = mu_s + (subj.aim_gain if vis else subj.aim_gain_novision) * (mu_d - mu_s)
-        # eyes closed: the aperture learned from the heard flight times (below),
-        # signed for this arm's angle (+ = wider aperture)
-        bias = 0.0 if vis else (self.aim_bias if mu_s >= 0 else -self.aim_bias)
-        mu_imp += bias
-        mu_imp += math.radians(subj.aim_noise_deg) * rng.standard_normal()
-        lim = math.radians(8.0)
-        mu_imp = min(max(mu_imp, mu_s - lim), mu_s + lim)
-        tau = self._contact_fixed(p, v, mu_imp, side) or tau_d
-        t_pred = t_now + tau
-        if not vis:
-            # eyes closed: the speed that brings the (predicted) puck back
-            # through the opposite impact point with the arm at the angle it
-            # actually uses, rather than the deadbeat plan's re-aimed one
-            V_t = self._speed_through(p, v, side, mu_imp, ss.mu_dot)
-            if V_t is not None and 0.3 * ss.mu_dot < V_t < 3.0 * ss.mu_dot:
-                V_d = V_t
-        # sensorless sustained control, eyes-closed blocks (thesis §3.4, §4.3
-        # eq. 3.19, §8.4): the sustained (CPG) part of the plan is timed by the
-        # rhythm -- one period after the impact just heard / felt, phase-locked
-        # to the beeps with the metronome gain -- rather than by the predicted
-        # puck, so that a puck arriving off time meets the arm at another phase
-        # of its decelerating stroke (negative acceleration at impact); the
-        # weight of the rhythm is rhythm_weight_novision * w (intermediate
-        # behaviour: a blend; the aim "where" stays the internal model's)
+        t_des = self._metronome_target(t_now, p, v, side)
+        plan, mu_imp, V_d, bias, t_pred = self._plan_aim(p, v, side, vis, t_des)
         rhythm = self.rhythm_w > 0.0 and not vis and hit_side is not None
-        if rhythm:
-            t_rh = t_now + self.T - subj.metronome_gain * self._phase_error(t_now)
-            t_pred += self.rhythm_w * (t_rh - t_pred)
-        t_u = t_pred + t_sd * rng.standard_normal()
-        # how fast: energy loop. The deadbeat speed computed for the
-        # *estimated* energy (dV/dE linearised from eq. 5.2) is applied with
-        # the fraction kappa = G / S around the learned steady speed (eq. 7.9),
-        # G < 0 the subject's relative gain (lower without vision) and S < 0
-        # the relative deadbeat sensitivity of the tempo (the subject's
-        # internal model), so that the gain is the subject's, not the tempo's
-        G = subj.gain_vision if self.vision else subj.gain_novision
-        kappa = min(max(G / self.S_db, 0.0), 1.0)
-        # learning the steady state: the speed the subject uses as its steady
-        # value tracks, slowly, the speed the puck actually required (low-pass
-        # of the deadbeat speed, clipped against wild plans; removes the bias
-        # of the planning model). Eyes closed, the deadbeat speed comes from the
-        # predicted puck, a poorer teacher: the longer time constant
-        # ``steady_learn_tau_novision_s`` (the steady speed learned with vision
-        # carries over, ``base_scale0``), so the learned speed does not follow
-        # the cycle-to-cycle energy (which would add to the loop's gain)
-        if plan is not None:
-            tau_l = subj.steady_learn_tau_s if vis else subj.steady_learn_tau_novision_s
-            rate = min(self.T / max(tau_l, 1e-6), 1.0)  # per impact, from a time constant in s
-            target = min(max(V_d / ss.mu_dot, 0.5), 2.0)
-            self.base_scale += rate * (target - self.base_scale)
-            self.base_scale = min(max(self.base_scale, 0.7), 1.4)
-        # impact-timing loop (auditory / haptic, also with the eyes closed,
-        # thesis §8.4): the flight times heard are integrated into a speed
-        # offset in the direction of a stroke's immediate effect -- a flight
-        # that came short is answered by a faster arm, which sends the puck
-        # higher (a longer flight) -- scaled by |S_t| (rad/s per s, the
-        # internal model of the period-one orbits). Integrating along S_t's
-        # own sign (the steady orbits: a longer period needs a slower arm at
-        # the kept angle) is the wrong direction for a correction and ran away
-        # to the bound (sessions 1-3). Only for the flights flown with the eyes
-        # closed: with vision the deadbeat plan from the seen puck has the timing
-        if hit_side is not None and self.last_t is not None and not self.closed_last:
-            pass
-        elif hit_side is not None and self.last_t is not None:
-            ft = t_now - self.last_t
-            if abs(ft - self.T) < 0.4 * self.T:
-                self.timing_bias += subj.timing_adapt_gain * abs(self.S_t) * (self.T - ft)
-                lim_b = 0.2 * ss.mu_dot
-                self.timing_bias = min(max(self.timing_bias, -lim_b), lim_b)
-                # and on the aperture: short flights open the arms (a steeper launch), long
-                # ones close them -- where a faster arm alone would send the puck higher up
-                # the arms on a flat path rather than make the flight longer
-                self.aim_bias += subj.aperture_adapt_gain * (self.T - ft) / self.T
-                lim_a = math.radians(2.0)
-                self.aim_bias = min(max(self.aim_bias, -lim_a), lim_a)
-        self.last_t = t_now if hit_side is not None else None
-        self.closed_last = not vis
-        base = ss.mu_dot * self.base_scale + self.timing_bias
-        u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
-        V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
-        V = base + kappa * (V_d - base)
-        if rhythm:
-            # the sustained part's speed: a weak proportional energy feedback
-            # from the noisy estimate (relative gain G around the learned
-            # steady speed, eq. 7.9) instead of the deadbeat plan for the
-            # predicted puck (the residual sensory inflow of the impacts)
-            V_lin = base * (1 + G * (E_hat / ss.energy - 1))
-            V += self.w * (V_lin - V)
-        if not self.vision:
-            # eyes closed, the planned correction around the learned steady
-            # speed saturates (``speed_correction_limit_novision``, relative):
-            # extreme plans from the predicted puck are not trusted
-            lim_v = max(subj.speed_correction_limit_novision, 0.0) * base
-            V = min(max(V, base - lim_v), base + lim_v)
-        V *= 1 + (subj.motor_noise if self.vision else subj.motor_noise_novision) * rng.standard_normal()
-        lapse = ""
-        rate = subj.lapse_rate_vision if self.vision else subj.lapse_rate_novision
-        if rng.uniform() < rate:
-            lapse = str(rng.choice(["mistimed", "weak", "frozen"], p=[0.45, 0.35, 0.2]))
-            if lapse == "mistimed":
-                t_u += rng.choice([-1, 1]) * rng.uniform(0.05, 0.12)
-            elif lapse == "weak":
-                V *= rng.uniform(0.1, 0.5)
-        V = min(max(V, 0.02 * ss.mu_dot), 3.0 * ss.mu_dot)
-        t_u = max(t_u, t_now + 0.03)
+        t_u = self._plan_timing(t_now, t_pred, vis, rhythm)
+        self._learn_steady_speed(plan, V_d, vis)
+        self._adapt_to_flight_times(t_now, hit_side, vis)
+        V = self._energy_loop(E, E_hat, V_d, side, rhythm)
+        lapse, t_u, V = self._lapse(t_u, V)
+        V = min(max(V, self.prm.arm_speed_range[0] * self.ss.mu_dot), self.prm.arm_speed_range[1] * self.ss.mu_dot)
+        t_u = max(t_u, t_now + self.prm.min_plan_lead_s)
         if lapse != "frozen":
             if self.w < 1.0:
                 self._plan_stroke(side, t_now, t_u, mu_imp, V)
@@ -628,8 +585,173 @@ class Controller:
             "energy_est": E_hat,
             "t_des": t_des,
             "base_scale": self.base_scale,
-            "vd_scale": V_d / ss.mu_dot,
+            "vd_scale": V_d / self.ss.mu_dot,
         }
+
+    def _eyes_open_during(self, t_now):
+        """Were the eyes open during the flight that starts at ``t_now``? Open for more than
+        ``vision_open_frac`` of its first ``vision_window_frac`` dt*."""
+        prm = self.prm
+        return _open_fraction(self.eyes_open, t_now, t_now + prm.vision_window_frac * self.T) > prm.vision_open_frac
+
+    def _metronome_target(self, t_now, p, v, side):
+        """Metronome loop: the desired duration (s) of the flight after the coming impact, which
+        aims it at a beep (phase error of the following impact, gain ``metronome_gain``)."""
+        tau0 = self._contact_fixed(p, v, self.ss.arm_angle(side), side) or self.T
+        ph = self._phase_error(t_now + tau0 + self.T)
+        return self.T * (1 - self.subj.metronome_gain * ph / self.T)
+
+    def _plan_aim(self, p, v, side, vis, t_des):
+        """Where: the deadbeat aim at the opposite steady impact point from the tracked puck,
+        applied with the partial gain ``aim_gain`` (``aim_gain_novision``), plus the learned
+        aperture (eyes closed) and aiming noise, within ± ``aim_limit_deg`` of the steady angle.
+
+        Returns
+        -------
+        plan : tuple or None
+            The deadbeat plan (:meth:`_aim`).
+        mu_imp : float
+            Planned arm angle at impact (rad).
+        V_d : float
+            Deadbeat arm speed (rad/s); eyes closed, the speed through the opposite impact point
+            with the arm at ``mu_imp`` (:meth:`_speed_through`) when it is plausible.
+        bias : float
+            The learned aperture, signed for this arm's angle (rad).
+        t_pred : float
+            Time to the predicted contact at ``mu_imp`` (s, from the event).
+        """
+        subj, ss, prm = self.subj, self.ss, self.prm
+        mu_s = ss.arm_angle(side)
+        plan = self._aim(p, v, side, t_des)
+        mu_d, V_d, tau_d = (mu_s, ss.mu_dot, self.T) if plan is None else plan
+        mu_imp = mu_s + (subj.aim_gain if vis else subj.aim_gain_novision) * (mu_d - mu_s)
+        # eyes closed: the aperture learned from the heard flight times, signed for this arm's angle
+        # (+ = wider aperture)
+        bias = 0.0 if vis else (self.aim_bias if mu_s >= 0 else -self.aim_bias)
+        mu_imp += bias
+        mu_imp += math.radians(subj.aim_noise_deg) * self.rng.standard_normal()
+        lim = math.radians(prm.aim_limit_deg)
+        mu_imp = min(max(mu_imp, mu_s - lim), mu_s + lim)
+        tau = self._contact_fixed(p, v, mu_imp, side) or tau_d
+        if not vis:
+            # eyes closed: the speed that brings the (predicted) puck back through the opposite
+            # impact point with the arm at the angle it actually uses, rather than the deadbeat
+            # plan's re-aimed one
+            V_t = self._speed_through(p, v, side, mu_imp, ss.mu_dot)
+            lo, hi = prm.speed_through_range
+            if V_t is not None and lo * ss.mu_dot < V_t < hi * ss.mu_dot:
+                V_d = V_t
+        return plan, mu_imp, V_d, bias, tau
+
+    def _plan_timing(self, t_now, tau, vis, rhythm):
+        """When: the predicted contact time (s), partly replaced by the rhythm in the sensorless
+        sustained mode, plus timing noise (larger with the eyes closed).
+
+        Sensorless sustained control, eyes-closed blocks (thesis §3.4, §4.3 eq. 3.19, §8.4): the
+        sustained (CPG) part of the plan is timed by the rhythm -- one period after the impact just
+        heard / felt, phase-locked to the beeps with the metronome gain -- rather than by the
+        predicted puck, so that a puck arriving off time meets the arm at another phase of its
+        decelerating stroke (negative acceleration at impact); the weight of the rhythm is
+        ``rhythm_weight_novision`` * w (intermediate behaviour: a blend; the aim stays the
+        internal model's).
+        """
+        subj = self.subj
+        t_pred = t_now + tau
+        if rhythm:
+            t_rh = t_now + self.T - subj.metronome_gain * self._phase_error(t_now)
+            t_pred += self.rhythm_w * (t_rh - t_pred)
+        t_sd = subj.timing_noise_vision_s if vis else subj.timing_noise_novision_s
+        return t_pred + t_sd * self.rng.standard_normal()
+
+    def _learn_steady_speed(self, plan, V_d, vis):
+        """Learning the steady state: the speed the subject uses as its steady value tracks, slowly,
+        the speed the puck actually required (a low-pass of the deadbeat speed, clipped to
+        ``learn_target_range`` against wild plans; it removes the bias of the planning model), with
+        the time constant ``steady_learn_tau_s`` in seconds. Eyes closed, the deadbeat speed comes
+        from the predicted puck, a poorer teacher: the longer ``steady_learn_tau_novision_s`` (the
+        steady speed learned with vision carries over, ``base_scale0``), so that the learned speed
+        does not follow the cycle-to-cycle energy (which would add to the loop's gain). The
+        learned scale stays within ``base_scale_range``."""
+        if plan is None:
+            return
+        subj, prm = self.subj, self.prm
+        tau_l = subj.steady_learn_tau_s if vis else subj.steady_learn_tau_novision_s
+        rate = min(self.T / max(tau_l, 1e-6), 1.0)  # per impact, from a time constant in s
+        target = min(max(V_d / self.ss.mu_dot, prm.learn_target_range[0]), prm.learn_target_range[1])
+        self.base_scale += rate * (target - self.base_scale)
+        self.base_scale = min(max(self.base_scale, prm.base_scale_range[0]), prm.base_scale_range[1])
+
+    def _adapt_to_flight_times(self, t_now, hit_side, vis):
+        """Impact-timing loop (auditory / haptic, thesis §8.4), on the flights flown with the eyes
+        closed (with vision the deadbeat plan from the seen puck has the timing).
+
+        The flight times heard are integrated into a speed offset in the direction of a stroke's
+        immediate effect -- a flight that came short is answered by a faster arm, which sends the
+        puck higher (a longer flight) -- scaled by |S_t| (rad/s per s, the internal model of the
+        period-one orbits; integrating along S_t's own sign, the steady orbits' direction, would
+        run away to the bound). The same errors open the arms (``aperture_adapt_gain``): short
+        flights a steeper launch, long ones a flatter one, where a faster arm alone would send the
+        puck higher up the arms on a flat path rather than make the flight longer. Flights off
+        dt* by more than ``timing_flight_tol_frac`` are ignored; the offsets are bounded by
+        ``timing_bias_limit`` and ``aperture_bias_limit_deg``.
+        """
+        subj, prm, T = self.subj, self.prm, self.T
+        if hit_side is not None and self.last_t is not None and self.closed_last:
+            ft = t_now - self.last_t
+            if abs(ft - T) < prm.timing_flight_tol_frac * T:
+                self.timing_bias += subj.timing_adapt_gain * abs(self.S_t) * (T - ft)
+                lim_b = prm.timing_bias_limit * self.ss.mu_dot
+                self.timing_bias = min(max(self.timing_bias, -lim_b), lim_b)
+                self.aim_bias += subj.aperture_adapt_gain * (T - ft) / T
+                lim_a = math.radians(prm.aperture_bias_limit_deg)
+                self.aim_bias = min(max(self.aim_bias, -lim_a), lim_a)
+        self.last_t = t_now if hit_side is not None else None
+        self.closed_last = not vis
+
+    def _energy_loop(self, E, E_hat, V_d, side, rhythm):
+        """How fast: the energy loop, then motor noise (rad/s).
+
+        The deadbeat speed computed for the *estimated* energy (dV/dE linearised from eq. 5.2) is
+        applied with the fraction kappa = G / S around the learned steady speed (eq. 7.9), G < 0
+        the subject's relative gain (lower without vision) and S < 0 the relative deadbeat
+        sensitivity of the tempo (the subject's internal model), so that the gain is the
+        subject's, not the tempo's. In the sensorless sustained mode the sustained part's speed is
+        a weak proportional energy feedback from the noisy estimate (relative gain G around the
+        learned steady speed, eq. 7.9) instead of the deadbeat plan for the predicted puck. Eyes
+        closed, the correction around the learned steady speed saturates at
+        ``speed_correction_limit_novision`` (relative): extreme plans from the predicted puck are
+        not trusted.
+        """
+        subj, ss = self.subj, self.ss
+        G = subj.gain_vision if self.vision else subj.gain_novision
+        kappa = min(max(G / self.S_db, 0.0), 1.0)
+        base = ss.mu_dot * self.base_scale + self.timing_bias
+        u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
+        V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
+        V = base + kappa * (V_d - base)
+        if rhythm:
+            V_lin = base * (1 + G * (E_hat / ss.energy - 1))
+            V += self.w * (V_lin - V)
+        if not self.vision:
+            lim_v = max(subj.speed_correction_limit_novision, 0.0) * base
+            V = min(max(V, base - lim_v), base + lim_v)
+        return V * (1 + (subj.motor_noise if self.vision else subj.motor_noise_novision) * self.rng.standard_normal())
+
+    def _lapse(self, t_u, V):
+        """Lapses (rate per impact ``lapse_rate_vision`` / ``lapse_rate_novision``): a mistimed
+        stroke (timing error of either sign, uniform in ``lapse_mistime_s``), a weak stroke (speed
+        times a factor uniform in ``lapse_weak_factor``) or a frozen arm (no stroke), drawn with the
+        shares ``lapse_probabilities``. Returns (kind or '', t_u, V)."""
+        subj, prm, rng = self.subj, self.prm, self.rng
+        lapse = ""
+        rate = subj.lapse_rate_vision if self.vision else subj.lapse_rate_novision
+        if rng.uniform() < rate:
+            lapse = str(rng.choice(list(prm.lapse_kinds), p=list(prm.lapse_probabilities)))
+            if lapse == "mistimed":
+                t_u += rng.choice([-1, 1]) * rng.uniform(*prm.lapse_mistime_s)
+            elif lapse == "weak":
+                V *= rng.uniform(*prm.lapse_weak_factor)
+        return lapse, t_u, V
 
     def _plan_stroke(self, side, t_now, t_u, mu_imp, V):
         ch = self.chain[side]
@@ -714,11 +836,13 @@ def simulate_recording(
     beep_start_s: float | None = None,
     base_scale0: float | None = None,
     timing_bias0: float | None = None,
+    params: ControllerParams | None = None,
 ) -> RecordingSim:
     """Simulate one recording (one half-block) of ``duration_s`` seconds.
     ``base_scale0``, ``timing_bias0``: the learned steady-speed scale and
     impact-timing offset carried over from the previous recording of the
-    block (``sim.extra``), None for a fresh start."""
+    block (``sim.extra``), None for a fresh start. ``params``: the planner's
+    fixed parts (default: ``[controller]`` of ``synthetic/defaults.toml``)."""
     T = tempo_ms / 1000.0
     ss = steady_state(app, subj.r_star_m, T)
     w = subj.sustained_weight(tempo_ms, vision)
@@ -733,7 +857,17 @@ def simulate_recording(
             rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s, 1.5 * subj.peek_duration_s
         )
     ctl = Controller(
-        app, subj, ss, vision, w, beeps, eyes_open, rng, base_scale0=base_scale0, timing_bias0=timing_bias0
+        app,
+        subj,
+        ss,
+        vision,
+        w,
+        beeps,
+        eyes_open,
+        rng,
+        base_scale0=base_scale0,
+        timing_bias0=timing_bias0,
+        params=params,
     )
     sim = Wiper(app, scan_dt=3e-3, scan_chunk_s=1.3 * T)
     e_mean = app.restitution

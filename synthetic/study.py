@@ -42,7 +42,7 @@ from juggle_analysis.io import (
 )
 
 from . import config as cfgmod
-from .controller import simulate_recording
+from .controller import ControllerParams, simulate_recording
 from .headeye_simple import draw_eye_params, simulate_headeye_simple, table_to_ground
 from .physics import Apparatus
 from .sensors import lab_transform, optotrak
@@ -280,7 +280,17 @@ def _write_juggle(
     rng = _rng(seed, *seed_key)
     rate = float(cfg["apparatus"]["optotrak_rate_hz"])
     dur = float(cfg["design"]["block_s"])
-    sim = simulate_recording(app, subj, tempo, vision, dur, rng, cfg["physics"]["restitution_sd"], **(learned or {}))
+    sim = simulate_recording(
+        app,
+        subj,
+        tempo,
+        vision,
+        dur,
+        rng,
+        cfg["physics"]["restitution_sd"],
+        params=ControllerParams.from_dict(cfg["controller"]),
+        **(learned or {}),
+    )
     n = int(round(dur * rate))
     t = np.arange(n) / rate
     sens = cfg["sensors"]

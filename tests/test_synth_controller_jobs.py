@@ -1,0 +1,134 @@
+"""Each job of ``Controller.plan`` (aim, timing, learning, flight-time loop, energy loop, lapses)
+on a constructed case, and the [controller] table of defaults.toml against ControllerParams."""
+
+import dataclasses
+import math
+import tomllib
+
+import numpy as np
+import pytest
+from juggle.synthetic import config as cfgmod
+from juggle.synthetic.controller import Controller, ControllerParams, steady_state
+from juggle.synthetic.physics import Apparatus
+from juggle.synthetic.subject import SubjectParams
+
+T_MS = 600.0
+QUIET = dict(
+    timing_noise_novision_s=0.0,
+    timing_noise_vision_s=0.0,
+    motor_noise=0.0,
+    motor_noise_novision=0.0,
+    energy_noise_vision=0.0,
+    energy_noise_novision=0.0,
+    aim_noise_deg=0.0,
+    lapse_rate_vision=0.0,
+    lapse_rate_novision=0.0,
+)
+
+
+def _ctl(vision=True, params=None, eyes_open=None, **kw):
+    app = Apparatus()
+    subj = SubjectParams(**{**QUIET, **kw})
+    ss = steady_state(app, subj.r_star_m, T_MS / 1000)
+    beeps = np.arange(0.1, 30.0, T_MS / 1000)
+    eo = eyes_open if eyes_open is not None else ([(0.0, 30.0)] if vision else [])
+    w = subj.sustained_weight(T_MS, vision)
+    return Controller(app, subj, ss, vision, w, beeps, eo, np.random.default_rng(0), params=params), ss
+
+
+def test_controller_table_and_params_have_the_same_keys():
+    with open(cfgmod.DEFAULTS_PATH, "rb") as fh:
+        table = tomllib.load(fh)["controller"]
+    assert set(table) == {f.name for f in dataclasses.fields(ControllerParams)}
+    prm = ControllerParams.defaults()
+    assert prm.lapse_kinds == ("mistimed", "weak", "frozen") and sum(prm.lapse_probabilities) == pytest.approx(1.0)
+
+
+def test_controller_params_reject_unknown_and_missing_keys():
+    d = cfgmod.load_defaults()["controller"]
+    with pytest.raises(ValueError, match="unknown keys \\['bogus'\\]"):
+        ControllerParams.from_dict({**d, "bogus": 1})
+    with pytest.raises(ValueError, match="missing keys \\['aim_limit_deg'\\]"):
+        ControllerParams.from_dict({k: v for k, v in d.items() if k != "aim_limit_deg"})
+    with pytest.raises(ValueError, match="unknown key controller.bogus"):
+        cfgmod.merge(cfgmod.load_defaults(), {"controller": {"bogus": 1}})
+
+
+def test_eyes_open_during_a_flight_uses_the_window_and_fraction():
+    # eyes open only during the second half of the first half-tempo window
+    c, ss = _ctl(eyes_open=[(0.2, 0.3)])  # window [0, 0.3): open 1/3 of it
+    assert not c._eyes_open_during(0.0)
+    wide = dataclasses.replace(ControllerParams.defaults(), vision_open_frac=0.3)
+    c2, _ = _ctl(eyes_open=[(0.2, 0.3)], params=wide)
+    assert c2._eyes_open_during(0.0)
+
+
+def test_aim_is_clipped_to_the_limit_around_the_steady_angle():
+    prm = dataclasses.replace(ControllerParams.defaults(), aim_limit_deg=0.5)
+    c, ss = _ctl(params=prm, aim_gain=1.0)
+    p, v = ss.point("left"), ss.out_velocity("left") * 1.15  # too fast: the deadbeat aim moves far
+    _, mu_free, _, _, _ = _ctl(aim_gain=1.0)[0]._plan_aim(p, v, "right", True, ss.tempo_s)
+    _, mu_imp, _, bias, tau = c._plan_aim(p, v, "right", True, ss.tempo_s)
+    mu_s = ss.arm_angle("right")
+    assert abs(mu_free - mu_s) > math.radians(0.5)  # the limit matters here
+    assert abs(mu_imp - mu_s) == pytest.approx(math.radians(0.5), rel=1e-12)
+    assert bias == 0.0 and tau > 0
+
+
+def test_timing_follows_the_rhythm_only_in_the_sensorless_mode():
+    c, ss = _ctl(vision=False, rhythm_weight_novision=1.0, switch_tempo_ms=5000.0)
+    t_now, tau = 1.0, 0.5
+    assert c._plan_timing(t_now, tau, False, rhythm=False) == pytest.approx(t_now + tau)
+    t_rh = t_now + c.T - c.subj.metronome_gain * c._phase_error(t_now)
+    assert c._plan_timing(t_now, tau, False, rhythm=True) == pytest.approx(
+        t_now + tau + c.rhythm_w * (t_rh - t_now - tau)
+    )
+
+
+def test_learning_moves_the_steady_speed_towards_the_clipped_target():
+    c, ss = _ctl()
+    rate = min(c.T / c.subj.steady_learn_tau_s, 1.0)
+    c._learn_steady_speed(plan=(0.0, 0.0, 0.0), V_d=10.0 * ss.mu_dot, vis=True)  # clipped to 2.0
+    assert c.base_scale == pytest.approx(1.0 + rate * (2.0 - 1.0))
+    c.base_scale = 1.39
+    c._learn_steady_speed(plan=(0.0, 0.0, 0.0), V_d=2.0 * ss.mu_dot, vis=True)
+    assert c.base_scale == 1.4  # base_scale_range
+    before = c.base_scale
+    c._learn_steady_speed(plan=None, V_d=0.0, vis=True)  # no plan: nothing learned
+    assert c.base_scale == before
+
+
+def test_flight_time_loop_speeds_up_after_a_short_eyes_closed_flight_only():
+    c, ss = _ctl(vision=False, timing_adapt_gain=0.05, aperture_adapt_gain=0.01)
+    c._adapt_to_flight_times(0.0, "left", vis=False)  # first impact: nothing to compare
+    assert c.timing_bias == 0.0 and c.closed_last
+    c._adapt_to_flight_times(c.T * 0.9, "right", vis=True)  # a short flight flown eyes closed
+    assert c.timing_bias == pytest.approx(0.05 * abs(c.S_t) * 0.1 * c.T)
+    assert c.aim_bias == pytest.approx(0.01 * 0.1)
+    b = c.timing_bias
+    c._adapt_to_flight_times(c.T * 1.7, "left", vis=True)  # flown with the eyes open: not used
+    assert c.timing_bias == b
+    c._adapt_to_flight_times(c.T * 1.7 + 2 * c.T, "right", vis=True)  # off by > 40 %: ignored
+    assert c.timing_bias == b
+
+
+def test_energy_loop_applies_the_subjects_gain_around_the_steady_speed():
+    c, ss = _ctl()
+    E = ss.energy
+    assert c._energy_loop(E, E, ss.mu_dot, "right", rhythm=False) == pytest.approx(ss.mu_dot)
+    more = c._energy_loop(E, 1.05 * E, ss.mu_dot, "right", rhythm=False)
+    assert more < ss.mu_dot  # more energy estimated: a slower arm (G < 0)
+
+
+def test_lapses_draw_the_configured_kinds_and_ranges():
+    prm = dataclasses.replace(
+        ControllerParams.defaults(), lapse_probabilities=(1.0, 0.0, 0.0), lapse_mistime_s=(0.2, 0.2)
+    )
+    c, ss = _ctl(params=prm, lapse_rate_vision=1.0)
+    lapse, t_u, V = c._lapse(1.0, 3.0)
+    assert lapse == "mistimed" and abs(t_u - 1.0) == pytest.approx(0.2) and V == 3.0
+    prm = dataclasses.replace(prm, lapse_probabilities=(0.0, 1.0, 0.0), lapse_weak_factor=(0.25, 0.25))
+    c, ss = _ctl(params=prm, lapse_rate_vision=1.0)
+    assert c._lapse(1.0, 3.0) == ("weak", 1.0, 0.75)
+    c, ss = _ctl(lapse_rate_vision=0.0)
+    assert c._lapse(1.0, 3.0) == ("", 1.0, 3.0)
