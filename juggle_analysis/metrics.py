@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "cumulative_trapezoid",
     "interval_integral",
     "interval_mean",
     "interval_fraction",
@@ -23,7 +24,22 @@ __all__ = [
 ]
 
 
-def _cumtrapz(t, f):
+def cumulative_trapezoid(t: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Running integral of ``f`` over ``t`` by the trapezoidal rule, starting at 0.
+
+    Parameters
+    ----------
+    t : (N,) ndarray
+        Sample times (s), increasing.
+    f : (N,) ndarray
+        Samples of the integrand.
+
+    Returns
+    -------
+    (N,) ndarray
+        c[i] = ∫_{t[0]}^{t[i]} f dt of the piecewise-linear interpolant (units of f times s); the
+        same values as ``scipy.integrate.cumulative_trapezoid(f, t, initial=0)``.
+    """
     c = np.empty_like(f, dtype=float)
     c[0] = 0.0
     c[1:] = np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(t))
@@ -37,7 +53,7 @@ def interval_integral(t, f, t0, t1):
     t0 = np.atleast_1d(np.asarray(t0, dtype=float))
     t1 = np.atleast_1d(np.asarray(t1, dtype=float))
     bad = ~np.isfinite(f)
-    c = _cumtrapz(t, np.where(bad, 0.0, f))
+    c = cumulative_trapezoid(t, np.where(bad, 0.0, f))
     cb = np.concatenate([[0], np.cumsum(bad)])
     fz = np.where(bad, 0.0, f)
 

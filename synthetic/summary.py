@@ -11,6 +11,9 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from juggle_analysis.stats.modes import MODES, classify
+from juggle_analysis.stats.tidy import DEFAULT_CONFIG
+
 
 def load_truth_cycles(study) -> pd.DataFrame:
     files = sorted(Path(study, "truth").glob("*_cycles.tsv"))
@@ -33,15 +36,16 @@ def table_8_1(cyc: pd.DataFrame) -> pd.DataFrame:
     ).reset_index()
 
 
-def table_8_2(cyc: pd.DataFrame, hi: float = 0.7, lo: float = 0.3) -> pd.DataFrame:
-    """Subjects per behaviour (mean sync index, with vision, selected cycles) x tempo (SPEC §5)."""
-    s = cyc[cyc["selected"] & (cyc["vision"] == "with")]
+def table_8_2(cyc: pd.DataFrame, hi: float | None = None, lo: float | None = None) -> pd.DataFrame:
+    """Subjects per behaviour (mean sync index, with vision, selected cycles) x tempo (SPEC §5);
+    the modes of ``juggle_analysis.stats.modes.classify``, thresholds by default the analysis'."""
+    hi = DEFAULT_CONFIG["sync_threshold"] if hi is None else hi
+    lo = DEFAULT_CONFIG["decoupled_threshold"] if lo is None else lo
+    s = cyc[cyc["selected"] & (cyc["vision"] == "with") & np.isfinite(cyc["sync_index"].to_numpy(float))]
     m = s.groupby(["subject", "tempo_ms"])["sync_index"].mean().reset_index()
-    m["behaviour"] = np.where(
-        m["sync_index"] >= hi, "synchronised", np.where(m["sync_index"] <= lo, "decoupled", "intermediate")
-    )
+    m["behaviour"] = [classify(x, hi, lo) for x in m["sync_index"]]
     t = m.groupby(["behaviour", "tempo_ms"]).size().unstack(fill_value=0)
-    return t.reindex(["synchronised", "intermediate", "decoupled"], fill_value=0)
+    return t.reindex(list(MODES), fill_value=0)
 
 
 def energy_loop(cyc: pd.DataFrame) -> pd.DataFrame:

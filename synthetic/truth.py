@@ -40,6 +40,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from juggle_analysis.metrics import cumulative_trapezoid
+
 from .physics import PUSH
 
 FINE_HZ = 500.0
@@ -176,37 +178,21 @@ def impacts_table(sim) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
-def _cum(t, y):
-    c = np.empty_like(y)
-    c[0] = 0.0
-    c[1:] = np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))
-    return c
-
-
-def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None = None) -> pd.DataFrame:  # noqa: C901
-    """SPEC §4.7 rows, one per true arm impact (see module doc).
-
-    ``meta``: subject, session, run, tempo_ms, vision (bool). ``gaze`` is an
-    optional callable (t_array) -> (err_deg, gain) arrays used for the gaze
-    columns (NaN without it). ``eyes_valid`` = (t, mask): samples at which
-    a pupil is valid in either eye (default: the simulation's eyes-open
-    intervals). ``rules``: the [truth] table of the generator config
-    (default :data:`TRUTH_RULES_DEFAULT`)."""
-    imps = sim.impacts
-    n = len(imps)
-    T = sim.tempo_ms / 1000.0
-    tk = np.array([i["t"] for i in imps], float)
-    side = [i["side"] for i in imps]
-    tf = np.arange(0.0, sim.duration_s + 1e-9, 1.0 / FINE_HZ)
+def _fine_integrals(sim, tf, eyes_valid):
+    """Running integrals (trapezoid) on the fine grid ``tf`` of the arm-velocity products (deg²/s),
+    the impacting arm's activity indicators and the eyes-closed indicator."""
     mL, vL, aL = sim.arms["left"].eval_array(tf)
     mR, vR, aR = sim.arms["right"].eval_array(tf)
     vLd, vRd = np.degrees(vL), np.degrees(vR)
     aLd, aRd = np.degrees(aL), np.degrees(aR)
-    c_lr, c_ll, c_rr = _cum(tf, vLd * vRd), _cum(tf, vLd * vLd), _cum(tf, vRd * vRd)
+    c = {
+        "lr": cumulative_trapezoid(tf, vLd * vRd),
+        "ll": cumulative_trapezoid(tf, vLd * vLd),
+        "rr": cumulative_trapezoid(tf, vRd * vRd),
+    }
     actL = ((np.abs(vLd) > 5) | (np.abs(aLd) > 20)).astype(float)
     actR = ((np.abs(vRd) > 5) | (np.abs(aRd) > 20)).astype(float)
-    c_actL, c_actR = _cum(tf, actL), _cum(tf, actR)
-    c_sqL, c_sqR = c_ll, c_rr
+    c["act_left"], c["act_right"] = cumulative_trapezoid(tf, actL), cumulative_trapezoid(tf, actR)
     if eyes_valid is None:
         open_ind = np.zeros(tf.size)
         for a, b in sim.eyes_open:
@@ -216,74 +202,75 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None
         te, me = eyes_valid
         idx = np.clip(np.searchsorted(te, tf, "right") - 1, 0, len(te) - 1)
         open_ind = np.asarray(me, float)[idx]
-    c_closed = _cum(tf, 1.0 - open_ind)
+    c["closed"] = cumulative_trapezoid(tf, 1.0 - open_ind)
+    return c
 
-    def integral(c, a, b):
-        return np.interp(b, tf, c) - np.interp(a, tf, c)
 
-    # previous-event bookkeeping
-    ev_times = [(e["t"], e["kind"]) for e in sim.events]
+def _previous_event_kinds(sim) -> list[str]:
+    """Per true arm impact, the kind of the event before it ('none' at the recording start)."""
+    times = [e["t"] for e in sim.events]
+    kinds = [e["kind"] for e in sim.events]
     prev_kind = []
     j = 0
-    kinds = [k for _, k in ev_times]
-    times = [t for t, _ in ev_times]
-    for i in imps:
+    for i in sim.impacts:
         while j < len(times) and times[j] < i["t"]:
             j += 1
-        # event before this impact in the event list
         kk = j - 1
         while kk >= 0 and times[kk] == i["t"] and kinds[kk] == "impact":
             kk -= 1
         prev_kind.append(kinds[kk] if kk >= 0 else "none")
-    rows = []
-    for k, imp in enumerate(imps):
-        p = imp["p"]
-        t1 = tk[k]
-        t0 = tk[k - 1] if k >= 1 else np.nan
-        tm2 = tk[k - 2] if k >= 2 else np.nan
-        ft = t1 - t0
-        row = {
-            "impact_index": k,
-            "impact_time_s": t1,
-            "arm": side[k],
-            "flight_time_s": ft,
-            "theta_impact_deg": abs(math.degrees(math.atan2(-p[0], p[1]))),
-            "r_impact_m": float(np.hypot(*p)),
-            "arm_velocity_impact_dps": math.degrees(PUSH[side[k]] * imp["mu_dot"]),
-            "arm_acceleration_impact_dps2": math.degrees(PUSH[side[k]] * imp["mu_ddot"]),
-        }
-        if k >= 1:
-            st = puck_state_at(sim, 0.5 * (t0 + t1))
-            row["energy_midflight_m2s2"] = (
-                sim.app.g_eff * st[0][1] + 0.5 * float(st[1] @ st[1]) if st is not None else np.nan
-            )
-            den = math.sqrt(max(integral(c_rr, t0, t1) * integral(c_ll, t0, t1), 0.0))
-            row["sync_index"] = integral(c_lr, t0, t1) / den if den > 0 else np.nan
-            row["eyes_closed_frac"] = integral(c_closed, t0, t1) / ft if ft > 0 else np.nan
-        else:
-            row["energy_midflight_m2s2"] = row["sync_index"] = row["eyes_closed_frac"] = np.nan
-        if k >= 2 and t1 > tm2:
-            ca = c_actL if side[k] == "left" else c_actR
-            cs = c_sqL if side[k] == "left" else c_sqR
-            row["activity_period_pct"] = 100.0 * integral(ca, tm2, t1) / (t1 - tm2)
-            row["arm_sq_velocity_dps2"] = integral(cs, tm2, t1) / (t1 - tm2)
-        else:
-            row["activity_period_pct"] = row["arm_sq_velocity_dps2"] = np.nan
-        rows.append(row)
-    df = pd.DataFrame(rows)
-    if n == 0:
-        df = pd.DataFrame(columns=CYCLE_COLUMNS)
-        return df
-    if gaze is not None and n > 1:
-        g_err, g_gain = gaze(tk)
-        df["gaze_error_lt5_frac"] = g_err
-        df["pursuit_gain_mid"] = g_gain
+    return prev_kind
+
+
+def _cycle_row(sim, k, tk, side, tf, c) -> dict:
+    """The SPEC §4.7 values of true impact ``k`` (module doc)."""
+    imp = sim.impacts[k]
+
+    def integral(cum, a, b):
+        return np.interp(b, tf, cum) - np.interp(a, tf, cum)
+
+    p = imp["p"]
+    t1 = tk[k]
+    t0 = tk[k - 1] if k >= 1 else np.nan
+    tm2 = tk[k - 2] if k >= 2 else np.nan
+    ft = t1 - t0
+    row = {
+        "impact_index": k,
+        "impact_time_s": t1,
+        "arm": side[k],
+        "flight_time_s": ft,
+        "theta_impact_deg": abs(math.degrees(math.atan2(-p[0], p[1]))),
+        "r_impact_m": float(np.hypot(*p)),
+        "arm_velocity_impact_dps": math.degrees(PUSH[side[k]] * imp["mu_dot"]),
+        "arm_acceleration_impact_dps2": math.degrees(PUSH[side[k]] * imp["mu_ddot"]),
+    }
+    if k >= 1:
+        st = puck_state_at(sim, 0.5 * (t0 + t1))
+        row["energy_midflight_m2s2"] = (
+            sim.app.g_eff * st[0][1] + 0.5 * float(st[1] @ st[1]) if st is not None else np.nan
+        )
+        den = math.sqrt(max(integral(c["rr"], t0, t1) * integral(c["ll"], t0, t1), 0.0))
+        row["sync_index"] = integral(c["lr"], t0, t1) / den if den > 0 else np.nan
+        row["eyes_closed_frac"] = integral(c["closed"], t0, t1) / ft if ft > 0 else np.nan
     else:
-        df["gaze_error_lt5_frac"] = np.nan
-        df["pursuit_gain_mid"] = np.nan
-    # normal impacts and steady state: SPEC §4.8 on the TRUE events (module doc)
-    rules = dict(TRUTH_RULES_DEFAULT if rules is None else rules)
+        row["energy_midflight_m2s2"] = row["sync_index"] = row["eyes_closed_frac"] = np.nan
+    if k >= 2 and t1 > tm2:
+        ca = c["act_left"] if side[k] == "left" else c["act_right"]
+        cs = c["ll"] if side[k] == "left" else c["rr"]
+        row["activity_period_pct"] = 100.0 * integral(ca, tm2, t1) / (t1 - tm2)
+        row["arm_sq_velocity_dps2"] = integral(cs, tm2, t1) / (t1 - tm2)
+    else:
+        row["activity_period_pct"] = row["arm_sq_velocity_dps2"] = np.nan
+    return row
+
+
+def _exclusion_reasons(sim, df, rules) -> np.ndarray:
+    """The first SPEC §4.8 rule that makes each true impact abnormal ('' = normal)."""
+    imps = sim.impacts
+    n = len(imps)
+    T = sim.tempo_ms / 1000.0
     tol = float(rules["flight_time_tol_frac"])
+    prev_kind = _previous_event_kinds(sim)
     next_kind = _next_event_kinds(sim)
     speed = df["arm_velocity_impact_dps"].to_numpy(float)
     med = float(np.nanmedian(speed)) if np.isfinite(speed).any() else np.nan
@@ -305,10 +292,18 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None
             reason[k] = "weak_stroke"
         elif not (np.isfinite(ft_all[k]) and abs(ft_all[k] - T) <= tol * T):
             reason[k] = "flight_time"
+    return reason
+
+
+def _steady_runs(reason: np.ndarray, rules) -> np.ndarray:
+    """Steady impacts: runs of >= ``min_run`` normal impacts minus ``drop_first`` and
+    ``drop_last``; the reasons of the others in a run are set (``short_run``, ``run_start``,
+    ``run_end``) in place."""
+    n = reason.size
     normal = reason == ""
     steady = np.zeros(n, bool)
-    k = 0
     n_first, n_last, min_run = int(rules["drop_first"]), int(rules["drop_last"]), int(rules["min_run"])
+    k = 0
     while k < n:
         if not normal[k]:
             k += 1
@@ -324,14 +319,58 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None
                 reason[j - n_last : j] = "run_end"
             steady[k + n_first : j - n_last] = True
         k = j
+    return steady
+
+
+def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None = None) -> pd.DataFrame:
+    """SPEC §4.7 rows, one per true arm impact (see module doc).
+
+    Parameters
+    ----------
+    sim : RecordingSim
+        The simulated recording.
+    meta : dict
+        subject, session, run, tempo_ms, vision (bool).
+    gaze : callable, optional
+        (t_array) -> (err_deg, gain) arrays for the gaze columns (NaN without it).
+    eyes_valid : (t, mask), optional
+        Samples at which a pupil is valid in either eye (default: the simulation's eyes-open
+        intervals).
+    rules : dict, optional
+        The [truth] table of the generator config (default :data:`TRUTH_RULES_DEFAULT`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns :data:`CYCLE_COLUMNS`.
+    """
+    imps = sim.impacts
+    n = len(imps)
+    if n == 0:
+        return pd.DataFrame(columns=CYCLE_COLUMNS)
+    tk = np.array([i["t"] for i in imps], float)
+    side = [i["side"] for i in imps]
+    tf = np.arange(0.0, sim.duration_s + 1e-9, 1.0 / FINE_HZ)
+    c = _fine_integrals(sim, tf, eyes_valid)
+    df = pd.DataFrame([_cycle_row(sim, k, tk, side, tf, c) for k in range(n)])
+    if gaze is not None and n > 1:
+        g_err, g_gain = gaze(tk)
+        df["gaze_error_lt5_frac"] = g_err
+        df["pursuit_gain_mid"] = g_gain
+    else:
+        df["gaze_error_lt5_frac"] = np.nan
+        df["pursuit_gain_mid"] = np.nan
+    # normal impacts and steady state: SPEC §4.8 on the TRUE events (module doc)
+    rules = dict(TRUTH_RULES_DEFAULT if rules is None else rules)
+    reason = _exclusion_reasons(sim, df, rules)
+    steady = _steady_runs(reason, rules)
     df["steady_state"] = steady
     vision = bool(meta["vision"])
     closed_ok = df["eyes_closed_frac"].to_numpy() > float(rules["eyes_closed_min_frac"])
     sel = steady & (vision | closed_ok)
     reason[steady & ~sel] = "eyes_open"
-    reason = reason.astype(str)
     df["selected"] = sel
-    df["exclusion_reason"] = reason
+    df["exclusion_reason"] = reason.astype(str)
     df["mode"] = sim.mode
     for key in ("subject", "session", "run", "tempo_ms"):
         df[key] = meta[key]

@@ -94,50 +94,70 @@ def lilliefors_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
 # ----------------------------------------------------------------------------- Kruskal-Wallis
 
 
+def _both_directions(data: pd.DataFrame, cfg: dict[str, Any]):
+    """The groups of the rank tests, in both directions (§8.2.3): tempo as the factor within each
+    vision condition, vision as the factor within each tempo.
+
+    Yields
+    ------
+    variable : str
+    condition : str
+        The fixed factor's level (``condition_label``).
+    factor : str
+        The factor tested.
+    group : pandas.DataFrame
+        The rows of that level with a finite ``variable``.
+    """
+    t, v = cfg["tempo"], cfg["vision"]
+    for var in cfg["variables"]:
+        if var not in data.columns:
+            continue
+        d = _finite(data, var)
+        for fixed, factor in ((v, t), (t, v)):
+            for lvl, g in d.groupby(fixed, sort=True, observed=True):
+                yield var, condition_label(**{fixed: int(lvl) if fixed == t else lvl}), factor, g
+
+
+def _rank_test_table(data: pd.DataFrame, cfg: dict[str, Any], test: str, level: str, run) -> pd.DataFrame:
+    """One tidy row per group of :func:`_both_directions` for which ``run(group, variable,
+    factor)`` returns the test's result fields (None: the group is skipped)."""
+    rows = []
+    for var, condition, factor, g in _both_directions(data, cfg):
+        res = run(g, var, factor)
+        if res is not None:
+            rows.append(row(test=test, level=level, variable=var, condition=condition, effect=factor, **res))
+    return frame(rows)
+
+
 def kruskal_wallis_table(sel: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
     """Kruskal-Wallis on the pooled cycles, in both directions (§8.2.3).
 
     Tempo as factor within each vision condition; vision as factor within each
     tempo.  scipy.stats.kruskal; effect size ε² = H / (n - 1).
     """
-    t, v = cfg["tempo"], cfg["vision"]
-    rows = []
-    for var in cfg["variables"]:
-        if var not in sel.columns:
-            continue
-        d = _finite(sel, var)
-        for fixed, factor in ((v, t), (t, v)):
-            for lvl, g in d.groupby(fixed, sort=True, observed=True):
-                groups = [
-                    gg[var].to_numpy(float)
-                    for _, gg in g.groupby(factor, sort=True, observed=True)
-                    if len(gg) >= cfg["min_n"]
-                ]
-                if len(groups) < 2:
-                    continue
-                allx = np.concatenate(groups)
-                if np.ptp(allx) == 0:
-                    continue
-                h, p = sps.kruskal(*groups)
-                n = len(allx)
-                lvl = int(lvl) if fixed == t else lvl
-                rows.append(
-                    row(
-                        test="Kruskal-Wallis",
-                        level="pooled_cycles",
-                        variable=var,
-                        condition=condition_label(**{fixed: lvl}),
-                        effect=factor,
-                        statistic=float(h),
-                        statistic_name="H",
-                        df1=len(groups) - 1,
-                        p=float(p),
-                        effect_size=float(h) / (n - 1),
-                        effect_size_name="epsilon2",
-                        n=n,
-                    )
-                )
-    return frame(rows)
+
+    def run(g, var, factor):
+        groups = [
+            gg[var].to_numpy(float) for _, gg in g.groupby(factor, sort=True, observed=True) if len(gg) >= cfg["min_n"]
+        ]
+        if len(groups) < 2:
+            return None
+        allx = np.concatenate(groups)
+        if np.ptp(allx) == 0:
+            return None
+        h, p = sps.kruskal(*groups)
+        n = len(allx)
+        return dict(
+            statistic=float(h),
+            statistic_name="H",
+            df1=len(groups) - 1,
+            p=float(p),
+            effect_size=float(h) / (n - 1),
+            effect_size_name="epsilon2",
+            n=n,
+        )
+
+    return _rank_test_table(sel, cfg, "Kruskal-Wallis", "pooled_cycles", run)
 
 
 # ----------------------------------------------------------------------------- ANOVAs
@@ -595,40 +615,27 @@ def friedman_table(sm: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
 
     Effect size Kendall's W.  With two levels (vision) Friedman's test is the sign test.
     """
-    s, t, v = cfg["subject"], cfg["tempo"], cfg["vision"]
-    rows = []
-    for var in cfg["variables"]:
-        if var not in sm.columns:
-            continue
-        m = _finite(sm, var)
-        for fixed, factor in ((v, t), (t, v)):
-            for lvl, g in m.groupby(fixed, sort=True, observed=True):
-                if g[factor].nunique() < 2:
-                    continue
-                g = complete_subjects(g, s, [factor])
-                if g[s].nunique() < 2:
-                    continue
-                with _quiet_pingouin():
-                    fr = pg.friedman(data=g, dv=var, within=factor, subject=s)
-                r = fr.iloc[0]
-                lvl = int(lvl) if fixed == t else lvl
-                rows.append(
-                    row(
-                        test="Friedman",
-                        level="subject_means",
-                        variable=var,
-                        condition=condition_label(**{fixed: lvl}),
-                        effect=factor,
-                        statistic=float(r["Q"]),
-                        statistic_name="chi2",
-                        df1=float(r["ddof1"]),
-                        p=float(r["p_unc"]),
-                        effect_size=float(r["W"]),
-                        effect_size_name="kendall_w",
-                        n=int(g[s].nunique()),
-                    )
-                )
-    return frame(rows)
+    s = cfg["subject"]
+
+    def run(g, var, factor):
+        if g[factor].nunique() < 2:
+            return None
+        g = complete_subjects(g, s, [factor])
+        if g[s].nunique() < 2:
+            return None
+        with _quiet_pingouin():
+            r = pg.friedman(data=g, dv=var, within=factor, subject=s).iloc[0]
+        return dict(
+            statistic=float(r["Q"]),
+            statistic_name="chi2",
+            df1=float(r["ddof1"]),
+            p=float(r["p_unc"]),
+            effect_size=float(r["W"]),
+            effect_size_name="kendall_w",
+            n=int(g[s].nunique()),
+        )
+
+    return _rank_test_table(sm, cfg, "Friedman", "subject_means", run)
 
 
 # ----------------------------------------------------------------------------- mixed models

@@ -206,27 +206,24 @@ def _df(x: float) -> str:
     return str(int(round(x))) if abs(x - round(x)) < 1e-9 else f"{x:.1f}"
 
 
-def describe(r: Mapping[str, Any] | pd.Series) -> str:  # noqa: C901
-    """A tidy result row in words, e.g. ``"tempo_ms: F(3, 24) = 12.30, p < 0.001, η²p = 0.61"``.
+class _RowView:
+    """Read access to a tidy row (mapping or Series) with the helpers :func:`describe` uses."""
 
-    The label is the ``effect`` with the ``condition`` in parentheses (or
-    ``"A vs B (condition)"`` for a pairwise comparison); the statistic symbol
-    comes from ``statistic_name``; degrees of freedom are shown when present.
-    """
-    get = (lambda k: r.get(k, None)) if isinstance(r, Mapping) else (lambda k: r[k] if k in r.index else None)
+    def __init__(self, r: Mapping[str, Any] | pd.Series):
+        self.get = (lambda k: r.get(k, None)) if isinstance(r, Mapping) else (lambda k: r[k] if k in r.index else None)
 
-    def s(k):
-        x = get(k)
+    def s(self, k: str) -> str:
+        x = self.get(k)
         return x if isinstance(x, str) and x else ""
 
-    def finite(k):
-        x = get(k)
+    def finite(self, k: str) -> bool:
+        x = self.get(k)
         return isinstance(x, (int, float, np.number)) and np.isfinite(x)
 
-    def where(keys=("subject", "tempo_ms", "vision")):
+    def where(self, keys=("subject", "tempo_ms", "vision")) -> str:
         lv = {}
         for k in keys:
-            x = get(k)
+            x = self.get(k)
             if x is None or (isinstance(x, float) and np.isnan(x)) or (isinstance(x, str) and not x.strip()):
                 continue
             try:  # 400.0 or "400.0" -> 400
@@ -235,30 +232,43 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:  # noqa: C901
                 lv[k] = x
         return condition_label(**lv)
 
-    if not s("statistic_name") and finite("n_selected") and finite("n_total"):
-        # a database_counts row
-        n_sel, n_tot = int(get("n_selected")), int(get("n_total"))
-        pct = f" ({100 * n_sel / n_tot:.1f} %)" if n_tot else ""
-        n_rec = int(get("n_recordings")) if finite("n_recordings") else None
-        rec = f", {n_rec} recording{'s' if n_rec != 1 else ''}" if n_rec is not None else ""
-        return f"{where()}: {n_sel} of {n_tot} cycles selected{pct}{rec}"
-    if not s("statistic_name") and s("reason") and finite("n"):
-        # an exclusion_reasons row
-        frac = f" ({100 * float(get('frac_of_excluded')):.1f} % of the excluded)" if finite("frac_of_excluded") else ""
-        n = int(get("n"))
-        return f"{s('reason')} ({where()}): {n} cycle{'s' if n != 1 else ''}{frac}"
-    if not s("statistic_name") and finite("mean"):
-        # a descriptive row (condition_means): "variable (tempo_ms=400, vision=with): mean = …, 95 % CI […]"
-        cond = s("condition") or where(("tempo_ms", "vision"))
-        label = s("variable") + (f" ({cond})" if cond else "")
-        parts = [f"mean = {_num(float(get('mean')))}"]
-        if finite("ci_low") and finite("ci_high"):
-            lev = f"{100 * float(get('ci_level')):.0f} % " if finite("ci_level") else ""
-            parts.append(f"{lev}CI [{_num(float(get('ci_low')))}, {_num(float(get('ci_high')))}]")
-        if finite("n"):
-            parts.append(f"n = {int(get('n'))}")
-        return f"{label}: " + ", ".join(parts) if label else ", ".join(parts)
 
+def _describe_counts(v: _RowView) -> str:
+    """A database_counts row."""
+    n_sel, n_tot = int(v.get("n_selected")), int(v.get("n_total"))
+    pct = f" ({100 * n_sel / n_tot:.1f} %)" if n_tot else ""
+    n_rec = int(v.get("n_recordings")) if v.finite("n_recordings") else None
+    rec = f", {n_rec} recording{'s' if n_rec != 1 else ''}" if n_rec is not None else ""
+    return f"{v.where()}: {n_sel} of {n_tot} cycles selected{pct}{rec}"
+
+
+def _describe_exclusion(v: _RowView) -> str:
+    """An exclusion_reasons row."""
+    frac = f" ({100 * float(v.get('frac_of_excluded')):.1f} % of the excluded)" if v.finite("frac_of_excluded") else ""
+    n = int(v.get("n"))
+    return f"{v.s('reason')} ({v.where()}): {n} cycle{'s' if n != 1 else ''}{frac}"
+
+
+def _describe_mean(v: _RowView) -> str:
+    """A descriptive row (condition_means): "variable (tempo_ms=400, vision=with): mean = …, 95 % CI […]"."""
+    cond = v.s("condition") or v.where(("tempo_ms", "vision"))
+    label = v.s("variable") + (f" ({cond})" if cond else "")
+    parts = [f"mean = {_num(float(v.get('mean')))}"]
+    if v.finite("ci_low") and v.finite("ci_high"):
+        lev = f"{100 * float(v.get('ci_level')):.0f} % " if v.finite("ci_level") else ""
+        parts.append(f"{lev}CI [{_num(float(v.get('ci_low')))}, {_num(float(v.get('ci_high')))}]")
+    if v.finite("n"):
+        parts.append(f"n = {int(v.get('n'))}")
+    return f"{label}: " + ", ".join(parts) if label else ", ".join(parts)
+
+
+def _is_number(x) -> bool:
+    return x is not None and isinstance(x, (int, float)) and np.isfinite(x)
+
+
+def _describe_test(v: _RowView) -> str:
+    """A test or model row: label, statistic with its degrees of freedom, p, effect size, n."""
+    s, get = v.s, v.get
     if s("A") and s("B"):  # a pairwise comparison
         label = f"{s('A')} vs {s('B')}"
         if s("condition") and s("condition") not in label:
@@ -269,8 +279,7 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:  # noqa: C901
             label += f" ({s('condition')})"
     sname = s("statistic_name")
     sym = _STAT_SYMBOL.get(sname, sname or "stat")
-    df1, df2 = get("df1"), get("df2")
-    dfs = [d for d in (df1, df2) if d is not None and isinstance(d, (int, float)) and np.isfinite(d)]
+    dfs = [d for d in (get("df1"), get("df2")) if _is_number(d)]
     if sname in ("slope", "mean", "n"):  # descriptive statistics: no degrees of freedom shown
         dfs = []
     dft = f"({', '.join(_df(d) for d in dfs)})" if dfs else ""
@@ -279,9 +288,37 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:  # noqa: C901
     if p is not None and isinstance(p, (int, float)) and not math.isnan(p):
         parts.append(format_p(float(p)))
     es, esn = get("effect_size"), get("effect_size_name")
-    if es is not None and isinstance(es, (int, float)) and np.isfinite(es) and esn:
+    if _is_number(es) and esn:
         parts.append(f"{_ES_SYMBOL.get(esn, esn)} = {_num(float(es))}")
-    n = get("n")
-    if n is not None and isinstance(n, (int, float)) and np.isfinite(n):
-        parts.append(f"n = {int(n)}")
+    if _is_number(get("n")):
+        parts.append(f"n = {int(get('n'))}")
     return f"{label}: " + ", ".join(parts) if label else ", ".join(parts)
+
+
+def describe(r: Mapping[str, Any] | pd.Series) -> str:
+    """A tidy result row in words, e.g. ``"tempo_ms: F(3, 24) = 12.30, p < 0.001, η²p = 0.61"``.
+
+    The label is the ``effect`` with the ``condition`` in parentheses (or
+    ``"A vs B (condition)"`` for a pairwise comparison); the statistic symbol
+    comes from ``statistic_name``; degrees of freedom are shown when present.
+    Rows without a statistic are described as database counts, exclusion reasons or condition
+    means.
+
+    Parameters
+    ----------
+    r : mapping or pandas.Series
+        One row of a tidy statistics table.
+
+    Returns
+    -------
+    str
+    """
+    v = _RowView(r)
+    if not v.s("statistic_name"):
+        if v.finite("n_selected") and v.finite("n_total"):
+            return _describe_counts(v)
+        if v.s("reason") and v.finite("n"):
+            return _describe_exclusion(v)
+        if v.finite("mean"):
+            return _describe_mean(v)
+    return _describe_test(v)
