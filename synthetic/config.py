@@ -8,9 +8,19 @@ import tomllib
 from pathlib import Path
 
 DEFAULTS_PATH = Path(__file__).with_name("defaults.toml")
-SECTIONS = ("apparatus", "design", "physics", "sensors", "population", "truth", "controller")
+SECTIONS = (
+    "apparatus",
+    "design",
+    "physics",
+    "sensors",
+    "population",
+    "truth",
+    "controller",
+    "headeye",
+    "headeye_simple",
+)
 # tables whose keys are fixed by defaults.toml (an unknown key is an error)
-STRICT = ("apparatus", "design", "physics", "sensors", "truth", "controller")
+STRICT = ("apparatus", "design", "physics", "sensors", "truth", "controller", "headeye", "headeye_simple")
 
 
 def load_defaults() -> dict:
@@ -26,7 +36,7 @@ def merge(base: dict, over: dict, path: str = "") -> dict:
         where = f"{path}{k}"
         if not path and k not in SECTIONS:
             raise ValueError(f"config: unknown table [{k}] (known: {', '.join(SECTIONS)})")
-        if path and path.rstrip(".") in STRICT and k not in base:
+        if path and path.split(".")[0] in STRICT and k not in base:
             raise ValueError(f"config: unknown key {where}")
         if isinstance(v, dict) and isinstance(out.get(k), dict) and path.rstrip(".") != "population":
             out[k] = merge(out[k], v, where + ".")

@@ -16,7 +16,7 @@ Interface for the study generator (branch ``synth``)
     (following gains and time constant, sway); ``blinks``; ``fixation``
     (drift, micro-saccades); ``tracker`` (noise, range); ``calibration``
     (pattern amplitudes); ``a_offset_drift_per_h`` (slow drift of a13, a23).
-    ``config`` overrides any default of ``DEFAULTS`` (same nested keys).
+    ``config`` overrides any key of ``[headeye]`` in ``synthetic/defaults.toml`` (same nested keys).
 
 ``simulate_headeye(time_s, target_xyz_table, subject_params, rng, eyes_open, tilt_deg,
                    anthropometry, *, stance_xyz_ground=None, noise=True, clock_s=0.0) -> HeadEyeResult``
@@ -104,8 +104,10 @@ from scipy.signal import lfilter, lfilter_zi
 from juggle_analysis.gaze import geometry as geo
 from juggle_analysis.gaze.donders import COEFF_NAMES, donders_torsion
 
+from .config import load_defaults
+
 __all__ = [
-    "DEFAULTS",
+    "headeye_defaults",
     "DONDERS_TABLE1",
     "HeadEyeResult",
     "draw_headeye_subject",
@@ -129,82 +131,20 @@ DONDERS_TABLE1 = {
 
 PATTERN_NAMES = {1: "horizontal then vertical", 2: "circle", 3: "infinity with torsion"}
 
-DEFAULTS = {
-    "helmet": {
-        "half_width_m": 0.075,
-        "height_m": 0.06,
-        "offset_sd_deg": 3.0,
-        "led_tilt_deg": 25.0,
-        "led_cone_deg": [64.0, 72.0],
-        "neck_pivot_head_m": [-0.17, 0.0, -0.12],
-    },
-    "eyes": {
-        "gain_x": [0.0070, 0.0092],
-        "gain_y": [0.0075, 0.0095],
-        "camera_roll_sd_deg": 3.0,
-        "shear_sd": 0.0003,
-        "offset_sd": 0.0008,
-        "centre_offset_sd_m": 0.002,
-    },
-    "tracker": {"noise_deg": [0.11, 0.09], "range_deg": 40.0},
-    "a_offset_drift_per_h": 0.0015,  # SD of the per-hour drift of a13, a23 (≈0.1°/h)
-    "donders": {"torsion_sd_deg": 0.6, "torsion_tau_s": 0.4, "coeff_jitter": 0.0},
-    "pursuit": {
-        "gain": [0.84, 0.95],
-        "lag_s": [0.07, 0.11],
-        "prediction": [0.5, 0.8],
-        "anticipation": [0.4, 0.7],
-        "position_gain_per_s": [0.0, 0.5],
-        "saccade_threshold_deg": [1.5, 2.5],
-        "saccade_latency_s": [0.08, 0.13],
-        "refractory_s": 0.05,
-        "landing_sd_frac": 0.08,
-        "max_accel_dps2": 400.0,
-    },
-    "head": {
-        "yaw_gain": [0.25, 0.45],
-        "pitch_gain": [0.45, 0.65],
-        "tau_s": [0.25, 0.45],
-        "no_vision_gain_factor": 0.3,
-        "wander_sd_deg": 1.0,
-        "wander_tau_s": 2.0,
-        "sway_sd_m": 0.003,
-        "sway_tau_s": 1.5,
-        "hold_posture_sd_deg": 0.0,
-    },
-    "blinks": {
-        "rate_per_min": [8.0, 16.0],
-        "duration_s": [0.10, 0.25],
-        "closed_opening_rate_per_min": [0.5, 2.0],
-        "closed_opening_s": [0.3, 1.2],
-    },
-    "fixation": {
-        "drift_sd_deg": [0.03, 0.07],
-        "drift_tau_s": 0.10,
-        "microsaccade_rate_hz": [0.2, 0.5],
-        "microsaccade_amp_deg": [0.6, 1.5],
-        "square_wave_hold_s": [0.15, 0.35],
-    },
-    "calibration": {
-        "yaw_amp_deg": [32.0, 37.0],
-        "pitch_amp_deg": [20.0, 25.0],
-        "circle_yaw_amp_deg": [26.0, 30.0],
-        "inf_yaw_amp_deg": [33.0, 37.0],
-        "inf_pitch_amp_deg": [20.0, 24.0],
-        "inf_torsion_amp_deg": [26.0, 32.0],
-        "mean_speed_dps": [22.0, 28.0],
-        "centre_gain": 0.55,
-    },
-    "stance_ground_m": [-0.45, 0.0, 0.55],  # nominal cyclopean eye while juggling (G, from the table origin)
-    "camera_ground_m": [2.6, 0.0, 2.3],  # Optotrak on the ceiling ~3 m in front of the subject
-}
+
+def headeye_defaults() -> dict:
+    """The model's parameters: the ``[headeye]`` table of ``synthetic/defaults.toml`` (units there)."""
+    return load_defaults()["headeye"]
 
 
-def _merge(base, over):
+def _merge(base, over, path="headeye"):
+    """``over`` deep-merged into a copy of ``base``; a key not in ``base`` is a ValueError."""
     out = copy.deepcopy(base)
     for k, v in (over or {}).items():
+        if k not in out:
+            raise ValueError(f"config: unknown key {path}.{k}")
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
+            out[k] = _merge(out[k], v, f"{path}.{k}")
         else:
             out[k] = copy.deepcopy(v)
     return out
@@ -227,13 +167,17 @@ def _nominal_eyes(p, anthropometry):
     return {"left": np.array([-back, w / 3 + lat, h / 9]), "right": np.array([-back, -w / 3 - lat, h / 9])}
 
 
-DEFAULT_ANTHROPOMETRY = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
-
-
 def draw_headeye_subject(rng: np.random.Generator, config: dict | None = None) -> dict:
-    """Draw one subject's planted head–eye parameters (JSON-serialisable dict)."""
-    c = _merge(DEFAULTS, config)
-    anth = c.get("anthropometry", DEFAULT_ANTHROPOMETRY)
+    """Draw one subject's planted head–eye parameters (JSON-serialisable dict).
+
+    ``config`` overrides keys of :func:`headeye_defaults` (same nested keys; an unknown key is a
+    ValueError)."""
+    return _draw_subject(rng, _merge(headeye_defaults(), config))
+
+
+def _draw_subject(rng: np.random.Generator, c) -> dict:
+    """One subject's parameters from the complete ``[headeye]`` table ``c``."""
+    anth = c["anthropometry"]
     p = {"helmet": {}, "eyes": {}}
     hc = c["helmet"]
     p["helmet"] = {
@@ -606,7 +550,7 @@ def simulate_calibration(
     p = subject_params
     if position not in ("A", "B", "C", "D"):
         raise ValueError(f"position must be A, B, C or D, got {position!r}")
-    anthropometry = anthropometry or p.get("anthropometry", DEFAULT_ANTHROPOMETRY)
+    anthropometry = anthropometry or p["anthropometry"]
     dt = 1.0 / float(rate_hz)
     n = int(round(duration_s * rate_hz))
     t = np.arange(n) * dt
@@ -711,14 +655,14 @@ def _pursuit(target_ang, dt, pp, rng, noise):
     n = target_ang.shape[0]
     vel = np.gradient(target_ang, dt, axis=0)
     acc = np.gradient(vel, dt, axis=0)
-    amax = np.deg2rad(pp.get("max_accel_dps2", 400.0))
+    amax = np.deg2rad(pp["max_accel_dps2"])
     acc = np.where(np.linalg.norm(acc, axis=1, keepdims=True) > amax, 0.0, acc)
     lag = int(round(pp["lag_s"] / dt))
-    lead_s = pp.get("prediction", 0.0) * pp["lag_s"]
+    lead_s = pp["prediction"] * pp["lag_s"]
     drive = vel + acc * lead_s
-    slat = int(round(pp.get("saccade_latency_s", pp["lag_s"] + 0.05) / dt))
+    slat = int(round(pp["saccade_latency_s"] / dt))
     gain, kp = pp["gain"], pp["position_gain_per_s"]
-    anti = pp.get("anticipation", 0.0)
+    anti = pp["anticipation"]
     thr = np.deg2rad(pp["saccade_threshold_deg"])
     refr = int(round(pp["refractory_s"] / dt))
     # the loop runs on Python floats (x and y separately): same arithmetic as the
@@ -783,7 +727,7 @@ def simulate_headeye(
 ):
     """Juggling recording: eyes pursue the target, head follows slowly (see module docstring)."""
     p = subject_params
-    anthropometry = anthropometry or p.get("anthropometry", DEFAULT_ANTHROPOMETRY)
+    anthropometry = anthropometry or p["anthropometry"]
     t = np.asarray(time_s, float)
     n = t.size
     if n < 2:

@@ -1,10 +1,9 @@
-"""Simple head–eye model used until the gaze helper's ``juggle.synthetic.headeye``
-is merged: a standing subject with a small head sway, looking at the middle
-of the juggling area, eyes near the primary position (small fixational
-drift), pupils through the inverse of C.17 with the subject's gains A.
+"""Simple head–eye model (``sensors.headeye = "simple"``): a standing subject with a small head
+sway, looking at the middle of the juggling area, eyes near the primary position (small fixational
+drift), pupils through the inverse of C.17 with the subject's gains A. Its parameters are the
+``[headeye_simple]`` table of ``synthetic/defaults.toml``.
 
-Interface (the one ``study.py`` calls; ``simulate_headeye`` of the gaze
-helper can replace it)::
+Interface::
 
     simulate_headeye_simple(t, puck_xyz, eyes_open, subject_eye, app, rng)
         -> dict(head_markers={label: (n, 3) table frame m},
@@ -24,6 +23,8 @@ import math
 
 import numpy as np
 
+from .config import load_defaults
+
 
 def table_to_ground(tilt_deg: float) -> np.ndarray:
     """Rotation whose rows are G1, G2, G3 expressed in the table frame:
@@ -36,19 +37,29 @@ def table_to_ground(tilt_deg: float) -> np.ndarray:
     return np.vstack([G1, G2, G3])
 
 
-def draw_eye_params(rng: np.random.Generator) -> dict:
-    """Per-subject eye gains A (magnitudes like C.20) and eye-centre offsets."""
+def simple_defaults() -> dict:
+    """The model's parameters: the ``[headeye_simple]`` table of ``synthetic/defaults.toml``."""
+    return load_defaults()["headeye_simple"]
+
+
+def draw_eye_params(rng: np.random.Generator, params: dict | None = None) -> dict:
+    """Per-subject eye gains A (magnitudes like C.20) and eye-centre offsets; ``params``: the
+    ``[headeye_simple]`` table (default :func:`simple_defaults`)."""
+    c = simple_defaults() if params is None else params
+    (gx, gy), g_sd, x_sd, o_sd = c["gain_mean"], c["gain_sd"], c["cross_sd"], c["offset_sd"]
     out = {}
     for side in ("left", "right"):
         A = np.array(
             [
-                [rng.normal(0.0076, 0.0006), rng.normal(0.0, 0.0004), rng.normal(0.0, 0.002)],
-                [rng.normal(0.0, 0.0004), rng.normal(0.0089, 0.0006), rng.normal(0.0, 0.002)],
+                [rng.normal(gx, g_sd), rng.normal(0.0, x_sd), rng.normal(0.0, o_sd)],
+                [rng.normal(0.0, x_sd), rng.normal(gy, g_sd), rng.normal(0.0, o_sd)],
             ]
         )
-        out[side] = {"A": A.tolist(), "centre_offset_m": rng.normal(0, 0.003, 3).tolist()}
-    out["helmet_offsets_m"] = rng.normal(0, 0.003, (3, 3)).tolist()
-    out["head_home_m"] = [float(rng.normal(0, 0.02)), float(rng.normal(-0.28, 0.03)), float(rng.normal(0.52, 0.03))]
+        out[side] = {"A": A.tolist(), "centre_offset_m": rng.normal(0, c["centre_offset_sd_m"], 3).tolist()}
+    out["helmet_offsets_m"] = rng.normal(0, c["helmet_offset_sd_m"], (3, 3)).tolist()
+    out["head_home_m"] = [
+        float(rng.normal(m, sd)) for m, sd in zip(c["head_home_mean_m"], c["head_home_sd_m"], strict=True)
+    ]
     return out
 
 
@@ -57,29 +68,48 @@ def _unit(v):
 
 
 def simulate_headeye_simple(
-    t, puck_xyz, eyes_open, subject_eye: dict, app, rng, sway_mm: float = 4.0, anthropometry: dict | None = None
+    t,
+    puck_xyz,
+    eyes_open,
+    subject_eye: dict,
+    app,
+    rng,
+    sway_mm: float,
+    anthropometry: dict,
+    params: dict | None = None,
 ) -> dict:
+    """One juggling recording's helmet markers, pupils and true gaze (module docstring).
+
+    ``sway_mm``: the subject's head sway (mm); ``anthropometry``: eye_back_m, eye_lateral_m (m,
+    C.18, C.19); ``params``: the ``[headeye_simple]`` table (default :func:`simple_defaults`).
+    """
+    c = simple_defaults() if params is None else params
     n = t.size
-    anth = anthropometry or {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    anth = anthropometry
     M = table_to_ground(app.tilt_deg)
     G3_t = M[2]
     home = np.asarray(subject_eye["head_home_m"], float)
 
-    # sway: sums of slow sinusoids (0.1-0.6 Hz)
+    # sway: sums of slow sinusoids
+    f_lo, f_hi = c["sway_freq_hz"]
+    k = int(c["sway_components"])
+
     def slow(scale):
         out = np.zeros(n)
-        for _ in range(3):
-            f = rng.uniform(0.1, 0.6)
-            out += scale / 3 * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
+        for _ in range(k):
+            f = rng.uniform(f_lo, f_hi)
+            out += scale / k * np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi))
         return out
 
-    centre = home[None, :] + np.stack([slow(sway_mm * 1e-3), slow(sway_mm * 1e-3), slow(0.5 * sway_mm * 1e-3)], 1)
-    look = np.array([0.0, 0.45, 0.0]) + np.stack([slow(0.03), slow(0.03), np.zeros(n)], 1)
+    sw = sway_mm * 1e-3
+    centre = home[None, :] + np.stack([slow(sw), slow(sw), slow(c["sway_vertical_frac"] * sway_mm * 1e-3)], 1)
+    wander = c["look_wander_m"]
+    look = np.array(c["look_point_m"], float) + np.stack([slow(wander), slow(wander), np.zeros(n)], 1)
     H1 = _unit(look - centre)
     H2 = _unit(np.cross(G3_t[None, :], H1))
     H3 = np.cross(H1, H2)
     off = np.asarray(subject_eye["helmet_offsets_m"], float)
-    base = np.array([[0.10, 0.0, -0.02], [0.09, -0.06, 0.04], [0.09, 0.06, 0.04]])  # a, b, c in (H1, H2, H3)
+    base = np.array(c["helmet_markers_m"], float)  # a, b, c in (H1, H2, H3)
     markers = {}
     for lab, b, o in zip(("head_a", "head_b", "head_c"), base, off, strict=True):
         bb = b + o
@@ -97,15 +127,15 @@ def simulate_headeye_simple(
             E = (2 * BT + Tb) / 3 - anth["eye_back_m"] * h1 - anth["eye_lateral_m"] * F
         E = E + np.asarray(subject_eye[side]["centre_offset_m"], float)
         # eye-in-head Fick angles: small fixational drift around the primary position
-        th = np.radians(slow(1.5))
-        ph = np.radians(slow(1.5))
+        th = np.radians(slow(c["drift_deg"]))
+        ph = np.radians(slow(c["drift_deg"]))
         P_head = np.stack([np.cos(th) * np.cos(ph), np.sin(th) * np.cos(ph), -np.sin(ph)], 1)  # C.27
         dirs_t = P_head[:, :1] * H1 + P_head[:, 1:2] * H2 + P_head[:, 2:3] * H3
         gaze[side] = (dirs_t @ M.T, E)
         A = np.asarray(subject_eye[side]["A"], float)
         hv = np.stack([np.sin(th) * np.cos(ph), -np.sin(ph)], 1) - A[:, 2][None, :]
         xy = np.linalg.solve(A[:, :2], hv.T).T  # inverse of C.17 rows 1-2
-        xy = xy + rng.normal(0, 0.1 / 0.45, xy.shape)  # ~0.1 deg tracker noise
+        xy = xy + rng.normal(0, c["tracker_noise_deg"] / c["deg_per_px"], xy.shape)
         xy[~valid] = np.nan
         pupils[side] = (xy[:, 0], xy[:, 1])
     return {"head_markers": markers, "pupils": pupils, "valid": valid, "gaze": gaze, "ground": M}

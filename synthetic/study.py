@@ -84,7 +84,7 @@ def study_json(cfg: dict, name: str) -> dict:
             "target": "target",
             "table": TABLE_MARKERS,
         },
-        "anthropometry": {"eye_back_m": 0.09, "eye_lateral_m": 0.01},
+        "anthropometry": dict(cfg["headeye"]["anthropometry"]),
         "generator": "synthetic (juggle synth)",
     }
 
@@ -308,7 +308,7 @@ def _write_juggle(
     for a, b in sim.eyes_open:
         i0, i1 = np.searchsorted(t, [a, b])
         open_ind[i0:i1] = True
-    anth = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    anth = dict(cfg["headeye"]["anthropometry"])
     if sens["headeye"] == "full":
         from . import headeye as HE
 
@@ -322,7 +322,17 @@ def _write_juggle(
             "cyclopean": (res.los_cyc_g, 0.5 * (res.eye_left_table + res.eye_right_table)),
         }
     else:
-        he = simulate_headeye_simple(t, puck_xyz, open_ind, eye_par, app, rng, sway_mm=subj.head_sway_mm)
+        he = simulate_headeye_simple(
+            t,
+            puck_xyz,
+            open_ind,
+            eye_par,
+            app,
+            rng,
+            sway_mm=subj.head_sway_mm,
+            anthropometry=anth,
+            params=cfg["headeye_simple"],
+        )
         ha, hb, hc = (he["head_markers"][k] for k in ("head_a", "head_b", "head_c"))
         pl, pr = he["pupils"]["left"], he["pupils"]["right"]
         valid_l = valid_r = open_ind
@@ -496,9 +506,9 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
     if cfg["sensors"]["headeye"] == "full":
         from . import headeye as HE
 
-        eyes = [HE.draw_headeye_subject(_rng(seed, 4, i)) for i in range(n_sub)]
+        eyes = [HE.draw_headeye_subject(_rng(seed, 4, i), cfg["headeye"]) for i in range(n_sub)]
     elif cfg["sensors"]["headeye"] == "simple":
-        eyes = [draw_eye_params(_rng(seed, 4, i)) for i in range(n_sub)]
+        eyes = [draw_eye_params(_rng(seed, 4, i), cfg["headeye_simple"]) for i in range(n_sub)]
     else:
         raise ValueError(f"sensors.headeye must be 'full' or 'simple', got {cfg['sensors']['headeye']!r}")
     write_participants(
