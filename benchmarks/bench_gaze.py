@@ -1,7 +1,7 @@
 """Benchmark of the gaze stage: compute_gaze on a 120-s block (24,000 frames, both eyes) and
 fit_calibration on one 20-s calibration recording.  Prints figures; asserts nothing.
 
-Targets (issue 4): compute_gaze ≤ 50 ms per 120-s block; calibration fit ≤ 200 ms per recording.
+Targets: compute_gaze ≤ 50 ms per 120-s block; calibration fit ≤ 200 ms per recording.
 Run: PYTHONPATH=. python benchmarks/bench_gaze.py
 """
 

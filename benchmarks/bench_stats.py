@@ -1,6 +1,6 @@
 """Benchmark: run_all_stats on a thesis-size fabricated database (~32,000 selected cycles, 9 subjects).
 
-Prints the wall time of the whole run and per table.  Issue 6 budget: statistics
+Prints the wall time of the whole run and per table.  Budget: statistics
 and the full report <= 30 s (this is the statistics part).  Never asserts timing.
 
     PYTHONPATH=. python benchmarks/bench_stats.py [--repeat N]

@@ -1,7 +1,7 @@
 """Synthetic head–eye model and eye-tracker sensor model (thesis App. C; seeds 003, 004).
 
-Interface for the study generator (branch ``synth``)
-----------------------------------------------------
+Interface for the study generator
+---------------------------------
 ``draw_headeye_subject(rng, config=None) -> dict``
     Planted, JSON-serialisable parameters of one subject (goes into
     ``truth/subjects.json`` under the subject id).  Keys: ``eyes`` →

@@ -144,7 +144,6 @@ def test_timeseries_excerpt():
 
 
 def test_gaze_stage_is_wired_when_a_calibration_is_given():
-    pytest.importorskip("juggle_analysis.gaze")
     app = Apparatus()
     sim = simulate(app, tempo_s=0.6, n_impacts=10, mode="sustained", seed=31)
     rec, ctx = make_recording(sim, app, 600, vision=True, seed=31)

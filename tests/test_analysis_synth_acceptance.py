@@ -1,17 +1,16 @@
 """Acceptance of the per-recording analysis against the synthetic generator's ground truth
 (``juggle.synthetic.study.write_study``): several seeds, non-default apparatus and tempi.
 
-Tolerances of issue 5. Figures are printed (``pytest -s``) for the report.
+Figures are printed (``pytest -s``) for the report.
 """
 
 import numpy as np
 import pandas as pd
 import pytest
+from juggle.synthetic import study as synth
 
-synth = pytest.importorskip("juggle.synthetic.study")
-
-from juggle_analysis.io import scan_study  # noqa: E402
-from juggle_analysis.recording import SessionContext, analyze_recording  # noqa: E402
+from juggle_analysis.io import scan_study
+from juggle_analysis.recording import SessionContext, analyze_recording
 
 STUDIES = [
     # (seed, apparatus overrides, tempi)

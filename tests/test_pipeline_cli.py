@@ -148,7 +148,9 @@ def test_config_matches_the_analysis_and_gaze_parameters():
 
     from juggle.pipelines.stages import _gaze_kwargs, analysis_config
 
-    ra = pytest.importorskip("juggle_analysis.recording")
+    import juggle_analysis.gaze as gaze
+    import juggle_analysis.recording as ra
+
     cfg = load_config()
     ours = analysis_config(cfg.values)
     theirs = ra.AnalysisConfig()
@@ -158,7 +160,6 @@ def test_config_matches_the_analysis_and_gaze_parameters():
         assert set(cfg.section(sec)) == names, sec
     changed = analysis_config({**cfg.values, "filter.arm_cutoff_hz": 8.0, "selection.min_run": 5})
     assert changed.filter.arm_cutoff_hz == 8.0 and changed.selection.min_run == 5
-    gaze = pytest.importorskip("juggle_analysis.gaze")
     sig = inspect.signature(gaze.fit_calibration).parameters
     for k, v in _gaze_kwargs(cfg.values).items():
         assert k in sig and sig[k].default == v, k
@@ -191,7 +192,7 @@ def test_run_never_writes_study_and_refuses_out_inside(tmp_path):
         main,
         ["run", str(root), "--out", str(deriv), "--jobs", "1", "--no-progress", "--skip", "stats", "--skip", "report"],
     )
-    assert r.exit_code == 1  # some stage failed: truncated file, and pieces that have not landed
+    assert r.exit_code == 1  # a recording failed: the truncated file
     assert digest(root) == before
     rec = pd.read_csv(deriv / "recordings.csv", dtype={"session": str, "subject": str})
     assert set(rec["stem"]) >= {f"sub-01_ses-1_task-juggle_run-0{k}" for k in (1, 2, 3)}

@@ -10,10 +10,6 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-
-pytest.importorskip("juggle.synthetic.cli")
-pytest.importorskip("juggle_analysis.recording")
-
 from juggle.pipelines.cli import main  # noqa: E402
 from juggle.pipelines.config import load_config  # noqa: E402
 from juggle.pipelines.runner import DaskExecutor, LocalProcessExecutor, Runner, SerialExecutor  # noqa: E402

@@ -3,7 +3,7 @@
 The synthetic study (``juggle synth``) is extended with calibration and validation recordings
 simulated by ``juggle.synthetic.headeye.simulate_calibration`` with planted gains A, written in the lab frame
 of the session's table recording; the planted A go into truth/subjects.json. The pipeline must recover
-them (issue 4 tolerances via ``juggle validate``) and write calibration.csv, gaze_validation.csv and the
+them (the tolerances of ``juggle validate``) and write calibration.csv, gaze_validation.csv and the
 Fig. C.4 / C.5 data.
 """
 
@@ -16,12 +16,9 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-
-he = pytest.importorskip("juggle.synthetic.headeye")
-pytest.importorskip("juggle_analysis.recording")
-
 from juggle.pipelines.cli import main  # noqa: E402
 from juggle.pipelines.validate import validate_derivatives  # noqa: E402
+from juggle.synthetic import headeye as he
 
 from juggle_analysis.io import EyeData, EyeSide, MarkerData, scan_study, write_eye, write_markers, write_sidecar  # noqa: E402
 from juggle_analysis.recording import SessionContext  # noqa: E402

@@ -13,7 +13,8 @@ from juggle.pipelines.config import load_config
 
 @pytest.fixture(scope="module")
 def fake_deriv(tmp_path_factory):
-    fabricate = pytest.importorskip("juggle.reports.fabricate")
+    from juggle.reports import fabricate
+
     d = tmp_path_factory.mktemp("deriv")
     fabricate.write_fake_deriv(d, n_subjects=3, sessions=1, cycles_per_recording=25)
     return d
@@ -26,7 +27,8 @@ def test_stats_stage_keys_are_run_all_stats_keys():
     cfg = load_config(overrides=FAST)
     values = cfg.subset(S.STAGE_KEYS["stats"])
     assert set(values) == {k for k in cfg.values if k.startswith("stats.")}
-    st = pytest.importorskip("juggle_analysis.stats")
+    import juggle_analysis.stats as st
+
     assert set(S.stats_config(values)) <= set(st.DEFAULT_CONFIG)  # every pipeline key is one run_all_stats knows
     merged = st.make_config(S.stats_config(load_config().subset(S.STAGE_KEYS["stats"])))
     for k, v in S.stats_config(load_config().subset(S.STAGE_KEYS["stats"])).items():

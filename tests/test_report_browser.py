@@ -24,7 +24,6 @@ def chromium():
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    pytest.importorskip("juggle_analysis.stats", reason="juggle_analysis.stats (branch `stats`) not merged")
     from juggle.reports import build_report
     from juggle.reports.fabricate import write_fake_deriv
 

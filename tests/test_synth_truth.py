@@ -1,4 +1,4 @@
-"""Truth steady_state / selected = SPEC §4.8 applied to the TRUE physical events (issue 3)."""
+"""Truth steady_state / selected = SPEC §4.8 applied to the TRUE physical events."""
 
 import dataclasses
 
