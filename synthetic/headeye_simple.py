@@ -5,7 +5,7 @@ drift), pupils through the inverse of C.17 with the subject's gains A. Its param
 
 Interface::
 
-    simulate_headeye_simple(t, puck_xyz, eyes_open, subject_eye, app, rng)
+    simulate_headeye_simple(t, eyes_open, subject_eye, app, rng, sway_mm, anthropometry)
         -> dict(head_markers={label: (n, 3) table frame m},
                 pupils={"left": (x, y), "right": (x, y)} px (NaN when closed),
                 valid=bool (n,),
@@ -69,7 +69,6 @@ def _unit(v):
 
 def simulate_headeye_simple(
     t,
-    puck_xyz,
     eyes_open,
     subject_eye: dict,
     app,

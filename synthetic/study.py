@@ -324,7 +324,6 @@ def _write_juggle(
     else:
         he = simulate_headeye_simple(
             t,
-            puck_xyz,
             open_ind,
             eye_par,
             app,

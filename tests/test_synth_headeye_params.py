@@ -45,10 +45,9 @@ def test_simple_model_reads_exactly_the_headeye_simple_table():
     log = set()
     par = hs.draw_eye_params(np.random.default_rng(2), Reads(table, log))
     t = np.arange(0, 1, 0.005)
-    puck = np.column_stack([np.zeros(t.size), np.full(t.size, 0.5), np.zeros(t.size)])
     anth = cfgmod.load_defaults()["headeye"]["anthropometry"]
     hs.simulate_headeye_simple(
-        t, puck, np.ones(t.size, bool), par, Apparatus(), np.random.default_rng(3), 4.0, anth, Reads(table, log)
+        t, np.ones(t.size, bool), par, Apparatus(), np.random.default_rng(3), 4.0, anth, Reads(table, log)
     )
     assert log == leaves(table)
 
