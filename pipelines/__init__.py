@@ -2,9 +2,11 @@
 
 Modules
 -------
-``runner``   generic task runner: content-hash cache under ``DERIV/cache``, atomic writes
-             (temp file + ``os.replace``), serial / local process pool / Dask executors with
-             identical outputs, failure capture, resume, ``--dry-run`` reasons.
+``runner``   generic task runner: plan (cached vs to compute, with the reason), run, publish
+             into DERIV, failure capture, resume, progress.
+``cache``    the content-hash cache under ``DERIV/cache``: input-file hashes, code versions,
+             cache keys, cache entries (manifest written last, through the atomic writer).
+``executors`` serial / local process pool / Dask executors with identical outputs.
 ``stages``   the Chapter 8 task graph (session, calibration, validation, recording, database,
              examples, stats, report) wired to ``juggle_analysis`` and ``reports``.
 ``config``   the TOML configuration (``chapter8.toml`` is the default), validated key by key.

@@ -1,4 +1,4 @@
-"""Generic cached stage runner: tasks, content-hash cache, executors, atomic writes.
+"""Generic cached stage runner: tasks, planning, running, publishing, progress.
 
 The model (after MNE-BIDS-Pipeline): the pipeline is a DAG of *tasks*; each task
 is one stage applied to one unit (a session, a recording, the study). A task
@@ -32,176 +32,31 @@ failures (a killed worker, an interrupt) are never cached.
 
 from __future__ import annotations
 
-import hashlib
-import importlib
 import json
 import logging
 import os
 import sys
-import tempfile
 import time
-import traceback
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+
+from .cache import (
+    CACHE_DIRNAME,
+    HASH_INDEX,
+    FileHasher,
+    TaskCache,
+    atomic_write_bytes,
+    atomic_write_text,
+    canonical_json,
+    code_version,
+    diff_reason,
+    sha256_bytes,
+    spec_fingerprint,
+)
+from .executors import SerialExecutor, execute_task
 
 log = logging.getLogger("juggle.pipeline")
-
-CACHE_DIRNAME = "cache"
-MANIFEST = "manifest.json"
-HASH_INDEX = "file_hashes.json"
-
-
-# --------------------------------------------------------------------------- helpers
-
-
-def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = True) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same directory + ``os.replace``).
-
-    An interrupted process leaves either the old file or the new one, never a
-    partial one. ``durable`` also fsyncs the data before the rename (survives a
-    power cut); the cache entries skip it (a lost entry is only recomputed).
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            if durable:
-                os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def atomic_write_text(path: str | os.PathLike, text: str, durable: bool = True) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"), durable=durable)
-
-
-def canonical_json(obj: Any) -> str:
-    """Deterministic JSON (sorted keys, no whitespace) used inside cache keys."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
-
-
-def _json_default(o):
-    if isinstance(o, Path):
-        return str(o)
-    if isinstance(o, (set, frozenset)):
-        return sorted(o)
-    if hasattr(o, "item"):  # numpy scalar
-        return o.item()
-    if hasattr(o, "tolist"):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable in a cache key: {type(o).__name__}")
-
-
-def sha256_bytes(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-def sha256_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while True:
-            b = fh.read(chunk)
-            if not b:
-                break
-            h.update(b)
-    return h.hexdigest()
-
-
-class FileHasher:
-    """Content hashes of input files, memoised on (size, mtime_ns, inode).
-
-    The key is always the SHA-256 of the bytes; the memo (``DERIV/cache/file_hashes.json``)
-    only avoids re-reading a file whose size, modification time and inode are
-    unchanged since it was last hashed. ``rehash=True`` ignores the memo.
-    """
-
-    def __init__(self, index_path: Path | None, rehash: bool = False):
-        self.index_path = index_path
-        self.memo: dict[str, list] = {}
-        if index_path is not None and index_path.exists() and not rehash:
-            try:
-                self.memo = json.loads(index_path.read_text())
-            except (OSError, ValueError):
-                self.memo = {}
-        self.dirty = False
-
-    def __call__(self, path: str | os.PathLike) -> str:
-        p = os.fspath(Path(path).resolve())
-        st = os.stat(p)
-        sig = [st.st_size, st.st_mtime_ns, st.st_ino]
-        hit = self.memo.get(p)
-        if hit is not None and hit[:3] == sig:
-            return hit[3]
-        digest = sha256_file(p)
-        self.memo[p] = sig + [digest]
-        self.dirty = True
-        return digest
-
-    def digest_only(self, path):
-        """(resolved path, memo entry) without touching the memo (thread-safe part of ``__call__``)."""
-        p = os.fspath(Path(path).resolve())
-        st = os.stat(p)
-        sig = [st.st_size, st.st_mtime_ns, st.st_ino]
-        hit = self.memo.get(p)
-        if hit is not None and hit[:3] == sig:
-            return p, hit
-        return p, sig + [sha256_file(p)]
-
-    def record(self, p, entry):
-        if self.memo.get(p) != entry:
-            self.memo[p] = entry
-            self.dirty = True
-
-    def save(self):
-        if self.index_path is not None and self.dirty:
-            atomic_write_text(self.index_path, json.dumps(self.memo, sort_keys=True))
-            self.dirty = False
-
-
-_CODE_VERSION_MEMO: dict[str, str] = {}
-
-
-def code_version(modules: Iterable[str]) -> str:
-    """Code version of a set of modules/packages: package ``__version__`` + SHA-256 of their sources.
-
-    A package name covers every ``.py`` file below it. Editing any of them
-    changes the version, hence the cache key of every task that declares it.
-    """
-    modules = sorted(set(modules))
-    memo_key = ",".join(modules)
-    if memo_key in _CODE_VERSION_MEMO:
-        return _CODE_VERSION_MEMO[memo_key]
-    h = hashlib.sha256()
-    for name in modules:
-        h.update(name.encode())
-        try:
-            mod = importlib.import_module(name)
-        except ImportError:
-            h.update(b"<missing>")
-            continue
-        h.update(str(getattr(mod, "__version__", "")).encode())
-        files: list[Path] = []
-        if getattr(mod, "__path__", None):  # a package
-            for d in mod.__path__:
-                files += sorted(Path(d).rglob("*.py"))
-        elif getattr(mod, "__file__", None):
-            files.append(Path(mod.__file__))
-        for f in files:
-            h.update(f.name.encode())
-            h.update(f.read_bytes())
-    v = h.hexdigest()[:16]
-    _CODE_VERSION_MEMO[memo_key] = v
-    return v
 
 
 # --------------------------------------------------------------------------- tasks
@@ -274,218 +129,6 @@ class TaskState:
     result: dict | None = None  # loaded lazily
 
 
-def _short(x, n=60):
-    s = str(x)
-    return s if len(s) <= n else s[: n - 1] + "…"
-
-
-def _diff_reason(old: dict | None, new: dict, status: str | None) -> str:
-    """Human-readable reason why a task must be (re)computed."""
-    if old is None:
-        return "not computed yet"
-    reasons = []
-    if old.get("code") != new["code"]:
-        reasons.append("code changed")
-    oc, nc = old.get("config", {}), new["config"]
-    for k in sorted(set(oc) | set(nc)):
-        if oc.get(k, "<unset>") != nc.get(k, "<unset>"):
-            reasons.append(f"config {k}: {_short(oc.get(k, '<unset>'))} → {_short(nc.get(k, '<unset>'))}")
-    oi, ni = old.get("inputs", {}), new["inputs"]
-    changed = [k for k in sorted(set(oi) | set(ni)) if oi.get(k) != ni.get(k)]
-    if changed:
-        names = ", ".join(Path(c).name for c in changed[:3])
-        more = f" (+{len(changed) - 3} more)" if len(changed) > 3 else ""
-        reasons.append(f"input changed: {names}{more}")
-    od, nd = old.get("deps", {}), new["deps"]
-    dchanged = [k for k in sorted(set(od) | set(nd)) if od.get(k) != nd.get(k)]
-    if dchanged:
-        more = f" (+{len(dchanged) - 1} more)" if len(dchanged) > 1 else ""
-        reasons.append(f"upstream changed: {dchanged[0]}{more}")
-    if not reasons and old.get("spec") != new.get("spec"):
-        reasons.append("arguments changed")
-    if not reasons and status == "failed":
-        reasons.append("retrying a failed task")
-    return "; ".join(reasons) or "cache entry incomplete"
-
-
-# --------------------------------------------------------------------------- execution wrappers
-
-
-def execute_task(func: Callable, spec: dict, upstream: dict) -> dict:
-    """Run one task function and capture its outcome (the unit sent to executors).
-
-    Returns ``{"status": "ok", "result": {path: bytes}, "summary": {...}, "elapsed_s": t}``
-    or ``{"status": "failed", "error": "Type: message", "traceback": "..."}``.
-    Never raises for an error inside ``func`` (a failure is data).
-    """
-    t0 = time.perf_counter()
-    try:
-        out = func(spec, upstream)
-        summary: dict = {}
-        if isinstance(out, tuple):
-            out, summary = out
-        if not isinstance(out, dict) or not all(isinstance(v, bytes) for v in out.values()):
-            raise TypeError(f"task function {func.__qualname__} must return dict[str, bytes]")
-        return {"status": "ok", "result": out, "summary": summary, "elapsed_s": time.perf_counter() - t0}
-    except Exception as exc:  # noqa: BLE001 — recorded, never silent
-        return {
-            "status": "failed",
-            "error": f"{type(exc).__name__}: {exc}",
-            "traceback": traceback.format_exc(),
-            "elapsed_s": time.perf_counter() - t0,
-        }
-
-
-# --------------------------------------------------------------------------- executors
-
-
-class SerialExecutor:
-    """Run tasks one after the other in this process (``--jobs 1``)."""
-
-    name = "serial"
-
-    def __init__(self):
-        self.n_workers = 1
-
-    def run(self, items: Iterable[tuple[str, Callable, dict, dict]]) -> Iterator[tuple[str, dict]]:
-        for tid, func, spec, upstream in items:
-            yield tid, execute_task(func, spec, upstream)
-
-    def close(self):
-        pass
-
-
-class LocalProcessExecutor:
-    """A pool of local worker processes (``--jobs N``); at most ``2·N`` tasks in flight."""
-
-    name = "local"
-
-    def __init__(self, jobs: int | None = None, preload: Iterable[str] = ()):
-        import importlib.util
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        self.n_workers = max(1, int(jobs or os.cpu_count() or 1))
-        ctx = mp.get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
-        if ctx.get_start_method() == "forkserver" and preload:
-            # the fork server imports the heavy modules once; every worker is forked from it
-            ctx.set_forkserver_preload([m for m in preload if importlib.util.find_spec(m.split(".")[0])])
-        self.pool = ProcessPoolExecutor(max_workers=self.n_workers, mp_context=ctx)
-
-    def run(self, items):
-        from concurrent.futures import FIRST_COMPLETED, wait
-
-        items = iter(items)
-        window = 2 * self.n_workers
-        inflight: dict = {}
-        exhausted = False
-        while True:
-            while not exhausted and len(inflight) < window:
-                try:
-                    tid, func, spec, upstream = next(items)
-                except StopIteration:
-                    exhausted = True
-                    break
-                inflight[self.pool.submit(execute_task, func, spec, upstream)] = tid
-            if not inflight:
-                return
-            done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
-            for fut in done:
-                tid = inflight.pop(fut)
-                try:
-                    yield tid, fut.result()
-                except Exception as exc:  # worker crashed: not cached
-                    yield tid, {"status": "crashed", "error": f"worker crashed: {type(exc).__name__}: {exc}"}
-
-    def close(self):
-        self.pool.shutdown(wait=True, cancel_futures=True)
-
-
-class DaskExecutor:
-    """Send tasks to an existing Dask distributed cluster (``--scheduler ADDRESS``).
-
-    ``address`` may also be a ``distributed.Client`` or a ``LocalCluster``.
-    The workers must be able to import ``juggle_analysis``/``pipelines`` and
-    read STUDY at the same path (shared file system). At most ``2·workers``
-    tasks are in flight, so memory stays bounded.
-    """
-
-    name = "dask"
-
-    def __init__(self, address, check_code: Iterable[str] = ()):
-        from distributed import Client
-
-        self._own = True
-        if isinstance(address, Client):
-            self.client, self._own = address, False
-        else:
-            try:
-                self.client = Client(address, timeout="20s")
-            except OSError as exc:
-                raise RuntimeError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
-        check_code = sorted(set(check_code))
-        if check_code:
-            mine = code_version(check_code)
-            theirs = self.client.run(code_version, check_code)
-            bad = {w: v for w, v in theirs.items() if v != mine}
-            if bad:
-                self.close()
-                raise RuntimeError(
-                    f"Dask worker(s) {sorted(bad)} run other code than this process "
-                    f"({check_code}: {mine} here, {sorted(set(bad.values()))} there); "
-                    "their results would not be identical: restart them from this checkout"
-                )
-        info = self.client.scheduler_info()
-        workers = info.get("workers", {})
-        self.n_workers = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()) or len(workers) or 1)
-
-    def run(self, items):
-        from distributed import as_completed
-
-        items = iter(items)
-        window = 2 * self.n_workers
-        ac = as_completed()
-        ids: dict = {}
-
-        def submit_one():
-            try:
-                tid, func, spec, upstream = next(items)
-            except StopIteration:
-                return False
-            fut = self.client.submit(
-                execute_task, func, spec, upstream, pure=False, key=f"juggle-{tid}-{time.time_ns()}"
-            )
-            ids[fut.key] = tid
-            ac.add(fut)
-            return True
-
-        n = 0
-        while n < window and submit_one():
-            n += 1
-        for fut in ac:
-            tid = ids.pop(fut.key)
-            try:
-                res = fut.result()
-            except Exception as exc:  # KilledWorker etc.: not cached
-                res = {"status": "crashed", "error": f"dask worker failed: {type(exc).__name__}: {exc}"}
-            fut.release()
-            yield tid, res
-            submit_one()
-
-    def close(self):
-        if self._own:
-            self.client.close()
-
-
-def make_executor(jobs: int | None = None, scheduler=None, preload: Iterable[str] = (), check_code: Iterable[str] = ()):
-    """``scheduler`` (address/Client) → Dask; ``jobs == 1`` → serial; else a local process pool."""
-    if scheduler is not None:
-        return DaskExecutor(scheduler, check_code=check_code)
-    if jobs == 1:
-        return SerialExecutor()
-    return LocalProcessExecutor(jobs, preload=preload)
-
-
 # --------------------------------------------------------------------------- the runner
 
 
@@ -524,6 +167,7 @@ class Runner:
         self.retry_failed = retry_failed
         self.progress = progress
         self.hasher = FileHasher(self.cache / HASH_INDEX, rehash=rehash)
+        self.entries = TaskCache(self.cache)
         self.states: dict[str, TaskState] = {}
         for t in tasks:
             if t.id in self.states:
@@ -556,14 +200,10 @@ class Runner:
         return order
 
     def _entry_dir(self, task: Task) -> Path:
-        return self.cache / task.stage / task.unit
+        return self.entries.entry_dir(task.stage, task.unit)
 
     def _read_manifest(self, task: Task) -> dict | None:
-        p = self._entry_dir(task) / MANIFEST
-        try:
-            return json.loads(p.read_text())
-        except (OSError, ValueError):
-            return None
+        return self.entries.read_manifest(task.stage, task.unit)
 
     # ---------------------------------------------------------------- planning
     def plan(self) -> list[TaskState]:
@@ -587,7 +227,7 @@ class Runner:
                 "config": {k: t.config[k] for k in sorted(t.config)},
                 "inputs": inputs,
                 "deps": {d: self.states[d].key for d in t.deps},
-                "spec": _spec_fingerprint(t.spec),
+                "spec": spec_fingerprint(t.spec),
             }
             st.components = comps
             st.key = sha256_bytes(canonical_json(comps).encode())
@@ -612,7 +252,7 @@ class Runner:
                         f" (+{len(upstream_runs) - 1} more)" if len(upstream_runs) > 1 else ""
                     )
                 else:
-                    st.reason = _diff_reason(old, comps, old.get("status") if old else None)
+                    st.reason = diff_reason(old, comps, old.get("status") if old else None)
                 will_run.add(tid)
         self.hasher.save()
         return [self.states[t] for t in self.order]
@@ -635,20 +275,14 @@ class Runner:
                     self.hasher.record(*res)
 
     def _entry_complete(self, task: Task, manifest: dict) -> bool:
-        d = self._entry_dir(task)
-        for rel, _digest in manifest.get("files", {}).items():
-            if not (d / "files" / rel).is_file():
-                return False
-        return True
+        return self.entries.complete(task.stage, task.unit, manifest)
 
     # ---------------------------------------------------------------- results
     def load_result(self, tid: str) -> dict:
         st = self.states[tid]
         if st.result is not None:
             return st.result
-        m = self._read_manifest(st.task) or {}
-        d = self._entry_dir(st.task) / "files"
-        st.result = {rel: (d / rel).read_bytes() for rel in m.get("files", {})}
+        st.result = self.entries.load_files(st.task.stage, st.task.unit)
         return st.result
 
     def _final_status(self, st: TaskState) -> str:
@@ -674,13 +308,6 @@ class Runner:
         """Write a finished task's files then its manifest (atomically, manifest last)."""
         t = st.task
         self._check_not_protected(self._entry_dir(t))
-        d = self._entry_dir(t)
-        files = {}
-        if outcome["status"] == "ok":
-            for rel, data in sorted(outcome["result"].items()):
-                _check_rel(rel)
-                atomic_write_bytes(d / "files" / rel, data, durable=False)
-                files[rel] = sha256_bytes(data)
         manifest = {
             "key": st.key,
             "status": outcome["status"],
@@ -688,12 +315,9 @@ class Runner:
             "error": outcome.get("error", ""),
             "summary": outcome.get("summary", {}),
             "elapsed_s": round(float(outcome.get("elapsed_s", 0.0)), 4),
-            "files": files,
             **{k: st.components[k] for k in ("code", "config", "inputs", "deps", "spec")},
         }
-        atomic_write_text(
-            d / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True, default=_json_default), durable=False
-        )
+        self.entries.store(t.stage, t.unit, manifest, outcome["result"] if outcome["status"] == "ok" else None)
         st.status = outcome["status"]
         st.error = outcome.get("error", "")
         st.summary = outcome.get("summary", {})
@@ -851,19 +475,6 @@ class Runner:
             "failed": failed,
             "by_stage": by,
         }
-
-
-def _spec_fingerprint(spec: dict) -> str:
-    try:
-        return sha256_bytes(canonical_json(spec).encode())[:16]
-    except TypeError:
-        return "<opaque>"
-
-
-def _check_rel(rel: str):
-    p = Path(rel)
-    if p.is_absolute() or ".." in p.parts:
-        raise ValueError(f"task output path {rel!r} must be relative, inside DERIV")
 
 
 class _Progress:

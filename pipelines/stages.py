@@ -50,7 +50,8 @@ import numpy as np
 import pandas as pd
 
 from .config import PipelineConfig
-from .runner import Runner, Task, make_executor
+from .executors import make_executor
+from .runner import Runner, Task
 
 #: configuration keys used by each stage (dotted names, ``section.*`` = the whole section)
 STAGE_KEYS = {

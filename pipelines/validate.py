@@ -308,7 +308,7 @@ def compare_calibration(study: Path, deriv: Path) -> tuple[dict, dict]:
 
 def validate_derivatives(study: str | Path, deriv: str | Path, out_csv: str | Path | None = None) -> pd.DataFrame:
     """Run every check; write ``validation.csv`` (atomically) and return the table."""
-    from .runner import atomic_write_text
+    from .cache import atomic_write_text
 
     study, deriv = Path(study), Path(deriv)
     if not (study / "truth").is_dir():

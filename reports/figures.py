@@ -13,7 +13,7 @@ velocities in °/s.
 
 from __future__ import annotations
 
-import os
+import io
 from pathlib import Path
 
 import matplotlib
@@ -22,6 +22,8 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy import stats as sps
+
+from juggle_analysis.io.files import atomic_write_bytes
 
 VISION_STYLE = {
     "with": dict(color="black", label="with vision", marker="o"),
@@ -70,15 +72,15 @@ def save_figure(fig: Figure, out_dir, stem: str) -> dict[str, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"png": out / f"{stem}.png", "svg": out / f"{stem}.svg"}
-    tmp = {k: p.with_name(f".{p.name}.tmp") for k, p in paths.items()}
+    data = {"png": io.BytesIO(), "svg": io.BytesIO()}
     with matplotlib.rc_context(RC):
-        fig.savefig(tmp["png"], format="png", dpi=PNG_DPI, metadata={"Software": None})
+        fig.savefig(data["png"], format="png", dpi=PNG_DPI, metadata={"Software": None})
         engine = fig.get_layout_engine()
         fig.set_layout_engine("none")  # keep the layout of the PNG: same geometry, half the time
-        fig.savefig(tmp["svg"], format="svg", metadata={"Date": None, "Creator": None})
+        fig.savefig(data["svg"], format="svg", metadata={"Date": None, "Creator": None})
         fig.set_layout_engine(engine)
     for k in paths:
-        os.replace(tmp[k], paths[k])
+        atomic_write_bytes(paths[k], data[k].getvalue(), durable=False)
     return paths
 
 

@@ -16,7 +16,8 @@ pytest.importorskip("juggle_analysis.recording")
 
 from juggle.pipelines.cli import main  # noqa: E402
 from juggle.pipelines.config import load_config  # noqa: E402
-from juggle.pipelines.runner import DaskExecutor, LocalProcessExecutor, Runner, SerialExecutor  # noqa: E402
+from juggle.pipelines.executors import DaskExecutor, LocalProcessExecutor, SerialExecutor  # noqa: E402
+from juggle.pipelines.runner import Runner  # noqa: E402
 from juggle.pipelines.stages import build_pipeline  # noqa: E402
 
 STUDY_STAGES = {"stats", "report"}  # slow study-level stages, left out where a test does not need them

@@ -9,14 +9,9 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from juggle.pipelines.runner import (
-    DaskExecutor,
-    LocalProcessExecutor,
-    Runner,
-    SerialExecutor,
-    Task,
-    atomic_write_bytes,
-)
+from juggle.pipelines.cache import atomic_write_bytes
+from juggle.pipelines.executors import DaskExecutor, LocalProcessExecutor, SerialExecutor
+from juggle.pipelines.runner import Runner, Task
 
 # ----------------------------------------------------------------------------- toy stages
 # top-level so that worker processes can import them (they are test doubles for the
@@ -269,9 +264,11 @@ def test_interrupted_run_resumes(tmp_path, monkeypatch):
     clean = tmp_path / "clean"
     run(root, clean)
     n = {"k": 0}
+    import juggle.pipelines.cache as C
     import juggle.pipelines.runner as R
+    import juggle_analysis.io.files as F
 
-    real = R.atomic_write_bytes
+    real = C.atomic_write_bytes
 
     def flaky(path, data, durable=True):
         n["k"] += 1
@@ -280,10 +277,12 @@ def test_interrupted_run_resumes(tmp_path, monkeypatch):
             raise Interrupt()
         real(path, data, durable)
 
-    monkeypatch.setattr(R, "atomic_write_bytes", flaky)
+    for mod in (F, C, R):  # the writer, cache entries (cache), published files (runner)
+        monkeypatch.setattr(mod, "atomic_write_bytes", flaky)
     with pytest.raises(Interrupt):
         run(root, deriv)
-    monkeypatch.setattr(R, "atomic_write_bytes", real)
+    for mod in (F, C, R):
+        monkeypatch.setattr(mod, "atomic_write_bytes", real)
     done_before = [m.parent.name for m in (deriv / "cache").rglob("manifest.json")]
     assert 0 < len(done_before) < 10
     assert not (deriv / "all.parquet").exists()

@@ -76,7 +76,7 @@ def test_missing_analysis_is_an_explicit_error(monkeypatch):
     }
     with pytest.raises(S.StageUnavailable, match="per-recording analysis is not available yet"):
         S.task_recording({"recording": spec, "session_task": "session/x", "config": {}}, {})
-    from juggle.pipelines.runner import execute_task
+    from juggle.pipelines.executors import execute_task
 
     res = execute_task(S.task_recording, {"recording": spec, "session_task": "session/x", "config": {}}, {})
     assert res["status"] == "failed" and "StageUnavailable" in res["error"]
