@@ -1,8 +1,7 @@
 """The ``juggle`` command line (SPEC §7): ``run``, ``validate``, ``demo``, plus ``synth`` and ``report``.
 
 ``synth`` (``juggle.synthetic.cli.synth``) and ``report`` (``juggle.reports.cli.report``) are
-imported lazily, so that ``juggle --help`` works without them and a missing
-one says clearly that it is not available yet.
+imported on first use, so that ``juggle --help`` and ``juggle run`` start quickly.
 """
 
 from __future__ import annotations
@@ -15,8 +14,8 @@ from pathlib import Path
 import click
 
 LAZY = {
-    "synth": ("juggle.synthetic.cli", "synth", "writes a synthetic study (SPEC §7)"),
-    "report": ("juggle.reports.cli", "report", "regenerates tables, figures and report.html from DERIV"),
+    "synth": ("juggle.synthetic.cli", "synth"),
+    "report": ("juggle.reports.cli", "report"),
 }
 
 
@@ -26,41 +25,19 @@ def _version() -> str:
     return __version__
 
 
-def _unavailable(name: str, module: str, attr: str, why: str, help_: str) -> click.Command:
-    @click.command(
-        name=name,
-        help=f"{help_} [NOT AVAILABLE YET: {module}.{attr} has not landed]",
-        context_settings={"ignore_unknown_options": True, "allow_extra_args": True, "help_option_names": []},
-    )
-    @click.pass_context
-    def cmd(ctx):
-        click.echo(f"juggle {name}: not available yet — {module}.{attr} could not be imported ({why}).", err=True)
-        ctx.exit(2)
-
-    return cmd
-
-
 class JuggleGroup(click.Group):
-    """A click group that resolves ``synth`` and ``report`` on first use."""
+    """A click group that imports ``synth`` and ``report`` on first use (they pull in matplotlib,
+    scipy and the generator: ``juggle --help`` and ``juggle run`` start without them)."""
 
     def list_commands(self, ctx):
         return sorted(set(super().list_commands(ctx)) | set(LAZY))
 
     def get_command(self, ctx, name):
         if name in LAZY:
-            module, attr, help_ = LAZY[name]
             import importlib
 
-            try:
-                mod = importlib.import_module(module)
-                cmd = getattr(mod, attr)
-            except ImportError as exc:
-                if exc.name is not None and not module.startswith(exc.name) and exc.name not in module:
-                    raise  # a real missing dependency inside the module: do not hide it
-                return _unavailable(name, module, attr, str(exc), help_)
-            except AttributeError as exc:
-                return _unavailable(name, module, attr, str(exc), help_)
-            return cmd
+            module, attr = LAZY[name]
+            return getattr(importlib.import_module(module), attr)
         return super().get_command(ctx, name)
 
 
@@ -182,7 +159,7 @@ def run(
       juggle run STUDY --out DERIV --scheduler tcp://HOST:8786
     """
     from . import config as C
-    from .stages import build_pipeline, run_pipeline, skip_stages
+    from .pipeline import build_pipeline, run_pipeline, skip_stages
 
     try:
         cfg = C.load_config(config_file)

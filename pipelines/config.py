@@ -10,8 +10,8 @@ Apparatus and design values are *not* here: the analysis reads them from the
 study's ``study.json`` (SPEC §7). This file holds the analysis choices.
 
 Keys are addressed as ``section.key`` (e.g. ``filter.arm_cutoff_hz``). Each
-pipeline stage declares which keys it uses (``STAGE_KEYS`` in
-``pipelines/stages.py``); changing a key recomputes only those stages.
+pipeline step declares which keys it uses (``CONFIG_KEYS`` in
+``pipelines/steps/<step>.py``); changing a key recomputes only those steps.
 """
 
 from __future__ import annotations

@@ -21,16 +21,6 @@ import numpy as np
 import pandas as pd
 
 
-def _synth_command():
-    try:
-        from juggle.synthetic.cli import synth
-    except ImportError as exc:
-        raise click.ClickException(
-            f"juggle demo needs the synthetic generator (synthetic.cli.synth), which is not available yet ({exc})"
-        ) from None
-    return synth
-
-
 def write_demo_study(study: Path, subjects: int, sessions: int, block_s: float, seed: int) -> bool:
     """Write the synthetic study unless an identical one is already there. Returns True if written."""
     stamp = study.parent / "demo_study.json"
@@ -42,7 +32,8 @@ def write_demo_study(study: Path, subjects: int, sessions: int, block_s: float, 
         and (study / "study.json").is_file()
     ):
         return False
-    synth = _synth_command()
+    from juggle.synthetic.cli import synth
+
     if study.exists():
         shutil.rmtree(study)
     args = [
@@ -106,7 +97,7 @@ def run_demo(
     """The whole demo; returns the exit status (0 = run without failures and validation passes)."""
     from .cli import _setup_logging
     from .config import load_config
-    from .stages import build_pipeline, run_pipeline
+    from .pipeline import build_pipeline, run_pipeline
     from .validate import format_table, validate_derivatives
 
     out_dir = Path(out_dir).resolve()

@@ -146,7 +146,8 @@ def test_config_matches_the_analysis_and_gaze_parameters():
     import dataclasses
     import inspect
 
-    from juggle.pipelines.stages import _gaze_kwargs, analysis_config
+    from juggle.pipelines.steps._common import analysis_config
+    from juggle.pipelines.steps._gaze import gaze_kwargs as _gaze_kwargs
 
     ra = pytest.importorskip("juggle_analysis.recording")
     cfg = load_config()
@@ -210,11 +211,11 @@ def test_run_never_writes_study_and_refuses_out_inside(tmp_path):
     assert r.exit_code == 0 and "0 of" in r.output
 
 
-def test_missing_subcommand_module_says_not_available(monkeypatch):
-    import juggle.pipelines.cli as C
+def test_subcommands_resolve_to_their_modules():
+    """synth and report are the generator's and the reports' click commands, imported on first use."""
+    import click
+    from juggle.reports.cli import report
+    from juggle.synthetic.cli import synth
 
-    monkeypatch.setitem(C.LAZY, "synth", ("juggle.synthetic.no_such_cli", "synth", "writes a synthetic study"))
-    r = CliRunner().invoke(main, ["synth", "x", "--subjects", "2"])
-    assert r.exit_code == 2 and "not available yet" in r.output and "juggle.synthetic.no_such_cli" in r.output
-    r = CliRunner().invoke(main, ["--help"])
-    assert "NOT AVAILABLE YET" in r.output
+    ctx = click.Context(main)
+    assert main.get_command(ctx, "synth") is synth and main.get_command(ctx, "report") is report

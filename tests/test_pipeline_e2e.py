@@ -17,8 +17,8 @@ pytest.importorskip("juggle_analysis.recording")
 from juggle.pipelines.cli import main  # noqa: E402
 from juggle.pipelines.config import load_config  # noqa: E402
 from juggle.pipelines.executors import DaskExecutor, LocalProcessExecutor, SerialExecutor  # noqa: E402
+from juggle.pipelines.pipeline import WORKER_CODE, build_pipeline  # noqa: E402
 from juggle.pipelines.runner import Runner  # noqa: E402
-from juggle.pipelines.stages import build_pipeline  # noqa: E402
 
 STUDY_STAGES = {"stats", "report"}  # slow study-level stages, left out where a test does not need them
 
@@ -105,7 +105,7 @@ def test_local_processes_and_dask_give_identical_outputs(study, tmp_path):
     finally:
         ex.close()
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None) as cl:
-        ex = DaskExecutor(cl.scheduler_address, check_code=["juggle_analysis", "juggle.pipelines.stages"])
+        ex = DaskExecutor(cl.scheduler_address, check_code=WORKER_CODE)
         try:
             s2 = runner_for(study, tmp_path / "dask").run(ex)
         finally:

@@ -1,4 +1,4 @@
-"""The study-level stages on a fabricated database: stats → report, and the explicit 'not available' errors."""
+"""The study-level steps on a fabricated database: stats → report, database; the steps' declarations."""
 
 from __future__ import annotations
 
@@ -7,8 +7,10 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from juggle.pipelines import stages as S
+from juggle.pipelines import steps as S
 from juggle.pipelines.config import load_config
+from juggle.pipelines.steps import database, report
+from juggle.pipelines.steps._common import stats_config
 
 
 @pytest.fixture(scope="module")
@@ -24,12 +26,12 @@ FAST = {"stats.tukey_variables": [], "stats.mixed_model_variables": []}
 
 def test_stats_stage_keys_are_run_all_stats_keys():
     cfg = load_config(overrides=FAST)
-    values = cfg.subset(S.STAGE_KEYS["stats"])
+    values = cfg.subset(S.STEP_KEYS["stats"])
     assert set(values) == {k for k in cfg.values if k.startswith("stats.")}
     st = pytest.importorskip("juggle_analysis.stats")
-    assert set(S.stats_config(values)) <= set(st.DEFAULT_CONFIG)  # every pipeline key is one run_all_stats knows
-    merged = st.make_config(S.stats_config(load_config().subset(S.STAGE_KEYS["stats"])))
-    for k, v in S.stats_config(load_config().subset(S.STAGE_KEYS["stats"])).items():
+    assert set(stats_config(values)) <= set(st.DEFAULT_CONFIG)  # every pipeline key is one run_all_stats knows
+    merged = st.make_config(stats_config(load_config().subset(S.STEP_KEYS["stats"])))
+    for k, v in stats_config(load_config().subset(S.STEP_KEYS["stats"])).items():
         assert st.DEFAULT_CONFIG[k] == v == merged[k], k  # chapter8.toml carries the stats defaults
 
 
@@ -48,8 +50,8 @@ def test_report_reuses_the_stats_tables(fake_deriv, monkeypatch):
 
     monkeypatch.setattr("juggle.reports.build_report", fake_build_report)
     tables = {"modes": pd.DataFrame({"a": [1]})}
-    cfg = load_config().subset(S.STAGE_KEYS["report"])
-    out = S.task_report(
+    cfg = load_config().subset(S.STEP_KEYS["report"])
+    out = report.run(
         {"deriv": str(fake_deriv), "config": cfg},
         {"stats/study": {"status": "ok", "result": {"_stats.pkl": pickle.dumps(tables)}}},
     )
@@ -58,28 +60,25 @@ def test_report_reuses_the_stats_tables(fake_deriv, monkeypatch):
     assert rb.build_report is not fake_build_report
 
 
-def test_missing_analysis_is_an_explicit_error(monkeypatch):
-    import sys
+def test_every_step_declares_its_keys_code_tasks_and_run():
+    """The pipeline is the tuple of step modules; each names its config keys, code, tasks and run."""
+    import importlib
 
-    monkeypatch.setitem(sys.modules, "juggle_analysis.recording", None)  # import raises ImportError
-    spec = {
-        "subject": "01",
-        "session": "1",
-        "task": "juggle",
-        "run": 1,
-        "acq": None,
-        "pattern": None,
-        "stem": "sub-01_ses-1_task-juggle_run-01",
-        "paths": {},
-        "sidecar": {},
-        "errors": [],
-    }
-    with pytest.raises(S.StageUnavailable, match="per-recording analysis is not available yet"):
-        S.task_recording({"recording": spec, "session_task": "session/x", "config": {}}, {})
-    from juggle.pipelines.executors import execute_task
+    from juggle.pipelines.config import SCHEMA
 
-    res = execute_task(S.task_recording, {"recording": spec, "session_task": "session/x", "config": {}}, {})
-    assert res["status"] == "failed" and "StageUnavailable" in res["error"]
+    assert S.STEP_ORDER == [
+        "session", "calibration", "validation", "recording", "database", "examples", "stats", "report"
+    ]  # fmt: skip
+    sections = set(SCHEMA)
+    for step in S.STEPS:
+        assert step.NAME == step.__name__.rsplit(".", 1)[1]
+        assert callable(step.tasks) and callable(step.run)
+        for k in step.CONFIG_KEYS:
+            sec, key = k.split(".", 1)
+            assert sec in sections and (key == "*" or key in SCHEMA[sec]), (step.NAME, k)
+        for m in step.CODE:
+            importlib.import_module(m)  # a module that does not exist would version nothing
+        assert step.__name__ in step.CODE  # editing the step recomputes it
 
 
 def test_database_stage_lists_failures_and_concatenates():
@@ -112,7 +111,7 @@ def test_database_stage_lists_failures_and_concatenates():
         "problems": [{"file": "junk.txt", "error": "junk.txt: file name does not parse"}],
         "tables": [{"subject": "01", "session": "1", "run": 1, "stem": "t", "session_task": "session/s"}],
     }
-    files, summ = S.task_database(spec, up)
+    files, summ = database.run(spec, up)
     import io
 
     rec = pd.read_csv(io.BytesIO(files["recordings.csv"]), dtype={"subject": str, "session": str})

@@ -1,0 +1,143 @@
+"""The Chapter 8 pipeline: the steps' tasks for a study, run with the cached runner.
+
+:func:`build_pipeline` indexes STUDY once (:class:`~.steps._common.StudyIndex`)
+and asks each step of :data:`~.steps.STEPS`, in order, for its tasks;
+:func:`run_pipeline` runs them (local process pool or Dask) and
+:func:`skip_stages` leaves study-level steps out.
+
+Documented choices (the steps): a juggling block is served by the calibration
+given by ``gaze.calibration_assignment`` (session clock = seconds since the
+session's first ``start_time``; a block's time is its start + half its length);
+a validation recording by the calibration nearest in time. A failed
+calibration recording is listed in recordings.csv and the session goes on with
+the others; a juggling block whose session has no successful calibration gets
+NaN gaze columns (the analysis's behaviour without a calibration), never
+made-up gains.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .config import PipelineConfig
+from .executors import make_executor
+from .runner import Runner, Task
+from .steps import STEP_ORDER, STEPS
+from .steps._common import StudyIndex
+
+__all__ = ["Pipeline", "build_pipeline", "run_pipeline", "skip_stages", "WORKER_PRELOAD"]
+
+
+@dataclass
+class Pipeline:
+    study_root: Path
+    deriv: Path
+    config: PipelineConfig
+    tasks: list[Task]
+    problems: list = field(default_factory=list)
+
+    def runner(self, **kw) -> Runner:
+        return Runner(self.tasks, self.deriv, protect=[self.study_root], **kw)
+
+    def format_summary(self, summary: dict, wall_s: float, logfile: Path | None = None) -> str:
+        st = summary["by_stage"]
+        stages = []
+        for s in STEP_ORDER:
+            c, n = st.get((s, "computed"), 0), st.get((s, "cached"), 0)
+            if c or n:
+                stages.append(f"  {s:10s} {c:5d} computed {n:5d} cached")
+        lines = [
+            f"juggle run: {summary['n_tasks']} tasks, {summary['n_computed']} computed, "
+            f"{summary['n_cached']} cached, {len(summary['failed'])} failed, {wall_s:.1f} s"
+        ]
+        if summary["n_computed"] == 0:
+            lines.append("  nothing to recompute: every stage is up to date")
+        lines += stages
+        failed = summary["failed"]
+        if summary.get("problems"):
+            lines.append(
+                f"{len(summary['problems'])} file(s) of the study could not be indexed (listed in recordings.csv):"
+            )
+            for p in summary["problems"][:10]:
+                lines.append(f"  {p['error']}")
+        if failed:
+            lines.append("failed:")
+            for s in failed[:20]:
+                lines.append(f"  {s.task.id}: {s.error}")
+            if len(failed) > 20:
+                lines.append(f"  … {len(failed) - 20} more (see recordings.csv)")
+        lines.append(f"outputs: {self.deriv}" + (f"   log: {logfile}" if logfile else ""))
+        rep = self.deriv / "report.html"
+        if rep.is_file():
+            lines.append(f"report: {rep}")
+        return "\n".join(lines)
+
+
+def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, config: PipelineConfig) -> Pipeline:
+    """Index STUDY and build the task graph (nothing is read beyond the index and the sidecars)."""
+    index = StudyIndex.build(study_root, deriv, config)
+    tasks: list[Task] = []
+    for step in STEPS:
+        tasks += step.tasks(index, list(tasks))
+    return Pipeline(study_root=index.root, deriv=index.deriv, config=config, tasks=tasks, problems=index.problems)
+
+
+def skip_stages(pipe: Pipeline, skip) -> Pipeline:
+    """Leave the tasks of the ``skip`` steps out of the graph (only steps nothing requires)."""
+    if not skip:
+        return pipe
+    unknown = sorted(set(skip) - set(STEP_ORDER))
+    if unknown:
+        raise ValueError(f"unknown stage(s) {unknown}; stages are {STEP_ORDER}")
+    dropped = {t.id for t in pipe.tasks if t.stage in skip}
+    keep = [t for t in pipe.tasks if t.id not in dropped]
+    bad = sorted({t.stage for t in keep for d in t.required_deps() if d in dropped})
+    if bad:
+        raise ValueError(f"cannot skip {sorted(set(skip))}: the stage(s) {bad} need them")
+    for t in keep:
+        t.deps = [d for d in t.deps if d not in dropped]
+    pipe.tasks = keep
+    return pipe
+
+
+#: modules the local worker processes import once (fork-server preload)
+WORKER_PRELOAD = [
+    "numpy",
+    "pandas",
+    "scipy.signal",
+    "pyarrow.parquet",
+    "juggle_analysis.io",
+    "juggle_analysis.recording",
+    "juggle_analysis.gaze",
+    "juggle.pipelines.steps",
+]
+
+#: code a Dask worker must share with this process (checked before sending it work)
+WORKER_CODE = ["juggle_analysis", "juggle.pipelines.steps"]
+
+
+def run_pipeline(
+    pipe: Pipeline, jobs: int | None = None, scheduler=None, retry_failed=False, rehash=False, progress=True, skip=()
+) -> dict:
+    """Run a built pipeline with a local process pool (``jobs``) or a Dask cluster (``scheduler``)."""
+    skip_stages(pipe, skip)
+    runner = pipe.runner(retry_failed=retry_failed, rehash=rehash, progress=progress)
+    plan = runner.plan()
+    n_remote = sum(1 for st in plan if st.status == "pending" and st.task.remote)
+    if scheduler is None and n_remote == 0:
+        executor = make_executor(1)
+    elif scheduler is None:
+        executor = make_executor(
+            min(jobs or os.cpu_count() or 1, n_remote) if (jobs or 0) != 1 else 1, preload=WORKER_PRELOAD
+        )
+    else:
+        executor = make_executor(scheduler=scheduler, check_code=WORKER_CODE)
+    try:
+        summary = runner.run(executor)
+    finally:
+        executor.close()
+    summary["failed_recordings"] = [s for s in summary["failed"] if s.task.stage == "recording"]
+    summary["problems"] = pipe.problems
+    return summary
