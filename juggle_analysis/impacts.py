@@ -64,6 +64,7 @@ import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.signal import find_peaks
 
+from ._fields import key
 from .frames import Apparatus, arm_direction, arm_normal, polar
 
 __all__ = ["ImpactConfig", "ArmKinematics", "ImpactResult", "detect_impacts", "noise_sigma"]
@@ -73,19 +74,30 @@ __all__ = ["ImpactConfig", "ArmKinematics", "ImpactResult", "detect_impacts", "n
 class ImpactConfig:
     """Impact-detection parameters (documented defaults; not from the thesis, which gives none)."""
 
-    window_samples: int = 8  # LS window each side of a candidate gap
-    min_dv_m_s: float = 0.05  # smallest velocity jump taken as an event (m/s)
-    z_threshold: float = 8.0  # jump / its standard error
-    min_fit_samples: int = 4  # fewer samples in a flight: coarse timing
-    lost_gap_s: float = 0.4  # NaN run longer than this: puck lost (flight broken)
-    gap_min_samples: int = 2  # shorter NaN runs are left to the kink detector
-    contact_tol_m: float = 0.02  # |puck-to-arm distance − puck radius| for attribution (m)
-    accel_tol_frac: float = 0.25  # |fitted a − (0, −g_eff)| > frac·g_eff ...
-    accel_z: float = 5.0  # ... and > accel_z standard errors: bad_acceleration
-    fit_rms_factor: float = 5.0  # known-g residual RMS > factor·σ: bad_fit
-    wedge_margin_m: float = 0.03  # puck this far outside the wedge: drop
-    noise_floor_m: float = 1e-5  # lower bound on the estimated marker noise σ (m)
-    merge_rms_factor: float = 1.5  # a cut is dropped when one free parabola fits both sides to 1.5 σ
+    window_samples: int = key(8, "least-squares flight-fit window each side of a candidate", "samples", min=2)
+    min_dv_m_s: float = key(0.05, "smallest puck velocity jump taken as an event", "m/s", min=0, min_exclusive=True)
+    z_threshold: float = key(8.0, "velocity jump / its standard error needed for an event", min=0, min_exclusive=True)
+    min_fit_samples: int = key(4, "fewer samples than this in a flight: coarse timing", "samples", min=2)
+    lost_gap_s: float = key(
+        0.4, "a puck gap longer than this breaks the flight (puck lost)", "s", min=0, min_exclusive=True
+    )
+    gap_min_samples: int = key(2, "shorter tracking gaps are left to the kink detector", "samples", min=1)
+    contact_tol_m: float = key(
+        0.02, "|puck-to-arm distance − puck radius| for arm attribution", "m", min=0, min_exclusive=True
+    )
+    accel_tol_frac: float = key(
+        0.25, "bad_acceleration when |fitted a − (0, −g_eff)| > this × g_eff …", min=0, min_exclusive=True
+    )
+    accel_z: float = key(5.0, "… and > this many standard errors", min=0)
+    fit_rms_factor: float = key(5.0, "bad_fit when the known-g residual RMS > this × the marker noise σ", min=1)
+    wedge_margin_m: float = key(0.03, "puck this far outside the wedge: dropped", "m", min=0)
+    noise_floor_m: float = key(1e-5, "lower bound on the estimated marker noise σ", "m", min=0, min_exclusive=True)
+    merge_rms_factor: float = key(
+        1.5,
+        "a cut is dropped when one free parabola fits both sides to this × σ (spurious impact)",
+        min=0,
+        min_exclusive=True,
+    )
 
 
 @dataclass

@@ -38,16 +38,18 @@ Choices not fixed by the thesis or SPEC (all configurable, defaults below):
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
+from .config import AnalysisConfig, FilterConfig, MetricsConfig
 from .cycles import CYCLE_COLUMNS, build_cycle_table
 from .frames import Apparatus, TableTransform, arm_angle, polar, table_transform_from_markers
-from .impacts import ArmKinematics, ImpactConfig, detect_impacts
+from .impacts import ArmKinematics, detect_impacts
+from .io.sidecar import DEFAULT_ANTHROPOMETRY
 from .metrics import activity_mask
-from .selection import SelectionConfig, select_cycles
+from .selection import select_cycles
 from .signals import butter_sos, central_difference, lowpass_zero_phase, second_difference
 
 __all__ = [
@@ -63,6 +65,7 @@ __all__ = [
     "recording_timeseries",
     "recording_gaze",
     "filtered_pupils",
+    "pupils_on_markers",
     "LazyMarkers",
     "EyeSignals",
     "DEFAULT_MARKERS",
@@ -80,78 +83,6 @@ DEFAULT_MARKERS = {
 
 class NoPuckError(ValueError):
     """The recording has no puck marker (or it is never visible): impacts cannot be detected."""
-
-
-@dataclass(frozen=True)
-class FilterConfig:
-    """Zero-phase Butterworth low-pass (§8.2.2): cut-offs in Hz (None = unfiltered)."""
-
-    head_cutoff_hz: float | None = 48.0  # §8.2.2
-    eye_cutoff_hz: float | None = 48.0  # §8.2.2
-    arm_cutoff_hz: float | None = 10.0  # §8.2.2
-    # Not in the thesis (set both to 10.0 to reproduce it exactly). Against noise-free synthetic
-    # truth, the 10-Hz arm signals underestimate the arm speed at impact of fast strokes (95th
-    # percentile error 4-6 % at 400 ms) and widen every stroke in the activity criterion (activity
-    # period +4 points on average, 8 at the 95th percentile); at 15 Hz these are 0.9 % and 1.2 / 3.7
-    # points, the marker noise still far below the 5 °/s and 20 °/s² thresholds.
-    # The acceleration at impact too: at 10 Hz its sign is wrong for 13 % of the sustained
-    # eyes-closed impacts at 400 ms (noise-free synthetic arms, 945 impacts: 87.0 % agreement;
-    # 96.0 % at 15 Hz; with vision 97.1 % against 99.8 %) -- the deceleration before impact is
-    # a feature shorter than the 10-Hz filter's impulse response.
-    arm_impact_cutoff_hz: float | None = 15.0  # arm speed and acceleration at impact (the
-    # angle at impact uses arm_cutoff_hz)
-    arm_activity_cutoff_hz: float | None = 15.0  # activity period and the rest flags of Fig. 8.2
-    puck_cutoff_hz: float | None = None  # §8.2.2: the puck is not filtered
-    other_cutoff_hz: float | None = None  # markers with no role (e.g. target, unknown labels)
-    order: int = 4  # per pass; forward–backward doubles it
-    max_gap_s: float = 0.05  # gaps up to this long are bridged before filtering
-
-
-@dataclass(frozen=True)
-class MetricsConfig:
-    """Activity criterion (§8.2.2): the arm moves when |v| > 5 °/s OR |a| > 20 °/s²."""
-
-    rest_velocity_dps: float = 5.0
-    rest_acceleration_dps2: float = 20.0
-    # not in the thesis: active bursts shorter than this are noise (0 = sample by sample)
-    activity_min_burst_s: float = 0.04
-
-
-@dataclass(frozen=True)
-class AnalysisConfig:
-    """Everything configurable in the per-recording analysis (thesis defaults)."""
-
-    filter: FilterConfig = field(default_factory=FilterConfig)
-    impacts: ImpactConfig = field(default_factory=ImpactConfig)
-    metrics: MetricsConfig = field(default_factory=MetricsConfig)
-    selection: SelectionConfig = field(default_factory=SelectionConfig)
-
-    @classmethod
-    def from_dict(cls, d: dict | None) -> AnalysisConfig:
-        """Build from a nested mapping ``{"filter": {...}, "impacts": {...}, "metrics": {...},
-        "selection": {...}}``; unknown keys raise ValueError."""
-        d = dict(d or {})
-        kw = {}
-        for f in fields(cls):
-            sub = d.pop(f.name, None)
-            default = f.default_factory()
-            if sub is None:
-                kw[f.name] = default
-                continue
-            names = {g.name for g in fields(default)}
-            unknown = set(sub) - names
-            if unknown:
-                raise ValueError(f"unknown {f.name} configuration keys {sorted(unknown)}; known: {sorted(names)}")
-            kw[f.name] = replace(default, **sub)
-        if d:
-            raise ValueError(f"unknown analysis configuration sections {sorted(d)}")
-        return cls(**kw)
-
-    def to_dict(self) -> dict:
-        return {
-            f.name: {g.name: getattr(getattr(self, f.name), g.name) for g in fields(getattr(self, f.name))}
-            for f in fields(self)
-        }
 
 
 @dataclass
@@ -371,6 +302,36 @@ def filtered_pupils(prep: PreparedRecording, config: AnalysisConfig | None = Non
     return prep.eye["left_xy"], prep.eye["right_xy"]
 
 
+def pupils_on_markers(prep: PreparedRecording, config: AnalysisConfig | None = None):
+    """Filtered pupil centres and their validity on the Optotrak samples (eye clock − offset).
+
+    Parameters
+    ----------
+    prep : PreparedRecording
+        With eye data (``prep.eye`` not None).
+    config : AnalysisConfig, optional
+        The eye cut-off (``filter.eye_cutoff_hz``) is the one ``prep`` was prepared with.
+
+    Returns
+    -------
+    pupil_left_xy, pupil_right_xy : (N, 2) ndarray
+        Pupil pixels linearly interpolated onto ``prep.t`` (NaN outside the eye recording).
+    valid_left, valid_right : (N,) bool ndarray
+        The eye tracker's validity at the nearest half (> 0.5 after interpolation) and finite pupils.
+    """
+    e = prep.eye
+    left_xy, right_xy = filtered_pupils(prep, config)
+
+    def on_t(x):
+        return np.interp(prep.t, e["t"], x, left=np.nan, right=np.nan)
+
+    pl = np.stack([on_t(left_xy[:, 0]), on_t(left_xy[:, 1])], -1)
+    pr = np.stack([on_t(right_xy[:, 0]), on_t(right_xy[:, 1])], -1)
+    vl = (np.interp(prep.t, e["t"], e["valid_left"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pl).all(1)
+    vr = (np.interp(prep.t, e["t"], e["valid_right"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pr).all(1)
+    return pl, pr, vl, vr
+
+
 def recording_gaze(prep: PreparedRecording, context: SessionContext, config: AnalysisConfig | None = None):
     """Per-sample gaze (``juggle_analysis.gaze.compute_gaze``) on the Optotrak samples, or None when
     there is no calibration or no eye data. Kept isolated: the one place the gaze stage is wired."""
@@ -379,17 +340,8 @@ def recording_gaze(prep: PreparedRecording, context: SessionContext, config: Ana
     from .gaze import compute_gaze
 
     hm = context.markers["head"]
-    e = prep.eye
-    left_xy, right_xy = filtered_pupils(prep, config)
-
-    def on_t(x):  # eye samples onto the Optotrak samples (eye clock − offset)
-        return np.interp(prep.t, e["t"], x, left=np.nan, right=np.nan)
-
-    pl = np.stack([on_t(left_xy[:, 0]), on_t(left_xy[:, 1])], -1)
-    pr = np.stack([on_t(right_xy[:, 0]), on_t(right_xy[:, 1])], -1)
-    vl = (np.interp(prep.t, e["t"], e["valid_left"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pl).all(1)
-    vr = (np.interp(prep.t, e["t"], e["valid_right"].astype(float), left=0, right=0) > 0.5) & np.isfinite(pr).all(1)
-    anthropometry = context.anthropometry or {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    pl, pr, vl, vr = pupils_on_markers(prep, config)
+    anthropometry = context.anthropometry or DEFAULT_ANTHROPOMETRY
     return compute_gaze(
         prep.markers[hm[0]],
         prep.markers[hm[1]],

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ._fields import key
+
 __all__ = ["SelectionConfig", "select_cycles"]
 
 
@@ -35,13 +37,21 @@ __all__ = ["SelectionConfig", "select_cycles"]
 class SelectionConfig:
     """Selection rules (§8.2.2 values where the thesis gives them)."""
 
-    min_run: int = 4  # §8.2.2: "at least four successive impacts"
-    drop_first: int = 2  # §8.2.2: "removed the two first ..."
-    drop_last: int = 1  # "... and the last one"
-    eyes_closed_min_frac: float = 0.8  # §8.2.2: eyes closed > 80 % of the flight
-    flight_time_tol_frac: float = 0.4  # not in the thesis: |Δt − Δt*| ≤ 40 % of Δt*
-    weak_stroke_frac: float = 0.5  # not in the thesis: speed at impact ≥ 50 % of the median
-    require_eye_data_without_vision: bool = True
+    min_run: int = key(4, "runs of successive normal impacts shorter than this are dropped (§8.2.2)", "impacts", min=1)
+    drop_first: int = key(2, "impacts dropped at the start of each run (§8.2.2)", "impacts", min=0)
+    drop_last: int = key(1, "impacts dropped at the end of each run (§8.2.2)", "impacts", min=0)
+    eyes_closed_min_frac: float = key(
+        0.8, "without vision, keep flights with the eyes closed for more than this fraction (§8.2.2)", min=0, max=1
+    )
+    flight_time_tol_frac: float = key(
+        0.4, "abnormal flight when |Δt − Δt*| > this × Δt* (not in the thesis)", min=0, min_exclusive=True
+    )
+    weak_stroke_frac: float = key(
+        0.5, "abnormal impact when the arm speed is below this × the block's median (not in the thesis)", min=0
+    )
+    require_eye_data_without_vision: bool = key(
+        True, "without vision, a recording without eye data cannot show closed eyes: its cycles are excluded"
+    )
 
 
 def select_cycles(

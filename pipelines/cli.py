@@ -109,7 +109,7 @@ def _setup_logging(deriv: Path, name: str, verbose: bool) -> Path:
     "config_file",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="TOML file of analysis settings on top of pipelines/chapter8.toml (see --show-config).",
+    help="TOML file of analysis settings on top of the defaults (see --show-config).",
 )
 @click.option(
     "--jobs",
@@ -135,7 +135,10 @@ def _setup_logging(deriv: Path, name: str, verbose: bool) -> Path:
 )
 @click.option("--no-progress", is_flag=True, help="No progress bars.")
 @click.option(
-    "--show-config", is_flag=True, help="Print every configuration key with its documentation and value, then exit."
+    "--show-config",
+    is_flag=True,
+    help="Print the configuration (defaults + --config) as TOML, every key documented, then exit;"
+    " the output is a valid --config file.",
 )
 @click.option("-v", "--verbose", is_flag=True, help="Also log to the terminal.")
 def run(
@@ -166,10 +169,7 @@ def run(
     except C.ConfigError as exc:
         raise click.ClickException(str(exc)) from None
     if show_config:
-        for sec, keys in C.SCHEMA.items():
-            click.echo(f"[{sec}]")
-            for k, spec in keys.items():
-                click.echo(f"  {k} = {cfg.values[f'{sec}.{k}']!r}\n      {spec.doc}")
+        click.echo(cfg.to_toml(), nl=False)
         return
     deriv = (deriv or default_deriv(study)).resolve()
     study = study.resolve()

@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 from juggle.pipelines.cli import main
+from juggle.pipelines.config import DEFAULT_CONFIG as DEFAULT_FILE
 from juggle.pipelines.config import SCHEMA, ConfigError, load_config
 
 from juggle_analysis.io import (
@@ -114,10 +115,11 @@ def test_config_defaults_documented_and_validated(tmp_path):
     cfg = load_config()
     assert set(cfg.values) == {f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s]}
     text = (Path(__file__).parents[1] / "pipelines" / "chapter8.toml").read_text()
-    for s in SCHEMA:  # every key of the default file carries a comment
+    lines = text.splitlines()
+    for s in SCHEMA:  # every key of the default file is documented by the comment above it
         for k in SCHEMA[s]:
-            line = next(ln for ln in text.splitlines() if ln.startswith(f"{k} ="))
-            assert "#" in line, k
+            i = next(i for i, ln in enumerate(lines) if ln.startswith(f"{k} ="))
+            assert lines[i - 1].startswith("# ") and len(lines[i - 1]) > 10, k
     assert cfg["filter.arm_cutoff_hz"] == 10.0 and cfg["filter.head_cutoff_hz"] == 48.0
     assert cfg["selection.min_run"] == 4 and cfg["selection.eyes_closed_min_frac"] == 0.8
     bad = tmp_path / "bad.toml"
@@ -147,7 +149,6 @@ def test_config_matches_the_analysis_and_gaze_parameters():
     import inspect
 
     from juggle.pipelines.steps._common import analysis_config
-    from juggle.pipelines.steps._gaze import gaze_kwargs as _gaze_kwargs
 
     ra = pytest.importorskip("juggle_analysis.recording")
     cfg = load_config()
@@ -161,7 +162,7 @@ def test_config_matches_the_analysis_and_gaze_parameters():
     assert changed.filter.arm_cutoff_hz == 8.0 and changed.selection.min_run == 5
     gaze = pytest.importorskip("juggle_analysis.gaze")
     sig = inspect.signature(gaze.fit_calibration).parameters
-    for k, v in _gaze_kwargs(cfg.values).items():
+    for k, v in ours.gaze.fit_keywords().items():
         assert k in sig and sig[k].default == v, k
 
 
@@ -219,3 +220,44 @@ def test_subcommands_resolve_to_their_modules():
 
     ctx = click.Context(main)
     assert main.get_command(ctx, "synth") is synth and main.get_command(ctx, "report") is report
+
+
+def test_config_one_source_dataclasses_file_show_config_schema(tmp_path):
+    """The dataclasses of juggle_analysis.config are the one source: chapter8.toml is generated from
+    them, --show-config prints TOML that --config reads back to the same configuration, the schema's
+    defaults are the dataclasses' and every key is documented."""
+    import dataclasses
+
+    from juggle.pipelines.config import chapter8_toml
+
+    import juggle_analysis as ja
+    from juggle_analysis.config import AnalysisConfig, from_values
+
+    text = (Path(__file__).parents[1] / "pipelines" / "chapter8.toml").read_text()
+    assert text == chapter8_toml(), "pipelines/chapter8.toml is stale: python -m juggle.pipelines.config"
+    defaults = AnalysisConfig()
+    assert ja.load_config() == defaults == from_values(load_config(DEFAULT_FILE).values)
+    for sec, keys in SCHEMA.items():
+        section = getattr(defaults, sec)
+        assert set(keys) == {f.name for f in dataclasses.fields(section)}, sec
+        for name, spec in keys.items():
+            assert spec.doc, f"{sec}.{name} has no documentation"
+            assert spec.default == getattr(section, name), f"{sec}.{name}"
+    study = tmp_path / "s"
+    study.mkdir()
+    user = tmp_path / "user.toml"
+    user.write_text('[stats]\nci_level = 0.8\nnormalise_by = ["subject"]\n[filter]\npuck_cutoff_hz = 30\n')
+    for args, expect in (([], load_config()), (["--config", str(user)], load_config(user))):
+        r = CliRunner().invoke(main, ["run", str(study), "--show-config", *args])
+        assert r.exit_code == 0, r.output
+        printed = tmp_path / "printed.toml"
+        printed.write_text(r.output)
+        back = load_config(printed)
+        assert back.values == expect.values
+        assert from_values(back.values) == from_values(expect.values)
+    assert from_values(load_config(user).values).filter.puck_cutoff_hz == 30.0
+    assert from_values(load_config().values).filter.puck_cutoff_hz is None  # 0 in TOML = not filtered
+    bad = tmp_path / "bad.toml"
+    bad.write_text(r.output.replace("ci_level =", "ci_levle ="))
+    with pytest.raises(ConfigError, match=r"unknown key stats\.ci_levle"):
+        load_config(bad)

@@ -9,6 +9,7 @@ Fig. C.4 / C.5 data.
 
 from __future__ import annotations
 
+import io
 import json
 from datetime import datetime, timedelta
 
@@ -189,3 +190,59 @@ def test_blocks_get_gaze_columns_from_the_session_calibration(gaze_deriv):
     cyc = pd.read_parquet(gaze_deriv / "cycles.parquet")
     with_v = cyc[cyc["vision"] == "with"]
     assert np.isfinite(with_v["gaze_error_lt5_frac"]).mean() > 0.5
+
+
+@pytest.mark.parametrize("assignment", ["nearest", "interpolate"])
+def test_notebook_facade_gives_the_pipeline_rows(gaze_study, gaze_deriv, assignment, tmp_path):
+    """ja.scan_study → ja.load_session → ja.analyze_recording gives exactly juggle run's rows for a
+    recording: every column of cycles and impacts, the gaze metrics included."""
+    import juggle_analysis as ja
+
+    deriv = gaze_deriv
+    if assignment != "nearest":  # the other calibration assignment, through --config and ja.load_config
+        cfg_file = tmp_path / "c.toml"
+        cfg_file.write_text(f'[gaze]\ncalibration_assignment = "{assignment}"\n')
+        deriv = tmp_path / "deriv"
+        r = CliRunner().invoke(
+            main,
+            ["run", str(gaze_study), "--out", str(deriv), "--config", str(cfg_file), "--jobs", "1", "--no-progress"]
+            + ["--skip", "stats", "--skip", "report"],
+        )
+        assert r.exit_code == 0, r.output
+        config = ja.load_config(cfg_file)
+    else:
+        config = ja.load_config()
+    study = ja.scan_study(gaze_study)
+    subject, session = study.sessions()[0]
+    sess = ja.load_session(study, subject=subject, session=session, config=config)
+    assert len(sess.calibrations) >= 2 and not sess.failed  # the study's calibrations were all fitted
+    pipe_cyc = pd.read_parquet(deriv / "cycles.parquet")
+    pipe_imp = pd.read_parquet(deriv / "impacts.parquet")
+    recs = study.find(subject=subject, session=session, task="juggle")
+    n_gaze = 0
+    for rec in recs[:3]:
+        impacts, cycles = ja.analyze_recording(rec, sess)
+        want = pipe_cyc[_rows_of(pipe_cyc, rec)].reset_index(drop=True)
+        got = pd.read_parquet(io.BytesIO(_parquet(cycles)))  # the pipeline's storage round trip
+        assert list(got.columns) == list(want.columns)
+        pd.testing.assert_frame_equal(got, want, check_exact=True)
+        ikey = (
+            (pipe_imp["subject"] == rec.subject) & (pipe_imp["session"] == rec.session) & (pipe_imp["run"] == rec.run)
+        )
+        pd.testing.assert_frame_equal(
+            pd.read_parquet(io.BytesIO(_parquet(impacts))), pipe_imp[ikey].reset_index(drop=True), check_exact=True
+        )
+        gaze_cols = [c for c in cycles.columns if c.startswith("gaze_")]
+        assert gaze_cols
+        n_gaze += int(np.isfinite(cycles[gaze_cols].to_numpy(float)).any(axis=1).sum())
+    assert n_gaze > 0  # the comparison covered real gaze values, not only NaN columns
+
+
+def _rows_of(df, rec):
+    return (df["subject"] == rec.subject) & (df["session"] == rec.session) & (df["run"] == rec.run)
+
+
+def _parquet(df):
+    b = io.BytesIO()
+    df.to_parquet(b, index=False)
+    return b.getvalue()

@@ -8,6 +8,7 @@ grouped). Only a missing or invalid ``study.json`` is fatal.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from dataclasses import dataclass, field
@@ -101,14 +102,20 @@ class Study:
     def sessions(self) -> list[tuple[str, str]]:
         return sorted({(r.subject, r.session) for r in self.recordings}, key=_natural_key)
 
-    def find(self, subject: str | None = None, session: str | None = None, task: str | None = None) -> list[Recording]:
-        return [
-            r
-            for r in self.recordings
-            if (subject is None or r.subject == subject)
-            and (session is None or r.session == session)
-            and (task is None or r.task == task)
-        ]
+    def find(self, subject: str | None = None, session: str | None = None, task: str | None = None, **entities):
+        """The recordings whose entities match: ``subject``, ``session``, ``task`` and any other
+        :class:`Recording` field (``run=2``, ``acq="A"``, ``pattern=1``); None matches anything.
+
+        Examples
+        --------
+        >>> study.find(subject="01", session="1", task="juggle", run=3)  # doctest: +SKIP
+        """
+        known = {f.name for f in dataclasses.fields(Recording)}
+        unknown = sorted(set(entities) - known)
+        if unknown:
+            raise TypeError(f"Study.find: unknown entities {unknown}; known: {sorted(known)}")
+        want = {"subject": subject, "session": session, "task": task, **entities}
+        return [r for r in self.recordings if all(v is None or getattr(r, k) == v for k, v in want.items())]
 
 
 def _natural_key(x):

@@ -17,12 +17,15 @@ Unused string cells are ``""``, unused numeric cells NaN.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from ..config import StatsConfig
 
 TIDY_COLUMNS = [
     "test",
@@ -69,32 +72,15 @@ DEFAULT_CONFIG: dict[str, Any] = {
     # variables tested with the parametric factorial / RM ANOVAs (the others are
     # tested non-parametrically only).  None = every variable.
     "anova_variables": None,
-    # Tukey HSD on the pooled cycles (each p needs a studentised-range integral, ~20 ms):
-    # the thesis's normal variables (Table 8.1, Figs 8.6, 8.7)
-    "tukey_variables": ["flight_time_s", "theta_impact_deg", "arm_sq_velocity_dps2", "arm_acceleration_impact_dps2"],
-    "mixed_model_variables": [
-        "flight_time_s",
-        "theta_impact_deg",
-        "sync_index",
-        "activity_period_pct",
-        "arm_sq_velocity_dps2",
-        "arm_acceleration_impact_dps2",
-    ],
-    "alpha": 0.05,
-    "ci_level": 0.95,
     # energy loop (SPEC §5, Fig. 8.5)
-    "normalise_by": ["subject", "tempo_ms", "vision"],
     "energy_variable": "energy_midflight_m2s2",
     "velocity_variable": "arm_velocity_impact_dps",
     # behaviour modes (Table 8.2)
     "mode_variable": "sync_index",
     "mode_vision": "with",
-    "sync_threshold": 0.7,  # mean sync index >= this: synchronised
-    "decoupled_threshold": 0.3,  # mean sync index <= this: decoupled
-    # Lilliefors p-value method of statsmodels ("table": bounded to [0.001, 0.2]; "approx")
-    "lilliefors_pvalmethod": "table",
-    # minimum cycles per group for a test to be run
-    "min_n": 3,
+    # the configurable settings (alpha, ci_level, normalise_by, the mode thresholds, the post hoc and
+    # mixed-model variables, lilliefors_pvalmethod, min_n): their defaults and docs are StatsConfig's
+    **dataclasses.asdict(StatsConfig()),
 }
 
 

@@ -20,11 +20,14 @@ from __future__ import annotations
 
 import importlib
 import io
+import pickle
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
 import pandas as pd
+
+from juggle_analysis.session import calibration_recordings, recording_purpose, session_start, session_time_s
 
 from ..config import PipelineConfig
 from ..runner import Task
@@ -115,25 +118,15 @@ def with_keys(df: pd.DataFrame, keys: dict) -> pd.DataFrame:
 # ----------------------------------------------------------------------------- config adapters
 
 
-ANALYSIS_SECTIONS = ("filter", "impacts", "metrics", "selection")
-_NONE_WHEN_ZERO = {"filter.puck_cutoff_hz", "filter.other_cutoff_hz"}  # TOML has no null: 0 = not filtered
-
-
 def analysis_config(values: dict):
-    """The analysis's ``AnalysisConfig`` from the pipeline keys (``section.key`` → value).
+    """The analysis's ``AnalysisConfig`` from the pipeline keys (``section.key`` → TOML value).
 
-    Sections [filter], [impacts], [metrics], [selection] map key for key onto
-    ``AnalysisConfig.from_dict``; sections a step does not use keep the
-    analysis defaults (and do not enter that step's cache key).
+    Sections a step does not use keep the analysis defaults (and do not enter
+    that step's cache key).
     """
-    from juggle_analysis.recording import AnalysisConfig
+    from juggle_analysis.config import from_values
 
-    nested: dict = {}
-    for k, v in values.items():
-        sec, key = k.split(".", 1)
-        if sec in ANALYSIS_SECTIONS:
-            nested.setdefault(sec, {})[key] = None if (k in _NONE_WHEN_ZERO and v == 0) else v
-    return AnalysisConfig.from_dict(nested)
+    return from_values(values)
 
 
 def stats_config(values: dict):
@@ -145,21 +138,6 @@ def stats_config(values: dict):
 
 def session_unit(subject, session) -> str:
     return f"sub-{subject}_ses-{session}"
-
-
-def _start(rec) -> datetime | None:
-    try:
-        return datetime.fromisoformat(rec.sidecar["start_time"])
-    except (TypeError, KeyError, ValueError):
-        return None
-
-
-def purpose(rec) -> str:
-    """calibration | validation for a calib recording (sidecar ``purpose``; else A/P1 = calibration)."""
-    p = (rec.sidecar or {}).get("purpose")
-    if p in ("calibration", "validation"):
-        return p
-    return "calibration" if (rec.acq, rec.pattern) in (("A", 1), (None, None)) else "validation"
 
 
 @dataclass
@@ -180,9 +158,8 @@ class SessionIndex:
         return f"session/{self.unit}"
 
     def time_s(self, rec) -> float:
-        """Session clock: seconds since the session's first ``start_time`` (0 when unknown)."""
-        t = _start(rec)
-        return 0.0 if (t is None or self.t0 is None) else (t - self.t0).total_seconds()
+        """Session clock (``juggle_analysis.session.session_time_s``)."""
+        return session_time_s(rec, self.t0)
 
     @property
     def tables(self) -> list:
@@ -191,10 +168,7 @@ class SessionIndex:
     @property
     def calibrations(self) -> list:
         """Calibration recordings (and unreadable calib files), in session time order."""
-        return sorted(
-            [r for r in self.recordings if r.task == "calib" and (not r.ok or purpose(r) == "calibration")],
-            key=lambda r: (self.time_s(r), r.run),
-        )
+        return calibration_recordings(self.recordings, self.t0)
 
     @property
     def calibration_ids(self) -> list[str]:
@@ -202,7 +176,7 @@ class SessionIndex:
 
     @property
     def validations(self) -> list:
-        return [r for r in self.recordings if r.task == "calib" and r.ok and purpose(r) == "validation"]
+        return [r for r in self.recordings if r.task == "calib" and r.ok and recording_purpose(r) == "validation"]
 
     @property
     def juggling(self) -> list:
@@ -244,8 +218,7 @@ class StudyIndex:
         sessions = []
         for subject, session in study.sessions():
             recs = study.find(subject=subject, session=session)
-            starts = [t for t in (_start(r) for r in recs if r.ok) if t is not None]
-            sessions.append(SessionIndex(subject, session, recs, min(starts) if starts else None))
+            sessions.append(SessionIndex(subject, session, recs, session_start(recs)))
         return cls(root, Path(deriv).resolve(), config, study, sessions, problems)
 
     def files_of(self, rec) -> list:
@@ -270,3 +243,20 @@ class StudyIndex:
 
     def step_config(self, step_module: str) -> dict:
         return self.config.subset(importlib.import_module(step_module).CONFIG_KEYS)
+
+
+# ----------------------------------------------------------------------------- upstream results
+
+
+def session_context(upstream: dict, sid: str):
+    """The session step's context (``juggle_analysis.recording.SessionContext``)."""
+    return pickle.loads(upstream[sid]["result"]["context.pkl"])
+
+
+def session_calibrations(upstream: dict, ids: list[str]) -> list:
+    """The session's successful calibrations (``gaze.CalibrationResult``), in the order of ``ids``."""
+    return [
+        pickle.loads(upstream[c]["result"]["calibration.pkl"])
+        for c in ids
+        if c in upstream and upstream[c]["status"] == "ok"
+    ]

@@ -11,13 +11,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from . import _gaze as G
-from ._common import COMMON, StudyIndex, analysis_config, parquet, read_parquet, rebuild_recording, with_keys
-from .recording import block_spec
+from ._common import COMMON, StudyIndex, parquet, read_parquet, with_keys
+from .recording import block, block_spec
 
 NAME = "examples"
 CONFIG_KEYS = ("filter.*", "metrics.*", "gaze.*", "examples.*")
-CODE = ("juggle_analysis", __name__, COMMON, G.__name__)
+CODE = ("juggle_analysis", __name__, COMMON, "juggle.pipelines.steps.recording")
 
 
 def _figure_blocks(index: StudyIndex) -> dict:
@@ -72,9 +71,7 @@ def run(spec: dict, upstream: dict):
     files = {}
     values = spec["config"]
     for name, rspec in spec["fig_8_2"].items():
-        rec = rebuild_recording(rspec["recording"])
-        ctx, _ = G.recording_context({**rspec, "config": values}, upstream)
-        acfg = analysis_config(values)
+        rec, ctx, acfg, _ = block({**rspec, "config": values}, upstream)
         prep = ra.prepare_recording(rec.load_markers(), rec.load_eye(), rec.sidecar, ctx, acfg)
         dur = float(values["examples.excerpt_s"])
         t0 = min(float(values["examples.start_s"]), max(0.0, prep.t[-1] - dur)) if prep.t.size else 0.0

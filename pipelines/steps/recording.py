@@ -8,12 +8,20 @@ a block whose session has no successful calibration gets NaN gaze columns.
 
 from __future__ import annotations
 
-from . import _gaze as G
-from ._common import COMMON, StudyIndex, analysis_config, parquet, rebuild_recording, recording_spec, with_keys
+from ._common import (
+    COMMON,
+    StudyIndex,
+    analysis_config,
+    parquet,
+    rebuild_recording,
+    recording_spec,
+    session_calibrations,
+    session_context,
+)
 
 NAME = "recording"
 CONFIG_KEYS = ("filter.*", "impacts.*", "metrics.*", "selection.*", "gaze.*")
-CODE = ("juggle_analysis", __name__, COMMON, G.__name__)
+CODE = ("juggle_analysis", __name__, COMMON)
 
 
 def block_spec(index: StudyIndex, s, r) -> dict:
@@ -46,16 +54,23 @@ def tasks(index: StudyIndex, earlier: list) -> list:
     return out
 
 
-def run(spec: dict, upstream: dict):
-    """Per juggling recording: ``analyze_recording`` → impacts.parquet, cycles.parquet."""
-    from juggle_analysis.recording import analyze_recording
+def block(spec: dict, upstream: dict):
+    """The recording, its serving context and the number of the session's successful calibrations."""
+    from juggle_analysis.session import block_context
 
     rec = rebuild_recording(spec["recording"])  # a file the index rejected reports its own error first
-    ctx, n_cal = G.recording_context(spec, upstream)
-    impacts, cycles = analyze_recording(rec, ctx, analysis_config(spec["config"]))
-    keys = {"subject": rec.subject, "session": rec.session, "run": rec.run}
-    impacts = with_keys(impacts, keys)
-    cycles = with_keys(cycles, keys)
+    cals = session_calibrations(upstream, spec["calibration_tasks"])
+    ctx = session_context(upstream, spec["session_task"])
+    cfg = analysis_config(spec["config"])
+    return rec, block_context(ctx, cals, rec.subject, spec["session_time_s"], cfg), cfg, len(cals)
+
+
+def run(spec: dict, upstream: dict):
+    """Per juggling recording: ``juggle_analysis.analyze_recording`` → impacts.parquet, cycles.parquet."""
+    from juggle_analysis.session import analyze_recording
+
+    rec, ctx, cfg, n_cal = block(spec, upstream)
+    impacts, cycles = analyze_recording(rec, ctx, cfg)
     n_sel = int(cycles["selected"].sum()) if "selected" in cycles else 0
     return (
         {"impacts.parquet": parquet(impacts), "cycles.parquet": parquet(cycles)},

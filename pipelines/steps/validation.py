@@ -7,14 +7,20 @@ with the first calibration, gives the ``check = "end"`` row.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
-from . import _gaze as G
-from ._common import COMMON, StudyIndex, analysis_config, parquet, rebuild_recording, recording_spec
+from ._common import (
+    COMMON,
+    StudyIndex,
+    analysis_config,
+    parquet,
+    rebuild_recording,
+    recording_spec,
+    session_calibrations,
+    session_context,
+)
 
 NAME = "validation"
 CONFIG_KEYS = ("filter.*", "gaze.*")
-CODE = ("juggle_analysis", __name__, COMMON, G.__name__)
+CODE = ("juggle_analysis", __name__, COMMON)
 
 
 def tasks(index: StudyIndex, earlier: list) -> list:
@@ -54,30 +60,15 @@ def run(spec: dict, upstream: dict):
     ``spec["calibration_tasks"]`` (all the session's; only the first one for the ``check = "end"`` row,
     the end-of-session calibration recording evaluated with the beginning calibration).
     """
-    from juggle_analysis import gaze as g
-    from juggle_analysis.recording import recording_gaze
+    from juggle_analysis.session import validate_recording
 
     rec = rebuild_recording(spec["recording"])
-    ctx = G.context(upstream, spec["session_task"])
-    values = spec["config"]
-    cals = G.session_calibrations(upstream, spec["calibration_tasks"])
-    if not cals:
-        raise RuntimeError("no successful calibration in this session: the validation cannot be computed")
-    prep, _, target = G.prepare_gaze_recording(rec, ctx, values)
-    anth, _ = G.anthropometry(ctx, rec.subject, values)
-    t_mid = spec["session_time_s"] + 0.5 * prep.t.size / prep.rate_hz
-    cal = g.calibration_for_time(cals, t_mid, method="nearest")
-    gdf = recording_gaze(prep, replace(ctx, calibration=cal, anthropometry=anth), analysis_config(values))
-    row = g.validate_gaze(
-        gdf,
-        target,
-        ctx.apparatus.tilt_deg,
-        prep.rate_hz,
-        subject=rec.subject,
-        session=rec.session,
-        run=rec.run,
-        position=rec.sidecar["position"],
-        pattern=rec.sidecar["pattern"],
+    row, angles = validate_recording(
+        rec,
+        session_context(upstream, spec["session_task"]),
+        session_calibrations(upstream, spec["calibration_tasks"]),
+        analysis_config(spec["config"]),
+        spec["session_time_s"],
         check=spec["check"],
     )
-    return {"validation_row.parquet": parquet(row), "head_angles.parquet": parquet(G.head_angles(gdf, prep, rec))}
+    return {"validation_row.parquet": parquet(row), "head_angles.parquet": parquet(angles)}
