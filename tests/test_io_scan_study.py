@@ -128,6 +128,10 @@ def test_clean_study(study):
     assert markers.labels == JUGGLE_MARKERS and eye.n_frames == 20 and len(events) == 2
     calib = s.find(task="calib")[0]
     assert calib.acq == "A" and calib.pattern == 1 and calib.paths["events"] is None
+    assert [r.stem for r in s.find(subject="01", task="juggle", run=2)] == ["sub-01_ses-1_task-juggle_run-02"]
+    assert s.find(task="calib", acq="A", pattern=1) == [calib] and s.find(task="calib", acq="B") == []
+    with pytest.raises(TypeError, match="unknown entities"):
+        s.find(runn=2)
     assert s.meta["anthropometry"]["eye_back_m"] == 0.09
     assert list(s.participants["participant_id"]) == ["sub-01"]
     assert _digest(study) == before  # never writes into the study
