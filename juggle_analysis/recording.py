@@ -7,9 +7,12 @@
 * ``session_context``: ``SessionContext`` — the session's lab→table transform,
   the apparatus (study.json ``apparatus``), marker roles (study.json
   ``markers``), and optionally the gaze calibration and anthropometry.
-* ``config``: ``AnalysisConfig`` — filter cut-offs, impact detection,
-  activity thresholds and selection rules, the thesis's values by default;
-  ``AnalysisConfig.from_dict`` reads the pipeline configuration's mapping.
+* ``config``: ``AnalysisConfig`` (``juggle_analysis.config``) — filter cut-offs,
+  impact detection, activity thresholds, selection rules and gaze settings, the
+  thesis's values by default.
+
+Which calibration and anthropometry serve a recording of a session is
+``juggle_analysis.session``'s choice (``load_session``, ``block_context``).
 
 Stages: markers → table frame (SPEC §2) → filtering (head 48 Hz, arms 10 Hz,
 puck unfiltered; eye pupils 48 Hz) → arm angles and their derivatives →

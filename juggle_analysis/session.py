@@ -47,6 +47,7 @@ __all__ = [
     "Session",
     "analyze_recording",
     "block_context",
+    "calibration_recordings",
     "fit_recording_calibration",
     "head_angles",
     "load_session",
@@ -54,6 +55,7 @@ __all__ = [
     "session_start",
     "session_time_s",
     "subject_anthropometry",
+    "validate_fit",
     "validate_recording",
     "without_samples",
 ]
@@ -70,13 +72,36 @@ def _start(rec) -> datetime | None:
 
 
 def session_start(recordings) -> datetime | None:
-    """The session clock's origin: the earliest ``start_time`` of the readable recordings (None if none)."""
+    """The session clock's origin: the earliest sidecar ``start_time`` of the readable recordings.
+
+    Parameters
+    ----------
+    recordings : list of juggle_analysis.io.Recording
+        The session's recordings (``Study.find(subject=..., session=...)``).
+
+    Returns
+    -------
+    datetime or None
+        None when no readable recording has a ``start_time``.
+    """
     starts = [t for t in (_start(r) for r in recordings if r.ok) if t is not None]
     return min(starts) if starts else None
 
 
 def session_time_s(rec, start: datetime | None) -> float:
-    """Seconds from ``start`` (:func:`session_start`) to the recording's ``start_time``; 0 when either is unknown."""
+    """A recording's start on the session clock.
+
+    Parameters
+    ----------
+    rec : juggle_analysis.io.Recording
+    start : datetime or None
+        The clock's origin (:func:`session_start`).
+
+    Returns
+    -------
+    float
+        Seconds from ``start`` to the recording's ``start_time``; 0 when either is unknown.
+    """
     t = _start(rec)
     return 0.0 if (t is None or start is None) else (t - start).total_seconds()
 
@@ -219,7 +244,18 @@ def fit_recording_calibration(
 
 
 def without_samples(cal):
-    """The calibration without its per-sample arrays (A, M and the eye-centre settings: what gaze needs)."""
+    """The calibration without its per-sample arrays.
+
+    Parameters
+    ----------
+    cal : gaze.CalibrationResult
+
+    Returns
+    -------
+    gaze.CalibrationResult
+        Same gains A, hold matrix M, eye-centre settings and time (all that gaze needs); the
+        per-sample ``used``/target/fitted arrays (the Fig. C.4 data) emptied.
+    """
     eyes = {
         e: replace(c, used=np.zeros(0, bool), target_h=None, target_v=None, fitted_h=None, fitted_v=None)
         for e, c in cal.eyes.items()
@@ -228,7 +264,22 @@ def without_samples(cal):
 
 
 def head_angles(gaze_df: pd.DataFrame, prep, pattern) -> pd.DataFrame:
-    """Fig. C.5 data: head angles θ_h, φ_h, ψ_h (°) of a calib recording over time (s)."""
+    """Fig. C.5 data: the head angles of a calib recording over time.
+
+    Parameters
+    ----------
+    gaze_df : pandas.DataFrame
+        ``gaze.compute_gaze``'s per-sample table (``head_theta_deg``, ``head_phi_deg``, ``head_psi_deg``).
+    prep : PreparedRecording
+        The recording (its time base ``t``, s).
+    pattern : int
+        The calib pattern (thesis Fig. C.3).
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``pattern, time_s, theta_h_deg, phi_h_deg, psi_h_deg`` (s, °).
+    """
     return pd.DataFrame(
         {
             "pattern": int(pattern),
@@ -260,7 +311,23 @@ def _validation_row(rec, prep, target, context: SessionContext, config: Analysis
 
 
 def validate_fit(rec, fit: CalibrationFit, config: AnalysisConfig | None = None, check: str = "validation"):
-    """A calibration recording evaluated with its own calibration: its Table C.2 row (A/P1) and head angles."""
+    """A calibration recording evaluated with its own calibration (Table C.2's A/P1 cell).
+
+    Parameters
+    ----------
+    rec : juggle_analysis.io.Recording
+        The recording ``fit`` was fitted on.
+    fit : CalibrationFit
+        From :func:`fit_recording_calibration`.
+    config : AnalysisConfig, optional
+    check : str
+        The row's ``check`` label.
+
+    Returns
+    -------
+    row, head_angles : pandas.DataFrame
+        As :func:`validate_recording`.
+    """
     return _validation_row(rec, fit.prepared, fit.target, fit.context, config or AnalysisConfig(), check)
 
 
@@ -383,7 +450,21 @@ class Session:
 
 
 def calibration_recordings(recordings, start) -> list:
-    """A session's calibration recordings (and unreadable calib files), in session time order."""
+    """A session's calibration recordings, in session time order.
+
+    Parameters
+    ----------
+    recordings : list of juggle_analysis.io.Recording
+        The session's recordings.
+    start : datetime or None
+        The session clock's origin (:func:`session_start`).
+
+    Returns
+    -------
+    list of juggle_analysis.io.Recording
+        The ``task-calib`` recordings whose purpose is calibration (:func:`recording_purpose`), and
+        the unreadable calib files (they are reported as failed calibrations), ordered by time then run.
+    """
     return sorted(
         [r for r in recordings if r.task == "calib" and (not r.ok or recording_purpose(r) == "calibration")],
         key=lambda r: (session_time_s(r, start), r.run),

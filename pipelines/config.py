@@ -25,7 +25,16 @@ from pathlib import Path
 from juggle_analysis import config as analysis_config
 from juggle_analysis.config import ConfigError, Key
 
-__all__ = ["ConfigError", "DEFAULT_CONFIG", "Key", "PipelineConfig", "SCHEMA", "chapter8_toml", "load_config"]
+__all__ = [
+    "ConfigError",
+    "DEFAULT_CONFIG",
+    "Key",
+    "PipelineConfig",
+    "SCHEMA",
+    "chapter8_toml",
+    "load_config",
+    "to_toml",
+]
 
 #: the default configuration as a file (generated from the dataclasses: :func:`chapter8_toml`)
 DEFAULT_CONFIG = Path(__file__).with_name("chapter8.toml")
@@ -82,6 +91,11 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     """
     values, src = analysis_config.merged_values(path, overrides)
     return PipelineConfig(values=values, source=src if path is not None else str(DEFAULT_CONFIG))
+
+
+def to_toml(config: PipelineConfig) -> str:
+    """Every value of ``config`` as documented TOML that :func:`load_config` reads back to the same values."""
+    return config.to_toml()
 
 
 def chapter8_toml() -> str:
