@@ -104,6 +104,8 @@ from scipy.signal import lfilter, lfilter_zi
 from juggle_analysis.gaze import geometry as geo
 from juggle_analysis.gaze.donders import COEFF_NAMES, donders_torsion
 
+from .headeye_simple import ANTHROPOMETRY
+
 __all__ = [
     "DEFAULTS",
     "DONDERS_TABLE1",
@@ -227,7 +229,7 @@ def _nominal_eyes(p, anthropometry):
     return {"left": np.array([-back, w / 3 + lat, h / 9]), "right": np.array([-back, -w / 3 - lat, h / 9])}
 
 
-DEFAULT_ANTHROPOMETRY = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+DEFAULT_ANTHROPOMETRY = ANTHROPOMETRY
 
 
 def draw_headeye_subject(rng: np.random.Generator, config: dict | None = None) -> dict:

@@ -52,6 +52,11 @@ def draw_eye_params(rng: np.random.Generator) -> dict:
     return out
 
 
+#: the simulated subjects' eye-centre constants (thesis C.18, C.19), written into study.json; the
+#: analysis's default for a study without them is the same (tests/test_synth_truth.py checks it)
+ANTHROPOMETRY = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+
+
 def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
@@ -60,7 +65,7 @@ def simulate_headeye_simple(
     t, puck_xyz, eyes_open, subject_eye: dict, app, rng, sway_mm: float = 4.0, anthropometry: dict | None = None
 ) -> dict:
     n = t.size
-    anth = anthropometry or {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    anth = anthropometry or ANTHROPOMETRY
     M = table_to_ground(app.tilt_deg)
     G3_t = M[2]
     home = np.asarray(subject_eye["head_home_m"], float)

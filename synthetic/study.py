@@ -43,7 +43,7 @@ from juggle_analysis.io import (
 
 from . import config as cfgmod
 from .controller import simulate_recording
-from .headeye_simple import draw_eye_params, simulate_headeye_simple, table_to_ground
+from .headeye_simple import ANTHROPOMETRY, draw_eye_params, simulate_headeye_simple, table_to_ground
 from .physics import Apparatus
 from .sensors import lab_transform, optotrak
 from .subject import SubjectParams, draw_population
@@ -84,7 +84,7 @@ def study_json(cfg: dict, name: str) -> dict:
             "target": "target",
             "table": TABLE_MARKERS,
         },
-        "anthropometry": {"eye_back_m": 0.09, "eye_lateral_m": 0.01},
+        "anthropometry": dict(ANTHROPOMETRY),
         "generator": "synthetic (juggle synth)",
     }
 
@@ -298,7 +298,7 @@ def _write_juggle(
     for a, b in sim.eyes_open:
         i0, i1 = np.searchsorted(t, [a, b])
         open_ind[i0:i1] = True
-    anth = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}
+    anth = dict(ANTHROPOMETRY)
     if sens["headeye"] == "full":
         from . import headeye as HE
 

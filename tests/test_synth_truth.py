@@ -22,6 +22,16 @@ def test_truth_thresholds_are_the_analysis_defaults():
         assert TRUTH_RULES_DEFAULT[k] == v, k
 
 
+def test_generator_anthropometry_is_the_analysis_default():
+    """The simulated eye-centre constants written into study.json are the analysis's default ones."""
+    from juggle.synthetic import headeye, headeye_simple
+
+    from juggle_analysis.io.sidecar import DEFAULT_ANTHROPOMETRY
+
+    assert headeye_simple.ANTHROPOMETRY == DEFAULT_ANTHROPOMETRY
+    assert headeye.DEFAULT_ANTHROPOMETRY == DEFAULT_ANTHROPOMETRY
+
+
 def _ideal_analyst_table(sim, cyc):
     """What an analyst with perfect data sees: every true arm impact with the
     label of the physical event (not the planned lapses)."""

@@ -216,7 +216,8 @@ def eye_centres(ta, tb, tc, hold=None, anthropometry=None, override=None):
 
     E_left = (2B_T + T_c')/3 − back·H1 + lateral·F, E_right = (2B_T + T_b')/3 −
     back·H1 − lateral·F, with the offset-corrected points T' and unit H1, F;
-    ``anthropometry`` = {"eye_back_m": 0.09, "eye_lateral_m": 0.01}.
+    ``anthropometry`` = {"eye_back_m": back, "eye_lateral_m": lateral} (m; study.json's, by
+    default ``juggle_analysis.io.sidecar.DEFAULT_ANTHROPOMETRY``).
     ``override`` = {"left": (x, y, z), "right": (x, y, z)}: eye centres in the
     corrected head frame [H1, H2, H3], metres from B_T (per subject).
     """
