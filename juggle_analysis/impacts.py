@@ -57,61 +57,66 @@ timing ('fit' | 'coarse'), abnormal.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.signal import find_peaks
 
+from ._fields import key
 from .frames import Apparatus, arm_direction, arm_normal, polar
 from .signals import nan_runs
 
 __all__ = ["ImpactConfig", "ArmKinematics", "ImpactResult", "detect_impacts", "noise_sigma"]
 
 
-def _param(default, unit: str, doc: str):
-    """A configuration field: its default, unit and one-line documentation (``field.metadata``)."""
-    return field(default=default, metadata={"unit": unit, "doc": doc})
-
-
 @dataclass(frozen=True)
 class ImpactConfig:
-    """Impact-detection parameters (not from the thesis, which gives none).
+    """Impact-detection parameters (documented defaults; not from the thesis, which gives none)."""
 
-    Each field carries its unit and documentation in ``dataclasses.fields(ImpactConfig)[i].metadata``
-    (keys ``unit``, ``doc``).
-    """
-
-    window_samples: int = _param(8, "samples", "least-squares flight-fit window each side of a candidate")
-    min_dv_m_s: float = _param(0.05, "m/s", "smallest puck velocity jump taken as an event")
-    z_threshold: float = _param(
-        8.0, "1", "velocity jump / its standard error needed for an event (also its prominence)"
+    window_samples: int = key(8, "least-squares flight-fit window each side of a candidate", "samples", min=2)
+    min_dv_m_s: float = key(0.05, "smallest puck velocity jump taken as an event", "m/s", min=0, min_exclusive=True)
+    z_threshold: float = key(8.0, "velocity jump / its standard error needed for an event", min=0, min_exclusive=True)
+    min_fit_samples: int = key(4, "fewer samples than this in a flight: coarse timing", "samples", min=2)
+    lost_gap_s: float = key(
+        0.4, "a puck gap longer than this breaks the flight (puck lost)", "s", min=0, min_exclusive=True
     )
-    min_fit_samples: int = _param(4, "samples", "fewer samples than this in a flight: coarse timing")
-    lost_gap_s: float = _param(0.4, "s", "a puck gap longer than this breaks the flight (puck lost)")
-    gap_min_samples: int = _param(2, "samples", "shorter tracking gaps are left to the kink detector")
-    contact_tol_m: float = _param(0.02, "m", "|puck-to-arm distance − puck radius| for arm attribution")
-    accel_tol_frac: float = _param(0.25, "1", "bad_acceleration when |fitted a − (0, −g_eff)| > this × g_eff …")
-    accel_z: float = _param(5.0, "1", "… and > this many standard errors")
-    fit_rms_factor: float = _param(5.0, "1", "bad_fit when the known-g residual RMS > this × the marker noise σ")
-    wedge_margin_m: float = _param(0.03, "m", "puck this far outside the wedge: drop")
-    noise_floor_m: float = _param(1e-5, "m", "lower bound on the estimated marker noise σ")
-    merge_rms_factor: float = _param(
-        1.5, "1", "a cut is dropped when one free parabola fits both sides to this × σ (spurious impact)"
+    gap_min_samples: int = key(2, "shorter tracking gaps are left to the kink detector", "samples", min=1)
+    contact_tol_m: float = key(
+        0.02, "|puck-to-arm distance − puck radius| for arm attribution", "m", min=0, min_exclusive=True
     )
-    prominence_windows: int = _param(
-        4, "windows", "the candidate's prominence is taken within ± this many fit windows (wlen = 2·this·window + 1)"
+    accel_tol_frac: float = key(
+        0.25, "bad_acceleration when |fitted a − (0, −g_eff)| > this × g_eff …", min=0, min_exclusive=True
     )
-    search_half_width_samples: float = _param(
-        1.5, "samples", "a kink's impact time is searched within its sample gap ± this many samples"
+    accel_z: float = key(5.0, "… and > this many standard errors", min=0)
+    fit_rms_factor: float = key(5.0, "bad_fit when the known-g residual RMS > this × the marker noise σ", min=1)
+    wedge_margin_m: float = key(0.03, "puck this far outside the wedge: dropped", "m", min=0)
+    noise_floor_m: float = key(1e-5, "lower bound on the estimated marker noise σ", "m", min=0, min_exclusive=True)
+    merge_rms_factor: float = key(
+        1.5,
+        "a cut is dropped when one free parabola fits both sides to this × σ (spurious impact)",
+        min=0,
+        min_exclusive=True,
     )
-    max_merge_passes: int = _param(12, "passes", "at most this many passes of the spurious-cut merge")
-    max_refine_passes: int = _param(
-        4, "passes", "at most this many fits of the flights while cuts move to the sample before their impact"
+    prominence_windows: int = key(
+        4,
+        "a candidate's prominence is taken within ± this many fit windows (wlen = 2·this·window + 1)",
+        "windows",
+        min=1,
     )
-    intersection_grid_points: int = _param(
-        161, "points", "grid over the search window for intersections with a free-acceleration flight"
+    search_half_width_samples: float = key(
+        1.5, "a kink's impact time is searched within its sample gap ± this many samples", "samples", min=0
+    )
+    max_merge_passes: int = key(12, "at most this many passes of the spurious-cut merge", "passes", min=0)
+    max_refine_passes: int = key(
+        4,
+        "at most this many fits of the flights while the cuts move to the sample before their impact",
+        "passes",
+        min=1,
+    )
+    intersection_grid_points: int = key(
+        161, "grid over the search window for intersections with a free-acceleration flight", "points", min=3
     )
 
 
