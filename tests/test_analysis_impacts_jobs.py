@@ -41,7 +41,7 @@ def two_flights(t_star, n=200):
 
 def test_config_fields_carry_unit_and_doc_and_the_defaults():
     for f in dataclasses.fields(ImpactConfig):
-        assert f.metadata["unit"] and f.metadata["doc"], f.name
+        assert f.metadata["doc"] and isinstance(f.metadata["unit"], str), f.name  # "" = dimensionless
     assert (CFG.search_half_width_samples, CFG.prominence_windows, CFG.intersection_grid_points) == (1.5, 4, 161)
     assert (CFG.max_merge_passes, CFG.max_refine_passes) == (12, 4)
 
