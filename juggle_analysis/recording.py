@@ -300,8 +300,9 @@ class EyeSignals(Mapping):
         return len(list(iter(self)))
 
 
-def filtered_pupils(prep: PreparedRecording, config: AnalysisConfig | None = None):
-    """Zero-phase low-passed pupil centres (eye cut-off, default 48 Hz), left and right (n, 2) each."""
+def filtered_pupils(prep: PreparedRecording):
+    """Zero-phase low-passed pupil centres, left and right (n, 2) each (filtered with the eye cut-off
+    ``prep`` was prepared with)."""
     return prep.eye["left_xy"], prep.eye["right_xy"]
 
 
@@ -323,7 +324,7 @@ def pupils_on_markers(prep: PreparedRecording, config: AnalysisConfig | None = N
         The eye tracker's validity at the nearest half (> 0.5 after interpolation) and finite pupils.
     """
     e = prep.eye
-    left_xy, right_xy = filtered_pupils(prep, config)
+    left_xy, right_xy = filtered_pupils(prep)
 
     def on_t(x):
         return np.interp(prep.t, e["t"], x, left=np.nan, right=np.nan)
