@@ -282,6 +282,35 @@ def validate(study, deriv, out_csv):
     sys.exit(0 if n_fail == 0 else 1)
 
 
+@main.command(name="bids")
+@click.argument("study", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="The BIDS folder to write (outside STUDY).",
+)
+@click.option("--force", is_flag=True, help="Replace an existing, non-empty --out folder whole.")
+def bids_cmd(study, out_dir, force):
+    """Write STUDY as a raw BIDS dataset (motion + eye-tracking physio + events; docs/bids.md).
+
+    STUDY is only read. `juggle run` reads the BIDS folder as it reads STUDY. A recording that
+    does not load is listed and left out; the exit status is then 1.
+    """
+    from juggle_analysis.io import RecordingFormatError
+    from juggle_analysis.io.bids import export_bids
+
+    try:
+        res = export_bids(study, out_dir, force=force)
+    except RecordingFormatError as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo(f"juggle bids: {len(res.exported)} recording(s) written to {res.out}")
+    for stem, err in res.skipped:
+        click.echo(f"  skipped {stem}: {err}", err=True)
+    sys.exit(1 if res.skipped else 0)
+
+
 @main.command()
 @click.option(
     "--out",

@@ -685,7 +685,7 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
     root = Path(study_root).resolve()
     deriv = Path(deriv).resolve()
     study = scan_study(root)
-    meta_path = root / "study.json"
+    meta_path = study.meta_path
     in_recordings = {id(e) for r in study.recordings for e in r.errors}
     problems = [
         {"file": str(getattr(e, "path", "") or ""), "error": str(e)}

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from . import bids
 from .data import EyeData, MarkerData
 from .errors import RecordingFormatError
 from .eye import read_events, read_eye
@@ -59,19 +60,28 @@ class Recording:
         if self.errors:
             raise self.errors[0]
 
+    def _bids(self) -> bool:
+        return self.paths.get("channels") is not None  # indexed from a BIDS dataset (io.bids)
+
     def load_markers(self) -> MarkerData:
         self._check_ok()
+        if self._bids():
+            return bids.load_part(self, "markers")
         return read_markers(
             self.paths["optotrak"], self.sidecar["markers"], expected_rate_hz=self.sidecar["optotrak_rate_hz"]
         )
 
     def load_eye(self) -> EyeData | None:
         self._check_ok()
+        if self._bids():
+            return bids.load_part(self, "eye")
         p = self.paths.get("eye")
         return None if p is None else read_eye(p, rate_hz=self.sidecar.get("eye_rate_hz"))
 
     def load_events(self) -> pd.DataFrame | None:
         self._check_ok()
+        if self._bids():
+            return bids.load_part(self, "events")
         p = self.paths.get("events")
         return None if p is None else read_events(p)
 
@@ -97,6 +107,11 @@ class Study:
     participants: pd.DataFrame | None
     recordings: list[Recording]
     problems: list[RecordingFormatError]
+    meta_path: Path | None = None  # the file holding the study metadata (study.json or dataset_description.json)
+
+    def __post_init__(self):
+        if self.meta_path is None:
+            self.meta_path = Path(self.root) / "study.json"
 
     def sessions(self) -> list[tuple[str, str]]:
         return sorted({(r.subject, r.session) for r in self.recordings}, key=_natural_key)
@@ -117,10 +132,12 @@ def _natural_key(x):
 
 
 def scan_study(path: str | os.PathLike) -> Study:  # noqa: C901
-    """Index a study folder (SPEC §3). Never writes into it."""
+    """Index a study folder (SPEC §3), or a BIDS dataset (``io.bids``). Never writes into it."""
     root = Path(path)
     if not root.is_dir():
         raise RecordingFormatError(root, "not a folder")
+    if bids.is_bids_dataset(root):
+        return bids.scan_bids(root)
     meta = read_study_json(root / "study.json")
     problems: list[RecordingFormatError] = []
     participants = None
