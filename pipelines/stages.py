@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import importlib
 import io
+import json
 import os
 import pickle
 import tempfile
@@ -50,7 +51,7 @@ import numpy as np
 import pandas as pd
 
 from .config import PipelineConfig
-from .runner import Runner, Task, make_executor
+from .runner import Runner, Task, canonical_json, make_executor, sha256_bytes
 
 #: configuration keys used by each stage (dotted names, ``section.*`` = the whole section)
 STAGE_KEYS = {
@@ -494,6 +495,8 @@ def task_database(spec: dict, upstream: dict):
     rec = rec[~((rec["task"] == "session") & (rec["status"] == "ok"))]
     rec = rec.sort_values(["subject", "session", "task", "stem"], kind="stable").reset_index(drop=True)
     files = {"recordings.csv": _csv(rec)}
+    if spec.get("dataset_description"):  # the derivatives describe themselves (BIDS derivative dataset)
+        files["dataset_description.json"] = (json.dumps(spec["dataset_description"], indent=2) + "\n").encode()
     if cyc:
         files["cycles.parquet"] = _concat_parquet(cyc)
         files["impacts.parquet"] = _concat_parquet(imp)
@@ -681,6 +684,7 @@ def _purpose(rec) -> str:
 def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, config: PipelineConfig) -> Pipeline:
     """Index STUDY and build the task graph (nothing is read beyond the index and the sidecars)."""
     from juggle_analysis.io import scan_study
+    from juggle_analysis.io.bids import derivative_description
 
     root = Path(study_root).resolve()
     deriv = Path(deriv).resolve()
@@ -856,7 +860,14 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
             "study",
             task_database,
             publish=True,
-            spec={"units": {t.id: units[t.id] for t in tasks}, "problems": problems, "tables": tables_meta},
+            spec={
+                "units": {t.id: units[t.id] for t in tasks},
+                "problems": problems,
+                "tables": tables_meta,
+                "dataset_description": derivative_description(
+                    root, meta_path, sha256_bytes(canonical_json(config.values).encode())
+                ),
+            },
             deps=[t.id for t in tasks],
             required=[],
             code=STAGE_CODE["database"],

@@ -946,3 +946,57 @@ def scan_bids(path: str | os.PathLike):
     return Study(
         root=root, meta=meta, participants=participants, recordings=recordings, problems=problems, meta_path=dd_path
     )
+
+
+# ----------------------------------------------------------------------------- derivatives
+
+
+def derivative_description(study_root: str | os.PathLike, meta_path: str | os.PathLike, config_digest: str) -> dict:
+    """``DERIV/dataset_description.json``: the derivatives as a BIDS derivative dataset.
+
+    Parameters
+    ----------
+    study_root : path
+        The analysed study (a study folder or a BIDS dataset).
+    meta_path : path
+        The file that holds the study's metadata (``study.json`` or ``dataset_description.json``).
+    config_digest : str
+        SHA-256 (hex) of the analysis configuration's values, as the pipeline serialises them.
+
+    Returns
+    -------
+    dict
+        ``Name``, ``BIDSVersion``, ``DatasetType`` = ``derivative``, ``GeneratedBy`` (``juggle-analysis``,
+        its version, the configuration digest) and ``SourceDatasets`` (the study's location, and
+        its DOI and version when its own ``dataset_description.json`` gives them).
+    """
+    from .. import __version__
+
+    root = Path(study_root).resolve()
+    meta_path = Path(meta_path)
+    try:
+        src = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        src = {}
+    is_bids = meta_path.name == "dataset_description.json"
+    name = src.get("Name") if is_bids else src.get("name")
+    source = {"URL": root.as_uri()}
+    if is_bids and src.get("DatasetDOI"):
+        source["DOI"] = str(src["DatasetDOI"])
+    if is_bids and src.get("DatasetVersion"):
+        source["Version"] = str(src["DatasetVersion"])
+    return {
+        "Name": f"juggle-analysis derivatives of {name or root.name}",
+        "BIDSVersion": BIDS_VERSION,
+        "DatasetType": "derivative",
+        "GeneratedBy": [
+            {
+                "Name": "juggle-analysis",
+                "Version": __version__,
+                "Description": "juggle run: cycle and impact tables, gaze calibration and validation, "
+                f"statistics, tables, figures and report; analysis configuration sha256:{config_digest}",
+                "ConfigurationDigest": f"sha256:{config_digest}",
+            }
+        ],
+        "SourceDatasets": [source],
+    }
