@@ -25,6 +25,7 @@ from click.testing import CliRunner
 pytest.importorskip("juggle.synthetic.cli")
 
 from juggle.pipelines.cli import main  # noqa: E402
+
 from juggle_analysis.io import RecordingFormatError, scan_study  # noqa: E402
 from juggle_analysis.io.bids import export_bids  # noqa: E402
 
@@ -231,6 +232,7 @@ def _pipeline(root: Path, deriv: Path):
 
 def test_juggle_run_on_the_export_equals_run_on_the_study(study, exported, tmp_path):
     from juggle.pipelines.runner import canonical_json, sha256_bytes
+
     from juggle_analysis import __version__
 
     d1, d2 = tmp_path / "d-study", tmp_path / "d-bids"
