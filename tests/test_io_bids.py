@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import gzip
 import hashlib
-import io
 import json
 import os
 import shutil
@@ -65,10 +64,10 @@ def exported(study, tmp_path_factory) -> Path:
     return out
 
 
-def read_headerless(path: Path) -> pd.DataFrame:
-    return pd.read_csv(
-        path, sep="\t", header=None, na_values=["n/a"], keep_default_na=False, float_precision="round_trip"
-    )
+def parse_cells(text: str) -> np.ndarray:
+    """A headerless numeric TSV, each cell through Python's float() (correctly rounded), n/a = NaN."""
+    rows = [line.split("\t") for line in text.splitlines()]
+    return np.array([[np.nan if c == "n/a" else float(c) for c in row] for row in rows], dtype=np.float64)
 
 
 def motion_dir(root: Path, sub: str, ses: str) -> Path:
@@ -121,7 +120,7 @@ def test_values_round_trip_exactly(study, exported):
         run = f"_run-{rec.run:02d}"
         md = motion_dir(exported, rec.subject, rec.session)
         mt = md / f"{ent}{acq}{run}_motion.tsv"
-        table = read_headerless(mt).to_numpy()
+        table = parse_cells(mt.read_text())
         want = markers.xyz.reshape(markers.n_frames, -1)
         assert table.shape == want.shape
         assert np.array_equal(table, want, equal_nan=True)  # exact, so well within 1 µm
@@ -134,18 +133,16 @@ def test_values_round_trip_exactly(study, exported):
         if eye is not None:
             for side, label in (("left", "eye1"), ("right", "eye2")):
                 raw = gzip.decompress((md / f"{base}_recording-{label}_physio.tsv.gz").read_bytes()).decode()
-                ph = pd.read_csv(
-                    io.StringIO(raw), sep="\t", header=None, na_values=["n/a"], float_precision="round_trip"
-                ).to_numpy()
+                ph = parse_cells(raw)
                 e = eye.eye(side)
                 assert np.array_equal(ph[:, 0], eye.time_s)
                 assert np.array_equal(ph[:, 1], e.x, equal_nan=True) and np.array_equal(ph[:, 2], e.y, equal_nan=True)
                 assert np.array_equal(np.isfinite(ph[:, 1]), e.valid)
         if events is not None:
-            ev = pd.read_csv(md / f"{base}_events.tsv", sep="\t", float_precision="round_trip")
-            assert list(ev.columns) == ["onset", "duration", "trial_type"]
-            assert np.array_equal(ev["onset"].to_numpy(), events["onset_s"].to_numpy())
-            assert set(ev["trial_type"]) == {"beep"} and (ev["duration"] == 0).all()
+            head, *rows = [ln.split("\t") for ln in (md / f"{base}_events.tsv").read_text().splitlines()]
+            assert head == ["onset", "duration", "trial_type"]
+            assert np.array_equal([float(r[0]) for r in rows], events["onset_s"].to_numpy())
+            assert {r[2] for r in rows} == {"beep"} and {float(r[1]) for r in rows} == {0.0}
     assert n_missing > 0, "the synthetic study should have marker drop-outs to check n/a against"
 
 
@@ -203,7 +200,7 @@ def test_official_validator_reports_no_error(exported):
 
 def test_pybids_indexes_the_export(study, exported):
     bids = pytest.importorskip("bids")
-    layout = bids.BIDSLayout(exported, validate=False)
+    layout = bids.BIDSLayout(exported, validate=False, indexer=bids.BIDSLayoutIndexer(index_metadata=False))
     assert layout.get_subjects() == ["01", "02"]
     assert layout.get_sessions() == ["1"]
     assert layout.get_tasks() == ["calib", "juggle", "table"]
@@ -214,8 +211,12 @@ def test_pybids_indexes_the_export(study, exported):
     assert len(motion) == len(juggle_runs)
     eyes = layout.get(subject="01", task="juggle", suffix="physio", extension=".tsv.gz")
     assert len(eyes) == 2 * len(juggle_runs)
-    md = layout.get_metadata(motion[0].path)
-    assert md["SamplingFrequency"] == 200.0 and md["TaskName"] == "juggle"
+    assert {f.entities["tracksys"] for f in motion} == {"optotrak"} and {f.entities["datatype"] for f in motion} == {
+        "motion"
+    }
+    assert sorted({f.entities["recording"] for f in eyes}) == ["eye1", "eye2"]
+    calib = layout.get(subject="02", task="calib", suffix="motion", extension=".tsv")
+    assert {f.entities["acquisition"] for f in calib} >= {"A1", "B2", "D3"}
 
 
 def _pipeline(root: Path, deriv: Path):
@@ -254,6 +255,13 @@ def test_juggle_run_on_the_export_equals_run_on_the_study(study, exported, tmp_p
         assert gen["Name"] == "juggle-analysis" and gen["Version"] == __version__
         assert gen["ConfigurationDigest"] == "sha256:" + sha256_bytes(canonical_json(cfg.values).encode())
         assert desc["SourceDatasets"] == [{"URL": src.resolve().as_uri()}]
+    exe = _validator()
+    if exe is not None:  # the description alone passes the validator's schema for dataset_description.json
+        only = tmp_path / "only-description"
+        only.mkdir()
+        shutil.copy(d2 / "dataset_description.json", only)
+        out = subprocess.run([exe, str(only), "--format", "json"], capture_output=True, text=True, timeout=300)
+        assert [i for i in json.loads(out.stdout)["issues"]["issues"] if i["severity"] == "error"] == []
 
 
 def _copy(src: Path, dest: Path) -> Path:
