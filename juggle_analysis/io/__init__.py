@@ -7,6 +7,8 @@ Public API: :func:`read_markers`, :func:`write_markers`, :func:`read_eye`,
 :func:`scan_study`, the containers :class:`MarkerData`, :class:`EyeData`,
 :class:`EyeSide`, :class:`Study`, :class:`Recording`, and the error type
 :class:`RecordingFormatError`. In memory, positions are metres; on disk, mm.
+``scan_study`` also reads a BIDS dataset (motion + eye-tracking physio); ``io.bids`` writes one
+(:func:`juggle_analysis.io.bids.export_bids`, user docs ``docs/bids.md``).
 """
 
 from .data import EyeData, EyeSide, MarkerData

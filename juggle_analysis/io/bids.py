@@ -729,7 +729,7 @@ def _eye_files(folder: Path, ent: dict) -> tuple[dict[str, Path], list[Recording
     """The eye-tracking physio files of a recording, by eye (``RecordedEye`` decides)."""
     found: dict[str, Path] = {}
     errors = []
-    for tracksys in (ent.get("tracksys"), None):
+    for tracksys in dict.fromkeys((ent.get("tracksys"), None)):  # named with the tracksys entity, or without
         base = bids_name({**ent, "tracksys": tracksys}, "", "")[:-1]
         for p in sorted(folder.glob(f"{base}_recording-*_physio.tsv.gz")):
             try:
