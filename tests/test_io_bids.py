@@ -221,8 +221,8 @@ def test_pybids_indexes_the_export(study, exported):
 
 def _pipeline(root: Path, deriv: Path):
     from juggle.pipelines.config import load_config
-    from juggle.pipelines.runner import SerialExecutor
-    from juggle.pipelines.stages import build_pipeline, skip_stages
+    from juggle.pipelines.executors import SerialExecutor
+    from juggle.pipelines.pipeline import build_pipeline, skip_stages
 
     cfg = load_config()
     pipe = skip_stages(build_pipeline(root, deriv, cfg), ["validation", "examples", "stats", "report"])
@@ -232,7 +232,7 @@ def _pipeline(root: Path, deriv: Path):
 
 
 def test_juggle_run_on_the_export_equals_run_on_the_study(study, exported, tmp_path):
-    from juggle.pipelines.runner import canonical_json, sha256_bytes
+    from juggle.pipelines.cache import canonical_json, sha256_bytes
 
     from juggle_analysis import __version__
 
