@@ -87,12 +87,13 @@ def test_cache_unchanged_touched_changed_file_and_config(study, tmp_path):
     r.run(SerialExecutor())
     c = computed(r)
     assert "session/sub-01_ses-1" not in c and len([x for x in c if x.startswith("recording/")]) == 12
-    # a stats value: only the stats (and report) stages
+    # a stats value: only the stats (and report) stages, and the derivatives' description
+    # (dataset_description.json records the digest of the whole configuration)
     fast = {"selection.min_run": 5, "stats.tukey_variables": [], "stats.mixed_model_variables": []}
     runner_for(root, deriv, overrides=fast, skip={"report"}).run(SerialExecutor())
     r = runner_for(root, deriv, overrides={**fast, "stats.alpha": 0.01}, skip={"report"})
     plan = {st.task.id: st for st in r.plan()}
-    assert [t for t, st in plan.items() if st.status != "cached"] == ["stats/study"]
+    assert [t for t, st in plan.items() if st.status != "cached"] == ["database/description", "stats/study"]
     assert "config stats.alpha: 0.05 → 0.01" in plan["stats/study"].reason
     assert set(first) <= set(digest(deriv))
 

@@ -9,6 +9,7 @@ step            unit (``DERIV/cache/...``)   what it makes
 ``recording``   ``recording/<stem>``         impacts.parquet, cycles.parquet of one juggling block
 ``database``    ``database/study``           cycles.parquet, impacts.parquet, recordings.csv, calibration.csv,
                                              gaze_validation.csv
+                ``database/description``     dataset_description.json (BIDS derivative: version, config digest)
 ``examples``    ``examples/study``           examples/fig_8_2_{slow,fast}.parquet, fig_c_4, fig_c_5
 ``stats``       ``stats/study``              stats/*.csv (juggle_analysis.stats.run_all_stats)
 ``report``      ``report/study``             tables/, figures/, report.html (juggle.reports.build_report)

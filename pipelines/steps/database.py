@@ -37,18 +37,25 @@ def tasks(index: StudyIndex, earlier: list) -> list:
             __name__,
             "study",
             publish=True,
-            spec={
-                "units": {t.id: index.units[t.id] for t in earlier},
-                "problems": index.problems,
-                "tables": tables,
-                # the derivatives describe themselves: a BIDS derivative dataset_description.json
-                "dataset_description": derivative_description(
-                    index.root, index.meta_path, sha256_bytes(canonical_json(index.config.values).encode())
-                ),
-            },
+            spec={"units": {t.id: index.units[t.id] for t in earlier}, "problems": index.problems, "tables": tables},
             deps=[t.id for t in earlier],
             required=[],
-        )
+        ),
+        # the derivatives describe themselves (BIDS derivative dataset_description.json). It records
+        # the digest of the whole configuration, so it is its own task: any configuration change
+        # rewrites this small file, not the study tables above.
+        index.task(
+            __name__,
+            "description",
+            publish=True,
+            spec={
+                "dataset_description": derivative_description(
+                    index.root, index.meta_path, sha256_bytes(canonical_json(index.config.values).encode())
+                )
+            },
+            deps=[],
+            required=[],
+        ),
     ]
 
 
@@ -66,7 +73,10 @@ def _row(meta: dict, stem: str, status: str, error: str, task: str | None = None
 
 
 def run(spec: dict, upstream: dict):
-    """Concatenate the per-recording tables; recordings.csv with every recording's status."""
+    """Concatenate the per-recording tables; recordings.csv with every recording's status
+    (``database/study``), or write the derivatives' description (``database/description``)."""
+    if "dataset_description" in spec:
+        return {"dataset_description.json": (json.dumps(spec["dataset_description"], indent=2) + "\n").encode()}, {}
     cyc, imp, rows, cal, val = [], [], [], [], []
     for tid in sorted(upstream):
         u = upstream[tid]
@@ -94,8 +104,6 @@ def run(spec: dict, upstream: dict):
     rec = rec[~((rec["task"] == "session") & (rec["status"] == "ok"))]
     rec = rec.sort_values(["subject", "session", "task", "stem"], kind="stable").reset_index(drop=True)
     files = {"recordings.csv": csv(rec)}
-    if spec.get("dataset_description"):
-        files["dataset_description.json"] = (json.dumps(spec["dataset_description"], indent=2) + "\n").encode()
     if cyc:
         files["cycles.parquet"] = concat_parquet(cyc)
         files["impacts.parquet"] = concat_parquet(imp)
