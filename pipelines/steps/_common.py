@@ -197,7 +197,8 @@ class StudyIndex:
 
     @property
     def meta_path(self) -> Path:
-        return self.root / "study.json"
+        """The file holding the study metadata: study.json, or a BIDS dataset's dataset_description.json."""
+        return Path(self.study.meta_path)
 
     @property
     def block_s(self) -> float:

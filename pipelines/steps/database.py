@@ -2,14 +2,21 @@
 
 cycles.parquet, impacts.parquet (the recordings' tables concatenated),
 recordings.csv (every recording's status, failures included), calibration.csv,
-gaze_validation.csv. It *collects* its upstream tasks: a failed one is a row of
+gaze_validation.csv, and dataset_description.json (the derivatives as a BIDS derivative
+dataset: juggle-analysis, its version and the configuration's digest, the source study).
+It *collects* its upstream tasks: a failed one is a row of
 recordings.csv, never the end of the run.
 """
 
 from __future__ import annotations
 
+import json
+
 import pandas as pd
 
+from juggle_analysis.io.bids import derivative_description
+
+from ..cache import canonical_json, sha256_bytes
 from ._common import COMMON, StudyIndex, concat_parquet, csv, read_parquet
 
 NAME = "database"
@@ -33,7 +40,22 @@ def tasks(index: StudyIndex, earlier: list) -> list:
             spec={"units": {t.id: index.units[t.id] for t in earlier}, "problems": index.problems, "tables": tables},
             deps=[t.id for t in earlier],
             required=[],
-        )
+        ),
+        # the derivatives describe themselves (BIDS derivative dataset_description.json). It records
+        # the digest of the whole configuration, so it is its own task: any configuration change
+        # rewrites this small file, not the study tables above.
+        index.task(
+            __name__,
+            "description",
+            publish=True,
+            spec={
+                "dataset_description": derivative_description(
+                    index.root, index.meta_path, sha256_bytes(canonical_json(index.config.values).encode())
+                )
+            },
+            deps=[],
+            required=[],
+        ),
     ]
 
 
@@ -51,7 +73,10 @@ def _row(meta: dict, stem: str, status: str, error: str, task: str | None = None
 
 
 def run(spec: dict, upstream: dict):
-    """Concatenate the per-recording tables; recordings.csv with every recording's status."""
+    """Concatenate the per-recording tables; recordings.csv with every recording's status
+    (``database/study``), or write the derivatives' description (``database/description``)."""
+    if "dataset_description" in spec:
+        return {"dataset_description.json": (json.dumps(spec["dataset_description"], indent=2) + "\n").encode()}, {}
     cyc, imp, rows, cal, val = [], [], [], [], []
     for tid in sorted(upstream):
         u = upstream[tid]
