@@ -664,8 +664,10 @@ def _session_unit(subject, session) -> str:
 
 
 def _start(rec) -> datetime | None:
+    from juggle_analysis.io.sidecar import start_time_utc
+
     try:
-        return datetime.fromisoformat(rec.sidecar["start_time"])
+        return start_time_utc(rec.sidecar)
     except (TypeError, KeyError, ValueError):
         return None
 

@@ -212,7 +212,7 @@ def _sidecar(**over):
         ({"task": "dance"}, "'task' is 'dance'"),
         ({"markers": ["puck", "puck"]}, "duplicate"),
         ({"start_time": "yesterday"}, "ISO 8601"),
-        ({"optotrak_rate_hz": -1}, "must be positive"),
+        ({"optotrak_rate_hz": -1}, "outside its range"),
         ({"task": "calib", "position": "E", "pattern": 1, "primary_hold_s": 2.0}, "expected one of A–D"),
         ({"task": "calib", "position": "A", "pattern": 1, "primary_hold_s": 2.0}, "target marker 'target'"),
     ],

@@ -12,6 +12,7 @@ import pyarrow.csv as pacsv
 
 from .data import EyeData, EyeSide
 from .errors import RecordingFormatError
+from .safe import MAX_DATA_BYTES, check_input_file
 
 EYE_COLUMNS = ["frame", "time_s", "left_x", "left_y", "left_valid", "right_x", "right_y", "right_valid"]
 EVENT_COLUMNS = ["onset_s", "type"]
@@ -19,8 +20,7 @@ EVENT_TYPES = {"beep"}
 
 
 def _read_table(path: Path, columns: list[str], dtypes: dict) -> pd.DataFrame:
-    if not path.is_file():
-        raise RecordingFormatError(path, "no such file")
+    check_input_file(path, MAX_DATA_BYTES)
     try:
         with open(path, encoding="utf-8") as fh:
             header = fh.readline().rstrip("\r\n").split("\t")
@@ -40,6 +40,11 @@ def _read_table(path: Path, columns: list[str], dtypes: dict) -> pd.DataFrame:
         raise RecordingFormatError(
             path, f"line {int(bad[0]) + 1}: ragged row with {int(counts[bad[0]]) + 1} cells, expected {len(columns)}"
         )
+    for col, kind in dtypes.items():
+        if kind is np.float64:
+            inf = np.flatnonzero(np.isinf(df[col].to_numpy()))
+            if inf.size:
+                raise RecordingFormatError(path, f"line {int(inf[0]) + 2}: {col} is not a finite number")
     return df
 
 

@@ -4,16 +4,82 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 from pathlib import Path
+
+import numpy as np
 
 from .c3d import read_c3d, write_c3d
 from .data import MarkerData
 from .errors import RecordingFormatError
 from .n3d import read_n3d, read_n3d_header, write_n3d
 from .ndi_tsv import read_ndi_tsv, read_ndi_tsv_header, write_ndi_tsv
+from .safe import MAX_DATA_BYTES, check_input_file, duplicates, run_isolated
 
 MARKER_EXTENSIONS = (".n3d", ".tsv", ".csv", ".c3d")
 _SUFFIX = re.compile(r"_optotrak$")
+#: largest plausible marker coordinate, metres (the Optotrak's volume is a few metres across)
+MAX_ABS_COORDINATE_M = 1000.0
+_C3D_PROCESSORS = {84: "<", 85: "<", 86: ">"}  # Intel, DEC (little-endian words), SGI/MIPS (big-endian)
+
+
+def _c3d_size_check(path: Path) -> None:
+    """Refuse a C3D file shorter than its header's frame count needs (a cut file reads as a shorter one).
+
+    The header (C3D standard, words 1–10) gives the parameter block, the point
+    count, the analog samples per frame, the first and last frame, the scale
+    factor (its sign: integer or float storage) and the first data block.
+    Files of more than 65,535 frames keep their count elsewhere and are not
+    checked here.
+    """
+    with open(path, "rb") as fh:
+        head = fh.read(512)
+        if len(head) < 512:
+            raise RecordingFormatError(path, f"truncated C3D header: {len(head)} bytes, need 512")
+        fh.seek((head[0] - 1) * 512 + 3 if head[0] >= 1 else 3)
+        proc = fh.read(1)
+    if head[1] != 0x50:
+        raise RecordingFormatError(path, f"not a C3D file: header byte 2 is {head[1]}, expected 80")
+    order = _C3D_PROCESSORS.get(proc[0] if proc else -1)
+    if order is None:
+        return  # the reader reports the unknown processor type
+    points, analog, first, last = struct.unpack(order + "4H", head[2:10])
+    # the scale factor (bytes 12-15): its sign bit is in byte 15 (IEEE little-endian), 13 (DEC: two
+    # little-endian words, sign in the first) or 12 (IEEE big-endian); negative = float storage
+    sign_byte = head[{84: 15, 85: 13, 86: 12}[proc[0]]]
+    word = 4 if sign_byte & 0x80 else 2
+    (data_start,) = struct.unpack(order + "H", head[16:18])
+    if last == 0xFFFF or last < first or data_start < 1:
+        return
+    frames = last - first + 1
+    need = (data_start - 1) * 512 + frames * (4 * points + analog) * word
+    size = path.stat().st_size
+    if size < need:
+        raise RecordingFormatError(
+            path,
+            f"truncated C3D file: the header declares {frames} frames of {points} points and {analog} analog "
+            f"samples ({need} bytes up to the end of the data) but the file holds {size} bytes",
+        )
+
+
+def _read_c3d_guarded(path: Path):
+    """``read_c3d`` in a child process with a time limit, after the size checks (ezc3d is native code)."""
+    check_input_file(path, MAX_DATA_BYTES)
+    _c3d_size_check(path)
+    return run_isolated(read_c3d, path, path=path, what="the C3D reader (ezc3d)")
+
+
+def _check_values(path: Path, labels: list[str], xyz: np.ndarray) -> None:
+    """Every coordinate finite (NaN = missing) and within :data:`MAX_ABS_COORDINATE_M`."""
+    with np.errstate(invalid="ignore"):
+        bad = np.isinf(xyz) | (np.abs(xyz) > MAX_ABS_COORDINATE_M)
+    if bad.any():
+        f, m, a = (int(i[0]) for i in np.nonzero(bad))
+        raise RecordingFormatError(
+            path,
+            f"frame {f + 1}, marker {labels[m]!r}, {'xyz'[a]}: coordinate {xyz[f, m, a]!r} m is not finite or "
+            f"beyond ±{MAX_ABS_COORDINATE_M:g} m",
+        )
 
 
 def sidecar_path_for(path: str | os.PathLike) -> Path:
@@ -40,7 +106,7 @@ def read_markers_header(path: str | os.PathLike) -> dict:
     if ext in (".tsv", ".csv"):
         h = read_ndi_tsv_header(path)
         return {"labels": h["labels"], "n_markers": len(h["labels"]), "rate_hz": h["rate_hz"], "frames": h["frames"]}
-    labels, xyz, rate = read_c3d(path)
+    labels, xyz, rate = _read_c3d_guarded(path)
     return {"labels": labels, "n_markers": len(labels), "rate_hz": rate, "frames": xyz.shape[0]}
 
 
@@ -57,8 +123,7 @@ def read_markers(
     """
     path = Path(path)
     ext = _ext(path)
-    if not path.is_file():
-        raise RecordingFormatError(path, "no such file")
+    check_input_file(path, MAX_DATA_BYTES)
     sidecar = None
     side = sidecar_path_for(path)
     if side.is_file() and (labels is None or expected_rate_hz is None):
@@ -80,14 +145,15 @@ def read_markers(
             )
         file_labels = labels
     else:
-        file_labels, xyz, rate = read_ndi_tsv(path) if ext in (".tsv", ".csv") else read_c3d(path)
+        file_labels, xyz, rate = read_ndi_tsv(path) if ext in (".tsv", ".csv") else _read_c3d_guarded(path)
         if labels is None and sidecar is not None:
             labels = sidecar["markers"]
         if labels is not None and list(labels) != file_labels:
             raise RecordingFormatError(path, f"marker labels {file_labels} differ from the expected {list(labels)}")
-    dup = sorted({s for s in file_labels if file_labels.count(s) > 1})
+    dup = duplicates(file_labels)
     if dup:
         raise RecordingFormatError(path, f"duplicate marker labels {dup}")
+    _check_values(path, file_labels, xyz)
     if expected_rate_hz is None and sidecar is not None:
         expected_rate_hz = sidecar["optotrak_rate_hz"]
     if expected_rate_hz is not None and abs(rate - expected_rate_hz) > 1e-6 * expected_rate_hz:

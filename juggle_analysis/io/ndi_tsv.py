@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import RecordingFormatError
+from .safe import MAX_DATA_BYTES, check_input_file, duplicates
 
 _PREAMBLE = (
     ("Number of frames", re.compile(r"^Number of frames:\s*(\d+)\s*$")),
@@ -79,7 +80,7 @@ def _parse_header(path: Path, line: str, delim: str) -> list[str]:
         if len(set(names)) != 1 or not names[0]:
             raise RecordingFormatError(path, f"line 5: columns {coords[j : j + 3]} are not x, y, z of one marker")
         labels.append(names[0])
-    dup = sorted({s for s in labels if labels.count(s) > 1})
+    dup = duplicates(labels)
     if dup:
         raise RecordingFormatError(path, f"duplicate marker labels {dup}")
     return labels
@@ -88,6 +89,7 @@ def _parse_header(path: Path, line: str, delim: str) -> list[str]:
 def read_ndi_tsv_header(path: str | os.PathLike) -> dict:
     """Labels, rate and frame count from the header lines only."""
     path = Path(path)
+    check_input_file(path, MAX_DATA_BYTES)
     try:
         with open(path, encoding="utf-8", errors="replace") as fh:
             lines = [fh.readline() for _ in range(5)]
@@ -103,6 +105,7 @@ def read_ndi_tsv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, float]
     """Read an NDI export: ``(labels, xyz in metres (frames × markers × 3), rate_hz)``."""
     path = Path(path)
     delim = _delimiter(path)
+    check_input_file(path, MAX_DATA_BYTES)
     try:
         text = path.read_text(encoding="utf-8", errors="strict")
     except UnicodeDecodeError as exc:
@@ -130,6 +133,12 @@ def read_ndi_tsv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, float]
         raise RecordingFormatError(
             path, f"line {i + 6}: ragged row with {int(cells[i])} cells, the header has {n_cols} columns"
         )
+    if trailing.any() and not trailing.all():
+        # an export ends every row with the delimiter: a row without it was cut inside its last cell
+        i = int(np.flatnonzero(~trailing)[0])
+        raise RecordingFormatError(
+            path, f"line {i + 6}: row does not end with the delimiter as the others do (file cut inside this row?)"
+        )
     if n_frames == 0:
         return labels, np.zeros((0, len(labels), 3)), rate
     try:
@@ -146,6 +155,9 @@ def read_ndi_tsv(path: str | os.PathLike) -> tuple[list[str], np.ndarray, float]
     except ValueError as exc:
         raise RecordingFormatError(path, f"non-numeric cell in the data rows ({exc})") from None
     values = table.to_numpy()
+    inf = np.flatnonzero(np.isinf(values).any(axis=1))
+    if inf.size:
+        raise RecordingFormatError(path, f"line {int(inf[0]) + 6}: a cell is not a finite number")
     frame_no = values[:, 0]
     if np.isnan(frame_no).any() or not np.array_equal(frame_no, np.arange(1, n_frames + 1)):
         raise RecordingFormatError(path, "the Frame column must number the rows 1, 2, …, N")

@@ -14,12 +14,13 @@ from __future__ import annotations
 import json
 import math
 import os
-from datetime import datetime
+from datetime import datetime, timezone
 from pathlib import Path
 
 import pandas as pd
 
 from .errors import RecordingFormatError
+from .safe import MAX_METADATA_BYTES, check_input_file, duplicates
 
 TASKS = ("juggle", "calib", "table")
 POSITIONS = ("A", "B", "C", "D")
@@ -47,6 +48,45 @@ TASK_KEYS = {
     "table": {},
 }
 OPTIONAL_KEYS = {"target_marker": _STR, "purpose": _STR, "eye_rate_hz": _NUMBER, "eye_offset_s": _NUMBER}
+
+
+#: allowed closed ranges [low, high] of the sidecar's numbers (None: unbounded on that side)
+SIDECAR_RANGES = {
+    "run": (1, 9999),
+    "optotrak_rate_hz": (1.0, 100_000.0),
+    "eye_rate_hz": (1.0, 100_000.0),
+    "eye_offset_s": (-86_400.0, 86_400.0),
+    "tempo_ms": (50.0, 10_000.0),
+    "block": (1, 9999),
+    "primary_hold_s": (0.0, 3600.0),
+}
+
+
+def _check_ranges(sec: dict, ranges: dict, where: str, path) -> None:
+    for key, (low, high) in ranges.items():
+        if key not in sec:
+            continue
+        v = sec[key]
+        if (low is not None and v < low) or (high is not None and v > high):
+            lo = "−∞" if low is None else f"{low:g}"
+            hi = "∞" if high is None else f"{high:g}"
+            raise RecordingFormatError(path, f"{where} {key!r} is {v!r}, outside its range [{lo}, {hi}]")
+
+
+def start_time_utc(sidecar: dict) -> datetime:
+    """The sidecar's ``start_time`` as an aware UTC datetime.
+
+    A time with a UTC offset (``…+02:00``, ``…Z``) is converted to UTC; a time
+    without one is taken as UTC, so recordings of one session compare
+    whichever way their times were written.
+
+    Raises
+    ------
+    ValueError
+        ``start_time`` is not ISO 8601.
+    """
+    t = datetime.fromisoformat(str(sidecar["start_time"]).replace("Z", "+00:00"))
+    return t.replace(tzinfo=timezone.utc) if t.tzinfo is None else t.astimezone(timezone.utc)
 
 
 def _type_ok(value, kind: str) -> bool:
@@ -84,23 +124,14 @@ def validate_sidecar(meta: dict, path: str | os.PathLike | None = None) -> dict:
     labels = out["markers"]
     if not labels:
         raise RecordingFormatError(path, "sidecar 'markers' is empty")
-    dup = sorted({s for s in labels if labels.count(s) > 1})
+    dup = duplicates(labels)
     if dup:
         raise RecordingFormatError(path, f"sidecar 'markers' has duplicate labels {dup}")
-    for key in ("optotrak_rate_hz", "eye_rate_hz"):
-        if key in out and out[key] <= 0:
-            raise RecordingFormatError(path, f"sidecar {key!r} must be positive, got {out[key]}")
-    if out["run"] < 1:
-        raise RecordingFormatError(path, f"sidecar 'run' must be ≥ 1, got {out['run']}")
+    _check_ranges(out, SIDECAR_RANGES, "sidecar", path)
     try:
-        datetime.fromisoformat(out["start_time"])
+        start_time_utc(out)
     except ValueError:
         raise RecordingFormatError(path, f"sidecar 'start_time' {out['start_time']!r} is not ISO 8601") from None
-    if task == "juggle":
-        if out["tempo_ms"] <= 0:
-            raise RecordingFormatError(path, f"sidecar 'tempo_ms' must be positive, got {out['tempo_ms']}")
-        if out["block"] < 1:
-            raise RecordingFormatError(path, f"sidecar 'block' must be ≥ 1, got {out['block']}")
     if task == "calib":
         if out["position"] not in POSITIONS:
             raise RecordingFormatError(path, f"sidecar 'position' is {out['position']!r}, expected one of A–D")
@@ -116,15 +147,66 @@ def validate_sidecar(meta: dict, path: str | os.PathLike | None = None) -> dict:
     return out
 
 
+#: deepest nesting of arrays and objects accepted in a JSON metadata file
+MAX_JSON_DEPTH = 32
+#: most digits accepted in one JSON number
+MAX_JSON_NUMBER_DIGITS = 40
+
+
+def _json_depth(text: str) -> int:
+    """Deepest bracket nesting outside strings (checked before parsing: no recursion)."""
+    depth = best = 0
+    in_str = esc = False
+    for ch in text:
+        if in_str:
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch in "[{":
+            depth += 1
+            best = max(best, depth)
+        elif ch in "]}":
+            depth -= 1
+    return best
+
+
+def _parse_number(path: Path, kind: str, text: str):
+    if len(text.lstrip("-").replace(".", "")) > MAX_JSON_NUMBER_DIGITS:
+        raise RecordingFormatError(path, f"a JSON number of {len(text)} characters is too long ({text[:20]}…)")
+    value = int(text) if kind == "int" else float(text)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise RecordingFormatError(path, f"the JSON number {text[:20]} overflows a double")
+    return value
+
+
+def _bad_constant(path: Path, name: str):
+    raise RecordingFormatError(path, f"{name} is not a JSON number")
+
+
 def _read_json(path: Path) -> dict:
+    check_input_file(path, MAX_METADATA_BYTES)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise RecordingFormatError(path, f"cannot read file ({exc})") from None
+    if _json_depth(text) > MAX_JSON_DEPTH:
+        raise RecordingFormatError(path, f"JSON nested deeper than {MAX_JSON_DEPTH} levels")
     try:
-        return json.loads(text)
+        return json.loads(
+            text,
+            parse_int=lambda t: _parse_number(path, "int", t),
+            parse_float=lambda t: _parse_number(path, "float", t),
+            parse_constant=lambda t: _bad_constant(path, t),
+        )
     except json.JSONDecodeError as exc:
         raise RecordingFormatError(path, f"invalid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except RecursionError:
+        raise RecordingFormatError(path, "JSON nested too deeply") from None
 
 
 def read_sidecar(path: str | os.PathLike) -> dict:
@@ -160,6 +242,22 @@ DESIGN_KEYS = {
     "block_s": _NUMBER,
     "calibrations_per_session": _INT,
     "validation_protocol": _BOOL,
+}
+#: allowed ranges of study.json's numbers: (low, high, low excluded)
+APPARATUS_RANGES = {
+    "tilt_deg": (0.0, 90.0, True),
+    "restitution": (0.0, 1.0, True),  # a coefficient of restitution: 0 < e ≤ 1
+    "puck_diameter_m": (0.0, 1.0, True),
+    "arm_length_m": (0.0, 10.0, True),
+    "optotrak_rate_hz": SIDECAR_RANGES["optotrak_rate_hz"] + (False,),
+    "eye_rate_hz": SIDECAR_RANGES["eye_rate_hz"] + (False,),
+    "g_m_s2": (0.0, 100.0, True),
+}
+DESIGN_RANGES = {
+    "subjects": (1, 10_000, False),
+    "sessions": (1, 1000, False),
+    "block_s": (0.0, 86_400.0, True),
+    "calibrations_per_session": (0, 100, False),
 }
 DEFAULT_MARKERS = {
     "head": ["head_a", "head_b", "head_c"],
@@ -208,11 +306,22 @@ def validate_study_json(meta: dict, path: str | os.PathLike | None = None) -> di
         raise RecordingFormatError(
             path, f"study.json apparatus.pivot_x_m must be [left, right] with left < right, got {piv!r}"
         )
-    for k in ("restitution", "puck_diameter_m", "arm_length_m", "optotrak_rate_hz", "eye_rate_hz", "g_m_s2"):
-        if not app[k] > 0:
-            raise RecordingFormatError(path, f"study.json apparatus.{k} must be positive, got {app[k]}")
-    if not 0 < app["tilt_deg"] < 90:
-        raise RecordingFormatError(path, f"study.json apparatus.tilt_deg must be in (0, 90), got {app['tilt_deg']}")
+    if not _type_ok(app["g_m_s2"], _NUMBER):
+        raise RecordingFormatError(path, f"study.json apparatus.g_m_s2 must be number, got {app['g_m_s2']!r}")
+    for section, ranges in (("apparatus", APPARATUS_RANGES), ("design", DESIGN_RANGES)):
+        for k, (low, high, open_low) in ranges.items():
+            v = out[section][k]
+            if v < low or v > high or (open_low and v == low):
+                raise RecordingFormatError(
+                    path,
+                    f"study.json {section}.{k} is {v!r}, outside its range {'(' if open_low else '['}{low:g}, {high:g}]",
+                )
+    if app["tilt_deg"] >= 90:
+        raise RecordingFormatError(path, f"study.json apparatus.tilt_deg must be below 90, got {app['tilt_deg']}")
+    bad = [t for t in out["design"]["blocks_ms"] if not SIDECAR_RANGES["tempo_ms"][0] <= t <= SIDECAR_RANGES["tempo_ms"][1]]
+    if bad:
+        lo, hi = SIDECAR_RANGES["tempo_ms"]
+        raise RecordingFormatError(path, f"study.json design.blocks_ms {bad} outside [{lo:g}, {hi:g}] ms")
     markers = out.setdefault("markers", json.loads(json.dumps(DEFAULT_MARKERS)))
     for k, default in DEFAULT_MARKERS.items():
         markers.setdefault(k, default)
@@ -238,7 +347,17 @@ PARTICIPANT_COLUMNS = ["participant_id", "sex", "age", "handedness"]
 
 
 def read_participants(path: str | os.PathLike) -> pd.DataFrame:
+    """Read ``participants.tsv``: the SPEC columns, one row per participant (unique ids, unique column names)."""
     path = Path(path)
+    check_input_file(path, MAX_METADATA_BYTES)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            header = fh.readline().rstrip("\r\n").split("\t")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordingFormatError(path, f"cannot read participants table ({exc})") from None
+    dup_cols = duplicates(header)
+    if dup_cols:
+        raise RecordingFormatError(path, f"duplicate column(s) {dup_cols} in the header")
     try:
         df = pd.read_csv(
             path,
@@ -247,7 +366,7 @@ def read_participants(path: str | os.PathLike) -> pd.DataFrame:
             keep_default_na=False,
             na_values=[""],
         )
-    except (OSError, ValueError, pd.errors.ParserError) as exc:
+    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
         raise RecordingFormatError(path, f"cannot read participants table ({str(exc).splitlines()[0]})") from None
     missing = [c for c in PARTICIPANT_COLUMNS if c not in df.columns]
     if missing:

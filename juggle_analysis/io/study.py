@@ -19,6 +19,7 @@ from .data import EyeData, MarkerData
 from .errors import RecordingFormatError
 from .eye import read_events, read_eye
 from .markers import MARKER_EXTENSIONS, read_markers, read_markers_header
+from .safe import MAX_DATA_BYTES, MAX_METADATA_BYTES, check_input_file
 from .sidecar import known_marker_labels, read_participants, read_sidecar, read_study_json
 
 NAME = re.compile(
@@ -87,7 +88,29 @@ class Recording:
                     f"eye-tracker length {eye.n_frames} samples ({dur_eye:.3f} s) disagrees with the "
                     f"Optotrak length {markers.n_frames} frames ({dur_opto:.3f} s)",
                 )
+            _check_eye_clock(self.paths["sidecar"], self.sidecar, eye.time_s, dur_opto)
         return markers, eye, events
+
+
+#: most of the Optotrak recording that the eye samples, put on its clock, may leave uncovered:
+#: the larger of a fraction of its length and a time, seconds
+EYE_MAX_UNCOVERED = (0.1, 1.0)
+
+
+def _check_eye_clock(sidecar_path, sidecar: dict, eye_time_s, dur_opto_s: float) -> None:
+    """The eye samples on the Optotrak clock (``time_s − eye_offset_s``) must cover the Optotrak recording."""
+    if len(eye_time_s) == 0 or dur_opto_s <= 0:
+        return
+    off = float(sidecar.get("eye_offset_s", 0.0) or 0.0)
+    a, b = float(eye_time_s[0]) - off, float(eye_time_s[-1]) - off
+    overlap = max(0.0, min(b, dur_opto_s) - max(a, 0.0))
+    allowed = max(EYE_MAX_UNCOVERED[0] * dur_opto_s, EYE_MAX_UNCOVERED[1])
+    if dur_opto_s - overlap > allowed:
+        raise RecordingFormatError(
+            sidecar_path,
+            f"eye_offset_s {off:g} s puts the eye samples at {a:.3f}–{b:.3f} s on the Optotrak clock: they cover "
+            f"{overlap:.3f} s of the {dur_opto_s:.3f}-s Optotrak recording (at most {allowed:.3f} s may be uncovered)",
+        )
 
 
 @dataclass
@@ -125,7 +148,7 @@ def scan_study(path: str | os.PathLike) -> Study:  # noqa: C901
     problems: list[RecordingFormatError] = []
     participants = None
     ppath = root / "participants.tsv"
-    if ppath.is_file():
+    if ppath.exists() or ppath.is_symlink():
         try:
             participants = read_participants(ppath)
         except RecordingFormatError as exc:
@@ -134,11 +157,20 @@ def scan_study(path: str | os.PathLike) -> Study:  # noqa: C901
         problems.append(RecordingFormatError(ppath, "missing participants.tsv"))
 
     groups: dict[str, dict] = {}
-    for dirpath, dirnames, filenames in os.walk(root):
+    seen_dirs = {os.path.realpath(root)}
+    for dirpath, dirnames, filenames in os.walk(root, followlinks=True):
         rel = Path(dirpath).relative_to(root)
         dirnames[:] = sorted(
             d for d in dirnames if not d.startswith(".") and not (rel == Path(".") and d in IGNORED_DIRS)
         )
+        # a subject or session folder may be a symlink (data on another disk); a link loop is reported once
+        for d in list(dirnames):
+            real = os.path.realpath(Path(dirpath) / d)
+            if real in seen_dirs:
+                problems.append(RecordingFormatError(Path(dirpath) / d, f"folder links back to {real}: not followed"))
+                dirnames.remove(d)
+            else:
+                seen_dirs.add(real)
         for name in sorted(filenames):
             if not name.startswith("sub-"):
                 continue  # README, study.json, … are not recordings
@@ -167,7 +199,13 @@ def scan_study(path: str | os.PathLike) -> Study:  # noqa: C901
                 problems.append(RecordingFormatError(fpath, f"file is in {rel}/ but its name says {expected_dir}/"))
                 continue
             stem = re.sub(r"_(optotrak|eye|events)$", "", fpath.stem)
-            grp = groups.setdefault(stem, {"g": g, "parts": {}, "errors": []})
+            grp = groups.setdefault(stem, {"g": g, "parts": {}, "errors": [], "bad": set()})
+            try:
+                check_input_file(fpath, MAX_METADATA_BYTES if part == "sidecar" else MAX_DATA_BYTES)
+            except RecordingFormatError as exc:
+                grp["errors"].append(exc)  # never opened, never hashed
+                grp["bad"].add(part)
+                continue
             if part in grp["parts"]:
                 grp["errors"].append(
                     RecordingFormatError(
@@ -193,11 +231,13 @@ def scan_study(path: str | os.PathLike) -> Study:  # noqa: C901
             stem=stem,
             paths={k: parts.get(k) for k in ("optotrak", "eye", "events", "sidecar")},
         )
-        anchor = parts.get("sidecar") or parts.get("optotrak") or next(iter(parts.values()))
+        anchor = parts.get("sidecar") or parts.get("optotrak") or next(iter(parts.values()), None)
+        if anchor is None:
+            anchor = grp["errors"][0].path
         if rec.task not in REQUIRED_PARTS:
             errors.append(RecordingFormatError(anchor, f"unknown task {rec.task!r} (expected juggle, calib or table)"))
         else:
-            missing = [p for p in REQUIRED_PARTS[rec.task] if p not in parts]
+            missing = [p for p in REQUIRED_PARTS[rec.task] if p not in parts and p not in grp["bad"]]
             if missing:
                 errors.append(
                     RecordingFormatError(anchor, f"recording {stem} is missing its {', '.join(missing)} file(s)")

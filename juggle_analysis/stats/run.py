@@ -6,6 +6,7 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from .database import check_cycles, condition_means, database_counts, exclusion_reasons, selected_cycles, subject_means
@@ -22,7 +23,7 @@ from .tests_anova import (
     posthoc_paired_table,
     posthoc_tukey_table,
 )
-from .tidy import make_config
+from .tidy import frame, make_config, row
 
 #: names of the tables returned by run_all_stats (written as stats/<name>.csv)
 TABLE_NAMES = [
@@ -42,6 +43,34 @@ TABLE_NAMES = [
     "condition_means",
     "modes",
 ]
+
+
+#: numerical failures that make a test impossible on the data at hand (not a defect of the code)
+NOT_COMPUTABLE = (np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError)
+
+
+def not_computable(name: str, exc: BaseException, sel: pd.DataFrame, cfg: Mapping[str, Any]) -> pd.DataFrame:
+    """A one-row tidy table saying that the test ``name`` could not be computed on this study, and why.
+
+    Parameters
+    ----------
+    name : str
+        The table (test) name.
+    exc : Exception
+        The numerical failure.
+    sel : DataFrame
+        The selected cycles (their subject count is reported in ``n``).
+    cfg : mapping
+        The statistics configuration (its ``subject`` column name).
+
+    Returns
+    -------
+    DataFrame
+        :data:`tidy.TIDY_COLUMNS` plus ``note`` (``"not computable: …"``); numbers NaN.
+    """
+    n_sub = int(sel[cfg["subject"]].nunique()) if cfg["subject"] in sel.columns else 0
+    note = f"not computable on this study ({n_sub} subjects): {type(exc).__name__}: {exc}"
+    return frame([row(test=name.replace("_", " "), n=float(n_sub), note=note)])
 
 
 def run_all_stats(
@@ -68,7 +97,10 @@ def run_all_stats(
 
     def put(name, fn, *args):
         t0 = clock()
-        out[name] = fn(*args)
+        try:
+            out[name] = fn(*args)
+        except NOT_COMPUTABLE as exc:  # e.g. a singular covariance with too few subjects (a pilot study)
+            out[name] = not_computable(name, exc, sel, cfg)
         if timings is not None:
             timings[name] = clock() - t0
 
