@@ -9,6 +9,8 @@ from pathlib import Path
 
 DEFAULTS_PATH = Path(__file__).with_name("defaults.toml")
 SECTIONS = ("apparatus", "design", "physics", "sensors", "population", "truth")
+#: fewest metronome periods of the slowest tempo that one synthetic block must hold
+MIN_BLOCK_PERIODS = 4
 
 
 def load_defaults() -> dict:
@@ -58,6 +60,12 @@ def validate(cfg: dict) -> None:
         raise ValueError("design.blocks_ms must be a non-empty list of positive tempi (ms)")
     if float(d["block_s"]) <= 0:
         raise ValueError("design.block_s must be positive")
+    shortest = MIN_BLOCK_PERIODS * max(float(b) for b in d["blocks_ms"]) / 1000.0
+    if float(d["block_s"]) < shortest:
+        raise ValueError(
+            f"design.block_s = {float(d['block_s']):g} s is too short: a block must hold at least "
+            f"{MIN_BLOCK_PERIODS} metronome periods of its slowest tempo ({shortest:g} s)"
+        )
     if float(cfg["physics"]["restitution_sd"]) < 0:
         raise ValueError("physics.restitution_sd must be >= 0")
     tr = cfg["truth"]

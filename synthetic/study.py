@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 from concurrent.futures import ProcessPoolExecutor
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -37,6 +38,7 @@ from juggle_analysis.io import (
     write_eye,
     write_markers,
     write_participants,
+    validate_study_json,
     write_sidecar,
     write_study_json,
 )
@@ -470,27 +472,85 @@ def _session_job(args):
     }
 
 
-def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
+#: what a synthetic study consists of (removed before a ``force`` rewrite of a synthetic study)
+STUDY_ENTRIES = ("study.json", "participants.tsv", "truth")
+
+
+class SynthConfigError(ValueError):
+    """The generator's configuration is refused (checked before anything is written)."""
+
+
+class FolderNotEmptyError(ValueError):
+    """The target folder of ``write_study`` holds files and ``force`` was not given (or cannot help)."""
+
+
+def prepare_folder(root: Path, force: bool) -> None:
+    """Make ``root`` ready for a new study: create it, or refuse a non-empty one unless ``force``.
+
+    With ``force``, an earlier *synthetic* study there (it has ``truth/generator.json``)
+    is removed first (its ``sub-*`` folders, ``study.json``, ``participants.tsv`` and
+    ``truth/``), so no stale subject is left; a folder holding a study that is not
+    synthetic is never overwritten; other files are left alone.
+
+    Raises
+    ------
+    FolderNotEmptyError
+        ``root`` is a file, or is not empty and ``force`` is false, or holds a non-synthetic study.
+    """
+    if root.exists() and not root.is_dir():
+        raise FolderNotEmptyError(f"{root} exists and is not a folder")
+    entries = sorted(p.name for p in root.iterdir()) if root.is_dir() else []
+    if entries and not force:
+        raise FolderNotEmptyError(
+            f"{root} is not empty ({', '.join(entries[:5])}{', …' if len(entries) > 5 else ''}): "
+            "choose a new folder, or pass --force to replace a synthetic study there"
+        )
+    if entries:
+        is_study = (root / "study.json").exists() or any(n.startswith("sub-") for n in entries)
+        if is_study and not (root / "truth" / "generator.json").is_file():
+            raise FolderNotEmptyError(f"{root} holds a study that is not synthetic: refusing to write over it")
+        for name in entries:
+            p = root / name
+            if name in STUDY_ENTRIES or (name.startswith("sub-") and p.is_dir()):
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p)
+                else:
+                    p.unlink()
+    root.mkdir(parents=True, exist_ok=True)
+
+
+def write_study(path, config: dict, seed: int, jobs: int | None = None, force: bool = False) -> None:
     """Write a synthetic study at ``path`` (see module doc). ``config`` is a
     (partial) configuration dict merged over the defaults; ``jobs`` worker
-    processes (default: all CPUs)."""
-    cfg = cfgmod.merge(cfgmod.load_defaults(), config or {})
-    cfgmod.validate(cfg)
+    processes (default: all CPUs). A non-empty ``path`` is refused unless
+    ``force`` (see :func:`prepare_folder`); the configuration is checked
+    before anything is written."""
+    try:
+        cfg = cfgmod.merge(cfgmod.load_defaults(), config or {})
+        cfgmod.validate(cfg)
+    except ValueError as exc:
+        raise SynthConfigError(str(exc)) from exc
     root = Path(path)
-    root.mkdir(parents=True, exist_ok=True)
-    (root / "truth").mkdir(exist_ok=True)
     d = cfg["design"]
     n_sub, n_ses = int(d["subjects"]), int(d["sessions"])
-    write_study_json(root / "study.json", study_json(cfg, f"synthetic study (seed {int(seed)})"))
-    subjects = draw_population(cfg["population"], n_sub, _rng(seed, 0))
-    if cfg["sensors"]["headeye"] == "full":
-        from . import headeye as HE
+    # everything that can be refused is checked before the first byte is written
+    try:
+        meta = study_json(cfg, f"synthetic study (seed {int(seed)})")
+        validate_study_json(meta, None)
+        subjects = draw_population(cfg["population"], n_sub, _rng(seed, 0))
+        if cfg["sensors"]["headeye"] == "full":
+            from . import headeye as HE
 
-        eyes = [HE.draw_headeye_subject(_rng(seed, 4, i)) for i in range(n_sub)]
-    elif cfg["sensors"]["headeye"] == "simple":
-        eyes = [draw_eye_params(_rng(seed, 4, i)) for i in range(n_sub)]
-    else:
-        raise ValueError(f"sensors.headeye must be 'full' or 'simple', got {cfg['sensors']['headeye']!r}")
+            eyes = [HE.draw_headeye_subject(_rng(seed, 4, i)) for i in range(n_sub)]
+        elif cfg["sensors"]["headeye"] == "simple":
+            eyes = [draw_eye_params(_rng(seed, 4, i)) for i in range(n_sub)]
+        else:
+            raise ValueError(f"sensors.headeye must be 'full' or 'simple', got {cfg['sensors']['headeye']!r}")
+    except (ValueError, KeyError, TypeError) as exc:
+        raise SynthConfigError(f"configuration: {exc}") from exc
+    prepare_folder(root, force)
+    (root / "truth").mkdir(exist_ok=True)
+    write_study_json(root / "study.json", meta)
     write_participants(
         root / "participants.tsv",
         pd.DataFrame(

@@ -31,7 +31,7 @@ MAX_METADATA_BYTES = 16 * 2**20
 #: largest recording file a reader opens (marker, eye and event files), bytes
 MAX_DATA_BYTES = 2 * 2**30
 #: seconds a native parser may take on one file before the file is declared unreadable
-READER_TIMEOUT_S = 120.0
+READER_TIMEOUT_S = 30.0
 TIMEOUT_ENV = "JUGGLE_READER_TIMEOUT_S"
 
 
