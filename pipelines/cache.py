@@ -17,11 +17,13 @@ import hashlib
 import importlib
 import json
 import os
+import stat
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from juggle_analysis.io.files import atomic_write_bytes, atomic_write_text
+from juggle_analysis.io.safe import file_kind
 
 __all__ = [
     "CACHE_DIRNAME",
@@ -98,22 +100,22 @@ class FileHasher:
         self.dirty = False
 
     def __call__(self, path: str | os.PathLike) -> str:
-        p = os.fspath(Path(path).resolve())
-        st = os.stat(p)
-        sig = [st.st_size, st.st_mtime_ns, st.st_ino]
-        hit = self.memo.get(p)
-        if hit is not None and hit[:3] == sig:
-            return hit[3]
-        digest = sha256_file(p)
-        self.memo[p] = sig + [digest]
-        self.dirty = True
-        return digest
+        p, entry = self.digest_only(path)
+        self.record(p, entry)
+        return entry[3]
 
     def digest_only(self, path):
-        """(resolved path, memo entry) without touching the memo (thread-safe part of ``__call__``)."""
+        """(resolved path, memo entry) without touching the memo (thread-safe part of ``__call__``).
+
+        Only a regular file is read: a FIFO or a device (e.g. a symlink to
+        ``/dev/zero``) gets the digest ``"<not a regular file: …>"`` without
+        being opened, so hashing never blocks or reads without end.
+        """
         p = os.fspath(Path(path).resolve())
         st = os.stat(p)
         sig = [st.st_size, st.st_mtime_ns, st.st_ino]
+        if not stat.S_ISREG(st.st_mode):
+            return p, sig + [f"<not a regular file: {file_kind(st.st_mode)}>"]
         hit = self.memo.get(p)
         if hit is not None and hit[:3] == sig:
             return p, hit
@@ -242,18 +244,61 @@ class TaskCache:
             return None
 
     def complete(self, stage: str, unit: str, manifest: dict) -> bool:
-        """Every file the manifest lists is present."""
-        d = self.entry_dir(stage, unit)
-        for rel, _digest in manifest.get("files", {}).items():
-            if not (d / "files" / rel).is_file():
-                return False
-        return True
+        """Every file the manifest lists is present with the digest the manifest gives."""
+        return self.damage(stage, unit, manifest) is None
+
+    def damage(self, stage: str, unit: str, manifest: dict) -> str | None:
+        """What is wrong with an entry's files (``None`` when every file is there with its recorded digest).
+
+        Each file is read and its SHA-256 compared with the manifest's, so a
+        truncated, emptied or edited cache file is never trusted.
+        """
+        d = self.entry_dir(stage, unit) / "files"
+        for rel, digest in manifest.get("files", {}).items():
+            f = d / rel
+            try:
+                data = f.read_bytes()
+            except OSError:
+                return f"{f} is missing"
+            if sha256_bytes(data) != digest:
+                return f"{f} ({len(data)} bytes) does not match its recorded digest"
+        return None
 
     def load_files(self, stage: str, unit: str) -> dict:
-        """The entry's result ``{relative path: bytes}``."""
+        """The entry's result ``{relative path: bytes}``, each file checked against its digest.
+
+        Raises
+        ------
+        RuntimeError
+            A file is missing or differs from its digest (named in the message).
+        """
         m = self.read_manifest(stage, unit) or {}
         d = self.entry_dir(stage, unit) / "files"
-        return {rel: (d / rel).read_bytes() for rel in m.get("files", {})}
+        out = {}
+        for rel, digest in m.get("files", {}).items():
+            try:
+                data = (d / rel).read_bytes()
+            except OSError as exc:
+                raise RuntimeError(f"cache file {d / rel} cannot be read ({exc.strerror or exc})") from None
+            if sha256_bytes(data) != digest:
+                raise RuntimeError(
+                    f"cache file {d / rel} ({len(data)} bytes) does not match its recorded digest: "
+                    "it was changed after it was written; run again to recompute it"
+                )
+            out[rel] = data
+        return out
+
+    def remove_stale_temp_files(self) -> list[Path]:
+        """Delete the temporary files an interrupted (killed) run left under the cache; return them.
+
+        Only call this while holding the cache lock (no other run is writing).
+        """
+        removed = []
+        for f in self.root.rglob(".*.tmp"):
+            if f.is_file():
+                f.unlink()
+                removed.append(f)
+        return removed
 
     def store(self, stage: str, unit: str, manifest: dict, result: dict | None) -> dict:
         """Write ``result``'s files then ``manifest`` (with their hashes under ``files``); return the manifest."""

@@ -7,6 +7,7 @@ imported on first use, so that ``juggle --help`` and ``juggle run`` start quickl
 from __future__ import annotations
 
 import logging
+import signal
 import sys
 import time
 from pathlib import Path
@@ -95,6 +96,21 @@ def _setup_logging(deriv: Path, name: str, verbose: bool) -> Path:
     return logfile
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: workers stopped, finished tasks kept, exit status 143."""
+
+    exit_code = 128 + signal.SIGTERM
+
+
+def _terminate_as_interrupt() -> None:
+    """Turn SIGTERM into :class:`Terminated` so a terminated run stops its workers and cleans up."""
+
+    def handler(signum, frame):
+        raise Terminated()
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 @main.command()
 @click.argument("study", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option(
@@ -175,6 +191,15 @@ def run(
     study = study.resolve()
     if deriv == study or study in deriv.parents:
         raise click.ClickException(f"--out {deriv} is inside the study {study}: STUDY is read-only")
+    from .cache import CACHE_DIRNAME
+
+    cache_dir = deriv / CACHE_DIRNAME
+    if study == cache_dir or cache_dir in study.parents:
+        raise click.ClickException(
+            f"the study {study} is inside {cache_dir}, where the run keeps its cache: STUDY is read-only; "
+            "choose another --out"
+        )
+    _terminate_as_interrupt()
     logfile = _setup_logging(deriv, "juggle_run.log", verbose)
     log = logging.getLogger("juggle.cli")
     log.info(
@@ -218,12 +243,12 @@ def run(
         )
     except (ValueError, RuntimeError) as exc:
         raise click.ClickException(str(exc)) from None
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         log.warning("interrupted")
         click.echo(
             "\njuggle run: interrupted. Finished tasks are cached; run the same command again to resume.", err=True
         )
-        sys.exit(130)
+        sys.exit(getattr(exc, "exit_code", 130))
     wall = time.perf_counter() - t0
     text = pipe.format_summary(summary, wall, logfile)
     log.info("summary\n%s", text)

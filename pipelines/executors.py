@@ -51,6 +51,18 @@ def execute_task(func: Callable, spec: dict, upstream: dict) -> dict:
 # --------------------------------------------------------------------------- executors
 
 
+def _worker_init(main_pid: int):
+    """In each local worker: die with its parent (the fork server, which exits with the main process),
+    and exit at once when the main process is already gone; no worker outlives a killed run."""
+    from juggle_analysis.io.safe import die_with_parent
+
+    die_with_parent()
+    try:
+        os.kill(main_pid, 0)
+    except ProcessLookupError:
+        os._exit(1)
+
+
 class SerialExecutor:
     """Run tasks one after the other in this process (``--jobs 1``)."""
 
@@ -64,6 +76,9 @@ class SerialExecutor:
             yield tid, execute_task(func, spec, upstream)
 
     def close(self):
+        pass
+
+    def abort(self):
         pass
 
 
@@ -82,7 +97,10 @@ class LocalProcessExecutor:
         if ctx.get_start_method() == "forkserver" and preload:
             # the fork server imports the heavy modules once; every worker is forked from it
             ctx.set_forkserver_preload([m for m in preload if importlib.util.find_spec(m.split(".")[0])])
-        self.pool = ProcessPoolExecutor(max_workers=self.n_workers, mp_context=ctx)
+        # every worker dies with the fork server, which exits when this process dies (even by SIGKILL)
+        self.pool = ProcessPoolExecutor(
+            max_workers=self.n_workers, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+        )
 
     def run(self, items):
         from concurrent.futures import FIRST_COMPLETED, wait
@@ -111,6 +129,16 @@ class LocalProcessExecutor:
 
     def close(self):
         self.pool.shutdown(wait=True, cancel_futures=True)
+
+    def abort(self):
+        """Stop at once (an interrupt or SIGTERM): kill the workers, drop the queued tasks."""
+        procs = list((getattr(self.pool, "_processes", None) or {}).values())
+        for proc in procs:
+            if proc.is_alive():
+                proc.kill()
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.join(5.0)
 
 
 class DaskExecutor:
@@ -187,6 +215,9 @@ class DaskExecutor:
     def close(self):
         if self._own:
             self.client.close()
+
+    def abort(self):
+        self.close()
 
 
 def make_executor(jobs: int | None = None, scheduler=None, preload: Iterable[str] = (), check_code: Iterable[str] = ()):

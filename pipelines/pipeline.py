@@ -21,7 +21,7 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .config import PipelineConfig
+from .config import ConfigError, PipelineConfig
 from .executors import make_executor
 from .runner import Runner, Task
 from .steps import STEP_ORDER, STEPS
@@ -37,6 +37,7 @@ class Pipeline:
     config: PipelineConfig
     tasks: list[Task]
     problems: list = field(default_factory=list)
+    skipped: list = field(default_factory=list)  # stages left out of this run (--skip)
 
     def runner(self, **kw) -> Runner:
         return Runner(self.tasks, self.deriv, protect=[self.study_root], **kw)
@@ -70,14 +71,54 @@ class Pipeline:
                 lines.append(f"  … {len(failed) - 20} more (see recordings.csv)")
         lines.append(f"outputs: {self.deriv}" + (f"   log: {logfile}" if logfile else ""))
         rep = self.deriv / "report.html"
-        if rep.is_file():
+        if self.skipped:
+            lines.append(
+                f"skipped: {', '.join(self.skipped)} (not updated by this run: what they wrote in DERIV "
+                "before, if anything, describes an earlier run)"
+            )
+        if rep.is_file() and "report" not in self.skipped:
             lines.append(f"report: {rep}")
         return "\n".join(lines)
 
 
+def check_config_against_study(config: PipelineConfig, index: StudyIndex) -> None:
+    """Refuse, in one message, configuration values the study's recordings cannot honour.
+
+    Every low-pass cut-off ``filter.*_cutoff_hz`` (0 = not filtered) must lie
+    below the Nyquist frequency (half the rate) of every recording it filters:
+    ``filter.eye_cutoff_hz`` the eye-tracker rate, the others the Optotrak rate
+    (``study.json`` and each indexed sidecar).
+
+    Raises
+    ------
+    ConfigError
+        Listing every value that does not fit.
+    """
+    meta = index.study.meta["apparatus"]
+    rates = {"optotrak_rate_hz": [float(meta["optotrak_rate_hz"])], "eye_rate_hz": [float(meta["eye_rate_hz"])]}
+    for rec in index.study.recordings:
+        for k, v in rates.items():
+            if rec.sidecar and k in rec.sidecar:
+                v.append(float(rec.sidecar[k]))
+    bad = []
+    for key, value in sorted(config.values.items()):
+        if not (key.startswith("filter.") and key.endswith("_cutoff_hz")) or not value:
+            continue
+        rate_key = "eye_rate_hz" if key.startswith("filter.eye_") else "optotrak_rate_hz"
+        nyquist = min(rates[rate_key]) / 2.0
+        if float(value) >= nyquist:
+            bad.append(
+                f"{key} = {float(value):g} Hz is not below {nyquist:g} Hz, half the lowest {rate_key} of the study"
+            )
+    if bad:
+        raise ConfigError("the configuration does not fit the study: " + "; ".join(bad))
+
+
 def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, config: PipelineConfig) -> Pipeline:
-    """Index STUDY and build the task graph (nothing is read beyond the index and the sidecars)."""
+    """Index STUDY, check the configuration against it, and build the task graph (nothing is read
+    beyond the index and the sidecars; nothing is written)."""
     index = StudyIndex.build(study_root, deriv, config)
+    check_config_against_study(config, index)
     tasks: list[Task] = []
     for step in STEPS:
         tasks += step.tasks(index, list(tasks))
@@ -91,6 +132,13 @@ def skip_stages(pipe: Pipeline, skip) -> Pipeline:
     unknown = sorted(set(skip) - set(STEP_ORDER))
     if unknown:
         raise ValueError(f"unknown stage(s) {unknown}; stages are {STEP_ORDER}")
+    per_recording = sorted({t.stage for t in pipe.tasks if t.remote} & set(skip))
+    if per_recording:
+        study_level = [s for s in STEP_ORDER if s not in {t.stage for t in pipe.tasks if t.remote}]
+        raise ValueError(
+            f"cannot skip {per_recording}: the study's results are built from every recording "
+            f"(only the study-level stages {study_level} can be skipped)"
+        )
     dropped = {t.id for t in pipe.tasks if t.stage in skip}
     keep = [t for t in pipe.tasks if t.id not in dropped]
     bad = sorted({t.stage for t in keep for d in t.required_deps() if d in dropped})
@@ -99,6 +147,7 @@ def skip_stages(pipe: Pipeline, skip) -> Pipeline:
     for t in keep:
         t.deps = [d for d in t.deps if d not in dropped]
     pipe.tasks = keep
+    pipe.skipped = sorted(set(skip))
     return pipe
 
 
@@ -136,8 +185,10 @@ def run_pipeline(
         executor = make_executor(scheduler=scheduler, check_code=WORKER_CODE)
     try:
         summary = runner.run(executor)
-    finally:
-        executor.close()
+    except BaseException:  # an interrupt or SIGTERM: no worker is left running
+        executor.abort()
+        raise
+    executor.close()
     summary["failed_recordings"] = [s for s in summary["failed"] if s.task.stage == "recording"]
     summary["problems"] = pipe.problems
     return summary

@@ -164,6 +164,11 @@ class Runner:
                     f"the output directory {self.deriv} is inside the study {p}; "
                     "STUDY is read-only: choose --out outside it"
                 )
+            if p == self.cache or self.cache in p.parents:
+                raise ValueError(
+                    f"the study {p} is inside the cache folder {self.cache} of the output directory; "
+                    "STUDY is read-only: choose another --out"
+                )
         self.retry_failed = retry_failed
         self.progress = progress
         self.hasher = FileHasher(self.cache / HASH_INDEX, rehash=rehash)
@@ -232,7 +237,12 @@ class Runner:
             st.components = comps
             st.key = sha256_bytes(canonical_json(comps).encode())
             old = self._read_manifest(t)
-            ok_files = old is not None and old.get("key") == st.key and self._entry_complete(t, old)
+            damage = None
+            if old is not None and old.get("key") == st.key:
+                damage = self.entries.damage(t.stage, t.unit, old)
+                if damage:
+                    log.warning("cache entry of %s is damaged, recomputing it: %s", tid, damage)
+            ok_files = old is not None and old.get("key") == st.key and damage is None
             if ok_files and old.get("status") == "failed" and self.retry_failed:
                 ok_files = False
             upstream_runs = [d for d in t.deps if d in will_run]
@@ -251,6 +261,8 @@ class Runner:
                     st.reason = f"upstream to be recomputed: {upstream_runs[0]}" + (
                         f" (+{len(upstream_runs) - 1} more)" if len(upstream_runs) > 1 else ""
                     )
+                elif damage:
+                    st.reason = f"cache entry damaged: {damage}"
                 else:
                     st.reason = diff_reason(old, comps, old.get("status") if old else None)
                 will_run.add(tid)
@@ -273,9 +285,6 @@ class Runner:
             for _p, res in pool.map(one, paths):
                 if res is not None:
                     self.hasher.record(*res)
-
-    def _entry_complete(self, task: Task, manifest: dict) -> bool:
-        return self.entries.complete(task.stage, task.unit, manifest)
 
     # ---------------------------------------------------------------- results
     def load_result(self, tid: str) -> dict:
@@ -388,6 +397,8 @@ class Runner:
         return fh
 
     def _run(self, executor, on_event):
+        for f in self.entries.remove_stale_temp_files():  # left by a killed run (we hold the lock)
+            log.info("removed a temporary file left by an interrupted run: %s", f)
         self.plan()
         executor = executor or SerialExecutor()
         t0 = time.perf_counter()

@@ -34,11 +34,11 @@ from juggle_analysis.io import (
     EyeData,
     EyeSide,
     MarkerData,
+    validate_study_json,
     write_events,
     write_eye,
     write_markers,
     write_participants,
-    validate_study_json,
     write_sidecar,
     write_study_json,
 )

@@ -19,6 +19,7 @@ import multiprocessing as mp
 import os
 import signal
 import stat
+import sys
 import traceback
 from collections import Counter
 from collections.abc import Callable
@@ -102,7 +103,33 @@ def duplicates(values) -> list:
     return sorted(v for v, n in Counter(values).items() if n > 1)
 
 
-def _child(conn, func: Callable, args: tuple) -> None:
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent_pid: int | None = None) -> None:
+    """Ask the kernel to kill this process (SIGKILL) when its parent dies (Linux; a no-op elsewhere).
+
+    Parameters
+    ----------
+    parent_pid : int, optional
+        The parent expected: when the parent is already another process (it
+        died before the request was made), exit at once.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _child(conn, func: Callable, args: tuple, parent_pid: int) -> None:
+    die_with_parent(parent_pid)
     try:
         out = ("ok", func(*args))
     except RecordingFormatError as exc:
@@ -152,7 +179,7 @@ def run_isolated(func: Callable, *args, path: str | os.PathLike, what: str, time
     timeout_s = reader_timeout_s() if timeout_s is None else float(timeout_s)
     ctx = _context()
     recv, send = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(send, func, args), name=f"juggle-isolated-{Path(path).name}")
+    proc = ctx.Process(target=_child, args=(send, func, args, os.getpid()), name=f"juggle-isolated-{Path(path).name}")
     proc.start()
     send.close()
     try:

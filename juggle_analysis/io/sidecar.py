@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import pandas as pd
@@ -86,7 +86,7 @@ def start_time_utc(sidecar: dict) -> datetime:
         ``start_time`` is not ISO 8601.
     """
     t = datetime.fromisoformat(str(sidecar["start_time"]).replace("Z", "+00:00"))
-    return t.replace(tzinfo=timezone.utc) if t.tzinfo is None else t.astimezone(timezone.utc)
+    return t.replace(tzinfo=UTC) if t.tzinfo is None else t.astimezone(UTC)
 
 
 def _type_ok(value, kind: str) -> bool:
@@ -278,6 +278,25 @@ def known_marker_labels(meta: dict) -> set[str]:
     return out
 
 
+def _check_study_ranges(out: dict, path) -> None:
+    """study.json's numbers within :data:`APPARATUS_RANGES`, :data:`DESIGN_RANGES` and the tempo range."""
+    app = out["apparatus"]
+    for section, ranges in (("apparatus", APPARATUS_RANGES), ("design", DESIGN_RANGES)):
+        for k, (low, high, open_low) in ranges.items():
+            v = out[section][k]
+            if v < low or v > high or (open_low and v == low):
+                bracket = "(" if open_low else "["
+                raise RecordingFormatError(
+                    path, f"study.json {section}.{k} is {v!r}, outside its range {bracket}{low:g}, {high:g}]"
+                )
+    if app["tilt_deg"] >= 90:
+        raise RecordingFormatError(path, f"study.json apparatus.tilt_deg must be below 90, got {app['tilt_deg']}")
+    lo, hi = SIDECAR_RANGES["tempo_ms"]
+    bad = [t for t in out["design"]["blocks_ms"] if not lo <= t <= hi]
+    if bad:
+        raise RecordingFormatError(path, f"study.json design.blocks_ms {bad} outside [{lo:g}, {hi:g}] ms")
+
+
 def validate_study_json(meta: dict, path: str | os.PathLike | None = None) -> dict:
     """Check study.json; return a copy with the documented defaults filled in
     (``apparatus.g_m_s2`` = 9.81, ``markers``, ``anthropometry``)."""
@@ -308,20 +327,7 @@ def validate_study_json(meta: dict, path: str | os.PathLike | None = None) -> di
         )
     if not _type_ok(app["g_m_s2"], _NUMBER):
         raise RecordingFormatError(path, f"study.json apparatus.g_m_s2 must be number, got {app['g_m_s2']!r}")
-    for section, ranges in (("apparatus", APPARATUS_RANGES), ("design", DESIGN_RANGES)):
-        for k, (low, high, open_low) in ranges.items():
-            v = out[section][k]
-            if v < low or v > high or (open_low and v == low):
-                raise RecordingFormatError(
-                    path,
-                    f"study.json {section}.{k} is {v!r}, outside its range {'(' if open_low else '['}{low:g}, {high:g}]",
-                )
-    if app["tilt_deg"] >= 90:
-        raise RecordingFormatError(path, f"study.json apparatus.tilt_deg must be below 90, got {app['tilt_deg']}")
-    bad = [t for t in out["design"]["blocks_ms"] if not SIDECAR_RANGES["tempo_ms"][0] <= t <= SIDECAR_RANGES["tempo_ms"][1]]
-    if bad:
-        lo, hi = SIDECAR_RANGES["tempo_ms"]
-        raise RecordingFormatError(path, f"study.json design.blocks_ms {bad} outside [{lo:g}, {hi:g}] ms")
+    _check_study_ranges(out, path)
     markers = out.setdefault("markers", json.loads(json.dumps(DEFAULT_MARKERS)))
     for k, default in DEFAULT_MARKERS.items():
         markers.setdefault(k, default)
