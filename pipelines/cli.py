@@ -7,6 +7,7 @@ imported on first use, so that ``juggle --help`` and ``juggle run`` start quickl
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import sys
 import time
@@ -248,7 +249,12 @@ def run(
         click.echo(
             "\njuggle run: interrupted. Finished tasks are cached; run the same command again to resume.", err=True
         )
-        sys.exit(getattr(exc, "exit_code", 130))
+        # leave at once: every finished task is stored (atomic writes); the workers were stopped, and
+        # the pool's threads, blocked on their dead pipes, must not hold the exit up
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(getattr(exc, "exit_code", 130))
     wall = time.perf_counter() - t0
     text = pipe.format_summary(summary, wall, logfile)
     log.info("summary\n%s", text)

@@ -52,15 +52,16 @@ def execute_task(func: Callable, spec: dict, upstream: dict) -> dict:
 
 
 def _worker_init(main_pid: int):
-    """In each local worker: die with its parent (the fork server, which exits with the main process),
-    and exit at once when the main process is already gone; no worker outlives a killed run."""
-    from juggle_analysis.io.safe import die_with_parent
+    """In each local worker: exit when the main process ends (even by SIGKILL), and with the fork server.
+
+    A worker's parent is the fork server, and the pipes it shares with the main
+    process stay open in the other workers, so nothing else would tell it that
+    the run is gone; once every worker has exited, the fork server exits too.
+    """
+    from juggle_analysis.io.safe import die_with_parent, exit_when_gone
 
     die_with_parent()
-    try:
-        os.kill(main_pid, 0)
-    except ProcessLookupError:
-        os._exit(1)
+    exit_when_gone(main_pid)
 
 
 class SerialExecutor:
@@ -136,6 +137,9 @@ class LocalProcessExecutor:
         for proc in procs:
             if proc.is_alive():
                 proc.kill()
+        queue = getattr(self.pool, "_call_queue", None)
+        if queue is not None:
+            queue.cancel_join_thread()  # its feeder may be blocked writing to the dead workers
         self.pool.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             proc.join(5.0)

@@ -128,7 +128,56 @@ def die_with_parent(parent_pid: int | None = None) -> None:
         os._exit(1)
 
 
+def exit_when_gone(pid: int, poll_s: float = 1.0) -> None:
+    """Exit this process (``os._exit``) as soon as process ``pid`` has ended, from a daemon thread.
+
+    For a worker whose real parent is a fork server: the pipes it shares with
+    the main process never signal the main process's death, so the worker
+    watches it directly (a pidfd on Linux, polling elsewhere).
+
+    Parameters
+    ----------
+    pid : int
+        The process to outlive by no more than ``poll_s``.
+    poll_s : float
+        Polling period where pidfds are not available, seconds.
+    """
+    import threading
+
+    def alive() -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+    if not alive():
+        os._exit(1)
+    try:
+        fd = os.pidfd_open(pid)
+    except (AttributeError, OSError):
+        fd = None
+
+    def watch():
+        import select
+        import time
+
+        if fd is not None:
+            select.select([fd], [], [])  # readable when the process has ended
+        else:
+            while alive():
+                time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name=f"exit-when-{pid}-ends", daemon=True).start()
+
+
 def _child(conn, func: Callable, args: tuple, parent_pid: int) -> None:
+    import faulthandler
+
+    faulthandler.disable()  # a crash of the parser is reported by the parent, not dumped here
     die_with_parent(parent_pid)
     try:
         out = ("ok", func(*args))
