@@ -16,7 +16,6 @@ from juggle_analysis.io.safe import check_input_file, duplicates, run_isolated
 
 sys.path.insert(0, str(Path(__file__).parent))
 import fuzz_corpus as F  # noqa: E402
-
 from conftest import shared_dir  # noqa: E402
 
 
