@@ -223,6 +223,9 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:  # noqa: C901
         x = get(k)
         return isinstance(x, (int, float, np.number)) and np.isfinite(x)
 
+    if s("note").startswith("not computable"):  # a test the study's data cannot support (run.not_computable)
+        return f"{s('test') or 'test'}: {s('note')}"
+
     def where(keys=("subject", "tempo_ms", "vision")):
         lv = {}
         for k in keys:
