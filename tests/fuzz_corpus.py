@@ -228,7 +228,8 @@ def _cut_in_data(reader: str, text: str, cut: int) -> bool:
         return True  # frame count in the header, trailing delimiter on every row
     if reader == "participants":
         return False
-    return cut < len(text) and text[cut - 1] != "\n" and text.find("\n", cut) != -1 or reader == "eye"
+    # a table without a row count can lose whole rows undetected; a row cut short must be noticed
+    return text[cut:].strip() != "" and text[cut - 1] != "\n"
 
 
 def _numeric_mutations(reader: str, lines: list[str], rng: random.Random):
