@@ -378,8 +378,8 @@ def test_synth_refuses_bad_settings_before_writing(tmp_path, args, config, messa
 def test_pilot_statistic_that_cannot_be_computed_is_marked_and_reported(clean, tmp_path, monkeypatch):
     """A singular covariance (too few subjects) makes a test not computable: marked, the report still built."""
     import pingouin as pg
-
     from juggle.reports.build import build_report
+
     from juggle_analysis.stats import run as stats_run
 
     def singular(*a, **k):
