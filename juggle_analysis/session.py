@@ -65,8 +65,11 @@ __all__ = [
 
 
 def _start(rec) -> datetime | None:
+    """The recording's start time in UTC (an offset-free time is taken as UTC)."""
+    from .io.sidecar import start_time_utc
+
     try:
-        return datetime.fromisoformat(rec.sidecar["start_time"])
+        return start_time_utc(rec.sidecar)
     except (TypeError, KeyError, ValueError):
         return None
 

@@ -300,6 +300,8 @@ def describe(r: Mapping[str, Any] | pd.Series) -> str:
     str
     """
     v = _RowView(r)
+    if v.s("note").startswith("not computable"):  # a test the study's data cannot support (run.not_computable)
+        return f"{v.s('test') or 'test'}: {v.s('note')}"
     if not v.s("statistic_name"):
         if v.finite("n_selected") and v.finite("n_total"):
             return _describe_counts(v)
