@@ -6,9 +6,12 @@ import os
 import re
 from pathlib import Path
 
-from .c3d import read_c3d, write_c3d
+import numpy as np
+
+from .c3d import read_c3d, read_c3d_header, write_c3d
 from .data import MarkerData
 from .errors import RecordingFormatError
+from .labels import check_label_map, duplicate_message, duplicates, map_labels
 from .n3d import read_n3d, read_n3d_header, write_n3d
 from .ndi_tsv import read_ndi_tsv, read_ndi_tsv_header, write_ndi_tsv
 
@@ -31,7 +34,10 @@ def _ext(path: Path) -> str:
 
 
 def read_markers_header(path: str | os.PathLike) -> dict:
-    """``{"labels": list | None, "n_markers", "rate_hz", "frames"}`` read cheaply (whole file for C3D)."""
+    """``{"labels": list | None, "n_markers", "rate_hz", "frames"}`` read cheaply (no frames read).
+
+    ``labels`` are the file's own labels (None for ``.n3d``), before any label map.
+    """
     path = Path(path)
     ext = _ext(path)
     if ext == ".n3d":
@@ -40,20 +46,48 @@ def read_markers_header(path: str | os.PathLike) -> dict:
     if ext in (".tsv", ".csv"):
         h = read_ndi_tsv_header(path)
         return {"labels": h["labels"], "n_markers": len(h["labels"]), "rate_hz": h["rate_hz"], "frames": h["frames"]}
-    labels, xyz, rate = read_c3d(path)
-    return {"labels": labels, "n_markers": len(labels), "rate_hz": rate, "frames": xyz.shape[0]}
+    h = read_c3d_header(path)
+    return {"labels": h["labels"], "n_markers": len(h["labels"]), "rate_hz": h["rate_hz"], "frames": h["frames"]}
 
 
 def read_markers(
-    path: str | os.PathLike, labels: list[str] | None = None, *, expected_rate_hz: float | None = None
+    path: str | os.PathLike,
+    labels: list[str] | None = None,
+    *,
+    expected_rate_hz: float | None = None,
+    label_map: dict[str, str] | None = None,
 ) -> MarkerData:
     """Read a marker file (``.n3d``, NDI ``.tsv``/``.csv`` export, or ``.c3d``) into metres.
 
-    For ``.n3d`` (no labels in the file) the labels come from ``labels`` or,
-    when omitted, from the recording's sidecar (``markers``). For labelled
-    formats ``labels``, when given, must equal the file's labels. The rate is
-    checked against ``expected_rate_hz`` (or the sidecar's ``optotrak_rate_hz``
-    when a sidecar sits beside the file).
+    Parameters
+    ----------
+    path : path-like
+        The marker file; the format is chosen by the extension.
+    labels : list of str, optional
+        The file's labels. For ``.n3d`` (no labels in the file) they name the
+        markers; when omitted they come from the recording's sidecar
+        (``markers``). For labelled formats, when given, they must equal the
+        file's labels.
+    expected_rate_hz : float, optional
+        Checked against the file's rate; by default the sidecar's
+        ``optotrak_rate_hz`` when a sidecar sits beside the file.
+    label_map : dict, optional
+        ``{lab label: study label}`` applied after reading (see
+        :mod:`juggle_analysis.io.labels`: ``"LABEL#k"`` keys name the k-th
+        occurrence of a repeated label, an empty name drops the marker); by
+        default the sidecar's ``label_map``.
+
+    Returns
+    -------
+    MarkerData
+        Positions in metres under the mapped labels.
+
+    Raises
+    ------
+    RecordingFormatError
+        For an unreadable file, labels that differ from ``labels``, labels
+        duplicated after the map (the message lists the file's labels), or a
+        rate that disagrees with ``expected_rate_hz``.
     """
     path = Path(path)
     ext = _ext(path)
@@ -61,10 +95,13 @@ def read_markers(
         raise RecordingFormatError(path, "no such file")
     sidecar = None
     side = sidecar_path_for(path)
-    if side.is_file() and (labels is None or expected_rate_hz is None):
+    if side.is_file() and (labels is None or expected_rate_hz is None or label_map is None):
         from .sidecar import read_sidecar
 
         sidecar = read_sidecar(side)
+    if label_map is None and sidecar is not None:
+        label_map = sidecar.get("label_map")
+    label_map = check_label_map(label_map, side if sidecar is not None else None)
     if ext == ".n3d":
         xyz, rate = read_n3d(path)
         if labels is None:
@@ -85,14 +122,18 @@ def read_markers(
             labels = sidecar["markers"]
         if labels is not None and list(labels) != file_labels:
             raise RecordingFormatError(path, f"marker labels {file_labels} differ from the expected {list(labels)}")
-    dup = sorted({s for s in file_labels if file_labels.count(s) > 1})
-    if dup:
-        raise RecordingFormatError(path, f"duplicate marker labels {dup}")
+    kept, mapped = map_labels(file_labels, label_map)
+    if duplicates(mapped):
+        raise RecordingFormatError(path, duplicate_message(file_labels, kept, mapped))
+    if not mapped:
+        raise RecordingFormatError(path, f"the label map drops every marker of the file (labels {file_labels})")
     if expected_rate_hz is None and sidecar is not None:
         expected_rate_hz = sidecar["optotrak_rate_hz"]
     if expected_rate_hz is not None and abs(rate - expected_rate_hz) > 1e-6 * expected_rate_hz:
         raise RecordingFormatError(path, f"the file's rate is {rate:g} Hz but the sidecar says {expected_rate_hz:g} Hz")
-    return MarkerData(labels=file_labels, rate_hz=rate, xyz=xyz)
+    if len(kept) != len(file_labels):
+        xyz = np.ascontiguousarray(xyz[:, kept, :])
+    return MarkerData(labels=mapped, rate_hz=rate, xyz=xyz)
 
 
 def write_markers(path: str | os.PathLike, data: MarkerData, **n3d_fields) -> None:

@@ -6,7 +6,10 @@ type or a value outside its allowed set raises :class:`RecordingFormatError`.
 Schema choices where SPEC is silent: ``eye_rate_hz`` and ``eye_offset_s`` are
 required for the tasks that have eye data (``juggle``, ``calib``) and optional
 for ``table``; ``target_marker`` defaults to ``"target"``; extra keys (e.g.
-``purpose``, see docs/design.md) are allowed and kept.
+``purpose``, see docs/design.md) are allowed and kept. ``markers`` lists the
+labels as the marker file has them; an optional ``label_map`` (written by
+``juggle import``) renames them when the file is read, and the duplicate and
+``target_marker`` checks apply to the renamed labels.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from pathlib import Path
 import pandas as pd
 
 from .errors import RecordingFormatError
+from .labels import duplicate_message, duplicates, map_labels
 
 TASKS = ("juggle", "calib", "table")
 POSITIONS = ("A", "B", "C", "D")
@@ -30,6 +34,8 @@ _INT = "int"
 _STR = "str"
 _BOOL = "bool"
 _LIST_STR = "list[str]"
+_MAP_STR = "object of label strings"
+_OBJECT = "object"
 
 COMMON_KEYS = {
     "subject": _STR,
@@ -46,7 +52,18 @@ TASK_KEYS = {
     "calib": {"position": _STR, "pattern": _INT, "primary_hold_s": _NUMBER},
     "table": {},
 }
-OPTIONAL_KEYS = {"target_marker": _STR, "purpose": _STR, "eye_rate_hz": _NUMBER, "eye_offset_s": _NUMBER}
+OPTIONAL_KEYS = {
+    "target_marker": _STR,
+    "purpose": _STR,
+    "eye_rate_hz": _NUMBER,
+    "eye_offset_s": _NUMBER,
+    # the lab's marker labels -> the study's, applied when the marker file is read (juggle import)
+    "label_map": _MAP_STR,
+    # {part: {"path", "sha256"}}: where each file of an imported recording came from
+    "sources": _OBJECT,
+    # confidence a Pupil Labs 2-D pupil datum needs to count (read_eye's min_confidence)
+    "eye_min_confidence": _NUMBER,
+}
 
 
 def _type_ok(value, kind: str) -> bool:
@@ -60,6 +77,10 @@ def _type_ok(value, kind: str) -> bool:
         return isinstance(value, str)
     if kind == _LIST_STR:
         return isinstance(value, list) and all(isinstance(v, str) for v in value)
+    if kind == _MAP_STR:
+        return isinstance(value, dict) and all(isinstance(k, str) and isinstance(v, str) for k, v in value.items())
+    if kind == _OBJECT:
+        return isinstance(value, dict)
     raise AssertionError(kind)
 
 
@@ -81,12 +102,11 @@ def validate_sidecar(meta: dict, path: str | os.PathLike | None = None) -> dict:
         if key in meta and not _type_ok(meta[key], kind):
             raise RecordingFormatError(path, f"sidecar key {key!r} must be {kind}, got {meta[key]!r}")
     out = dict(meta)
-    labels = out["markers"]
-    if not labels:
+    if not out["markers"]:
         raise RecordingFormatError(path, "sidecar 'markers' is empty")
-    dup = sorted({s for s in labels if labels.count(s) > 1})
-    if dup:
-        raise RecordingFormatError(path, f"sidecar 'markers' has duplicate labels {dup}")
+    kept, labels = map_labels(out["markers"], out.get("label_map"))
+    if duplicates(labels):
+        raise RecordingFormatError(path, "sidecar 'markers': " + duplicate_message(out["markers"], kept, labels))
     for key in ("optotrak_rate_hz", "eye_rate_hz"):
         if key in out and out[key] <= 0:
             raise RecordingFormatError(path, f"sidecar {key!r} must be positive, got {out[key]}")
@@ -113,6 +133,10 @@ def validate_sidecar(meta: dict, path: str | os.PathLike | None = None) -> dict:
             raise RecordingFormatError(
                 path, f"target marker {out['target_marker']!r} is not among the markers {labels}"
             )
+    if "eye_min_confidence" in out and not 0 <= out["eye_min_confidence"] <= 1:
+        raise RecordingFormatError(
+            path, f"sidecar 'eye_min_confidence' must be in [0, 1], got {out['eye_min_confidence']}"
+        )
     return out
 
 

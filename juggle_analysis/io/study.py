@@ -18,6 +18,7 @@ import pandas as pd
 from .data import EyeData, MarkerData
 from .errors import RecordingFormatError
 from .eye import read_events, read_eye
+from .labels import map_labels
 from .markers import MARKER_EXTENSIONS, read_markers, read_markers_header
 from .sidecar import known_marker_labels, read_participants, read_sidecar, read_study_json
 
@@ -27,7 +28,7 @@ NAME = re.compile(
     r"(?:_(?P<suffix>optotrak|eye|events))?\.(?P<ext>[A-Za-z0-9]+)$"
 )
 PART_OF = {("optotrak", ext): "optotrak" for ext in (e[1:] for e in MARKER_EXTENSIONS)}
-PART_OF.update({("eye", "tsv"): "eye", ("events", "tsv"): "events", (None, "json"): "sidecar"})
+PART_OF.update({("eye", "tsv"): "eye", ("eye", "csv"): "eye", ("events", "tsv"): "events", (None, "json"): "sidecar"})
 REQUIRED_PARTS = {
     "juggle": ("optotrak", "eye", "events", "sidecar"),
     "calib": ("optotrak", "eye", "sidecar"),
@@ -62,13 +63,21 @@ class Recording:
     def load_markers(self) -> MarkerData:
         self._check_ok()
         return read_markers(
-            self.paths["optotrak"], self.sidecar["markers"], expected_rate_hz=self.sidecar["optotrak_rate_hz"]
+            self.paths["optotrak"],
+            self.sidecar["markers"],
+            expected_rate_hz=self.sidecar["optotrak_rate_hz"],
+            label_map=self.sidecar.get("label_map", {}),
         )
 
     def load_eye(self) -> EyeData | None:
         self._check_ok()
         p = self.paths.get("eye")
-        return None if p is None else read_eye(p, rate_hz=self.sidecar.get("eye_rate_hz"))
+        if p is None:
+            return None
+        extra = {}
+        if "eye_min_confidence" in self.sidecar:
+            extra["min_confidence"] = self.sidecar["eye_min_confidence"]
+        return read_eye(p, rate_hz=self.sidecar.get("eye_rate_hz"), **extra)
 
     def load_events(self) -> pd.DataFrame | None:
         self._check_ok()
@@ -230,7 +239,8 @@ def _check_consistency(rec: Recording, known: set[str], tempi: set[float]) -> li
             )
     if rec.task == "juggle" and float(sc["tempo_ms"]) not in tempi:
         errs.append(RecordingFormatError(side, f"tempo {sc['tempo_ms']} ms is outside the design {sorted(tempi)}"))
-    unknown = [m for m in sc["markers"] if m not in known]
+    _, mapped = map_labels(sc["markers"], sc.get("label_map"))
+    unknown = [m for m in mapped if m not in known]
     if unknown:
         errs.append(RecordingFormatError(side, f"unknown marker label(s) {unknown}; study.json knows {sorted(known)}"))
     try:
