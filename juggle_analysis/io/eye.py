@@ -1,4 +1,9 @@
-"""Eye-tracker pupil files ``*_eye.tsv`` and metronome ``*_events.tsv`` (SPEC §3)."""
+"""Eye-tracker pupil files and metronome ``*_events.tsv`` (SPEC §3).
+
+:func:`read_eye` reads the study's ``*_eye.tsv`` and Pupil Labs Core
+``pupil_positions.csv`` exports (:mod:`juggle_analysis.io.pupil`), told apart
+by their header line.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ import pyarrow.csv as pacsv
 
 from .data import EyeData, EyeSide
 from .errors import RecordingFormatError
+from .pupil import PUPIL_MIN_CONFIDENCE, is_pupil_header, read_pupil_positions
 
 EYE_COLUMNS = ["frame", "time_s", "left_x", "left_y", "left_valid", "right_x", "right_y", "right_valid"]
 EVENT_COLUMNS = ["onset_s", "type"]
@@ -43,13 +49,41 @@ def _read_table(path: Path, columns: list[str], dtypes: dict) -> pd.DataFrame:
     return df
 
 
-def read_eye(path: str | os.PathLike, rate_hz: float | None = None) -> EyeData:
-    """Read ``*_eye.tsv``: pupil centres (pixels), NaN where ``*_valid`` is 0.
+def _first_line(path: Path) -> str:
+    if not path.is_file():
+        raise RecordingFormatError(path, "no such file")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.readline()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordingFormatError(path, f"cannot read file ({exc})") from None
 
-    ``rate_hz`` (the sidecar's ``eye_rate_hz``), when given, is checked against
-    the sample times (within 1 %).
+
+def read_eye(
+    path: str | os.PathLike, rate_hz: float | None = None, *, min_confidence: float = PUPIL_MIN_CONFIDENCE
+) -> EyeData:
+    """Read an eye-tracker file: pupil centres (camera pixels), NaN where invalid.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``*_eye.tsv`` (SPEC §3 columns) or a Pupil Labs Core
+        ``pupil_positions.csv`` export, recognised by its header.
+    rate_hz : float, optional
+        The sidecar's ``eye_rate_hz``. For ``*_eye.tsv`` it is checked against
+        the sample times (within 1 %); a Pupil Labs export needs it: both eyes
+        are put on one clock at this rate.
+    min_confidence : float, optional
+        Pupil Labs only: the confidence (0–1) a 2-D datum needs to be valid.
+
+    Returns
+    -------
+    EyeData
+        ``time_s`` on the eye tracker's clock (s).
     """
     path = Path(path)
+    if is_pupil_header(_first_line(path)):
+        return read_pupil_positions(path, rate_hz, min_confidence=min_confidence)
     num = {c: np.float64 for c in EYE_COLUMNS}
     df = _read_table(path, EYE_COLUMNS, num)
     for col in ("frame", "time_s", "left_valid", "right_valid"):
