@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 
 from .errors import RecordingFormatError
+from .safe import duplicates
 
 
 def check_label_map(label_map, path: str | os.PathLike | None = None) -> dict[str, str]:
@@ -58,11 +59,6 @@ def map_labels(labels: list[str], label_map: dict[str, str] | None) -> tuple[lis
             kept.append(i)
             names.append(new)
     return kept, names
-
-
-def duplicates(labels: list[str]) -> list[str]:
-    """Labels that occur more than once, sorted."""
-    return sorted({s for s in labels if labels.count(s) > 1})
 
 
 def duplicate_message(file_labels: list[str], kept: list[int], mapped: list[str]) -> str:
