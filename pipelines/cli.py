@@ -1,7 +1,8 @@
-"""The ``juggle`` command line (SPEC §7): ``run``, ``validate``, ``demo``, plus ``synth`` and ``report``.
+"""The ``juggle`` command line (SPEC §7): ``run``, ``validate``, ``demo``, plus ``synth``, ``report`` and ``import``.
 
-``synth`` (``juggle.synthetic.cli.synth``) and ``report`` (``juggle.reports.cli.report``) are
-imported on first use, so that ``juggle --help`` and ``juggle run`` start quickly.
+``synth`` (``juggle.synthetic.cli.synth``), ``report`` (``juggle.reports.cli.report``) and
+``import`` (``juggle.pipelines.importer.import_``) are imported on first use, so that
+``juggle --help`` and ``juggle run`` start quickly.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import click
 LAZY = {
     "synth": ("juggle.synthetic.cli", "synth"),
     "report": ("juggle.reports.cli", "report"),
+    "import": ("juggle.pipelines.importer", "import_"),
 }
 
 
@@ -27,7 +29,7 @@ def _version() -> str:
 
 
 class JuggleGroup(click.Group):
-    """A click group that imports ``synth`` and ``report`` on first use (they pull in matplotlib,
+    """A click group that imports ``synth``, ``report`` and ``import`` on first use (they pull in matplotlib,
     scipy and the generator: ``juggle --help`` and ``juggle run`` start without them)."""
 
     def list_commands(self, ctx):
