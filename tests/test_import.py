@@ -263,3 +263,65 @@ def test_import_errors_directly(world, tmp_path):
     assert (calib + 2, "start_time") in got and (calib + 2, "tempo_ms") in got
     assert not (tmp_path / "x").exists()
     assert np.all([p.row is not None for p in exc.value.problems])
+
+
+def test_readme_example_parses(tmp_path):
+    """The README's manifest and configuration are what the import accepts (files aside)."""
+    from juggle_analysis.io import importer
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    part = text[text.index("## Bringing your lab's recordings in") :]
+    blocks = part.split("```")
+    manifest = next(b for b in blocks if b.startswith("\npath,kind"))
+    toml = next(b for b in blocks if b.startswith("toml\n"))[len("toml\n") :]
+    (tmp_path / "study.toml").write_text(toml)
+    meta, label_map, participants, problems = importer.load_import_config(tmp_path / "study.toml")
+    assert problems == []
+    assert label_map["M#2"] == "arm_right_tip" and label_map["Unlabeled"] == ""
+    assert participants["01"]["handedness"] == "R"
+    (tmp_path / "manifest.csv").write_text(manifest.lstrip("\n"))
+    recs, problems = importer._parse_manifest(tmp_path / "manifest.csv", [400.0, 600.0, 800.0, 1000.0])
+    # only the files are missing
+    assert problems and all(p.column == "path" and "no such file" in p.message for p in problems)
+    assert len(recs) == 3
+
+
+def test_pupil_labs_export_imports_and_reads(world, tmp_path):
+    """A calibration whose eye file is a Pupil Labs export: kept as *_eye.csv, read on the eye clock."""
+    from pupil_export import write_export
+
+    from juggle_analysis.io import MarkerData
+
+    lab = tmp_path / "lab"
+    lab.mkdir()
+    labels = ["Helmet 1", "Helmet 2", "Helmet 3", "Target C"]
+    rng = np.random.default_rng(2)
+    write_markers(lab / "cal.n3d", MarkerData(labels, 200.0, rng.uniform(-1, 1, (400, 4, 3))))
+    write_export(lab / "pupil_positions.csv", rng, start=-1.0, duration=2.0, rate=200.0, blinks=((0.2, 0.3),))
+    base = {"subject": "07", "session": "2", "task": "calib", "acq": "A", "pattern": "1", "run": "1"}
+    rows = [
+        {**base, "kind": "optotrak", "path": "cal.n3d", "markers": ";".join(labels), "primary_hold_s": "3"},
+        {**base, "kind": "eye", "path": "pupil_positions.csv", "start_time": "2024-03-01T09:00:00"},
+        {**base, "kind": "eye", "path": "pupil_positions.csv", "eye_offset_s": "-0.5", "eye_min_confidence": "0.5"},
+    ]
+    one_eye_row = {**rows[1], "eye_offset_s": "-0.5", "eye_min_confidence": "0.5"}
+    write_manifest(lab / "m.csv", [rows[0], one_eye_row], extra_columns=["eye_min_confidence"])
+    out = tmp_path / "study"
+    import_study(lab / "m.csv", world["config"], out)
+    rec = scan_study(out).recordings[0]
+    assert rec.ok, rec.errors
+    assert rec.paths["eye"].name == "sub-07_ses-2_task-calib_acq-A_pattern-1_run-01_eye.csv"
+    assert rec.paths["eye"].read_bytes() == (lab / "pupil_positions.csv").read_bytes()
+    eye = rec.load_eye()
+    assert eye.time_s[0] < 0 and np.allclose(np.diff(eye.time_s), 1 / 200.0)
+    assert 0.8 < eye.right.valid.mean() < 1.0
+    assert rec.sidecar["eye_min_confidence"] == 0.5 and rec.sidecar["eye_offset_s"] == -0.5
+    from juggle_analysis.io import read_eye
+
+    np.testing.assert_array_equal(eye.left.valid, read_eye(rec.paths["eye"], 200.0, min_confidence=0.5).left.valid)
+    markers = rec.load_markers()
+    assert markers.labels == ["head_a", "head_b", "head_c", "target"]
+    # the duplicated eye row is reported as such
+    write_manifest(lab / "m2.csv", rows, extra_columns=["eye_min_confidence"])
+    with pytest.raises(ManifestError, match=r"row 4, kind: duplicate recording"):
+        import_study(lab / "m2.csv", world["config"], tmp_path / "other")
