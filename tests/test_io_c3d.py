@@ -199,3 +199,18 @@ def test_foreign_file(tmp_path):
     path.write_bytes(b"PK\x03\x04" + b"\0" * 600)
     with pytest.raises(RecordingFormatError, match="not a C3D file"):
         read_markers_header(path)
+
+
+def test_file_py_c3d_rejects_but_ezc3d_reads(tmp_path):
+    """py-c3d asserts header/parameter agreement (ANALOG:RATE set without analog channels here): the header
+    then comes from ezc3d, as the points do."""
+    raw = bytearray(encode_c3d(np.full((4, 2, 3), 7.0), ["a", "b"], analog_channels=1))
+    # the header now says no analog samples per frame while ANALOG:RATE stays 200 Hz
+    raw[4:6] = b"\0\0"
+    raw[18:20] = b"\0\0"
+    path = tmp_path / "odd.c3d"
+    path.write_bytes(bytes(raw))
+    with pytest.raises(RecordingFormatError, match="c3d: AssertionError"):
+        C3D.read_c3d_header(path, ezc3d_fallback=False)
+    head = read_markers_header(path)
+    assert head["labels"] == ["a", "b"] and head["rate_hz"] == 100.0

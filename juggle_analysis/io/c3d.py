@@ -64,7 +64,7 @@ def _declared_frames(path: Path, processor: str | None) -> int | None:
     frame words (None when the 16-bit last frame is saturated by a long file).
     """
     try:
-        return int(_py_c3d_reader(path).frame_count)
+        return _py_c3d_header(path)["frames"]
     except (RecordingFormatError, ValueError, TypeError):
         pass
     with open(path, "rb") as fh:
@@ -73,17 +73,27 @@ def _declared_frames(path: Path, processor: str | None) -> int | None:
     return None if last >= 0xFFFF else last - first + 1
 
 
-def _py_c3d_reader(path: Path):
-    """A py-c3d reader over the file's bytes (header and parameters parsed, no frames read)."""
+def _py_c3d_reader(path: Path, fh=None):
+    """A py-c3d reader (header and parameters parsed, no frames read) over ``fh``, or the file's bytes."""
     import c3d
 
     try:
-        data = path.read_bytes()
+        if fh is None:
+            fh = io.BytesIO(path.read_bytes())
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # py-c3d warns about absent analog data
-            return c3d.Reader(io.BytesIO(data))
+            return c3d.Reader(fh)
     except Exception as exc:  # a third-party parser fails in many ways on a bad file
         raise RecordingFormatError(path, f"not a readable C3D file (c3d: {type(exc).__name__}: {exc})") from None
+
+
+def _py_c3d_header(path: Path) -> dict:
+    """Metadata through py-c3d, reading the parameter section only."""
+    try:
+        with open(path, "rb") as fh:
+            return _py_c3d_meta(path, _py_c3d_reader(path, fh))
+    except OSError as exc:
+        raise RecordingFormatError(path, f"cannot read file: {exc.strerror or exc}") from None
 
 
 def _py_c3d_strings(reader):
@@ -175,8 +185,17 @@ def _py_c3d_points(path: Path, reader) -> np.ndarray:
     return np.ascontiguousarray(pts)
 
 
-def read_c3d_header(path: str | os.PathLike) -> dict:
+def read_c3d_header(path: str | os.PathLike, *, ezc3d_fallback: bool = True) -> dict:
     """Labels, rate and frame count of a C3D file, reading its parameters only.
+
+    Parameters
+    ----------
+    path : path-like
+        A C3D file.
+    ezc3d_fallback : bool
+        When py-c3d rejects the file (it is stricter about header/parameter
+        agreement), read it whole with ezc3d; with False, raise py-c3d's error
+        (py-c3d is pure Python: the call is then safe in-process).
 
     Returns
     -------
@@ -189,9 +208,9 @@ def read_c3d_header(path: str | os.PathLike) -> dict:
         raise RecordingFormatError(path, "no such file")
     proc = _processor(path)
     try:
-        meta = _py_c3d_meta(path, _py_c3d_reader(path))
+        meta = _py_c3d_header(path)
     except RecordingFormatError:
-        if proc == "MIPS":
+        if proc == "MIPS" or not ezc3d_fallback:
             raise
         meta, _ = _ezc3d_read(path)  # py-c3d is stricter than ezc3d on header/parameter agreement
     return {"labels": meta["labels"], "rate_hz": meta["rate_hz"], "frames": meta["frames"], "processor": proc}

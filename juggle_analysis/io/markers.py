@@ -71,10 +71,13 @@ def _read_c3d_guarded(path: Path):
 
 
 def _read_c3d_header_guarded(path: Path) -> dict:
-    """``read_c3d_header`` in a child process with a time limit (it falls back on ezc3d for odd files)."""
+    """``read_c3d_header``: py-c3d (pure Python) in-process, else ezc3d in a child process with a time limit."""
     check_input_file(path, MAX_DATA_BYTES)
     _c3d_size_check(path)
-    return run_isolated(read_c3d_header, path, path=path, what="the C3D header reader")
+    try:
+        return read_c3d_header(path, ezc3d_fallback=False)
+    except RecordingFormatError:
+        return run_isolated(read_c3d_header, path, path=path, what="the C3D header reader (ezc3d)")
 
 
 def _check_values(path: Path, labels: list[str], xyz: np.ndarray) -> None:
