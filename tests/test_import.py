@@ -172,11 +172,14 @@ def test_round_trip_gives_the_same_results(world):
     assert some.paths["optotrak"].suffix == ".c3d" and some.sidecar["markers"][0] == "Helmet 1"
 
     # run both; the results agree exactly, gaze included
+    codes = []
     for study in ("orig", "imported"):
         res = CliRunner().invoke(
             main, ["run", str(root / study), "--out", str(root / f"{study}-d"), "--no-progress", "--skip", "report"]
         )
-        assert res.exit_code in (0, 1), res.output
+        assert res.exit_code in (0, 1), res.output  # 1: a study-level statistic of 2 subjects may fail
+        codes.append(res.exit_code)
+    assert codes[0] == codes[1]
     a, b = root / "orig-d", root / "imported-d"
     cycles_a, cycles_b = pd.read_parquet(a / "cycles.parquet"), pd.read_parquet(b / "cycles.parquet")
     assert len(cycles_a) > 50
@@ -325,3 +328,18 @@ def test_pupil_labs_export_imports_and_reads(world, tmp_path):
     write_manifest(lab / "m2.csv", rows, extra_columns=["eye_min_confidence"])
     with pytest.raises(ManifestError, match=r"row 4, kind: duplicate recording"):
         import_study(lab / "m2.csv", world["config"], tmp_path / "other")
+
+
+def test_output_guards(world, tmp_path):
+    """--force replaces only a study; the study may not land inside the lab's folder."""
+    from juggle_analysis.io import RecordingFormatError
+
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "thesis.docx").write_text("precious")
+    with pytest.raises(RecordingFormatError, match="not a study"):
+        import_study(world["lab"] / "manifest.csv", world["config"], other, force=True)
+    assert (other / "thesis.docx").read_text() == "precious"
+    with pytest.raises(RecordingFormatError, match="inside the lab's folder"):
+        import_study(world["lab"] / "manifest.csv", world["config"], world["lab"] / "study")
+    assert not (world["lab"] / "study").exists()

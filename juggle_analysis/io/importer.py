@@ -243,7 +243,8 @@ def _parse(kind: str, raw: str, design_tempi: list[float]):
     raise AssertionError(kind)
 
 
-def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, dict]]]:
+def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, dict, bool]]]:
+    """Header and ``(row number, {column: cell}, more cells than columns)`` of each non-blank row."""
     try:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
@@ -259,8 +260,9 @@ def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, dict]]]:
     for i, cells in enumerate(reader, start=2):
         if not any(c.strip() for c in cells):
             continue
+        extra = len(cells) > len(header) and any(c.strip() for c in cells[len(header) :])
         cells = [c.strip() for c in cells] + [""] * (len(header) - len(cells))
-        rows.append((i, dict(zip(header, cells, strict=False)) | ({"": "x"} if len(cells) > len(header) else {})))
+        rows.append((i, dict(zip(header, cells, strict=False)), extra))
     return header, rows
 
 
@@ -336,8 +338,8 @@ def _parse_manifest(path: Path, tempi: list[float]) -> tuple[dict[tuple, _Record
     problems = _check_header(header)
     root = path.parent
     recs: dict[tuple, _Recording] = {}
-    for i, row in rows:
-        if "" in row:
+    for i, row, extra in rows:
+        if extra:
             problems.append(Problem(i, None, f"more cells than the {len(header)} columns"))
         key = _recording_key(i, row, problems)
         part = _file_part(i, row, root, problems)
