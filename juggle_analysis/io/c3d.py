@@ -5,10 +5,16 @@
   systems write).
 * SGI/MIPS (big-endian) files, which ezc3d refuses, are read with the ``c3d``
   package (py-c3d), which parses every processor type but reads frame by frame
-  in Python (five times slower than ezc3d on a 120-s recording) and rejects
-  files whose header and parameters disagree.
-* :func:`read_c3d_header` reads the parameters alone with py-c3d (10 ms
-  instead of a full read), and with ezc3d when py-c3d rejects the file.
+  in Python (4–5 times slower than ezc3d on a 120-s recording,
+  ``benchmarks/bench_c3d.py``) and rejects files whose header and parameters
+  disagree.
+* :func:`read_c3d_header` reads the parameter section alone with py-c3d (a
+  few ms instead of a full read), and the whole file with ezc3d when py-c3d
+  rejects it.
+
+ezc3d returns the frames it found in a truncated file without a word and
+loops on a file cut inside its parameter section: :func:`read_c3d` checks the
+parameter section's length first and the frame count a file declares after.
 
 Points are stored as integers scaled by ``POINT:SCALE`` or as float32
 (negative scale) in the unit of ``POINT:UNITS`` (``mm``, ``cm`` or ``m``,
