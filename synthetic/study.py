@@ -47,7 +47,7 @@ from .headeye_simple import draw_eye_params, simulate_headeye_simple, table_to_g
 from .physics import Apparatus
 from .sensors import lab_transform, optotrak
 from .subject import SubjectParams, draw_population
-from .truth import cycles_table, impacts_table, sample_puck
+from .truth import cycles_table, energy_loop_cycles, energy_loop_truth, impacts_table, sample_puck
 
 JUGGLE_MARKERS = ["head_a", "head_b", "head_c", "arm_left_tip", "arm_right_tip", "puck"]
 TABLE_MARKERS = ["table_pivot_left", "table_pivot_right", "table_top"]
@@ -375,6 +375,7 @@ def _write_juggle(
         "mode": sim.mode,
         "weight": sim.weight,
         "learned": {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]},
+        ENERGY_LOOP_KEY: energy_loop_cycles(sim, cyc),
     }
 
 
@@ -470,6 +471,17 @@ def _session_job(args):
     }
 
 
+ENERGY_LOOP_KEY = "_energy_loop_cycles"  # per-recording counterfactual rows, gathered by write_study
+
+
+def _write_energy_loop_truth(path: Path, per_cycle: list) -> None:
+    """truth/energy_loop.tsv (SPEC §11): the counterfactual per subject x tempo x vision and pooled."""
+    parts = [p for p in per_cycle if len(p)]
+    cols = ["subject", "tempo_ms", "vision", "energy", "arm_velocity", "dv_de"]
+    df = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
+    energy_loop_truth(df).to_csv(path, sep="\t", index=False, float_format="%.9g", lineterminator="\n")
+
+
 def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
     """Write a synthetic study at ``path`` (see module doc). ``config`` is a
     (partial) configuration dict merged over the defaults; ``jobs`` worker
@@ -537,6 +549,8 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None) -> None:
             results = list(ex.map(_session_job, args))
     else:
         results = [_session_job(a) for a in args]
+    per_cycle = [r.pop(ENERGY_LOOP_KEY) for res in results for r in res["recordings"] if ENERGY_LOOP_KEY in r]
+    _write_energy_loop_truth(root / "truth" / "energy_loop.tsv", per_cycle)
     calib = (
         "written (synthetic.headeye.simulate_calibration)"
         if cfg["sensors"]["headeye"] == "full"

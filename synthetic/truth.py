@@ -40,7 +40,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from .physics import PUSH
+from .physics import PUSH, Wiper, arm_frame
 
 FINE_HZ = 500.0
 CYCLE_COLUMNS = [
@@ -337,3 +337,102 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None
         df[key] = meta[key]
     df["vision"] = "with" if vision else "without"
     return df[CYCLE_COLUMNS]
+
+
+#: relative energy perturbation of the energy-loop counterfactual (± this fraction of E)
+ENERGY_LOOP_DELTA = 0.01
+ENERGY_LOOP_COLUMNS = ["subject", "tempo_ms", "vision", "total_slope", "passive_slope", "n"]
+
+
+def _perturbed_arm_speed(sim, wiper, k: int, rel: float) -> float:
+    """Speed of the impacting arm (°/s, PUSH sign) when flight k-1 -> k carries (1 + rel) E.
+
+    The arms keep the trajectories the simulation gave them (the plan frozen: nothing
+    re-plans between impact k-1 and the perturbed contact).  The energy changes through
+    the launch velocity along the launching arm's normal (the direction an impact
+    changes it, eq. 5.2): v0 + eps n0 with eps²/2 + (v0·n0) eps = rel E.  The perturbed
+    puck is followed from mid-flight (past the launching arm).  NaN when it does not
+    meet the same arm.
+    """
+    prev, imp = sim.impacts[k - 1], sim.impacts[k]
+    g = sim.app.g_eff
+    p0, v0 = np.asarray(prev["p"], float), np.asarray(prev["v_plus"], float)
+    _, n0 = arm_frame(prev["mu"], prev["side"])
+    energy = g * p0[1] + 0.5 * float(v0 @ v0)
+    b = float(v0 @ n0)
+    eps = -b + math.sqrt(b * b + 2.0 * rel * energy)
+    v1 = v0 + eps * n0
+    tau = 0.5 * (imp["t"] - prev["t"])
+    p_mid = p0 + v1 * tau + np.array([0.0, -0.5 * g * tau * tau])
+    v_mid = v1 + np.array([0.0, -g * tau])
+    ev = wiper.next_event(prev["t"] + tau, p_mid, v_mid, sim.arms, imp["t"] + 0.5 * (imp["t"] - prev["t"]))
+    if ev.kind != "impact" or ev.side != imp["side"]:
+        return math.nan
+    return math.degrees(PUSH[ev.side] * ev.mu_dot)
+
+
+def energy_loop_cycles(sim, cycles: pd.DataFrame, delta: float = ENERGY_LOOP_DELTA) -> pd.DataFrame:
+    """Counterfactual passive response of each selected cycle (SPEC §11 truth).
+
+    For every selected (steady-state) row of ``cycles`` (:func:`cycles_table`): the
+    flight's energy perturbed by ±``delta`` E with the arm plans frozen; returns the
+    rows' subject, tempo_ms, vision, energy, arm velocity and ``dv_de`` = Δ(arm speed
+    at the next impact) / ΔE (°/s per m²/s²).
+    """
+    wiper = Wiper(sim.app, scan_dt=1e-3, scan_chunk_s=1.0)
+    sel = cycles[cycles["selected"].astype(bool)]
+    rows = []
+    for _, r in sel.iterrows():
+        k = int(r["impact_index"])
+        e = float(r["energy_midflight_m2s2"])
+        hi = _perturbed_arm_speed(sim, wiper, k, delta)
+        lo = _perturbed_arm_speed(sim, wiper, k, -delta)
+        rows.append(
+            {
+                "subject": r["subject"],
+                "tempo_ms": int(r["tempo_ms"]),
+                "vision": r["vision"],
+                "energy": e,
+                "arm_velocity": float(r["arm_velocity_impact_dps"]),
+                "dv_de": (hi - lo) / (2.0 * delta * e),
+            }
+        )
+    return pd.DataFrame(rows, columns=["subject", "tempo_ms", "vision", "energy", "arm_velocity", "dv_de"])
+
+
+def _slope(x: np.ndarray, y: np.ndarray) -> float:
+    xc = x - x.mean()
+    return float(xc @ (y - y.mean()) / (xc @ xc))
+
+
+def energy_loop_truth(per_cycle: pd.DataFrame, min_n: int = 3) -> pd.DataFrame:
+    """``truth/energy_loop.tsv`` from :func:`energy_loop_cycles` rows of the whole study.
+
+    Per subject x tempo x vision (Δx% normalised by the cell means, SPEC §5):
+    ``total_slope`` = OLS slope of Δv% on ΔE% of the noise-free cycles,
+    ``passive_slope`` = mean over the cycles of dv_de x Ē / v̄ (the counterfactual,
+    relative as in §5); pooled rows (``subject`` empty) per tempo x vision: the OLS
+    slope over the pooled cycles and the mean of the pooled per-cycle passive slopes.
+    ``n`` = cycles.
+    """
+    d = per_cycle.copy()
+    cell = ["subject", "tempo_ms", "vision"]
+    g = d.groupby(cell, sort=False)
+    em, vm = g["energy"].transform("mean"), g["arm_velocity"].transform("mean")
+    d["de"] = (d["energy"] - em) / em * 100.0
+    d["dv"] = (d["arm_velocity"] - vm) / vm * 100.0
+    d["pas"] = d["dv_de"] * em / vm
+    rows = []
+    for (tempo, vis), gc in d.groupby(["tempo_ms", "vision"], sort=True):
+        subj = []
+        for s, gs in gc.groupby("subject", sort=True):
+            if len(gs) < min_n:
+                continue
+            subj.append(gs)
+            x, y = gs["de"].to_numpy(float), gs["dv"].to_numpy(float)
+            rows.append([s, int(tempo), vis, _slope(x, y), float(np.nanmean(gs["pas"])), len(gs)])
+        if subj:
+            a = pd.concat(subj)
+            x, y = a["de"].to_numpy(float), a["dv"].to_numpy(float)
+            rows.append(["", int(tempo), vis, _slope(x, y), float(np.nanmean(a["pas"])), len(a)])
+    return pd.DataFrame(rows, columns=ENERGY_LOOP_COLUMNS)
