@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import importlib
 import io
+import json
 import os
 import pickle
 import tempfile
@@ -543,6 +544,10 @@ def task_stats(spec: dict, upstream: dict):
         raise RuntimeError("no recording was analysed successfully: nothing to run statistics on")
     cycles = _read_parquet(db["cycles.parquet"])
     tables = run_all(cycles, stats_config(spec["config"]))
+    decompose = _need(
+        "juggle_analysis.stats.decomposition", "energy_loop_decomposition", "the energy-loop decomposition"
+    )
+    tables["energy_loop_decomposition"] = decompose(cycles, spec.get("apparatus") or {}, stats_config(spec["config"]))
     files = {f"stats/{name}.csv": _csv(df) for name, df in sorted(tables.items())}
     files["_stats.pkl"] = pickle.dumps(dict(sorted(tables.items())), protocol=5)  # exact tables for the report
     return files
@@ -893,8 +898,8 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
             "study",
             task_stats,
             publish=True,
-            spec={"config": cfg_for["stats"]},
-            config=cfg_for["stats"],
+            spec={"config": cfg_for["stats"], "apparatus": study.meta.get("apparatus", {})},
+            config={**cfg_for["stats"], "study.apparatus": json.dumps(study.meta.get("apparatus", {}), sort_keys=True)},
             code=STAGE_CODE["stats"],
             deps=["database/study"],
         )

@@ -21,6 +21,7 @@ import pandas as pd
 
 from juggle_analysis.io.errors import RecordingFormatError
 
+from . import decomposition as D
 from . import figures as F
 from ._files import atomic_write as _atomic_write
 from ._files import write_csv as _write_csv
@@ -42,6 +43,7 @@ OPTIONAL = {
 }
 
 CAPTIONS = {
+    D.FIG_ID: D.CAPTION,
     "fig_8_2": (
         "Figure 8.2 — typical slow and fast block",
         "Left: slow tempo; right: fast tempo (with vision). Top: right and left arm angles (red, blue; thick "
@@ -177,6 +179,22 @@ def _qc(cycles: pd.DataFrame):
     return per, excl
 
 
+def _decomposition(all_stats: dict, deriv: Path, out: Path) -> pd.DataFrame | None:
+    """The energy-loop decomposition table: from the stats (taken out of the generic test list) or
+    DERIV/stats/energy_loop_decomposition.csv; written to OUT/stats/; None when neither has it."""
+    rel = f"stats/{D.NAME}.csv"
+    df = all_stats.pop(D.NAME, None)
+    if df is None and (deriv / rel).is_file():
+        try:
+            df = pd.read_csv(deriv / rel, dtype={"subject": str}, keep_default_na=False, na_values=[""])
+        except Exception:  # noqa: BLE001 - the section says it is missing
+            log.exception("cannot read %s", rel)
+            return None
+    if df is not None and (out != deriv or not (deriv / rel).is_file()):
+        _write_csv(df, out / rel)
+    return df
+
+
 def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> Path:  # noqa: C901
     """Regenerate stats, tables, figures and report.html from DERIV; return the report.html path.
 
@@ -201,6 +219,7 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
         log.exception("run_all_stats failed")
         all_stats = {}
         notes.append(f"The statistics could not be computed: {type(exc).__name__}: {exc}")
+    decomp = _decomposition(all_stats, deriv, out)
     for name in sorted(all_stats, key=lambda n: (list(TEST_TITLES).index(n) if n in TEST_TITLES else 99, n)):
         df = all_stats[name]
         rel = f"stats/{name}.csv"
@@ -273,6 +292,8 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
 
     add_fig("fig_c_4", c4)
     add_fig("fig_c_5", c5)
+    if decomp is not None:
+        add_fig(D.FIG_ID, lambda: D.figure(decomp))
 
     # ------------------------------------------------------------- QC, comparison, page
     per_cond, excl = _qc(cycles)
@@ -315,6 +336,7 @@ def build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None) -> 
         comparison=comp,
         comparison_missing=comp_missing,
         notes=notes,
+        sections=[D.section_html(decomp)] if decomp is not None else [],
     )
     path = out / "report.html"
     _atomic_write(path, render_report(content))

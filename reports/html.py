@@ -60,6 +60,7 @@ class ReportContent:
     comparison: pd.DataFrame | None
     comparison_missing: str | None = None
     notes: list[str] = field(default_factory=list)
+    sections: list[str] = field(default_factory=list)  # extra HTML sections, before the thesis comparison
 
 
 CSS = """
@@ -326,6 +327,8 @@ def render_report(r: ReportContent) -> str:  # noqa: C901
             p.append("</details>")
         if t.file:
             p.append(_files([t.file]))
+
+    p.extend(r.sections)
 
     # ---------------------------------------------------------------- thesis
     p.append('<h2 id="thesis">Comparison with the thesis</h2>')

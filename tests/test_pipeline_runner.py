@@ -266,6 +266,7 @@ def test_interrupted_run_resumes(tmp_path, monkeypatch):
     n = {"k": 0}
     import juggle.pipelines.cache as C
     import juggle.pipelines.runner as R
+
     import juggle_analysis.io.files as F
 
     real = C.atomic_write_bytes
