@@ -104,6 +104,37 @@ TOLERANCES: list[Tol] = [
     ),
 ]
 
+_DECOMP = "energy-loop decomposition (docs/energy-loop-decomposition.md)"
+#: per-subject passive slopes within this of the counterfactual truth (Δv% per ΔE%)
+PASSIVE_SUBJECT_TOL = 0.15
+TOLERANCES += [
+    Tol(
+        "energy_loop.passive_subject_within_pct",
+        ">=",
+        80.0,
+        "%",
+        _DECOMP,
+        f"subject × tempo × vision cells whose passive slope is within ±{PASSIVE_SUBJECT_TOL:g} of "
+        "truth/energy_loop.tsv",
+    ),
+    Tol(
+        "energy_loop.passive_pooled_max_abs",
+        "<=",
+        0.1,
+        "",
+        _DECOMP,
+        "max over tempo × vision of |pooled passive slope − truth|",
+    ),
+    Tol(
+        "energy_loop.total_pooled_max_abs",
+        "<=",
+        0.1,
+        "",
+        _DECOMP,
+        "max over tempo × vision of |pooled total slope − truth (noise-free cycles)|",
+    ),
+]
+
 _OPS = {"<=": operator.le, ">=": operator.ge}
 
 # cycle columns: (metric, derived/truth column, kind, scale)
@@ -306,6 +337,34 @@ def compare_calibration(study: Path, deriv: Path) -> tuple[dict, dict]:
     return obs, notes
 
 
+def compare_energy_loop(study: Path, deriv: Path) -> tuple[dict, dict]:
+    """The decomposition against truth/energy_loop.tsv (the generator's counterfactual)."""
+    names = [t.metric for t in TOLERANCES if t.source == _DECOMP]
+    tpath, dpath = study / "truth" / "energy_loop.tsv", deriv / "stats" / "energy_loop_decomposition.csv"
+    for path in (tpath, dpath):
+        if not path.is_file():
+            return {}, {m: f"{path.name} missing" for m in names}
+    read = {"dtype": {"subject": str}, "keep_default_na": False, "na_values": [""]}
+    truth = pd.read_csv(tpath, sep="\t", **read)
+    dec = pd.read_csv(dpath, **read)
+    key = ["subject", "tempo_ms", "vision"]
+    for df in (truth, dec):
+        df["subject"] = df["subject"].fillna("").astype(str)
+        df["tempo_ms"] = df["tempo_ms"].astype(int)
+        df["vision"] = df["vision"].astype(str)
+    m = dec.merge(truth, on=key, suffixes=("", "_true"))
+    subj = m[m["subject"] != ""]
+    pool = m[m["subject"] == ""]
+    ok = (subj["passive_slope"] - subj["passive_slope_true"]).abs() <= PASSIVE_SUBJECT_TOL
+    obs = {}
+    if len(subj):
+        obs[names[0]] = (100.0 * float(ok.mean()), len(subj))
+    if len(pool):
+        obs[names[1]] = (float((pool["passive_slope"] - pool["passive_slope_true"]).abs().max()), len(pool))
+        obs[names[2]] = (float((pool["total_slope"] - pool["total_slope_true"]).abs().max()), len(pool))
+    return obs, {}
+
+
 def validate_derivatives(study: str | Path, deriv: str | Path, out_csv: str | Path | None = None) -> pd.DataFrame:
     """Run every check; write ``validation.csv`` (atomically) and return the table."""
     from .cache import atomic_write_text
@@ -326,9 +385,10 @@ def validate_derivatives(study: str | Path, deriv: str | Path, out_csv: str | Pa
                 if t.source == _ISSUE5
             },
         )
-    o2, n2 = compare_calibration(study, deriv)
-    obs.update(o2)
-    notes.update(n2)
+    for compare in (compare_calibration, compare_energy_loop):
+        o2, n2 = compare(study, deriv)
+        obs.update(o2)
+        notes.update(n2)
     rows = []
     for t in TOLERANCES:
         val, n = obs.get(t.metric, (float("nan"), 0))
