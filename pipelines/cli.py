@@ -330,5 +330,62 @@ def demo(out_dir, subjects, sessions, block_s, seed, jobs, config_file, no_progr
     sys.exit(code)
 
 
+def _subject_list(ctx, param, value):
+    try:
+        out = [int(x) for x in str(value).split(",") if x.strip()]
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated integers, got {value!r}") from None
+    if not out or min(out) < 2:
+        raise click.BadParameter("every study size must be at least 2 subjects")
+    return out
+
+
+@main.command()
+@click.argument("design", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--replicates", "-k", type=click.IntRange(min=1), required=True, help="Simulated studies per size.")
+@click.option(
+    "--subjects", default="3,6,9", show_default=True, callback=_subject_list, help="Study sizes, comma-separated."
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of replicate 0 (replicate r: seed + r).")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="Local worker processes.")
+@click.option("--scheduler", default=None, metavar="ADDRESS", help="Run the replicates on this Dask scheduler.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True)
+@click.option("--keep", is_flag=True, help="Keep every replicate's study and derivatives under OUT/replicates/.")
+@click.option("--no-progress", is_flag=True)
+def power(design, replicates, subjects, seed, jobs, scheduler, out_dir, keep, no_progress):
+    """Power of DESIGN (a `juggle synth --config` TOML) for the Chapter 8 findings.
+
+    Simulates K studies per size, analyses each, writes OUT/power.csv, power.png and
+    power.html (both levels: pooled cycles and subject means). See docs/power.md.
+    With --scheduler the Dask workers need this package and OUT readable and
+    writable at the same path.
+    """
+    from juggle.synthetic.config import load_config
+
+    from .power import run_power
+
+    if scheduler and jobs != 1:
+        raise click.UsageError("--jobs and --scheduler are exclusive")
+    try:
+        cfg = load_config(design)
+    except (ValueError, OSError) as exc:
+        raise click.ClickException(f"{design}: {exc}") from None
+    workdir = out_dir / "replicates" if (keep or scheduler) else None
+    table = run_power(
+        cfg,
+        out_dir,
+        replicates,
+        subjects,
+        seed=seed,
+        jobs=jobs,
+        scheduler=scheduler,
+        keep=keep,
+        progress=not no_progress,
+        workdir=workdir,
+    )
+    click.echo(table.to_string(index=False))
+    click.echo(f"written: {out_dir / 'power.csv'}, power.png, power.html")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()
