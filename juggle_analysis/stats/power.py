@@ -7,21 +7,19 @@ test decides each finding (:data:`FINDINGS`, :func:`detect_findings`) and the
 binomial summary with Wilson score intervals (:func:`wilson_interval`,
 :func:`power_table`).  User documentation: docs/power.md.
 
-Findings (thesis §8.3) and the test that decides each, per level:
+Findings (thesis §8.3) and the test that decides each (pooled_cycles | subject_means):
 
-=========================  ==================================================  ============================================
-finding                    pooled_cycles                                       subject_means
-=========================  ==================================================  ============================================
-energy_loop_vision         ANCOVA ΔE × vision over all tempi                   RM-ANOVA of per-subject slopes, vision
-                           (homogeneity of slopes); slopes more negative       effect; same direction
-                           with vision (mean over tempi)
-f_ratio                    F-ratio without/with > 1, one-sided, every tempo    t test of log variance ratios > 0, one-
-                                                                               sided, every tempo
-sync_index_tempo           Kruskal-Wallis on tempo, with vision                Friedman on tempo, with vision
-activity_period_vision     factorial ANOVA, vision; higher without vision      RM-ANOVA, vision; higher without vision
-arm_sq_velocity_vision     factorial ANOVA, vision; higher without vision      RM-ANOVA, vision; higher without vision
-impact_accel_vision        factorial ANOVA, vision; more negative without      RM-ANOVA, vision; more negative without
-=========================  ==================================================  ============================================
+* ``energy_loop_vision``: ANCOVA ΔE × vision over all tempi (homogeneity of slopes) |
+  RM-ANOVA of the per-subject slopes, vision effect; both with the slopes more negative
+  with vision (mean over tempi);
+* ``f_ratio``: F-ratio of the energy variances without/with > 1, one-sided, in every
+  tempo | t test of the per-subject log variance ratios > 0, one-sided, in every tempo;
+* ``sync_index_tempo``: Kruskal-Wallis on tempo, with vision | Friedman on tempo, with vision;
+* ``activity_period_vision``, ``arm_sq_velocity_vision``: factorial ANOVA (cycles) |
+  RM-ANOVA (subject means), vision effect, higher without vision;
+* ``impact_accel_vision``: the same, more negative without vision.
+
+A test that cannot be run (too few subjects or cycles: p is NaN) is not a detection.
 """
 
 from __future__ import annotations
