@@ -32,7 +32,7 @@ def main() -> None:
 
     from juggle.pipelines import config as C
     from juggle.pipelines.power import SKIP_STAGES, run_power
-    from juggle.pipelines.stages import build_pipeline, run_pipeline
+    from juggle.pipelines.pipeline import build_pipeline, run_pipeline
     from juggle.synthetic import write_study
     from juggle.synthetic.config import load_defaults, merge
 

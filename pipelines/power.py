@@ -63,7 +63,7 @@ def run_replicate(job: dict) -> dict:
     from juggle.synthetic import write_study
 
     from . import config as C
-    from .stages import build_pipeline, run_pipeline
+    from .pipeline import build_pipeline, run_pipeline
 
     n, r, seed = int(job["subjects"]), int(job["replicate"]), int(job["seed"])
     work = Path(job["workdir"]) / f"subjects-{n}_replicate-{r:04d}"

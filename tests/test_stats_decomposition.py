@@ -194,7 +194,7 @@ SMALL_DESIGN = {
 @pytest.fixture(scope="module")
 def analysed_study(tmp_path_factory):
     from juggle.pipelines import config as C
-    from juggle.pipelines.stages import build_pipeline, run_pipeline
+    from juggle.pipelines.pipeline import build_pipeline, run_pipeline
     from juggle.synthetic import write_study
 
     root = tmp_path_factory.mktemp("decomp")
