@@ -31,8 +31,8 @@ def main() -> None:
     args = ap.parse_args()
 
     from juggle.pipelines import config as C
-    from juggle.pipelines.power import SKIP_STAGES, run_power
     from juggle.pipelines.pipeline import build_pipeline, run_pipeline
+    from juggle.pipelines.power import SKIP_STAGES, run_power
     from juggle.synthetic import write_study
     from juggle.synthetic.config import load_defaults, merge
 

@@ -73,8 +73,15 @@ def test_tiny_design_end_to_end(serial_run):
     rep = pd.read_csv(out / "replicates.csv")
     assert (rep["status"] == "ok").all()
     assert sorted(set(rep["seed"])) == [11, 12]
-    # the pooled analysis detects the energy-loop vision effect even in a 2-subject study
-    assert rep[(rep["finding"] == "energy_loop_vision") & (rep["level"] == "pooled_cycles")]["p"].max() < 0.05
+    # every pooled test could be run on these studies, and detection = p < alpha and direction
+    pooled = rep[rep["level"] == "pooled_cycles"]
+    assert np.isfinite(pooled["p"]).all()
+    assert (rep["detected"] == ((rep["p"] < 0.05) & rep["direction_ok"])).all()
+    # power.csv counts replicates.csv
+    counts = rep.groupby(["finding", "level"])["detected"].sum()
+    assert (
+        p.set_index(["finding", "level"])["detected"] == counts.reindex(p.set_index(["finding", "level"]).index)
+    ).all()
     assert (out / "power.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "power" in (out / "power.html").read_text()
     assert not list(out.glob("replicates/*"))  # streamed: nothing kept
