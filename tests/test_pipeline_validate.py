@@ -29,7 +29,23 @@ CYCLE_COLS = [
 ]
 
 
-def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.005, seed=0):
+def _write_energy_loop(study, deriv, passive_err):
+    """truth/energy_loop.tsv and the decomposition table, the latter off by ``passive_err``."""
+    rows = [(s, 400, v, -0.8, 0.3) for s in ("01", "") for v in ("with", "without")]
+    truth = pd.DataFrame(rows, columns=["subject", "tempo_ms", "vision", "total_slope", "passive_slope"])
+    truth["n"] = 50
+    truth.to_csv(study / "truth" / "energy_loop.tsv", sep="\t", index=False)
+    dec = truth.assign(
+        level=np.where(truth["subject"] == "", "pooled_cycles", "subject"),
+        total_slope=truth["total_slope"] + 0.01,
+        passive_slope=truth["passive_slope"] + passive_err,
+    )
+    dec["active_slope"] = dec["total_slope"] - dec["passive_slope"]
+    (deriv / "stats").mkdir(exist_ok=True)
+    dec.to_csv(deriv / "stats" / "energy_loop_decomposition.csv", index=False)
+
+
+def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.005, seed=0, passive_err=0.05):
     rng = np.random.default_rng(seed)
     study, deriv = tmp_path / "study", tmp_path / "deriv"
     (study / "truth").mkdir(parents=True)
@@ -113,6 +129,7 @@ def make_pair(tmp_path, n=60, dt_s=0.0005, gain_err=0.005, seed=0):
             }
         ]
     ).to_csv(deriv / "gaze_validation.csv", index=False)
+    _write_energy_loop(study, deriv, passive_err)
     return study, deriv
 
 
@@ -132,6 +149,20 @@ def test_all_pass_on_small_errors_and_cli_exit_zero(tmp_path):
     assert (deriv / "validation.csv").is_file()
     r = CliRunner().invoke(main, ["validate", str(study), str(deriv)])
     assert r.exit_code == 0 and "PASS" in r.output and "impacts.recall" in r.output
+
+
+def test_energy_loop_decomposition_checks(tmp_path):
+    study, deriv = make_pair(tmp_path, passive_err=0.12)
+    table = validate_derivatives(study, deriv)
+    assert result(table, "energy_loop.passive_subject_within_pct") == (pytest.approx(100.0), True)
+    assert result(table, "energy_loop.passive_pooled_max_abs") == (pytest.approx(0.12), False)
+    assert result(table, "energy_loop.total_pooled_max_abs") == (pytest.approx(0.01), True)
+    _write_energy_loop(study, deriv, 0.2)
+    table = validate_derivatives(study, deriv)
+    assert result(table, "energy_loop.passive_subject_within_pct") == (pytest.approx(0.0), False)
+    (study / "truth" / "energy_loop.tsv").unlink()
+    table = validate_derivatives(study, deriv)
+    assert not table.set_index("metric").loc["energy_loop.passive_pooled_max_abs", "pass"]
 
 
 def test_planted_faults_fail_the_right_rows(tmp_path):
