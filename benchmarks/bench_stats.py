@@ -13,8 +13,9 @@ import os
 import platform
 import time
 
-from juggle_analysis.stats import run_all_stats
 from juggle_analysis.stats.fabricate import fabricate_cycles
+
+from juggle_analysis.stats import run_all_stats
 
 
 def main() -> None:

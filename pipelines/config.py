@@ -351,3 +351,45 @@ def describe() -> str:
         for k, spec in keys.items():
             lines.append(f"  {k}: {spec.doc}")
     return "\n".join(lines)
+
+
+_BARE_KEY = __import__("re").compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _toml_key(k: str) -> str:
+    import json
+
+    return k if _BARE_KEY.match(k) else json.dumps(k)
+
+
+def _toml_value(v) -> str:
+    import json
+
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_toml_key(str(k))} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"no TOML form for {type(v).__name__} {v!r}")
+
+
+def to_toml(config: PipelineConfig) -> str:
+    """Every value of ``config`` as TOML that :func:`load_config` reads back to the same values.
+
+    Sections and keys in schema order; ``juggle run`` writes it as DERIV/config.toml.
+    """
+    lines = [
+        "# The analysis configuration of this run, every key (juggle run writes it; juggle report reads it).",
+        "# `juggle run --config` accepts this file. The keys: docs/configuration.md.",
+    ]
+    for sec, keys in SCHEMA.items():
+        lines += ["", f"[{sec}]"]
+        lines += [f"{k} = {_toml_value(config.values[f'{sec}.{k}'])}" for k in keys]
+    return "\n".join(lines) + "\n"

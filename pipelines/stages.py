@@ -18,8 +18,9 @@ per study       ``database/study``         everything above → cycles.parquet, 
                 ``examples/study``         two juggling recordings → examples/fig_8_2_{slow,fast}.parquet,
                                            examples/fig_c_4.parquet, examples/fig_c_5.parquet
                 ``stats/study``            the database → stats/*.csv (juggle_analysis.stats.run_all_stats)
-                ``report/study``           the published derivatives → tables/, figures/, report.html
-                                           (reports.build_report, reusing the stats stage's tables)
+                ``report/study``           the published derivatives and the stats stage's tables →
+                                           tables/, figures/, report.html, config.toml, provenance.json
+                                           (juggle.reports.build_report)
 
 Documented choices: a juggling block is served by the calibration given by
 ``gaze.calibration_assignment`` (session clock = seconds since the session's
@@ -49,7 +50,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .config import PipelineConfig
+from .config import SCHEMA, PipelineConfig
 from .runner import Runner, Task, make_executor
 
 #: configuration keys used by each stage (dotted names, ``section.*`` = the whole section)
@@ -61,7 +62,7 @@ STAGE_KEYS = {
     "database": [],
     "examples": ["filter.*", "metrics.*", "gaze.*", "examples.*"],
     "stats": ["stats.*"],
-    "report": ["stats.*"],
+    "report": [f"{sec}.*" for sec in SCHEMA],  # the report records every value of the run (config.toml)
 }
 #: code each stage depends on (packages/modules whose source versions the cache)
 STAGE_CODE = {
@@ -542,44 +543,35 @@ def task_stats(spec: dict, upstream: dict):
         raise RuntimeError("no recording was analysed successfully: nothing to run statistics on")
     cycles = _read_parquet(db["cycles.parquet"])
     tables = run_all(cycles, stats_config(spec["config"]))
-    files = {f"stats/{name}.csv": _csv(df) for name, df in sorted(tables.items())}
-    files["_stats.pkl"] = pickle.dumps(dict(sorted(tables.items())), protocol=5)  # exact tables for the report
-    return files
-
-
-class _PrecomputedStats:
-    """``juggle_analysis.stats`` with ``run_all_stats`` answered from the stats stage's tables.
-
-    ``juggle.reports.build_report`` calls ``run_all_stats`` itself; the pipeline has
-    already computed (and cached) them in the ``stats`` stage, so the report
-    reuses them instead of recomputing. Every other attribute is the real module's.
-    """
-
-    def __init__(self, module, tables: dict):
-        self._module = module
-        self._tables = tables
-
-    def run_all_stats(self, cycles, config=None):
-        return dict(self._tables)
-
-    def __getattr__(self, name):
-        return getattr(self._module, name)
+    return {f"stats/{name}.csv": _csv(df) for name, df in sorted(tables.items())}
 
 
 def task_report(spec: dict, upstream: dict):
-    """Tables, figures and report.html (``juggle.reports.build_report``) from the published derivatives."""
-    build_report = _need("juggle.reports", "build_report", "the report")
+    """Tables, figures and report.html (``juggle.reports.build_report``) from the published derivatives.
+
+    The report draws the stats stage's tables (its CSV bytes, read as ``juggle report`` reads
+    DERIV/stats) and records the run: config.toml (every configuration value, the file
+    ``juggle run --config`` accepts) and provenance.json (software version, study, config digest).
+    """
+    import hashlib
+
+    from juggle.reports import build_report
+    from juggle.reports.inputs import provenance_text, read_stats
+
+    from juggle_analysis import __version__
+
+    from .config import PipelineConfig, to_toml
+
+    config_text = to_toml(PipelineConfig(values=spec["config"], source="run"))
+    digest = hashlib.sha256(config_text.encode("utf-8")).hexdigest()
+    provenance = provenance_text(__version__, spec["study"]["name"], spec["study"]["path"], digest)
     stats_up = upstream.get("stats/study", {})
-    stats_module = None
-    if stats_up.get("status") == "ok":
-        stats_module = _PrecomputedStats(
-            importlib.import_module("juggle_analysis.stats"), pickle.loads(stats_up["result"]["_stats.pkl"])
-        )
+    tables = read_stats(stats_up["result"]) if stats_up.get("status") == "ok" else {}
     with tempfile.TemporaryDirectory(prefix="juggle-report-") as tmp:
-        build_report(spec["deriv"], out_dir=tmp, config=stats_config(spec["config"]), stats_module=stats_module)
+        build_report(spec["deriv"], out_dir=tmp, stats=tables, config=config_text, provenance=provenance)
         files = {}
         for p in sorted(Path(tmp).rglob("*")):
-            if p.is_file() and not p.relative_to(tmp).parts[0] == "stats":  # stats/ is the stats stage's
+            if p.is_file():
                 files[p.relative_to(tmp).as_posix()] = p.read_bytes()
     return files
 
@@ -904,7 +896,11 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
             "study",
             task_report,
             publish=True,
-            spec={"deriv": str(deriv), "config": cfg_for["report"]},
+            spec={
+                "deriv": str(deriv),
+                "config": cfg_for["report"],
+                "study": {"name": str(study.meta.get("name", "")), "path": str(root)},
+            },
             config=cfg_for["report"],
             code=STAGE_CODE["report"],
             deps=["database/study", "examples/study", "stats/study"],

@@ -19,7 +19,12 @@ from juggle_analysis.io.errors import RecordingFormatError
     help="Output directory (default: DERIV itself).",
 )
 def report(deriv: Path, out: Path | None):
-    """Regenerate stats, tables, figures and report.html from the derivatives DERIV alone."""
+    """Redraw tables, figures and report.html from the derivatives DERIV alone.
+
+    The numbers come from DERIV/stats/*.csv and the settings from DERIV/config.toml, both written
+    by `juggle run`; nothing is recomputed, so the files are the ones `juggle run` wrote.
+    The files and their columns: docs/outputs.md.
+    """
     from .build import build_report
 
     try:

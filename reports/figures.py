@@ -1,14 +1,18 @@
-"""The figures of thesis §8.3 and Appendix C.3 from the derivatives (SPEC §6).
+"""The figures of thesis §8.3 and Appendix C.3, drawn from the statistics and the derivatives.
 
 Every ``fig_*`` function takes tidy tables and returns a matplotlib Figure
-(Agg backend, no pyplot global state). ``save_figure`` writes PNG and SVG
-deterministically (fixed ``svg.hashsalt``, no dates in the metadata), so
-identical inputs give identical files.
+(Agg backend, no pyplot global state). The numbers a figure prints or draws as
+a summary (means, confidence intervals, regression lines, slopes, r) come from
+the statistics tables (``stats/*.csv``: ``condition_means``, ``energy_loop``);
+only the raw distributions (Fig. 8.3 histograms, Fig. 8.5 scatter) come from
+the cycle table. ``save_figure`` writes PNG and SVG deterministically (fixed
+``svg.hashsalt``, no dates in the metadata); SVG text stays text
+(``svg.fonttype = 'none'``), editable for publication.
 
 Conventions (thesis): with vision black, without vision gray; error bars are
-the mean ± 95 % confidence interval of the mean (Student t, pooled selected
-cycles, as in the thesis's Statistica plots); angles in degrees, angular
-velocities in °/s.
+the mean ± the confidence interval of the mean at the run's ``ci_level``
+(Student t, pooled selected cycles, as in the thesis's Statistica plots);
+angles in degrees, angular velocities in °/s.
 """
 
 from __future__ import annotations
@@ -21,7 +25,6 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from scipy import stats as sps
 
 VISION_STYLE = {
     "with": dict(color="black", label="with vision", marker="o"),
@@ -29,7 +32,7 @@ VISION_STYLE = {
 }
 RC = {
     "svg.hashsalt": "juggle-report",
-    "svg.fonttype": "path",
+    "svg.fonttype": "none",
     "font.size": 9,
     "axes.titlesize": 9,
     "axes.labelsize": 9,
@@ -82,27 +85,33 @@ def save_figure(fig: Figure, out_dir, stem: str) -> dict[str, Path]:
     return paths
 
 
-def mean_ci(x, level: float = 0.95) -> tuple[float, float, int]:
-    """Mean and half-width of its ``level`` Student-t confidence interval, and n (NaNs dropped)."""
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    n = x.size
-    if n == 0:
-        return np.nan, np.nan, 0
-    m = float(x.mean())
-    if n < 2:
-        return m, np.nan, n
-    half = float(sps.t.ppf(0.5 + level / 2, n - 1) * x.std(ddof=1) / np.sqrt(n))
-    return m, half, n
+def ci_percent(level: float) -> str:
+    """A confidence level as the figures and the report print it: 0.95 -> "95 %", 0.975 -> "97.5 %"."""
+    return f"{100 * float(level):g} %"
 
 
-def condition_summary(cycles: pd.DataFrame, variable: str) -> pd.DataFrame:
-    """Mean ± 95 % CI of ``variable`` per tempo × vision (selected cycles)."""
-    rows = []
-    for (tempo, vision), g in cycles.groupby(["tempo_ms", "vision"], sort=True):
-        m, h, n = mean_ci(g[variable])
-        rows.append({"tempo_ms": int(tempo), "vision": str(vision), "mean": m, "ci95": h, "n": n})
-    return pd.DataFrame(rows, columns=["tempo_ms", "vision", "mean", "ci95", "n"])
+def pooled_condition_means(condition_means: pd.DataFrame, variable: str) -> tuple[pd.DataFrame, float]:
+    """The ``pooled_cycles`` rows of ``stats/condition_means.csv`` for ``variable``, and their CI level.
+
+    Returns (rows with tempo_ms, vision, mean, ci_low, ci_high, n; the ``ci_level``).
+    FigureUnavailable when the table has no row for it or mixes CI levels.
+    """
+    _require(
+        condition_means,
+        ["variable", "level", "tempo_ms", "vision", "mean", "ci_low", "ci_high", "ci_level"],
+        "stats/condition_means.csv",
+    )
+    cm = condition_means[
+        (condition_means["variable"] == variable) & (condition_means["level"] == "pooled_cycles")
+    ].copy()
+    if cm.empty:
+        raise FigureUnavailable(f"stats/condition_means.csv has no pooled_cycles row of {variable}")
+    levels = sorted(set(cm["ci_level"].astype(float)))
+    if len(levels) != 1:
+        raise FigureUnavailable(f"stats/condition_means.csv mixes CI levels {levels} for {variable}")
+    cm["tempo_ms"] = cm["tempo_ms"].astype(int)
+    cm["vision"] = cm["vision"].astype(str)
+    return cm, levels[0]
 
 
 def selected_cycles(cycles: pd.DataFrame) -> pd.DataFrame:
@@ -276,17 +285,18 @@ def fig_8_3(cycles: pd.DataFrame) -> Figure:
 # --------------------------------------------------------------------------- Fig. 8.4, 8.6, 8.7
 
 
-def _ci_plot(ax, cycles, variable, ylabel):
-    summ = condition_summary(cycles, variable)
-    tempi = _tempi(cycles)
-    for _k, vision in enumerate(("with", "without")):
-        s = summ[summ["vision"] == vision].set_index("tempo_ms").reindex(tempi)
+def _ci_plot(ax, condition_means, variable, ylabel) -> float:
+    """Mean ± CI per tempo by vision from ``stats/condition_means.csv``; returns the CI level."""
+    cm, level = pooled_condition_means(condition_means, variable)
+    tempi = _tempi(cm)
+    for vision in ("with", "without"):
+        s = cm[cm["vision"] == vision].set_index("tempo_ms").reindex(tempi)
         st = VISION_STYLE[vision]
         off = -8 if vision == "with" else 8
         ax.errorbar(
             np.asarray(tempi) + off,
             s["mean"],
-            yerr=s["ci95"],
+            yerr=np.vstack([s["mean"] - s["ci_low"], s["ci_high"] - s["mean"]]),
             color=st["color"],
             marker=st["marker"],
             ms=4,
@@ -297,109 +307,110 @@ def _ci_plot(ax, cycles, variable, ylabel):
     ax.set_xticks(tempi)
     ax.set_xlabel("tempo Δt* [ms]")
     ax.set_ylabel(ylabel)
-    return summ
+    return level
 
 
 @_styled
-def fig_8_4(cycles: pd.DataFrame) -> Figure:
-    """Sync index (top) and activity period (bottom) vs tempo by vision, mean ± 95 % CI."""
-    _require(cycles, ["tempo_ms", "vision", "sync_index", "activity_period_pct"], "Fig. 8.4")
+def fig_8_4(condition_means: pd.DataFrame) -> Figure:
+    """Sync index (top) and activity period (bottom) vs tempo by vision, mean ± CI.
+
+    Parameters
+    ----------
+    condition_means : DataFrame
+        ``stats/condition_means.csv`` (its ``pooled_cycles`` rows of ``sync_index`` [–] and
+        ``activity_period_pct`` [%]; the interval is its ``ci_level``).
+    """
     fig = _new((3.8, 4.6))
     a1, a2 = fig.subplots(2, 1, sharex=True)
-    _ci_plot(a1, cycles, "sync_index", r"sync index $\cos\hat{\phi}$ [–]")
-    _ci_plot(a2, cycles, "activity_period_pct", "activity period [% of cycle]")
+    level = _ci_plot(a1, condition_means, "sync_index", r"sync index $\cos\hat{\phi}$ [–]")
+    _ci_plot(a2, condition_means, "activity_period_pct", "activity period [% of cycle]")
     a1.set_xlabel("")
     a1.legend(frameon=False, loc="best")
-    a1.set_title("mean ± 95 % CI")
+    a1.set_title(f"mean ± {ci_percent(level)} CI")
     return fig
 
 
 @_styled
-def fig_8_6(cycles: pd.DataFrame) -> Figure:
-    """Mean squared velocity of the impacting arm over a cycle, mean ± 95 % CI."""
-    _require(cycles, ["tempo_ms", "vision", "arm_sq_velocity_dps2"], "Fig. 8.6")
+def fig_8_6(condition_means: pd.DataFrame) -> Figure:
+    """Mean squared velocity of the impacting arm over a cycle [(°/s)²], mean ± CI (``stats/condition_means.csv``)."""
     fig = _new((3.8, 2.8))
     ax = fig.subplots()
-    _ci_plot(ax, cycles, "arm_sq_velocity_dps2", "mean squared arm velocity [(deg/s)²]")
+    level = _ci_plot(ax, condition_means, "arm_sq_velocity_dps2", "mean squared arm velocity [(deg/s)²]")
     ax.legend(frameon=False, loc="best")
-    ax.set_title("mean ± 95 % CI")
+    ax.set_title(f"mean ± {ci_percent(level)} CI")
     return fig
 
 
 @_styled
-def fig_8_7(cycles: pd.DataFrame) -> Figure:
-    """Arm acceleration at impact, mean ± 95 % CI (negative = decelerating)."""
-    _require(cycles, ["tempo_ms", "vision", "arm_acceleration_impact_dps2"], "Fig. 8.7")
+def fig_8_7(condition_means: pd.DataFrame) -> Figure:
+    """Arm acceleration at impact [°/s²], mean ± CI (negative = decelerating; ``stats/condition_means.csv``)."""
     fig = _new((3.8, 2.8))
     ax = fig.subplots()
-    _ci_plot(ax, cycles, "arm_acceleration_impact_dps2", "arm acceleration at impact [deg/s²]")
+    level = _ci_plot(ax, condition_means, "arm_acceleration_impact_dps2", "arm acceleration at impact [deg/s²]")
     ax.axhline(0, color="0.7", lw=0.6, zorder=0)
     ax.legend(frameon=False, loc="best")
-    ax.set_title("mean ± 95 % CI")
+    ax.set_title(f"mean ± {ci_percent(level)} CI")
     return fig
 
 
 # --------------------------------------------------------------------------- Fig. 8.5
 
-
-def energy_loop_deltas(cycles: pd.DataFrame, by=("subject", "tempo_ms", "vision")) -> pd.DataFrame:
-    """Δx % = (x − x̄)/x̄·100 of mid-flight energy and impact arm velocity, x̄ per ``by`` (SPEC §5)."""
-    _require(cycles, list(by) + ["energy_midflight_m2s2", "arm_velocity_impact_dps"], "energy loop")
-    d = cycles[list(dict.fromkeys([*by, "tempo_ms", "vision"])) + ["energy_midflight_m2s2", "arm_velocity_impact_dps"]]
-    d = d.dropna()
-    g = d.groupby(list(by), sort=False)
-    out = pd.DataFrame({"tempo_ms": d["tempo_ms"].astype(int), "vision": d["vision"].astype(str)})
-    for col, name in (("energy_midflight_m2s2", "dE_pct"), ("arm_velocity_impact_dps", "dv_pct")):
-        m = g[col].transform("mean")
-        out[name] = (d[col] - m) / m * 100.0
-    return out
+DE, DV = "d_energy_pct", "d_velocity_pct"
 
 
-def fit_line(x, y) -> dict:
-    """OLS slope, intercept, r, p and n of y on x."""
-    x = np.asarray(x, float)
-    y = np.asarray(y, float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    if ok.sum() < 3:
-        return dict(slope=np.nan, intercept=np.nan, r=np.nan, p=np.nan, n=int(ok.sum()))
-    res = sps.linregress(x[ok], y[ok])
-    return dict(slope=res.slope, intercept=res.intercept, r=res.rvalue, p=res.pvalue, n=int(ok.sum()))
+def energy_loop_fits(energy_loop: pd.DataFrame) -> pd.DataFrame:
+    """The ``pooled_cycles`` rows of ``stats/energy_loop.csv``: tempo_ms, vision, slope, intercept, r, p, n."""
+    need = ["level", "tempo_ms", "vision", "slope", "intercept", "r", "p", "n"]
+    _require(energy_loop, need, "stats/energy_loop.csv")
+    el = energy_loop[energy_loop["level"] == "pooled_cycles"]
+    out = el[need[1:]].copy()
+    out["tempo_ms"] = out["tempo_ms"].astype(int)
+    out["vision"] = out["vision"].astype(str)
+    return out.reset_index(drop=True)
 
 
 @_styled
-def fig_8_5(cycles: pd.DataFrame, max_points: int = 4000) -> tuple[Figure, pd.DataFrame]:
+def fig_8_5(points: pd.DataFrame, energy_loop: pd.DataFrame, max_points: int = 4000) -> Figure:
     """Energy loop: Δ arm velocity at impact k vs Δ energy at mid-flight k−1→k, per tempo (columns) × vision (rows).
 
-    Returns the figure and the fitted lines (tempo_ms, vision, slope, intercept, r, p, n).
-    At most ``max_points`` points are drawn per panel (a fixed, seeded subsample);
-    the fit always uses every cycle.
+    Parameters
+    ----------
+    points : DataFrame
+        The scatter, ``juggle_analysis.stats.energy_loop_points`` of the cycle table with the
+        run's configuration: tempo_ms, vision, d_energy_pct (ΔE, %), d_velocity_pct (Δv, %).
+    energy_loop : DataFrame
+        ``stats/energy_loop.csv``: the lines, slopes and r printed are its ``pooled_cycles`` rows.
+    max_points : int
+        At most this many points are drawn per panel (a fixed, seeded subsample).
     """
-    d = energy_loop_deltas(cycles)
-    if len(d) == 0:
-        raise FigureUnavailable("Fig. 8.5: no cycles with energy and arm velocity")
-    tempi = _tempi(d)
+    _require(points, ["tempo_ms", "vision", DE, DV], "Fig. 8.5 points")
+    fits = energy_loop_fits(energy_loop)
+    if fits.empty:
+        raise FigureUnavailable("stats/energy_loop.csv has no pooled_cycles regression")
+    tempi = sorted(set(_tempi(points)) | set(_tempi(fits)))
     fig = _new((7.2, 4.6))
     axes = fig.subplots(2, len(tempi), sharex=True, sharey=True, squeeze=False)
-    fits = []
     rng = np.random.default_rng(0)
-    lim = np.nanpercentile(np.abs(np.r_[d["dE_pct"], d["dv_pct"]]), 99.5)
+    lim = np.nanpercentile(np.abs(np.r_[points[DE], points[DV]]), 99.5)
     for i, vision in enumerate(("with", "without")):
         for j, tempo in enumerate(tempi):
             ax = axes[i, j]
-            g = d[(d["vision"] == vision) & (d["tempo_ms"] == tempo)]
-            f = fit_line(g["dE_pct"], g["dv_pct"])
-            fits.append({"tempo_ms": tempo, "vision": vision, **f})
-            x, y = g["dE_pct"].to_numpy(), g["dv_pct"].to_numpy()
+            g = points[(points["vision"].astype(str) == vision) & (points["tempo_ms"].astype(int) == tempo)]
+            x, y = g[DE].to_numpy(float), g[DV].to_numpy(float)
             if x.size > max_points:
                 k = rng.choice(x.size, max_points, replace=False)
                 x, y = x[k], y[k]
             ax.scatter(x, y, s=2, color=VISION_STYLE[vision]["color"], alpha=0.35, linewidths=0, rasterized=True)
-            if np.isfinite(f["slope"]):
+            f = fits[(fits["tempo_ms"] == tempo) & (fits["vision"] == vision)]
+            if len(f):
+                f = f.iloc[0]
                 xx = np.array([-lim, lim])
                 ax.plot(
                     xx, f["intercept"] + f["slope"] * xx, color="tab:red" if vision == "with" else "tab:orange", lw=1.2
                 )
-            ax.set_title(f"Δt* = {tempo} ms\nslope {f['slope']:.2f}, r = {f['r']:.2f}", fontsize=8)
+                ax.set_title(f"Δt* = {tempo} ms\nslope {f['slope']:.2f}, r = {f['r']:.2f}", fontsize=8)
+            else:
+                ax.set_title(f"Δt* = {tempo} ms\nno regression", fontsize=8)
             if j == 0:
                 ax.set_ylabel(f"{vision} vision", fontweight="bold")
             ax.axhline(0, color="0.8", lw=0.5, zorder=0)
@@ -408,7 +419,7 @@ def fig_8_5(cycles: pd.DataFrame, max_points: int = 4000) -> tuple[Figure, pd.Da
     fig.supylabel("Δ arm velocity at impact k [%]", fontsize=9)
     axes[0, 0].set_xlim(-lim, lim)
     axes[0, 0].set_ylim(-lim, lim)
-    return fig, pd.DataFrame(fits)
+    return fig
 
 
 # --------------------------------------------------------------------------- Fig. C.4, C.5

@@ -23,6 +23,7 @@ class TableItem:
     df: pd.DataFrame | None
     missing: str | None = None  # why the table is absent
     files: list[str] = field(default_factory=list)  # relative paths of its CSV/MD
+    notes: list[str] = field(default_factory=list)  # the settings it depends on
 
 
 @dataclass
@@ -60,6 +61,10 @@ class ReportContent:
     comparison: pd.DataFrame | None
     comparison_missing: str | None = None
     notes: list[str] = field(default_factory=list)
+    study_name: str = ""
+    provenance: list[tuple[str, str]] = field(default_factory=list)  # (what, value): software, study, config
+    settings: list[tuple[str, str]] = field(default_factory=list)  # the settings that shape the results
+    config_values: list[tuple[str, str]] = field(default_factory=list)  # every key of config.toml
 
 
 CSS = """
@@ -207,12 +212,15 @@ def render_report(r: ReportContent) -> str:  # noqa: C901
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         '<meta http-equiv="Content-Security-Policy" '
         "content=\"default-src 'none'; img-src data:; style-src 'unsafe-inline'\">",
-        f"<title>Juggling report — {esc(r.deriv_name)}</title><style>{CSS}</style></head><body>",
+        f"<title>Juggling report — {esc(r.study_name or r.deriv_name)}</title><style>{CSS}</style></head><body>",
     ]
+    study = f"Study <b>{esc(r.study_name)}</b>, derivatives" if r.study_name else "Derivatives"
     p.append(
-        f'<h1>Bimanual impact juggling — report</h1><p class="note">Derivatives: <code>{esc(r.deriv_name)}</code>. '
-        "Regenerated from the derivatives alone (<code>juggle report</code>). Tables, figures and tests follow "
-        "Ronsse's thesis, §8.3 and Appendix C.3.</p>"
+        f'<h1>Bimanual impact juggling — report</h1><p class="note">{study} <code>{esc(r.deriv_name)}</code>. '
+        "Drawn from the derivatives and their statistics (<code>stats/*.csv</code>), never recomputed. Tables, "
+        "figures and tests follow Ronsse's thesis, §8.3 and Appendix C.3. The files, their columns and units are "
+        "described in docs/outputs.md, the settings in docs/configuration.md, the analysis choices in "
+        "docs/analysis.md (juggle-analysis documentation).</p>"
     )
     p.append(
         "<nav><ul>"
@@ -220,6 +228,7 @@ def render_report(r: ReportContent) -> str:  # noqa: C901
             f'<li><a href="#{a}">{esc(b)}</a></li>'
             for a, b in (
                 ("summary", "Summary"),
+                ("provenance", "Provenance and settings"),
                 ("qc", "Quality control"),
                 ("tables", "Tables"),
                 ("figures", "Figures"),
@@ -235,6 +244,19 @@ def render_report(r: ReportContent) -> str:  # noqa: C901
     p.append("</table>")
     for n in r.notes:
         p.append(f'<p class="note">{esc(n)}</p>')
+
+    # ---------------------------------------------------------------- provenance
+    p.append('<h2 id="provenance">Provenance and settings</h2><table>')
+    p += [f'<tr><th class="t">{esc(k)}</th><td class="t">{esc(v)}</td></tr>' for k, v in r.provenance]
+    p.append("</table><h3>Settings that shape the results</h3><table>")
+    p += [f'<tr><th class="t">{esc(k)}</th><td class="t">{esc(v)}</td></tr>' for k, v in r.settings]
+    p.append("</table>")
+    if r.config_values:
+        p.append(f"<details><summary>Every configuration value ({len(r.config_values)} keys)</summary><table>")
+        p += [
+            f'<tr><th class="t">{esc(k)}</th><td class="t"><code>{esc(v)}</code></td></tr>' for k, v in r.config_values
+        ]
+        p.append("</table></details>")
 
     # ---------------------------------------------------------------- QC
     p.append('<h2 id="qc">Quality control</h2><h3>Input files</h3>')
@@ -276,6 +298,8 @@ def render_report(r: ReportContent) -> str:  # noqa: C901
             p.append(_missing(t.missing or "not available"))
         else:
             p.append(table_html(t.df))
+        for n in t.notes:
+            p.append(f'<p class="note">{esc(n)}</p>')
         p.append(_files(t.files))
 
     # ---------------------------------------------------------------- figures

@@ -1,6 +1,6 @@
 """The thesis's published numbers (Ronsse, Chapter 8 and Appendix C), for the comparison.
 
-Every entry names where it was printed. Units as in SPEC §2 (energies in
+Every entry names where it was printed. Units as in docs/outputs.md (energies in
 m²/s², the thesis's "10⁶ mm²/s²"; times in ms; angles in degrees).
 ``published()`` returns them as one tidy table with columns
 ``quantity, tempo_ms, vision, value, low, high, source`` (``low``/``high``
@@ -27,7 +27,7 @@ TABLE_8_1 = {
 
 # Table 8.2: number of subjects per behaviour mode × tempo (with vision).
 TABLE_8_2 = {
-    "synchronized": {400: 9, 600: 6, 800: 2, 1000: 2},
+    "synchronised": {400: 9, 600: 6, 800: 2, 1000: 2},
     "intermediate": {400: 0, 600: 2, 800: 2, 1000: 1},
     "decoupled": {400: 0, 600: 1, 800: 5, 1000: 6},
 }

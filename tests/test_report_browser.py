@@ -25,8 +25,8 @@ def chromium():
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     pytest.importorskip("juggle_analysis.stats", reason="juggle_analysis.stats (branch `stats`) not merged")
+    from fabricate import write_fake_deriv
     from juggle.reports import build_report
-    from juggle.reports.fabricate import write_fake_deriv
 
     d = write_fake_deriv(tmp_path_factory.mktemp("deriv"), n_subjects=3, sessions=1, cycles_per_recording=20)
     return build_report(d)

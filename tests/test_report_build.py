@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from fabricate import FAILED_ERROR, write_fake_deriv
 from juggle.reports import build_report, thesis
 from juggle.reports.compare import independent_values
-from juggle.reports.fabricate import FAILED_ERROR, write_fake_deriv
 
 import juggle_analysis.stats as stats
 from juggle_analysis.io.errors import RecordingFormatError

@@ -4,8 +4,8 @@ import hashlib
 
 import numpy as np
 import pytest
+from fabricate import fake_cycles
 from juggle.reports import figures as F
-from juggle.reports.fabricate import fake_cycles
 from scipy import stats as sps
 
 
@@ -89,7 +89,7 @@ def test_missing_columns_and_data_raise_figure_unavailable(cycles):
 
 
 def test_fig_8_2_one_side_and_no_impacts_notes():
-    from juggle.reports.fabricate import _example_block
+    from fabricate import _example_block
 
     ex, _, _ = _example_block(400, True, 0)
     fig, notes = F.fig_8_2(None, ex, None)

@@ -1,4 +1,4 @@
-"""Issue-6 acceptance (stats part) on a fabricated 9-subject study with the thesis's planted effects:
+"""Acceptance (stats part) on a fabricated 9-subject study with the thesis's planted effects:
 the statistics must recover the direction and significance of the thesis's findings."""
 
 import functools
@@ -6,9 +6,9 @@ import itertools
 
 import numpy as np
 import pytest
+from fabricate import _theta_deg, fabricate_cycles
 
 from juggle_analysis.stats import run_all_stats, table_8_1, table_8_2, table_8_3
-from juggle_analysis.stats.fabricate import _theta_deg, fabricate_cycles
 
 TEMPI = (400, 600, 800, 1000)
 
@@ -88,7 +88,7 @@ def test_f_ratio_exceeds_one_at_every_tempo():
     fr = fr[fr.level == "pooled_cycles"]
     assert len(fr) == 4
     assert (fr.statistic > 1).all() and (fr.p < 0.01).all()
-    t83 = table_8_3(cycles)
+    t83 = table_8_3(res)
     for t in TEMPI:
         assert t83.loc["with vFB", (f"{t}ms", "F-r.")] == pytest.approx(fr.loc[fr.tempo_ms == t, "statistic"].iloc[0])
         assert t83.loc["without vFB", (f"{t}ms", "SD")] > t83.loc["with vFB", (f"{t}ms", "SD")]
@@ -126,7 +126,7 @@ def test_impact_acceleration_more_negative_at_400_ms_and_without_vision():
 
 def test_table_8_1_within_2_deg_and_3_percent_of_truth():
     cycles, truth, res = _study()
-    t81 = table_8_1(cycles)
+    t81 = table_8_1(res)
     for t in TEMPI:
         true_dt = t / 1000 + 0.004
         true_theta = float(_theta_deg(np.array(true_dt), np.array(truth["r_mean"]), truth["g_eff"]))
@@ -137,7 +137,7 @@ def test_table_8_1_within_2_deg_and_3_percent_of_truth():
 
 def test_table_8_2_equals_planted_modes():
     cycles, truth, res = _study()
-    t82 = table_8_2(cycles)
+    t82 = table_8_2(res)
     for t in TEMPI:
         for mode in ("synchronised", "intermediate", "decoupled"):
             expect = sum(1 for s in truth["modes"] if truth["modes"][s][t] == mode)

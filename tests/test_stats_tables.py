@@ -4,6 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.stats as sps
+from fabricate import fabricate_cycles
 
 from juggle_analysis.stats import (
     classify,
@@ -16,7 +17,6 @@ from juggle_analysis.stats import (
     table_c_2,
     to_markdown,
 )
-from juggle_analysis.stats.fabricate import fabricate_cycles
 from juggle_analysis.stats.tidy import row
 
 
@@ -26,7 +26,7 @@ def _small():
 
 def test_table_8_1_layout_and_values():
     cy = _small()
-    t = table_8_1(cy)
+    t = table_8_1(run_all_stats(cy))
     assert list(t.index) == ["Δt [ms]", "θ_impact [deg]"]
     assert list(t.columns) == [(f"{x}ms", v) for x in (400, 600, 800, 1000) for v in ("with", "w.out")]
     sel = cy[cy.selected]
@@ -45,12 +45,18 @@ def test_classify_thresholds_are_inclusive_and_configurable():
 
 def test_table_8_2_counts_subjects_with_configurable_thresholds():
     cy = _small()
-    t = table_8_2(cy)
+    t = table_8_2(run_all_stats(cy))
     assert list(t.index) == ["synchronised", "intermediate", "decoupled"]
     assert (t.sum(axis=0) == 3).all()
     # everything synchronised when the threshold is below every mean
-    t2 = table_8_2(cy, {"sync_threshold": -0.5, "decoupled_threshold": -0.9})
+    t2 = table_8_2(run_all_stats(cy, {"sync_threshold": -0.5, "decoupled_threshold": -0.9}))
     assert (t2.loc["synchronised"] == 3).all()
+
+
+def test_table_8_2_refuses_an_unknown_mode():
+    modes = pd.DataFrame({"tempo_ms": [400], "mode": ["synchronized"]})
+    with pytest.raises(ValueError, match="unknown mode 'synchronized'"):
+        table_8_2({"modes": modes})
 
 
 def test_to_markdown_renders_multiindex_nan_and_pipes():

@@ -7,13 +7,13 @@ import pandas as pd
 import pingouin as pg
 import pytest
 import statsmodels.formula.api as smf
+from fabricate import fabricate_cycles
 from scipy import stats as sps
 from statsmodels.stats.anova import AnovaRM
 
 from juggle_analysis.stats import make_config, normalise, run_all_stats
 from juggle_analysis.stats.database import selected_cycles, subject_means
 from juggle_analysis.stats.energy import DE, DV, energy_loop, homogeneity_of_slopes, normalised_energy_loop
-from juggle_analysis.stats.fabricate import fabricate_cycles
 from juggle_analysis.stats.tests_anova import (
     anova_table,
     f_ratio_table,

@@ -2,9 +2,12 @@
 
 All tables are numeric DataFrames (MultiIndex rows/columns where the thesis
 has grouped headers); :func:`to_markdown` renders them without extra
-dependencies.  Tables 8.1 and 8.3 are over the pooled selected cycles
-("averaged across all subjects", as the thesis); Table 8.2 counts subjects per
-mode (:mod:`.modes`).
+dependencies.  Tables 8.1-8.3 lay out what :func:`run_all_stats` computed
+(they compute nothing themselves, so a table always agrees with
+``stats/*.csv``): 8.1 and 8.3 are the pooled-cycle condition means ("averaged
+across all subjects", as the thesis) and the F-ratios, 8.2 counts the subjects
+of each mode of the ``modes`` table.  Tables C.1 and C.2 summarise
+calibration.csv and gaze_validation.csv.
 """
 
 from __future__ import annotations
@@ -15,10 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .database import check_cycles, selected_cycles
-from .modes import MODES, modes_table
-from .tests_anova import f_ratio_table
-from .tidy import make_config
+from .modes import MODES
 
 VFB = {"with": "with", "without": "w.out"}
 
@@ -27,68 +27,106 @@ def _tempo_label(t: Any) -> str:
     return f"{int(t)}ms"
 
 
-def _prep(cycles: pd.DataFrame, config: Mapping[str, Any] | None):
-    cfg = make_config(config)
-    check_cycles(cycles, cfg)
-    return selected_cycles(cycles, cfg), cfg
+def _pooled_rows(df: pd.DataFrame | None, name: str) -> pd.DataFrame:
+    if df is None:
+        raise ValueError(f"the statistics lack the {name!r} table")
+    if "level" in df.columns:
+        df = df[df["level"].astype(str) == "pooled_cycles"]
+    return df
 
 
-def table_8_1(cycles: pd.DataFrame, config: Mapping[str, Any] | None = None) -> pd.DataFrame:
+def _stat(stats: Mapping[str, pd.DataFrame], name: str) -> pd.DataFrame:
+    return _pooled_rows(stats.get(name), name)
+
+
+def table_8_1(stats: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
     """Table 8.1: mean flight time Δt [ms] and |θ| at impact [deg] per tempo x vision (pooled cycles).
 
-    Rows ``"Δt [ms]"``, ``"θ_impact [deg]"``; columns (tempo "400ms"..., vFB "with"/"w.out").
+    Parameters
+    ----------
+    stats : mapping of str to DataFrame
+        The tables of :func:`run_all_stats` (``condition_means`` is read: its
+        ``pooled_cycles`` rows of ``flight_time_s`` [s] and ``theta_impact_deg`` [deg],
+        the cycle table's \\|θ\\|).
+
+    Returns
+    -------
+    DataFrame
+        Rows ``"Δt [ms]"``, ``"θ_impact [deg]"``; columns (tempo "400ms"..., vFB "with"/"w.out").
     """
-    sel, cfg = _prep(cycles, config)
-    t, v = cfg["tempo"], cfg["vision"]
+    cm = _stat(stats, "condition_means")
+    cells = {}
+    for r in cm.itertuples(index=False):
+        if r.variable in ("flight_time_s", "theta_impact_deg"):
+            cells.setdefault((int(r.tempo_ms), str(r.vision)), {})[r.variable] = float(r.mean)
+    levels = {"with": 0, "without": 1}
     cols, vals = [], {"Δt [ms]": [], "θ_impact [deg]": []}
-    for tempo in sorted(sel[t].unique()):
-        for vis in cfg["vision_levels"]:
-            g = sel[(sel[t] == tempo) & (sel[v] == vis)]
-            if g.empty:
-                continue
-            cols.append((_tempo_label(tempo), VFB.get(vis, vis)))
-            vals["Δt [ms]"].append(float(np.nanmean(g["flight_time_s"])) * 1000.0)
-            vals["θ_impact [deg]"].append(float(np.nanmean(np.abs(g["theta_impact_deg"]))))
+    for tempo, vis in sorted(cells, key=lambda k: (k[0], levels.get(k[1], 2), k[1])):
+        c = cells[(tempo, vis)]
+        cols.append((_tempo_label(tempo), VFB.get(vis, vis)))
+        vals["Δt [ms]"].append(c.get("flight_time_s", np.nan) * 1000.0)
+        vals["θ_impact [deg]"].append(c.get("theta_impact_deg", np.nan))
     out = pd.DataFrame(vals, index=pd.MultiIndex.from_tuples(cols, names=["tempo Δt*", "vFB"])).T
     out.index.name = ""
     return out
 
 
-def table_8_2(cycles: pd.DataFrame, config: Mapping[str, Any] | None = None) -> pd.DataFrame:
-    """Table 8.2: number of subjects per behaviour mode (rows) x tempo (columns), with vision."""
-    sel, cfg = _prep(cycles, config)
-    m = modes_table(sel, cfg)
-    t = cfg["tempo"]
-    tempi = sorted(m[t].unique()) if not m.empty else []
+def table_8_2(stats: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
+    """Table 8.2: number of subjects per behaviour mode (rows) x tempo (columns), with vision.
+
+    Parameters
+    ----------
+    stats : mapping of str to DataFrame
+        The tables of :func:`run_all_stats` (``modes`` is read: one row per subject x
+        tempo with its ``mode``, classified by :func:`modes.classify` with the run's
+        thresholds).
+    """
+    m = stats.get("modes")
+    if m is None:
+        raise ValueError("the statistics lack the 'modes' table")
+    tempi = sorted({int(t) for t in m["tempo_ms"]}) if len(m) else []
     out = pd.DataFrame(0, index=list(MODES), columns=[_tempo_label(x) for x in tempi], dtype=int)
-    for r in m.itertuples():
-        out.loc[r.mode, _tempo_label(getattr(r, t))] += 1
+    for r in m.itertuples(index=False):
+        if r.mode not in MODES:
+            raise ValueError(f"modes table: unknown mode {r.mode!r}; expected one of {list(MODES)}")
+        out.loc[r.mode, _tempo_label(r.tempo_ms)] += 1
     out.index.name = "mode"
     out.columns.name = "tempo Δt*"
     return out
 
 
-def table_8_3(cycles: pd.DataFrame, config: Mapping[str, Any] | None = None) -> pd.DataFrame:
+def table_8_3(stats: Mapping[str, pd.DataFrame], vision_levels: tuple[str, str] = ("with", "without")) -> pd.DataFrame:
     """Table 8.3: energy at mid-flight [m²/s²] mean and SD per tempo x vision, and the F-ratio
     (variance without / with vision) with its two-sided p, on the pooled cycles.
 
-    Rows ``"with vFB"``, ``"without vFB"``; columns (tempo, ["mean", "SD", "F-r.", "p"]);
-    F-r. and p are on the "with vFB" row (the thesis prints them once per tempo).
+    Parameters
+    ----------
+    stats : mapping of str to DataFrame
+        The tables of :func:`run_all_stats` (``condition_means`` rows of
+        ``energy_midflight_m2s2`` and the ``f_ratio`` rows, ``pooled_cycles`` level).
+    vision_levels : (str, str)
+        The with- and without-vision labels of the cycle table.
+
+    Returns
+    -------
+    DataFrame
+        Rows ``"with vFB"``, ``"without vFB"``; columns (tempo, ["mean", "SD", "F-r.", "p"]);
+        F-r. and p are on the "with vFB" row (the thesis prints them once per tempo).
     """
-    sel, cfg = _prep(cycles, config)
-    t, v, e = cfg["tempo"], cfg["vision"], cfg["energy_variable"]
-    fr = f_ratio_table(sel, cfg)
-    fr = fr[fr["level"] == "pooled_cycles"].set_index(t) if not fr.empty else fr
-    lw, lwo = cfg["vision_levels"]
+    cm = _stat(stats, "condition_means")
+    fr = _stat(stats, "f_ratio")
+    energy = fr["variable"].iloc[0] if len(fr) else "energy_midflight_m2s2"
+    cm = cm[cm["variable"] == energy]
+    fr = fr.set_index(fr["tempo_ms"].astype(int))
+    lw, lwo = vision_levels
     rows = {f"{lw} vFB": {}, f"{lwo} vFB": {}}
-    for tempo in sorted(sel[t].unique()):
+    for tempo in sorted({int(t) for t in cm["tempo_ms"]}):
         tl = _tempo_label(tempo)
         for vis in (lw, lwo):
-            x = sel.loc[(sel[t] == tempo) & (sel[v] == vis), e].to_numpy(float)
-            x = x[np.isfinite(x)]
-            rows[f"{vis} vFB"][(tl, "mean")] = float(x.mean()) if x.size else np.nan
-            rows[f"{vis} vFB"][(tl, "SD")] = float(x.std(ddof=1)) if x.size > 1 else np.nan
-            show = vis == lw and not fr.empty and tempo in fr.index
+            c = cm[(cm["tempo_ms"].astype(int) == tempo) & (cm["vision"].astype(str) == vis)]
+            rows[f"{vis} vFB"][(tl, "mean")] = float(c["mean"].iloc[0]) if len(c) else np.nan
+            rows[f"{vis} vFB"][(tl, "SD")] = float(c["sd"].iloc[0]) if len(c) else np.nan
+            show = vis == lw and tempo in fr.index
             rows[f"{vis} vFB"][(tl, "F-r.")] = float(fr.loc[tempo, "statistic"]) if show else np.nan
             rows[f"{vis} vFB"][(tl, "p")] = float(fr.loc[tempo, "p"]) if show else np.nan
     out = pd.DataFrame(rows).T
