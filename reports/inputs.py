@@ -45,7 +45,7 @@ def parse_stats_csv(data: bytes, name: str) -> pd.DataFrame:
         raise RecordingFormatError(Path(STATS_DIR) / f"{name}.csv", f"cannot read: {exc}") from exc
     for c in (*_TIDY_STR, *_TEXT):
         if c in df.columns:
-            df[c] = df[c].fillna("").astype(str)
+            df[c] = pd.Series(["" if pd.isna(x) else str(x) for x in df[c]], index=df.index, dtype=object)
     return df
 
 

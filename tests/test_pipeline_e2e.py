@@ -176,15 +176,15 @@ def test_demo_end_to_end_tiny(tmp_path):
     deriv = out / "derivatives"
     assert (deriv / "report.html").is_file() and (deriv / "validation.csv").is_file()
     assert (deriv / "cycles.parquet").is_file() and list((deriv / "stats").glob("*.csv"))
-    # stats/*.csv are the stats stage's tables (the report reuses them, never rewrites them)
-    import pickle
-
-    tables = pickle.loads((deriv / "cache" / "stats" / "study" / "files" / "_stats.pkl").read_bytes())
-    assert {p.stem for p in (deriv / "stats").glob("*.csv")} == set(tables)
-    for name, df in tables.items():
-        assert (deriv / "stats" / f"{name}.csv").read_bytes() == df.to_csv(index=False, lineterminator="\n").encode()
+    # stats/*.csv are the stats stage's tables (the report reads them, never rewrites them)
+    cached = deriv / "cache" / "stats" / "study" / "files" / "stats"
+    names = sorted(p.name for p in cached.glob("*.csv"))
+    assert names and names == sorted(p.name for p in (deriv / "stats").glob("*.csv"))
+    for name in names:
+        assert (deriv / "stats" / name).read_bytes() == (cached / name).read_bytes()
     rep_files = deriv / "cache" / "report" / "study" / "files"
     assert (rep_files / "report.html").is_file() and not (rep_files / "stats").exists()
+    assert (deriv / "config.toml").is_file() and (deriv / "provenance.json").is_file()
     val = pd.read_csv(deriv / "validation.csv")
     assert r.exit_code == (0 if val["pass"].all() else 1)
     assert ("verdict: PASS" in r.output) == bool(val["pass"].all())

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 import pandas as pd
@@ -13,9 +12,10 @@ from juggle.pipelines.config import load_config
 
 @pytest.fixture(scope="module")
 def fake_deriv(tmp_path_factory):
-    fabricate = pytest.importorskip("juggle.reports.fabricate")
+    from fabricate import write_fake_deriv
+
     d = tmp_path_factory.mktemp("deriv")
-    fabricate.write_fake_deriv(d, n_subjects=3, sessions=1, cycles_per_recording=25)
+    write_fake_deriv(d, n_subjects=3, sessions=1, cycles_per_recording=25, stats=False)
     return d
 
 
@@ -33,28 +33,36 @@ def test_stats_stage_keys_are_run_all_stats_keys():
         assert st.DEFAULT_CONFIG[k] == v == merged[k], k  # chapter8.toml carries the stats defaults
 
 
-def test_report_reuses_the_stats_tables(fake_deriv, monkeypatch):
-    """The report stage hands build_report the stats stage's tables instead of recomputing them."""
+def test_report_reads_the_stats_tables_and_records_the_run(fake_deriv, monkeypatch):
+    """The report stage hands build_report the stats stage's CSVs (parsed as juggle report parses
+    DERIV/stats), the whole configuration as TOML and the provenance; it recomputes nothing."""
+    import hashlib
+    import json
+    import tomllib
+
     import juggle.reports.build as rb
 
     seen = {}
 
-    def fake_build_report(deriv_dir, out_dir=None, config=None, *, stats_module=None):
-        seen["tables"] = stats_module.run_all_stats(None, config)
-        seen["config"] = config
-        (Path(out_dir) / "stats").mkdir(parents=True)
-        (Path(out_dir) / "stats" / "x.csv").write_text("from the report")
+    def fake_build_report(deriv_dir, out_dir=None, *, stats=None, config=None, provenance=None):
+        seen.update(stats=stats, config=config, provenance=provenance)
         (Path(out_dir) / "report.html").write_text("<html></html>")
 
     monkeypatch.setattr("juggle.reports.build_report", fake_build_report)
-    tables = {"modes": pd.DataFrame({"a": [1]})}
-    cfg = load_config().subset(S.STAGE_KEYS["report"])
+    csv = b"test,level,statistic,mode,subject\nbehaviour mode,subject_means,0.9,synchronised,01\n"
+    cfg = load_config(overrides={"stats.ci_level": 0.8}).subset(S.STAGE_KEYS["report"])
+    assert set(cfg) == set(load_config().values)  # the report records every key
     out = S.task_report(
-        {"deriv": str(fake_deriv), "config": cfg},
-        {"stats/study": {"status": "ok", "result": {"_stats.pkl": pickle.dumps(tables)}}},
+        {"deriv": str(fake_deriv), "config": cfg, "study": {"name": "demo", "path": "/data/demo"}},
+        {"stats/study": {"status": "ok", "result": {"stats/modes.csv": csv}}},
     )
-    assert set(out) == {"report.html"}  # stats/ belongs to the stats stage
-    assert seen["tables"]["modes"].equals(tables["modes"]) and seen["config"]["alpha"] == 0.05
+    assert set(out) == {"report.html"}
+    assert set(seen["stats"]) == {"modes"} and seen["stats"]["modes"]["subject"].tolist() == ["01"]
+    values = tomllib.loads(seen["config"])
+    assert values["stats"]["ci_level"] == 0.8 and set(values) == {k.split(".")[0] for k in cfg}
+    prov = json.loads(seen["provenance"])
+    assert prov["study"] == {"name": "demo", "path": "/data/demo"}
+    assert prov["config_sha256"] == hashlib.sha256(seen["config"].encode()).hexdigest()
     assert rb.build_report is not fake_build_report
 
 

@@ -1,28 +1,37 @@
-"""build_report end to end on a fabricated DERIV: outputs, determinism, escaping, QC, missing inputs."""
+"""build_report end to end on a fabricated DERIV: outputs, determinism, escaping, QC, settings, missing inputs."""
 
 import base64
+import hashlib
 import re
 import shutil
-import types
 
-import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 from fabricate import FAILED_ERROR, write_fake_deriv
 from juggle.reports import build_report, thesis
-from juggle.reports.compare import independent_values
 
-import juggle_analysis.stats as stats
+import juggle_analysis
 from juggle_analysis.io.errors import RecordingFormatError
 
 FIGS = ["fig_8_2", "fig_8_3", "fig_8_4", "fig_8_5", "fig_8_6", "fig_8_7", "fig_c_4", "fig_c_5"]
 TABLES = ["table_8_1", "table_8_2", "table_8_3", "table_c_1", "table_c_2"]
+#: a fabricated run with non-default settings (and the slow, optional tests left out)
+OVERRIDES = {
+    "stats.ci_level": 0.9,
+    "stats.normalise_by": ["subject", "vision"],
+    "stats.sync_threshold": 0.8,
+    "stats.decoupled_threshold": 0.2,
+    "stats.tukey_variables": [],
+    "stats.mixed_model_variables": [],
+}
 
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    d = write_fake_deriv(tmp_path_factory.mktemp("deriv"), n_subjects=3, sessions=1, cycles_per_recording=30)
+    d = write_fake_deriv(
+        tmp_path_factory.mktemp("deriv"), n_subjects=3, sessions=1, cycles_per_recording=30, overrides=OVERRIDES
+    )
     # a hostile recording stem and subject-like text in recordings.csv
     rec = pd.read_csv(d / "recordings.csv", dtype=str, keep_default_na=False)
     rec.loc[len(rec)] = {
@@ -34,30 +43,9 @@ def built(tmp_path_factory):
     rec.to_csv(d / "recordings.csv", index=False)
     out1 = tmp_path_factory.mktemp("out1")
     out2 = tmp_path_factory.mktemp("out2")
-    rec = _Recorded()
-    p1 = build_report(d, out1, stats_module=rec)
-    # the second build reuses the statistics of the first (run_all_stats is the stats package's own
-    # concern and its slowest part): every file the report writes is still regenerated
-    p2 = build_report(d, out2, stats_module=rec)
-    assert rec.calls == 1
+    p1 = build_report(d, out1)
+    p2 = build_report(d, out2)
     return d, out1, out2, p1, p2
-
-
-class _Recorded:
-    """``juggle_analysis.stats``; ``run_all_stats`` is really run once, then answered from its tables."""
-
-    def __init__(self):
-        self._tables = None
-        self.calls = 0
-
-    def run_all_stats(self, cycles, config=None):
-        if self._tables is None:
-            self.calls += 1
-            self._tables = stats.run_all_stats(cycles, config)
-        return dict(self._tables)
-
-    def __getattr__(self, name):
-        return getattr(stats, name)
 
 
 def test_every_output_is_written(built):
@@ -69,16 +57,75 @@ def test_every_output_is_written(built):
     for f in FIGS:
         assert (out / "figures" / f"{f}.png").stat().st_size > 1000
         assert (out / "figures" / f"{f}.svg").read_text().lstrip().startswith("<?xml")
-    assert {q.stem for q in (out / "stats").glob("*.csv")} == set(stats.TABLE_NAMES)
+    assert not (out / "stats").exists()  # the statistics are read, never rewritten
+    for f in ("config.toml", "provenance.json"):
+        assert (out / f).read_bytes() == (d / f).read_bytes()
     assert not (d / "report.html").exists()  # --out respected: DERIV untouched
 
 
 def test_identical_inputs_identical_files(built):
     _, out1, out2, _, _ = built
     files = sorted(q.relative_to(out1) for q in out1.rglob("*") if q.is_file())
-    assert len(files) > 30
+    assert len(files) == 2 * len(TABLES) + 2 * len(FIGS) + 3  # + report.html, config.toml, provenance.json
     for rel in files:
         assert (out1 / rel).read_bytes() == (out2 / rel).read_bytes(), rel
+
+
+def test_tables_lay_out_the_statistics(built):
+    d, out = built[0], built[1]
+    cm = pd.read_csv(d / "stats" / "condition_means.csv")
+    cm = cm[(cm.level == "pooled_cycles") & (cm.variable == "flight_time_s")]
+    t81 = pd.read_csv(out / "tables" / "table_8_1.csv").set_index("row")
+    for r in cm.itertuples():
+        col = f"{r.tempo_ms}ms {'with' if r.vision == 'with' else 'w.out'}"
+        assert t81.loc["Δt [ms]", col] == r.mean * 1000
+    modes = pd.read_csv(d / "stats" / "modes.csv")
+    t82 = pd.read_csv(out / "tables" / "table_8_2.csv").set_index("mode")
+    for (mode, tempo), n in modes.groupby(["mode", "tempo_ms"]).size().items():
+        assert t82.loc[mode, f"{tempo}ms"] == n
+    assert t82.to_numpy().sum() == len(modes)
+
+
+def test_settings_show_where_they_apply(built):
+    d, out, _, p, _ = built
+    html = p.read_text()
+    assert html.count("Mean ± 90 % confidence interval") == 3  # Figs 8.4, 8.6, 8.7 captions
+    assert "mean ± 90 % CI" in html and "95 %" not in html
+    assert "normalised per subject × vision ([stats] normalise_by)" in html
+    assert "synchronised when ≥ 0.8, decoupled when ≤ 0.2" in html
+    assert "Condition means ± CI" in html and "90 % CI [" in html  # the tests' sentences carry the level
+    svg = (out / "figures" / "fig_8_4.svg").read_text()
+    assert re.search(r"<text[^>]*>mean ± 90 % CI<", svg)
+    # Fig. 8.5 prints the slopes and r of stats/energy_loop.csv, panel by panel
+    el = pd.read_csv(d / "stats" / "energy_loop.csv")
+    el = el[el.level == "pooled_cycles"]
+    printed = re.findall(
+        r"<text[^>]*>slope (-?[0-9.]+), r = (-?[0-9.]+)<", (out / "figures" / "fig_8_5.svg").read_text()
+    )
+    expect = [
+        (f"{r.slope:.2f}", f"{r.r:.2f}")
+        for v in ("with", "without")
+        for r in el[el.vision == v].sort_values("tempo_ms").itertuples()
+    ]
+    assert printed == expect and len(expect) == 8
+
+
+def test_provenance_is_recorded(built):
+    d, _, _, p, _ = built
+    html = p.read_text()
+    digest = hashlib.sha256((d / "config.toml").read_bytes()).hexdigest()
+    assert f"juggle-analysis {juggle_analysis.__version__}" in html
+    assert f"SHA-256 {digest}" in html
+    assert "Study <b>fabricated</b>" in html and "/studies/fabricated" in html
+    assert "stats.normalise_by" in html and "<code>[&quot;subject&quot;, &quot;vision&quot;]</code>" in html
+
+
+def test_inconsistent_run_record_is_said(tmp_path):
+    d = write_fake_deriv(tmp_path / "d", n_subjects=3, sessions=1, cycles_per_recording=20, overrides=OVERRIDES)
+    text = (d / "config.toml").read_text().replace("ci_level = 0.9", "ci_level = 0.95")
+    html = build_report(d, tmp_path / "o", config=text).read_text()
+    assert "holds intervals at ci_level [0.9], but config.toml says 0.95" in html
+    assert "provenance.json records another configuration" in html
 
 
 def test_html_is_self_contained_and_embeds_each_figure(built):
@@ -142,46 +189,60 @@ def test_comparison_has_every_published_number_and_ours(built):
     assert "not available" not in sec
 
 
-def test_comparison_from_stats_agrees_with_independent_computation(built):
-    d, out = built[0], built[1]
+def test_comparison_takes_our_values_from_the_statistics(built):
+    """Cross-check of from_stats against plain pandas on the selected cycles (an independent computation)."""
+    d = built[0]
     from juggle.reports.compare import from_stats
+    from juggle.reports.inputs import read_stats
 
     cyc = pd.read_parquet(d / "cycles.parquet")
-    written = {q.stem: pd.read_csv(q, dtype={"vision": str, "mode": str}) for q in (out / "stats").glob("*.csv")}
-    a = from_stats(written).set_index(["quantity", "tempo_ms", "vision"])["ours"]
-    b = independent_values(cyc[cyc.selected]).set_index(["quantity", "tempo_ms", "vision"])["ours"]
-    common = a.index.intersection(b.index)
-    assert len(common) >= 60
-    assert np.allclose(a[common].astype(float), b[common].astype(float), rtol=1e-9, equal_nan=True)
+    sel = cyc[cyc.selected]
+    ours = from_stats(read_stats(d)).set_index(["quantity", "tempo_ms", "vision"])["ours"]
+    for (t, v), g in sel.groupby(["tempo_ms", "vision"]):
+        assert ours[("flight_time_ms", t, v)] == pytest.approx(1000 * g.flight_time_s.mean(), rel=1e-12)
+        assert ours[("energy_sd_m2s2", t, v)] == pytest.approx(g.energy_midflight_m2s2.std(ddof=1), rel=1e-12)
+    m = sel[sel.vision == "with"].groupby(["subject", "tempo_ms"]).sync_index.mean()
+    for t in sorted(sel.tempo_ms.unique()):
+        mt = m.xs(t, level="tempo_ms")
+        assert ours[("n_subjects_synchronised", t, "with")] == int((mt >= 0.8).sum())  # the configured threshold
+        assert ours[("n_subjects_decoupled", t, "with")] == int((mt <= 0.2).sum())
 
 
 def test_missing_optional_inputs_are_reported_in_place(tmp_path):
-    d = write_fake_deriv(tmp_path / "d", n_subjects=3, sessions=1, cycles_per_recording=20)
+    d = write_fake_deriv(tmp_path / "d", n_subjects=3, sessions=1, cycles_per_recording=20, overrides=OVERRIDES)
     shutil.rmtree(d / "examples")
-    for f in ("calibration.csv", "impacts.parquet", "recordings.csv"):
+    shutil.rmtree(d / "stats")
+    for f in ("calibration.csv", "impacts.parquet", "recordings.csv", "provenance.json"):
         (d / f).unlink()
     (d / "gaze_validation.csv").write_text('not,a\n"broken')  # unreadable
-    # the statistics are not what this test is about: tables from the real module, no tidy tests
-    shim = types.SimpleNamespace(
-        run_all_stats=lambda c, cfg=None: {},
-        describe=stats.describe,
-        to_markdown=stats.to_markdown,
-        **{t: getattr(stats, t) for t in TABLES},
-    )
-    html = build_report(d, stats_module=shim).read_text()
-    assert "The comparison could not be computed" in html
+    html = build_report(d).read_text()
+    assert "The comparison could not be made" in html
     for text in (
+        "No statistics: stats/*.csv is absent",
         "Figure 8.2 not drawn",
+        "Figure 8.4 not drawn: stats/condition_means.csv is absent",
+        "Figure 8.5 not drawn: stats/energy_loop.csv is absent",
         "Figure C.4 not drawn",
         "Figure C.5 not drawn",
+        "stats/*.csv is absent or unreadable: no Table 8.1",
         "calibration.csv is absent or unreadable: no Table C.1",
         "gaze_validation.csv is absent or unreadable: no Table C.2",
         "recordings.csv is absent or unreadable",
+        "not recorded (provenance.json is absent)",
     ):
         assert text in html, text
-    assert html.count('<img class="figure"') == 5
+    assert html.count('<img class="figure"') == 1  # Fig. 8.3: the cycle table's histograms
     assert re.search(r"examples/fig_c_4.parquet</td><td class=\"t\">absent", html)
     assert re.search(r"gaze_validation.csv</td><td class=\"t\">unreadable", html)
+
+
+def test_missing_config_is_an_error(tmp_path):
+    d = write_fake_deriv(tmp_path / "d", n_subjects=2, sessions=1, cycles_per_recording=10, examples=False, stats=False)
+    with pytest.raises(RecordingFormatError, match="config.toml: the run's configuration is missing"):
+        build_report(d)
+    (d / "config.toml").write_text("[stats]\nalpha = 0.05\n")
+    with pytest.raises(RecordingFormatError, match=r"\[stats\] lacks \['ci_level'"):
+        build_report(d)
 
 
 def test_missing_cycles_is_an_error(tmp_path):

@@ -1,47 +1,133 @@
-"""Figure helpers of the report: statistics against scipy/numpy, determinism, missing data."""
+"""Figure helpers of the report: drawn from the statistics tables, determinism, SVG text, missing data."""
 
 import hashlib
+import re
 
 import numpy as np
+import pandas as pd
 import pytest
-from fabricate import fake_cycles
+from fabricate import _example_block, fabricate_cycles
 from juggle.reports import figures as F
-from scipy import stats as sps
+
+from juggle_analysis.stats import energy_loop_points
+
+TEMPI = (400, 600, 800, 1000)
 
 
 @pytest.fixture(scope="module")
 def cycles():
-    return F.selected_cycles(fake_cycles(n_subjects=2, sessions=1, cycles_per_recording=25, seed=3))
+    return fabricate_cycles(n_subjects=2, n_sessions=1, cycles_per_run=25, seed=3)[0]
 
 
-def test_mean_ci_matches_scipy_t_interval():
-    x = np.random.default_rng(1).normal(5, 2, 37)
-    m, h, n = F.mean_ci(np.r_[x, np.nan])
-    lo, hi = sps.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=sps.sem(x))
-    assert n == 37
-    assert m == pytest.approx(x.mean())
-    assert m - h == pytest.approx(lo) and m + h == pytest.approx(hi)
+def _condition_means(level=0.8):
+    """A hand-made stats/condition_means.csv: mean = tempo/100 (+1 without), CI from mean−1 to mean+2."""
+    rows = []
+    for var in ("sync_index", "activity_period_pct", "arm_sq_velocity_dps2", "arm_acceleration_impact_dps2"):
+        for t in TEMPI:
+            for v in ("with", "without"):
+                m = t / 100 + (v == "without")
+                for lev in ("pooled_cycles", "subject_means"):
+                    rows.append(
+                        dict(
+                            variable=var,
+                            tempo_ms=t,
+                            vision=v,
+                            level=lev,
+                            mean=m if lev == "pooled_cycles" else -99.0,
+                            sd=1.0,
+                            ci_low=m - 1,
+                            ci_high=m + 2,
+                            ci_level=level,
+                            n=10,
+                        )
+                    )
+    return pd.DataFrame(rows)
 
 
-def test_condition_summary_per_cell(cycles):
-    s = F.condition_summary(cycles, "sync_index")
-    assert len(s) == 8
-    g = cycles[(cycles.tempo_ms == 600) & (cycles.vision == "without")]["sync_index"]
-    row = s[(s.tempo_ms == 600) & (s.vision == "without")].iloc[0]
-    assert row["mean"] == pytest.approx(g.mean()) and row["n"] == len(g)
+def _fits():
+    """A hand-made stats/energy_loop.csv: slopes no regression of the scatter would give."""
+    rows = []
+    for i, t in enumerate(TEMPI):
+        for v, s in (("with", 0.111), ("without", 0.222)):
+            rows.append(
+                dict(
+                    level="pooled_cycles",
+                    tempo_ms=t,
+                    vision=v,
+                    slope=s + i,
+                    intercept=0.0,
+                    r=0.5 + i / 10,
+                    p=0.01,
+                    n=50,
+                )
+            )
+            rows.append(
+                dict(level="subject_means", tempo_ms=t, vision=v, slope=-9.0, intercept=np.nan, r=-0.9, p=0.5, n=2)
+            )
+    return pd.DataFrame(rows)
 
 
-def test_energy_loop_deltas_zero_mean_and_slope_vs_polyfit(cycles):
-    d = F.energy_loop_deltas(cycles)
-    # normalised per subject x tempo x vision: every cell has zero mean deviation
-    key = cycles.loc[d.index, ["subject", "tempo_ms", "vision"]]
-    cell_means = d[["dE_pct", "dv_pct"]].groupby([key.subject, key.tempo_ms, key.vision]).mean()
-    assert np.allclose(cell_means.to_numpy(), 0, atol=1e-9)
-    g = d[(d.tempo_ms == 800) & (d.vision == "with")]
-    fit = F.fit_line(g["dE_pct"], g["dv_pct"])
-    slope, intercept = np.polyfit(g["dE_pct"], g["dv_pct"], 1)
-    assert fit["slope"] == pytest.approx(slope) and fit["intercept"] == pytest.approx(intercept, abs=1e-9)
-    assert fit["r"] == pytest.approx(np.corrcoef(g["dE_pct"], g["dv_pct"])[0, 1])
+def _svg_texts(fig, tmp_path, stem):
+    svg = F.save_figure(fig, tmp_path, stem)["svg"].read_text()
+    return svg, re.findall(r"<text[^>]*>([^<]*)", svg)
+
+
+def test_ci_plot_draws_the_table_and_prints_its_level(tmp_path):
+    fig = F.fig_8_4(_condition_means(0.8))
+    ax = fig.axes[0]
+    assert ax.get_title() == "mean ± 80 % CI"
+    line = ax.lines[0]  # with vision: x offset −8 ms, y = the table's pooled means
+    assert np.allclose(line.get_xdata(), np.array(TEMPI) - 8)
+    assert np.allclose(line.get_ydata(), np.array(TEMPI) / 100)
+    # the error bars run from ci_low to ci_high (asymmetric), never a recomputed interval
+    segs = ax.collections[0].get_segments()
+    assert np.allclose([s[0][1] for s in segs], np.array(TEMPI) / 100 - 1)
+    assert np.allclose([s[1][1] for s in segs], np.array(TEMPI) / 100 + 2)
+    _, texts = _svg_texts(fig, tmp_path, "fig_8_4")
+    assert "mean ± 80 % CI" in texts
+    for build in (F.fig_8_6, F.fig_8_7):
+        assert build(_condition_means(0.975)).axes[0].get_title() == "mean ± 97.5 % CI"
+
+
+def test_mixed_ci_levels_are_refused():
+    cm = _condition_means(0.8)
+    cm.loc[0, "ci_level"] = 0.95
+    with pytest.raises(F.FigureUnavailable, match="mixes CI levels"):
+        F.fig_8_4(cm)
+
+
+def test_fig_8_5_prints_the_table_slopes_over_the_configured_scatter(tmp_path, cycles):
+    pts = energy_loop_points(cycles, {"normalise_by": ["subject"]})
+    fig = F.fig_8_5(pts, _fits(), max_points=300)
+    assert len(fig.axes) == 8
+    titles = [a.get_title() for a in fig.axes]
+    expect = [
+        f"Δt* = {t} ms\nslope {s + i:.2f}, r = {0.5 + i / 10:.2f}" for s in (0.111, 0.222) for i, t in enumerate(TEMPI)
+    ]
+    assert titles == expect
+    # the line drawn is the table's: y = intercept + slope·x
+    xx, yy = fig.axes[0].lines[0].get_data()
+    assert np.allclose(yy, 0.111 * xx)
+    _, texts = _svg_texts(fig, tmp_path, "fig_8_5")
+    assert [t for t in texts if t.startswith("slope")] == [e.split("\n")[1] for e in expect]
+
+
+def test_svg_keeps_text_as_text(tmp_path, cycles):
+    svg, texts = _svg_texts(F.fig_8_3(F.selected_cycles(cycles)), tmp_path, "fig_8_3")
+    assert "cycles [%]" in texts
+    assert "Δt* = 400 ms" in texts
+    assert not re.search(r'<path id="DejaVu', svg) and 'xlink:href="#DejaVu' not in svg  # no glyph outlines
+
+
+def test_figures_are_deterministic(tmp_path, cycles):
+    pts = energy_loop_points(cycles)
+    paths = [F.save_figure(F.fig_8_5(pts, _fits(), max_points=300), tmp_path / str(k), "fig_8_5") for k in range(2)]
+    for ext in ("png", "svg"):
+        assert (
+            hashlib.sha256(paths[0][ext].read_bytes()).digest() == hashlib.sha256(paths[1][ext].read_bytes()).digest()
+        )
+    assert "<dc:date>" not in paths[0]["svg"].read_text()
+    assert paths[0]["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_hv_to_deg_inverts_c17():
@@ -59,38 +145,21 @@ def test_velocity_peaks_find_sine_maxima():
     assert np.allclose(np.abs(pv), 50, atol=0.01)
 
 
-def test_figures_are_deterministic(tmp_path, cycles):
-    paths = []
-    for k in range(2):
-        fig, _ = F.fig_8_5(cycles, max_points=300)
-        paths.append(F.save_figure(fig, tmp_path / str(k), "fig_8_5"))
-    for a, b in ((paths[0], paths[1]),):
-        for ext in ("png", "svg"):
-            assert hashlib.sha256(a[ext].read_bytes()).digest() == hashlib.sha256(b[ext].read_bytes()).digest()
-    svg = paths[0]["svg"].read_text()
-    assert "<dc:date>" not in svg
-    assert paths[0]["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-def test_fig_8_5_returns_one_fit_per_panel(cycles):
-    fig, fits = F.fig_8_5(cycles)
-    assert len(fits) == 8 and len(fig.axes) == 8
-    # the planted gains of the fixture: about -1.05 with vision, -0.54 without
-    assert fits[fits.vision == "with"]["slope"].mean() < fits[fits.vision == "without"]["slope"].mean() < 0
-
-
 def test_missing_columns_and_data_raise_figure_unavailable(cycles):
+    sel = F.selected_cycles(cycles)
     with pytest.raises(F.FigureUnavailable, match="sync_index"):
-        F.fig_8_3(cycles.drop(columns=["sync_index"]))
+        F.fig_8_3(sel.drop(columns=["sync_index"]))
     with pytest.raises(F.FigureUnavailable, match="no selected cycles with vision"):
-        F.fig_8_3(cycles[cycles.vision == "without"])
+        F.fig_8_3(sel[sel.vision == "without"])
     with pytest.raises(F.FigureUnavailable, match="both absent"):
         F.fig_8_2(None, None, None)
+    with pytest.raises(F.FigureUnavailable, match="no pooled_cycles row of sync_index"):
+        F.fig_8_4(_condition_means().query("variable != 'sync_index'"))
+    with pytest.raises(F.FigureUnavailable, match="no pooled_cycles regression"):
+        F.fig_8_5(energy_loop_points(cycles), _fits().query("level != 'pooled_cycles'"))
 
 
 def test_fig_8_2_one_side_and_no_impacts_notes():
-    from fabricate import _example_block
-
     ex, _, _ = _example_block(400, True, 0)
     fig, notes = F.fig_8_2(None, ex, None)
     assert any("fig_8_2_slow.parquet is absent" in n for n in notes)

@@ -32,8 +32,9 @@ def test_table_8_1(text):
 
 
 def test_table_8_2(text):
-    for mode in ("synchronized", "intermediate", "decoupled"):
-        assert [thesis.TABLE_8_2[mode][t] for t in thesis.TEMPI_MS] == _row(text, "Table 8.2:", mode)
+    # the thesis's row labels spell "synchronized"; ours, in every output, "synchronised"
+    for mode, label in (("synchronised", "synchronized"), ("intermediate", "intermediate"), ("decoupled", "decoupled")):
+        assert [thesis.TABLE_8_2[mode][t] for t in thesis.TEMPI_MS] == _row(text, "Table 8.2:", label)
     # every tempo column counts the nine subjects
     assert all(sum(thesis.TABLE_8_2[m][t] for m in thesis.TABLE_8_2) == 9 for t in thesis.TEMPI_MS)
 
