@@ -1,9 +1,10 @@
 """Benchmark: run_all_stats on a thesis-size fabricated database (~32,000 selected cycles, 9 subjects).
 
-Prints the wall time of the whole run and per table.  Issue 6 budget: statistics
+Prints the wall time of the whole run and per table.  Budget: statistics
 and the full report <= 30 s (this is the statistics part).  Never asserts timing.
+The fabricated database is the test suite's (tests/fabricate.py).
 
-    PYTHONPATH=. python benchmarks/bench_stats.py [--repeat N]
+    python benchmarks/bench_stats.py [--repeat N]
 """
 
 from __future__ import annotations
@@ -11,11 +12,14 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
 import time
-
-from juggle_analysis.stats.fabricate import fabricate_cycles
+from pathlib import Path
 
 from juggle_analysis.stats import run_all_stats
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from fabricate import fabricate_cycles  # noqa: E402
 
 
 def main() -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 import click
 
 LAZY = {
-    "synth": ("juggle.synthetic.cli", "synth", "writes a synthetic study (SPEC §7)"),
+    "synth": ("juggle.synthetic.cli", "synth", "writes a synthetic study (docs/formats.md)"),
     "report": ("juggle.reports.cli", "report", "regenerates tables, figures and report.html from DERIV"),
 }
 

@@ -104,7 +104,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "noise_floor_m": Key(float, "lower bound on the estimated marker noise σ (m)", min=0, min_exclusive=True),
     },
     "metrics": {
-        "rest_velocity_dps": Key(float, "the arm is active when |v| > this (°/s) … (§8.2.2, SPEC §4.7)", min=0),
+        "rest_velocity_dps": Key(float, "the arm is active when |v| > this (°/s) … (thesis §8.2.2)", min=0),
         "rest_acceleration_dps2": Key(float, "… or when |a| > this (°/s²)", min=0),
         "activity_min_burst_s": Key(
             float, "active bursts shorter than this (s) are noise; 0 = sample by sample (not in the thesis)", min=0
@@ -170,7 +170,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         ),
         "normalise_by": Key(
             list,
-            "grouping for Δx% = (x − x̄)/x̄·100 in the energy loop (SPEC §5): x̄ per these columns",
+            "grouping for Δx% = (x − x̄)/x̄·100 in the energy loop: x̄ per these columns (docs/analysis.md)",
             items=str,
             item_choices=("subject", "tempo_ms", "vision"),
         ),

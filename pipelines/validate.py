@@ -48,32 +48,32 @@ class Tol:
     note: str = ""
 
 
-_ISSUE5 = "issue 5 (per-recording analysis)"
-_ISSUE4 = "issue 4 (gaze)"
+_RECORDING = "per-recording analysis (docs/outputs.md, validation.csv)"
+_GAZE = "gaze (docs/outputs.md, validation.csv)"
 
 #: The tolerances, in one place, with their source.
 TOLERANCES: list[Tol] = [
-    Tol("impacts.recall", ">=", 99.0, "%", _ISSUE5, "steady-state truth impacts detected"),
-    Tol("impacts.precision", ">=", 99.0, "%", _ISSUE5, "detections in steady-state stretches that are true impacts"),
-    Tol("impacts.timing_median_ms", "<=", 1.0, "ms", _ISSUE5, "median |t_detected − t_true|"),
-    Tol("impacts.timing_p99_ms", "<=", 3.0, "ms", _ISSUE5, "99th percentile |t_detected − t_true|"),
-    Tol("impacts.arm_attribution", ">=", 100.0, "%", _ISSUE5, "matched impacts attributed to the right arm"),
-    Tol("impact.theta_p95_deg", "<=", 0.3, "°", _ISSUE5, "|θ| at impact"),
-    Tol("impact.r_p95_mm", "<=", 5.0, "mm", _ISSUE5, "radial distance at impact"),
-    Tol("impact.flight_time_p95_ms", "<=", 2.0, "ms", _ISSUE5, "flight time t_k − t_{k−1}"),
-    Tol("impact.arm_speed_p95_pct", "<=", 3.0, "%", _ISSUE5, "arm speed at impact, relative"),
-    Tol("cycle.energy_p95_pct", "<=", 1.0, "%", _ISSUE5, "mid-flight energy, relative"),
-    Tol("cycle.sync_index_p95", "<=", 0.05, "", _ISSUE5, "synchronisation index, absolute"),
-    Tol("cycle.activity_p95_pp", "<=", 5.0, "pp", _ISSUE5, "activity period, percentage points"),
-    Tol("cycle.sq_velocity_p95_pct", "<=", 5.0, "%", _ISSUE5, "mean squared arm velocity, relative"),
-    Tol("selection.kept_steady_pct", ">=", 95.0, "%", _ISSUE5, "steady-state truth cycles selected"),
-    Tol("selection.selected_nonsteady_pct", "<=", 1.0, "%", _ISSUE5, "selected cycles not steady-state in truth"),
+    Tol("impacts.recall", ">=", 99.0, "%", _RECORDING, "steady-state truth impacts detected"),
+    Tol("impacts.precision", ">=", 99.0, "%", _RECORDING, "detections in steady-state stretches that are true impacts"),
+    Tol("impacts.timing_median_ms", "<=", 1.0, "ms", _RECORDING, "median |t_detected − t_true|"),
+    Tol("impacts.timing_p99_ms", "<=", 3.0, "ms", _RECORDING, "99th percentile |t_detected − t_true|"),
+    Tol("impacts.arm_attribution", ">=", 100.0, "%", _RECORDING, "matched impacts attributed to the right arm"),
+    Tol("impact.theta_p95_deg", "<=", 0.3, "°", _RECORDING, "|θ| at impact"),
+    Tol("impact.r_p95_mm", "<=", 5.0, "mm", _RECORDING, "radial distance at impact"),
+    Tol("impact.flight_time_p95_ms", "<=", 2.0, "ms", _RECORDING, "flight time t_k − t_{k−1}"),
+    Tol("impact.arm_speed_p95_pct", "<=", 3.0, "%", _RECORDING, "arm speed at impact, relative"),
+    Tol("cycle.energy_p95_pct", "<=", 1.0, "%", _RECORDING, "mid-flight energy, relative"),
+    Tol("cycle.sync_index_p95", "<=", 0.05, "", _RECORDING, "synchronisation index, absolute"),
+    Tol("cycle.activity_p95_pp", "<=", 5.0, "pp", _RECORDING, "activity period, percentage points"),
+    Tol("cycle.sq_velocity_p95_pct", "<=", 5.0, "%", _RECORDING, "mean squared arm velocity, relative"),
+    Tol("selection.kept_steady_pct", ">=", 95.0, "%", _RECORDING, "steady-state truth cycles selected"),
+    Tol("selection.selected_nonsteady_pct", "<=", 1.0, "%", _RECORDING, "selected cycles not steady-state in truth"),
     Tol(
         "calibration.A_gain_max_rel_pct",
         "<=",
         3.0,
         "%",
-        _ISSUE4,
+        _GAZE,
         "max over subject × session × calibration × eye of ‖G_fit − G_true‖_F / ‖G_true‖_F, G = the 2×2 gain "
         "block of A (C.17); the offsets a13, a23 absorb the planted eye-centre displacement, so they are "
         "judged by the mapping check below",
@@ -83,7 +83,7 @@ TOLERANCES: list[Tol] = [
         "<=",
         0.5,
         "°",
-        _ISSUE4,
+        _GAZE,
         "max angle between the fitted and true pupil → eye-in-head directions over ±30°",
     ),
     Tol(
@@ -91,7 +91,7 @@ TOLERANCES: list[Tol] = [
         "<=",
         1.0,
         "°",
-        _ISSUE4,
+        _GAZE,
         "max over validation recordings × eye of the mean Δ|α| (C.21)",
     ),
     Tol(
@@ -99,7 +99,7 @@ TOLERANCES: list[Tol] = [
         "<=",
         0.5,
         "°",
-        _ISSUE4,
+        _GAZE,
         "max over validation recordings × eye of |mean Δθ|",
     ),
 ]
@@ -323,7 +323,7 @@ def validate_derivatives(study: str | Path, deriv: str | Path, out_csv: str | Pa
             {
                 t.metric: "DERIV/cycles.parquet missing (no juggling recording analysed)"
                 for t in TOLERANCES
-                if t.source == _ISSUE5
+                if t.source == _RECORDING
             },
         )
     o2, n2 = compare_calibration(study, deriv)

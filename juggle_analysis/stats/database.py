@@ -46,9 +46,9 @@ def check_cycles(cycles: pd.DataFrame, cfg: dict[str, Any]) -> None:
     need = {cfg["subject"], cfg["tempo"], cfg["vision"], "selected"}
     missing = sorted(need - set(cycles.columns))
     if missing:
-        raise ValueError(f"cycle table lacks column(s) {missing} (SPEC §4.7)")
+        raise ValueError(f"cycle table lacks column(s) {missing} (docs/outputs.md, cycles.parquet)")
     if cycles["selected"].isna().any():
-        raise ValueError("column 'selected' has missing values; it must be boolean (SPEC §4.8)")
+        raise ValueError("column 'selected' has missing values; it must be boolean (docs/outputs.md, cycles.parquet)")
     bad = set(cycles[cfg["vision"]].dropna().astype(str).unique()) - set(cfg["vision_levels"])
     if bad:
         raise ValueError(f"column {cfg['vision']!r} holds {sorted(bad)}; expected {cfg['vision_levels']}")

@@ -161,7 +161,7 @@ def table_c_1(calibration: pd.DataFrame, by_session: bool = False) -> pd.DataFra
     }
     missing = sorted(need - set(calibration.columns))
     if missing:
-        raise ValueError(f"calibration table lacks column(s) {missing} (SPEC §6)")
+        raise ValueError(f"calibration table lacks column(s) {missing} (docs/outputs.md, calibration.csv)")
     c = calibration.copy()
     c["subject"] = c["subject"].astype(str)
     c["session"] = c["session"].astype(str)
@@ -264,7 +264,7 @@ def table_c_2(validation: pd.DataFrame) -> pd.DataFrame:
     }
     missing = sorted(need - set(validation.columns))
     if missing:
-        raise ValueError(f"validation table lacks column(s) {missing} (SPEC §6, Table C.2)")
+        raise ValueError(f"validation table lacks column(s) {missing} (docs/outputs.md, gaze_validation.csv)")
     v = validation.copy()
     end = v["check"].astype(str).eq("end") if "check" in v.columns else pd.Series(False, index=v.index)
     v["pattern_label"] = ["P" + str(int(p)) + (" (end)" if e else "") for p, e in zip(v["pattern"], end, strict=True)]
