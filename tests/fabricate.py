@@ -251,7 +251,7 @@ def write_run_record(d: Path, cycles: pd.DataFrame, overrides: dict | None = Non
     Returns the statistics tables.
     """
     from juggle.pipelines.config import load_config, to_toml
-    from juggle.pipelines.stages import stats_config
+    from juggle.pipelines.steps._common import stats_config
     from juggle.reports.inputs import provenance_text
 
     import juggle_analysis
