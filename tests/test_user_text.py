@@ -1,4 +1,4 @@
-"""User-facing text (CLI help, messages, report, CSV cells, configuration docs) points to docs/, never to SPEC or issues.
+"""User-facing text (help, messages, report, CSV cells, configuration docs) points to docs/, never to SPEC or issues.
 
 Every string literal of the shipped packages that is not a docstring is text a user may see
 (an error message, a help line, a caption, a CSV cell); the default configuration files are
