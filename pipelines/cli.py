@@ -1,4 +1,4 @@
-"""The ``juggle`` command line (SPEC §7): ``run``, ``validate``, ``demo``, plus ``synth`` and ``report``.
+"""The ``juggle`` command line: ``run``, ``validate``, ``demo``, plus ``synth`` and ``report``.
 
 ``synth`` (``juggle.synthetic.cli.synth``) and ``report`` (``juggle.reports.cli.report``) are
 imported on first use, so that ``juggle --help`` and ``juggle run`` start quickly.
@@ -144,7 +144,7 @@ def _setup_logging(deriv: Path, name: str, verbose: bool) -> Path:
 def run(
     study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehash, skip, no_progress, show_config, verbose
 ):
-    """Run the whole analysis of STUDY into DERIV (cached; SPEC §6).
+    """Run the whole analysis of STUDY into DERIV (cached; the files: docs/outputs.md).
 
     \b
     Every stage's result is cached under DERIV/cache, keyed by the bytes of its

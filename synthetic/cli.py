@@ -1,4 +1,4 @@
-"""``juggle synth`` (SPEC §7): write a synthetic study with its ground truth."""
+"""``juggle synth``: write a synthetic study with its ground truth."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from .study import write_study
 )
 @click.option("--jobs", type=int, default=None, help="worker processes (default: all CPUs)")
 def synth(study, subjects, sessions, block_s, seed, config_file, jobs):
-    """Write a synthetic study in the SPEC §3 layout, ground truth in STUDY/truth/."""
+    """Write a synthetic study in the layout of docs/formats.md, ground truth in STUDY/truth/."""
     try:
         cfg = load_config(config_file, subjects=subjects, sessions=sessions, block_s=block_s)
     except ValueError as exc:

@@ -65,3 +65,16 @@ def test_user_docs_exist_where_user_text_points():
     assert pointed, "user text points to no documentation page"
     missing = sorted(p for p in pointed if not (REPO / p).is_file())
     assert not missing, missing
+
+
+def test_command_help_mentions_no_spec():
+    from click.testing import CliRunner
+    from juggle.pipelines.cli import main
+
+    ctx = main.make_context("juggle", [], resilient_parsing=True)
+    names = main.list_commands(ctx)
+    assert {"run", "report", "synth", "validate", "demo"} <= set(names)
+    for args in [["--help"]] + [[n, "--help"] for n in names]:
+        r = CliRunner().invoke(main, args)
+        assert r.exit_code == 0, (args, r.output)
+        assert not FORBIDDEN.search(r.output), (args, r.output)
