@@ -342,7 +342,8 @@ def _settings_rows(scfg: dict) -> list[tuple[str, str]]:
         ("[stats] ci_level", f"{scfg['ci_level']:g} (condition means: mean ± {F.ci_percent(scfg['ci_level'])} CI)"),
         (
             "[stats] normalise_by",
-            f"{list(scfg['normalise_by'])} (energy loop: Δx% per {normalisation_words(scfg['normalise_by'])})",
+            f"{_toml_value(list(scfg['normalise_by']))} (energy loop: Δx% per "
+            f"{normalisation_words(scfg['normalise_by'])})",
         ),
         ("[stats] sync_threshold", f"{scfg['sync_threshold']:g} (Table 8.2: synchronised when mean sync index ≥ it)"),
         ("[stats] decoupled_threshold", f"{scfg['decoupled_threshold']:g} (Table 8.2: decoupled when ≤ it)"),

@@ -13,8 +13,15 @@ import hashlib
 import tempfile
 from pathlib import Path
 
-from ..config import SCHEMA, PipelineConfig
+from juggle_analysis import config as analysis_config
+
+from ..config import SCHEMA
 from ._common import COMMON, StudyIndex
+
+#: the first lines of DERIV/config.toml
+RUN_HEADER = """\
+The analysis configuration of this run, every key (written by juggle run, read by juggle report).
+`juggle run --config` accepts this file, so the run can be repeated. The keys: docs/configuration.md."""
 
 NAME = "report"
 #: every key: the report records the run's whole configuration (config.toml)
@@ -43,7 +50,7 @@ def run(spec: dict, upstream: dict):
 
     from juggle_analysis import __version__
 
-    config_text = PipelineConfig(values=spec["config"], source="run").to_toml()
+    config_text = analysis_config.to_toml(spec["config"], header=RUN_HEADER)
     digest = hashlib.sha256(config_text.encode("utf-8")).hexdigest()
     provenance = provenance_text(__version__, spec["study"]["name"], spec["study"]["path"], digest)
     stats_up = upstream.get("stats/study", {})
