@@ -1,4 +1,4 @@
-"""The ``juggle`` command line (SPEC §7): ``run``, ``validate``, ``demo``, plus ``synth``, ``report`` and ``import``.
+"""The ``juggle`` command line: ``run``, ``validate``, ``demo``, plus ``synth``, ``report``, ``import``, ``bids`` and ``power``.
 
 ``synth`` (``juggle.synthetic.cli.synth``), ``report`` (``juggle.reports.cli.report``) and
 ``import`` (``juggle.pipelines.importer.import_``) are imported on first use, so that
@@ -163,7 +163,7 @@ def _terminate_as_interrupt() -> None:
 def run(
     study, deriv, config_file, jobs, scheduler, dry_run, retry_failed, rehash, skip, no_progress, show_config, verbose
 ):
-    """Run the whole analysis of STUDY into DERIV (cached; SPEC §6).
+    """Run the whole analysis of STUDY into DERIV (cached; the files: docs/outputs.md).
 
     \b
     Every stage's result is cached under DERIV/cache, keyed by the bytes of its

@@ -1,4 +1,4 @@
-"""``juggle synth`` (SPEC §7): write a synthetic study with its ground truth."""
+"""``juggle synth``: write a synthetic study with its ground truth."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from .study import FolderNotEmptyError, SynthConfigError, write_study
 )
 @click.option("--force", is_flag=True, help="write into a non-empty folder, replacing a synthetic study there")
 def synth(study, subjects, sessions, block_s, seed, config_file, jobs, force):
-    """Write a synthetic study in the SPEC §3 layout, ground truth in STUDY/truth/.
+    """Write a synthetic study in the layout of docs/formats.md, ground truth in STUDY/truth/.
 
     STUDY must be new or empty unless --force.
     """

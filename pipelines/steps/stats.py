@@ -2,13 +2,11 @@
 
 ``juggle_analysis.stats.run_all_stats`` with the [stats] configuration, and the
 energy-loop decomposition (``juggle_analysis.stats.decomposition``, which needs the
-study.json apparatus: study.json is an input of the task); the exact tables are also
-kept in the cache (``_stats.pkl``) for the report step.
+study.json apparatus: study.json is an input of the task); the report step reads
+these CSV files (never a recomputation).
 """
 
 from __future__ import annotations
-
-import pickle
 
 from ._common import COMMON, StudyIndex, csv, read_parquet, stats_config
 
@@ -43,6 +41,4 @@ def run(spec: dict, upstream: dict):
     tables["energy_loop_decomposition"] = energy_loop_decomposition(
         cycles, spec.get("apparatus") or {}, stats_config(spec["config"])
     )
-    files = {f"stats/{name}.csv": csv(df) for name, df in sorted(tables.items())}
-    files["_stats.pkl"] = pickle.dumps(dict(sorted(tables.items())), protocol=5)  # exact tables for the report
-    return files
+    return {f"stats/{name}.csv": csv(df) for name, df in sorted(tables.items())}
