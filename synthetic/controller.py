@@ -143,6 +143,21 @@ class ControllerParams:
     lapse_weak_factor: tuple[float, float]
     impact_phase_max_deg: float
     accel_factor_max: float
+    stroke_reposition_deg: float
+    stroke_stretch_range: tuple[float, float]
+    move_margin_s: float
+    prep_duration_s: tuple[float, float]
+    min_stroke_deg: float
+    stroke_duration_bounds_s: tuple[float, float]
+    return_margin_s: float
+    return_min_s: float
+    ready_noise_deg: float
+    replan_delay_max_frac: float
+    blend_min_s: float
+    rest_delay_s: float
+    rest_duration_s: float
+    rest_sine_delay_s: float
+    rest_sine_duration_s: float
 
     @classmethod
     def from_dict(cls, d: dict) -> ControllerParams:
@@ -761,33 +776,41 @@ class Controller:
         d = PUSH[side] * V * D / MJ_PEAK
         x0 = mu_imp - d / 2
         ts = t_u - D / 2
-        if abs(x_f - x0) > math.radians(0.3):
+        prm = self.prm
+        if abs(x_f - x0) > math.radians(prm.stroke_reposition_deg):
             # one movement from the current rest position if its duration is plausible
             d1 = 2 * (mu_imp - x_f)
             D1 = MJ_PEAK * abs(d1) / max(V, 1e-6)
-            if PUSH[side] * d1 > 0 and 0.6 * D <= D1 <= 1.6 * D and t_u - D1 / 2 >= max(t_now, t_last):
+            if (
+                PUSH[side] * d1 > 0
+                and prm.stroke_stretch_range[0] * D <= D1 <= prm.stroke_stretch_range[1] * D
+                and t_u - D1 / 2 >= max(t_now, t_last)
+            ):
                 D, d, ts = D1, d1, t_u - D1 / 2
             else:
-                tp_end = ts - 0.02
-                Dp = min(0.25, tp_end - max(t_now + 0.02, t_last))
-                if Dp >= 0.08:
+                tp_end = ts - prm.move_margin_s
+                Dp = min(prm.prep_duration_s[1], tp_end - max(t_now + prm.move_margin_s, t_last))
+                if Dp >= prm.prep_duration_s[0]:
                     ch.add_step(tp_end - Dp, Dp, x0 - x_f)
                 else:
                     d1 = 2 * (mu_imp - x_f)
                     if PUSH[side] * d1 <= 0:
-                        d1 = PUSH[side] * math.radians(0.5)
-                    D = min(max(MJ_PEAK * abs(d1) / max(V, 1e-6), 0.08), 1.5)
+                        d1 = PUSH[side] * math.radians(prm.min_stroke_deg)
+                    D = min(
+                        max(MJ_PEAK * abs(d1) / max(V, 1e-6), prm.stroke_duration_bounds_s[0]),
+                        prm.stroke_duration_bounds_s[1],
+                    )
                     d = d1
                     ts = max(t_u - D / 2, t_now, t_last)
         ts = max(ts, t_last)
         ch.add_step(ts, D, d)
         # return to the ready position, avoiding the other arm's stroke if there is time
         tr = ts + D + self.subj.return_pause_s
-        avail = (t_u + self.T - self.D / 2 - 0.03) - tr
+        avail = (t_u + self.T - self.D / 2 - prm.return_margin_s) - tr
         Dr = self.subj.return_duration_s
-        if avail >= 0.15:
+        if avail >= prm.return_min_s:
             Dr = min(Dr, avail)
-        ready = self.ready[side] + math.radians(0.3) * self.rng.standard_normal()
+        ready = self.ready[side] + math.radians(prm.ready_noise_deg) * self.rng.standard_normal()
         ch.add_step(tr, Dr, ready - ch.final_position())
 
     def _plan_sine(self, side, other, t_now, t_u, mu_imp, V, bias=0.0):
@@ -799,8 +822,9 @@ class Controller:
         # and the blend is over a margin before the coming impact (the 10-Hz
         # content of the arm around each impact is the sinusoid's)
         dt_u = max(t_u - t_now, 0.0)
-        t_from = t_now + min(self.subj.replan_delay_s, 0.25 * dt_u)
-        width = max(t_u - min(self.subj.replan_delay_s, 0.25 * dt_u) - t_from, 0.02)
+        delay = min(self.subj.replan_delay_s, self.prm.replan_delay_max_frac * dt_u)
+        t_from = t_now + delay
+        width = max(t_u - delay - t_from, self.prm.blend_min_s)
         c = mu_imp - PUSH[side] * a * math.sin(phi)
         self.sine[side].add_plan(t_from, width, c, PUSH[side] * a, w, t_u, phi, **self.blend)
         # the learned aperture (``bias``, signed for ``side``) opens both arms:
@@ -816,13 +840,23 @@ class Controller:
 
     def rest(self, t_now):
         """Bring both arms to rest at their ready positions (after a drop)."""
+        prm = self.prm
         for s in ("left", "right"):
             if self.w < 1.0:
                 ch = self.chain[s]
-                t0 = max(t_now + 0.1, ch.end_time(), ch.t[-1] if ch.t else -math.inf)
-                ch.add_step(t0, 0.5, self.ready[s] - ch.final_position())
+                t0 = max(t_now + prm.rest_delay_s, ch.end_time(), ch.t[-1] if ch.t else -math.inf)
+                ch.add_step(t0, prm.rest_duration_s, self.ready[s] - ch.final_position())
             if self.w > 0.0:
-                self.sine[s].add_plan(t_now + 0.05, 0.6, self.ready[s], 0.0, self.omega, 0.0, 0.0, **self.blend)
+                self.sine[s].add_plan(
+                    t_now + prm.rest_sine_delay_s,
+                    prm.rest_sine_duration_s,
+                    self.ready[s],
+                    0.0,
+                    self.omega,
+                    0.0,
+                    0.0,
+                    **self.blend,
+                )
 
 
 def simulate_recording(
