@@ -1,4 +1,4 @@
-"""The ``juggle`` command line: ``run``, ``validate``, ``demo``, plus ``synth``, ``report``, ``import``, ``bids`` and ``power``.
+"""The ``juggle`` command line: ``run``, ``validate``, ``demo``, ``synth``, ``report``, ``import``, ``bids``, ``power``.
 
 ``synth`` (``juggle.synthetic.cli.synth``), ``report`` (``juggle.reports.cli.report``) and
 ``import`` (``juggle.pipelines.importer.import_``) are imported on first use, so that

@@ -503,7 +503,6 @@ def _write_energy_loop_truth(path: Path, per_cycle: list) -> None:
     energy_loop_truth(df).to_csv(path, sep="\t", index=False, float_format="%.9g", lineterminator="\n")
 
 
-
 #: what a synthetic study consists of (removed before a ``force`` rewrite of a synthetic study)
 STUDY_ENTRIES = ("study.json", "participants.tsv", "truth")
 

@@ -25,7 +25,6 @@ def chromium():
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     from fabricate import write_fake_deriv
-
     from juggle.reports import build_report
 
     d = write_fake_deriv(tmp_path_factory.mktemp("deriv"), n_subjects=3, sessions=1, cycles_per_recording=20)
