@@ -1,0 +1,51 @@
+"""Tempo keeping and steady share of the synthetic population on apparatus corners.
+
+For each corner of the apparatus range (tilt 8-16 deg, e 0.35-0.65, pivots +-3-7 cm, arms
+0.8-1.2 m, Optotrak 100-500 Hz) and tempi 400-1100 ms, each subject juggles a with-vision then an
+eyes-closed 45-s block; the table gives per tempo x vision the worst block's |mean steady flight
+time / tempo - 1| and the smallest share of steady-state impacts (truth cycles), and counts the
+blocks that miss the targets (5 %; 50 % with vision, 25 % eyes closed).
+
+Usage: python benchmarks/bench_apparatus_sweep.py [--subjects 3] [--tempi 400,650,900,1100]
+"""
+
+import argparse
+import time
+
+import pandas as pd
+from juggle.synthetic.sweep import block_outcomes
+
+CORNERS = {
+    "default": {},
+    "steep_lively": {"tilt_deg": 16.0, "restitution": 0.65},
+    "flat_wide_dead": {"tilt_deg": 8.0, "restitution": 0.35, "pivot_x_m": [-0.07, 0.07]},
+    "short_arms_250hz": {"arm_length_m": 0.8, "optotrak_rate_hz": 250.0, "pivot_x_m": [-0.03, 0.03]},
+    "long_narrow_steep_dead": {"arm_length_m": 1.2, "pivot_x_m": [-0.03, 0.03], "tilt_deg": 16.0, "restitution": 0.35},
+}
+MIN_STEADY = {"with": 0.5, "without": 0.25}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--subjects", type=int, default=3)
+    ap.add_argument("--tempi", default="400,650,900,1100")
+    ap.add_argument("--block-s", type=float, default=45.0)
+    args = ap.parse_args()
+    tempi = [float(x) for x in args.tempi.split(",")]
+    pd.set_option("display.width", 200)
+    for name, app in CORNERS.items():
+        t0 = time.perf_counter()
+        df = block_outcomes(app, tempi, n_subjects=args.subjects, block_s=args.block_s)
+        df["abs_err"] = df["flight_err"].abs()
+        miss = (~(df["abs_err"] <= 0.05)) | (df["steady_share"] < df["vision"].map(MIN_STEADY))
+        g = df.groupby(["tempo_ms", "vision"]).agg(
+            worst_flight_err=("abs_err", "max"),
+            min_steady=("steady_share", "min"),
+            mean_steady=("steady_share", "mean"),
+        )
+        print(f"== {name} {app}  ({time.perf_counter() - t0:.0f} s): {int(miss.sum())}/{len(df)} blocks miss")
+        print(g.round(3).to_string())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,47 @@
+"""The synthetic population on tables other than the default one (SPEC §9: a model of a person,
+who adapts to a new table within minutes): every 45-s block keeps its mean steady flight time
+within 5 % of the tempo and juggles steadily (>= 50 % of the impacts steady-state with vision,
+>= 25 % with the eyes closed), on the true cycles."""
+
+import numpy as np
+import pytest
+from juggle.synthetic.sweep import block_outcomes
+
+# corners of the apparatus range (tilt 8-16 deg, e 0.35-0.65, pivots +-3-7 cm, arms 0.8-1.2 m),
+# at tempi between the thesis's
+CORNERS = {
+    "steep_lively": {"tilt_deg": 16.0, "restitution": 0.65},
+    "flat_wide_dead": {"tilt_deg": 8.0, "restitution": 0.35, "pivot_x_m": [-0.07, 0.07]},
+    "short_arms_250hz": {"arm_length_m": 0.8, "optotrak_rate_hz": 250.0, "pivot_x_m": [-0.03, 0.03]},
+}
+TEMPI_MS = [500.0, 900.0]
+FLIGHT_TOL = 0.05
+MIN_STEADY = {"with": 0.5, "without": 0.25}
+
+
+@pytest.fixture(scope="module", params=sorted(CORNERS))
+def outcomes(request):
+    return request.param, block_outcomes(CORNERS[request.param], TEMPI_MS, n_subjects=2, block_s=45.0, seed=3)
+
+
+def test_sweep_harness_measures_each_block(outcomes):
+    # the harness itself: one row per subject x tempo x half, flight errors computed from the
+    # true steady cycles (finite where there are any), shares in [0, 1]
+    _, df = outcomes
+    assert len(df) == 2 * len(TEMPI_MS) * 2
+    assert set(df["vision"]) == {"with", "without"}
+    assert df["steady_share"].between(0, 1).all()
+    withv = df[df["vision"] == "with"]
+    assert np.isfinite(withv["flight_err"]).all()
+    assert (withv["n_impacts"] > 0.5 * 45.0 / (withv["tempo_ms"] / 1000.0)).all()  # it juggles at all
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the eyes-closed controller is not yet adapted to the apparatus: eyes-closed blocks at "
+    "slow tempi keep < 25 % steady impacts and miss the tempo by > 5 % (docs/model.md, limits)",
+)
+def test_tempo_keeping_and_steady_share(outcomes):
+    name, df = outcomes
+    bad = df[~(df["flight_err"].abs() <= FLIGHT_TOL) | (df["steady_share"] < df["vision"].map(MIN_STEADY))]
+    assert bad.empty, f"{name}: blocks off the tempo or unsteady:\n{bad.round(3).to_string()}"
