@@ -1,0 +1,100 @@
+"""Chapter 8 numbers of the default synthetic population on several seeds, beside the thesis's.
+
+For each seed a study with the thesis design (9 subjects, 400/600/800/800/1000/1000-ms blocks of
+120-s halves; ``--sessions`` sessions, 1 by default) is written with ``juggle.synthetic``, and the
+Chapter 8 tables are computed on its ground truth (``truth/*_cycles.tsv``, selected cycles, with
+``juggle.synthetic.summary``): Table 8.1, Table 8.2, Table 8.3 (mid-flight energy mean, SD and
+the F-ratio of the variances without / with vision) and the Fig. 8.5 energy-loop slopes and r.
+The truth's tables are the pipeline's to about 0.01 (docs/design.md); this script does not run
+the analysis pipeline. Long: several minutes per seed on two cores.
+
+Usage: python benchmarks/bench_chapter8_seeds.py [--seeds 101,202,303] [--sessions 1] [--out DIR]
+"""
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+from juggle.synthetic.study import write_study
+from juggle.synthetic.summary import by_condition, energy_loop, load_truth_cycles, table_8_1, table_8_2
+
+TEMPI = [400, 600, 800, 1000]
+# thesis Tables 8.1-8.3 and Fig. 8.5 (with, without vision)
+THESIS = {
+    "flight_time_ms": {400: (412, 406), 600: (600, 599), 800: (806, 805), 1000: (997, 977)},
+    "theta_impact_deg": {400: (21.6, 22.1), 600: (31.9, 32.2), 800: (42.5, 42.3), 1000: (51.5, 49.9)},
+    "table_8_2": {"synchronised": (9, 6, 2, 2), "intermediate": (0, 2, 2, 1), "decoupled": (0, 1, 5, 6)},
+    "energy_mean": {400: (2.01, 1.97), 600: (1.9, 1.85), 800: (1.92, 1.89), 1000: (1.93, 1.94)},
+    "energy_sd": {400: (0.40, 0.56), 600: (0.37, 0.50), 800: (0.38, 0.49), 1000: (0.38, 0.47)},
+    "f_ratio": {400: 1.67, 600: 1.86, 800: 1.66, 1000: 1.56},
+    "slope": {"with": "-1.00 ... -1.15", "without": "-0.49 ... -0.59"},
+    "r": {"with": "about -0.66", "without": "about -0.47"},
+}
+
+
+def chapter8(cyc: pd.DataFrame) -> dict:
+    """The Chapter 8 numbers of one study's truth cycles (see module doc)."""
+    t1 = table_8_1(cyc).set_index(["tempo_ms", "vision"])
+    bc = by_condition(cyc).set_index(["tempo_ms", "vision"])
+    el = energy_loop(cyc).set_index(["tempo_ms", "vision"])
+    out = {"t81": t1, "t82": table_8_2(cyc), "bc": bc, "el": el}
+    out["f_ratio"] = {t: (bc.loc[(t, "without"), "energy_sd"] / bc.loc[(t, "with"), "energy_sd"]) ** 2 for t in TEMPI}
+    return out
+
+
+def _pair(d, t, col):
+    return f"{d.loc[(t, 'with'), col]:.2f}/{d.loc[(t, 'without'), col]:.2f}"
+
+
+def _thesis(key, t):
+    a, b = THESIS[key][t]
+    return f"[{a}/{b}]"
+
+
+def report(seed: int, res: dict) -> None:
+    print(f"== seed {seed}: model with/without [thesis with/without]")
+    for t in TEMPI:
+        print(
+            f"  {t:4d} ms  dt {_pair(res['t81'], t, 'flight_time_ms')} {_thesis('flight_time_ms', t)}"
+            f"  theta {_pair(res['t81'], t, 'theta_impact_deg')} {_thesis('theta_impact_deg', t)}"
+            f"  E {_pair(res['bc'], t, 'energy_midflight_m2s2')} {_thesis('energy_mean', t)}"
+            f"  SD {_pair(res['bc'], t, 'energy_sd')} {_thesis('energy_sd', t)}"
+            f"  F {res['f_ratio'][t]:.2f} [{THESIS['f_ratio'][t]}]"
+            f"  slope {_pair(res['el'], t, 'slope')}  r {_pair(res['el'], t, 'r')}"
+        )
+    print(
+        f"  Fig. 8.5 thesis: slope with {THESIS['slope']['with']}, without {THESIS['slope']['without']};"
+        f" r with {THESIS['r']['with']}, without {THESIS['r']['without']}"
+    )
+    t82 = res["t82"].reindex(columns=TEMPI, fill_value=0)
+    for beh, row in t82.iterrows():
+        model = "/".join(str(int(v)) for v in row)
+        thesis = "/".join(map(str, THESIS["table_8_2"][beh]))
+        print(f"  Table 8.2 {beh:13s} {model} [{thesis}]")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="101,202,303")
+    ap.add_argument("--sessions", type=int, default=1)
+    ap.add_argument("--subjects", type=int, default=9)
+    ap.add_argument("--block-s", type=float, default=120.0)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--out", default=None, help="keep the studies here (default: a temporary folder)")
+    args = ap.parse_args()
+    design = {"subjects": args.subjects, "sessions": args.sessions, "block_s": args.block_s}
+    config = {"design": design, "sensors": {"headeye": "simple"}}  # the gaze does not enter these tables
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(args.out or tmp)
+        for seed in (int(s) for s in args.seeds.split(",")):
+            t0 = time.perf_counter()
+            study = root / f"seed-{seed}"
+            write_study(study, config, seed=seed, jobs=args.jobs)
+            report(seed, chapter8(load_truth_cycles(study)))
+            print(f"  ({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
