@@ -249,7 +249,8 @@ def test_study_inside_the_cache_folder_is_refused_untouched(clean, tmp_path):
 
 
 def test_damaged_cache_entry_recomputed_and_named(clean, tmp_path):
-    study, deriv = copy_clean(clean, tmp_path)
+    _, deriv = copy_clean(clean, tmp_path)
+    study = clean[0]  # the same study path: the cache keys match, only the damaged entry is recomputed
     stem = Path(SES.format(s="01", r=3)).name
     damaged = deriv / "cache" / "recording" / stem / "files" / "cycles.parquet"
     damaged.write_bytes(b"")
@@ -268,7 +269,8 @@ def test_damaged_cache_entry_recomputed_and_named(clean, tmp_path):
 
 
 def test_skip_recording_refused_outputs_kept(clean, tmp_path):
-    study, deriv = copy_clean(clean, tmp_path)
+    _, deriv = copy_clean(clean, tmp_path)
+    study = clean[0]
     before = tree_digest(deriv)
     r = juggle("run", study, "--out", deriv, "--skip", "recording", "--no-progress")
     assert r.returncode == 1 and "cannot skip ['recording']" in r.stderr
