@@ -134,7 +134,9 @@ def skip_stages(pipe: Pipeline, skip) -> Pipeline:
         raise ValueError(f"unknown stage(s) {unknown}; stages are {STEP_ORDER}")
     per_recording = sorted({t.stage for t in pipe.tasks if t.remote} & set(skip))
     if per_recording:
-        study_level = [s for s in STEP_ORDER if s not in {t.stage for t in pipe.tasks if t.remote}]
+        remote = {t.stage for t in pipe.tasks if t.remote}
+        required = {d.split("/", 1)[0] for t in pipe.tasks for d in t.required_deps()}
+        study_level = [s for s in STEP_ORDER if s not in remote and s not in required]
         raise ValueError(
             f"cannot skip {per_recording}: the study's results are built from every recording "
             f"(only the study-level stages {study_level} can be skipped)"
