@@ -136,7 +136,8 @@ def skip_stages(pipe: Pipeline, skip) -> Pipeline:
     if per_recording:
         remote = {t.stage for t in pipe.tasks if t.remote}
         required = {d.split("/", 1)[0] for t in pipe.tasks for d in t.required_deps()}
-        study_level = [s for s in STEP_ORDER if s not in remote and s not in required]
+        present = {t.stage for t in pipe.tasks}
+        study_level = [s for s in STEP_ORDER if s in present and s not in remote | required]
         raise ValueError(
             f"cannot skip {per_recording}: the study's results are built from every recording "
             f"(only the study-level stages {study_level} can be skipped)"
