@@ -306,15 +306,14 @@ def filtered_pupils(prep: PreparedRecording):
     return prep.eye["left_xy"], prep.eye["right_xy"]
 
 
-def pupils_on_markers(prep: PreparedRecording, config: AnalysisConfig | None = None):
+def pupils_on_markers(prep: PreparedRecording):
     """Filtered pupil centres and their validity on the Optotrak samples (eye clock − offset).
 
     Parameters
     ----------
     prep : PreparedRecording
-        With eye data (``prep.eye`` not None).
-    config : AnalysisConfig, optional
-        The eye cut-off (``filter.eye_cutoff_hz``) is the one ``prep`` was prepared with.
+        With eye data (``prep.eye`` not None); the pupils are filtered with the eye cut-off
+        ``prep`` was prepared with.
 
     Returns
     -------
@@ -344,7 +343,7 @@ def recording_gaze(prep: PreparedRecording, context: SessionContext, config: Ana
     from .gaze import compute_gaze
 
     hm = context.markers["head"]
-    pl, pr, vl, vr = pupils_on_markers(prep, config)
+    pl, pr, vl, vr = pupils_on_markers(prep)
     anthropometry = context.anthropometry or DEFAULT_ANTHROPOMETRY
     return compute_gaze(
         prep.markers[hm[0]],

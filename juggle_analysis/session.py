@@ -224,7 +224,7 @@ def fit_recording_calibration(
     cfg = config or AnalysisConfig()
     prep, (ta, tb, tc), target = _prepare_calib(rec, context, cfg)
     anth, centres = subject_anthropometry(context.anthropometry, rec.subject, cfg.gaze.eye_centres)
-    pl, pr, vl, vr = pupils_on_markers(prep, cfg)
+    pl, pr, vl, vr = pupils_on_markers(prep)
     cal = g.fit_calibration(
         ta,
         tb,

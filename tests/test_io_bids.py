@@ -225,7 +225,7 @@ def _pipeline(root: Path, deriv: Path):
     from juggle.pipelines.pipeline import build_pipeline, skip_stages
 
     cfg = load_config()
-    pipe = skip_stages(build_pipeline(root, deriv, cfg), ["validation", "examples", "stats", "report"])
+    pipe = skip_stages(build_pipeline(root, deriv, cfg), ["examples", "stats", "report"])
     summary = pipe.runner(progress=False).run(SerialExecutor())
     assert summary["failed"] == [], [(f.task.id, f.error) for f in summary["failed"]]
     return cfg
@@ -245,7 +245,7 @@ def test_juggle_run_on_the_export_equals_run_on_the_study(study, exported, tmp_p
     pd.testing.assert_frame_equal(
         pd.read_parquet(d1 / "impacts.parquet"), pd.read_parquet(d2 / "impacts.parquet"), check_exact=True
     )
-    for name in ("recordings.csv", "calibration.csv"):
+    for name in ("recordings.csv", "calibration.csv", "gaze_validation.csv"):
         assert (d1 / name).read_bytes() == (d2 / name).read_bytes(), name
     # the derivatives describe themselves
     for deriv, src in ((d1, study), (d2, exported)):
