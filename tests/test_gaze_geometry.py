@@ -122,6 +122,34 @@ def test_vergence_matches_least_squares_closest_points():
         np.testing.assert_allclose(v[i], mid, atol=1e-9)
 
 
+def test_vergence_point_nan_for_parallel_or_missing_lines():
+    e_l, e_r = np.array([[0.0, 0.03, 0.0]] * 3), np.array([[0.0, -0.03, 0.0]] * 3)
+    p = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [np.nan, 0.0, 0.0]])
+    q = geo.unit(np.array([[1.0, 0.0, 0.0], [1.0, 0.2, 0.0], [1.0, 0.0, 0.0]]))
+    v = geo.vergence_point(e_l, p, e_r, q)
+    assert np.isnan(v[0]).all()  # parallel (C.9–C.11 undefined)
+    np.testing.assert_allclose(v[1], [0.3, 0.03, 0.0], atol=1e-12)  # the right line meets y = 0.03 at x = 0.06/0.2
+    assert np.isnan(v[2]).all()
+
+
+def test_line_of_sight_and_unit_direction_angles_match_scipy():
+    n = 200
+    ang = np.column_stack([RNG.uniform(-1.0, 1.0, n), RNG.uniform(-0.6, 0.6, n), RNG.uniform(-0.5, 0.5, n)])
+    R = Rotation.from_euler("ZYX", ang)
+    p = geo.unit(RNG.normal([1, 0, 0], 0.3, (n, 3)))
+    pg = geo.line_of_sight(R.as_matrix(), p)  # C.8
+    np.testing.assert_allclose(pg, R.apply(p), atol=1e-15)
+    # angles of unit vectors without renormalising: those of the rotation that brings G1 onto them
+    d = Rotation.from_euler("ZY", ang[:, :2]).apply([1.0, 0.0, 0.0])
+    th, ph = geo.direction_fick_angles(d, normalise=False)
+    np.testing.assert_allclose(np.column_stack([th, ph]), ang[:, :2], atol=1e-12)
+    # the option matters only for non-unit vectors
+    th2, ph2 = geo.direction_fick_angles(2.0 * d, normalise=True)
+    np.testing.assert_allclose(np.column_stack([th2, ph2]), ang[:, :2], atol=1e-12)
+    _, ph3 = geo.direction_fick_angles(0.5 * d, normalise=False)
+    assert not np.allclose(ph3, ang[:, 1], atol=1e-3)
+
+
 def test_table_to_ground_frame():
     M = geo.table_to_ground_matrix(12.5)
     np.testing.assert_allclose(M @ M.T, np.eye(3), atol=1e-15)

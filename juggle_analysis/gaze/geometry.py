@@ -48,6 +48,29 @@ def _arr(x) -> np.ndarray:
     return np.asarray(x, dtype=np.float64)
 
 
+def _cols(x) -> list:
+    """Components [x[..., 0], x[..., 1], x[..., 2]] of vectors (..., 3)."""
+    x = _arr(x)
+    return [x[..., 0], x[..., 1], x[..., 2]]
+
+
+def _vec(comps) -> np.ndarray:
+    """Vectors (..., 3) from three component arrays (a view on a component-major copy)."""
+    return np.moveaxis(np.stack(comps, axis=0), 0, -1)
+
+
+def _dot(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _cross(u, v) -> list:
+    return [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+
+
+def _sub(u, v) -> list:
+    return [u[0] - v[0], u[1] - v[1], u[2] - v[2]]
+
+
 def unit(v: np.ndarray) -> np.ndarray:
     """Vectors divided by their norm along the last axis (zero → NaN)."""
     v = _arr(v)
@@ -115,12 +138,25 @@ def fick_angles_from_matrix(R) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return theta, phi, psi
 
 
-def direction_fick_angles(p) -> tuple[np.ndarray, np.ndarray]:
+def direction_fick_angles(p, normalise: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Horizontal and vertical Fick angles (rad) of direction vectors (..., 3).
 
     θ = atan2(p2, p1), φ = −asin(p3/|p|) (C.4–C.5, C.12–C.13, C.14–C.15).
+
+    Parameters
+    ----------
+    p : array_like, (..., 3)
+        Direction vectors (any length unless ``normalise`` is False).
+    normalise : bool
+        Divide ``p`` by its norm first.  False for vectors that are unit
+        already (φ = −asin(p3), p3 clipped to [−1, 1]).
+
+    Returns
+    -------
+    theta, phi : numpy.ndarray, (...)
+        Horizontal and vertical Fick angles, radians.
     """
-    p = unit(p)
+    p = unit(p) if normalise else _arr(p)
     return np.arctan2(p[..., 1], p[..., 0]), -np.arcsin(np.clip(p[..., 2], -1.0, 1.0))
 
 
@@ -281,40 +317,77 @@ def pupil_from_direction(p_head, A) -> np.ndarray:
 
 
 def line_of_sight(R_head, p_head) -> np.ndarray:
-    """P_G = R_h · P (C.8), (N, 3)."""
-    return np.einsum("...ij,...j->...i", _arr(R_head), _arr(p_head))
+    """Line of sight in G, P_G = R_h · P (C.8).
+
+    Parameters
+    ----------
+    R_head : array_like, (..., 3, 3)
+        Head orientation (corrected, :func:`corrected_head_rotation`).
+    p_head : array_like, (..., 3)
+        Eye-in-head directions (:func:`eye_in_head_direction`).
+
+    Returns
+    -------
+    numpy.ndarray, (..., 3)
+        R_h · P, row by row as Σ_k R[i, k] P[k] summed in k order.
+    """
+    R, p = _arr(R_head), _arr(p_head)
+    return _vec([R[..., i, 0] * p[..., 0] + R[..., i, 1] * p[..., 1] + R[..., i, 2] * p[..., 2] for i in range(3)])
 
 
 def vergence_point(e_l, p_l, e_r, p_r) -> np.ndarray:
     """Midpoint of the closest points of the two lines of sight (C.9–C.11).
 
     s_l = det(E_r − E_l, P_r, P_l × P_r)/|P_l × P_r|², s_r = det(E_r − E_l, P_l,
-    P_l × P_r)/|P_l × P_r|²; NaN for (nearly) parallel lines.
+    P_l × P_r)/|P_l × P_r|²; NaN for (nearly) parallel lines (|P_l × P_r|² < 1e-12)
+    and where any input is NaN.
+
+    Parameters
+    ----------
+    e_l, e_r : array_like, (..., 3)
+        Eye centres (m).
+    p_l, p_r : array_like, (..., 3)
+        Unit lines of sight, same frame.
+
+    Returns
+    -------
+    numpy.ndarray, (..., 3)
+        The vergence point (m), same frame.
     """
-    e_l, p_l, e_r, p_r = map(_arr, (e_l, p_l, e_r, p_r))
-    c = np.cross(p_l, p_r)
-    n2 = np.sum(c * c, axis=-1)
-    d = e_r - e_l
-    det_l = np.sum(np.cross(d, p_r) * c, axis=-1)  # det(d, P_r, c) = (d × P_r)·c
-    det_r = np.sum(np.cross(d, p_l) * c, axis=-1)
+    el, pl, er, pr = (_cols(x) for x in (e_l, p_l, e_r, p_r))
+    c = _cross(pl, pr)
+    n2 = _dot(c, c)
+    d = _sub(er, el)
     with np.errstate(invalid="ignore", divide="ignore"):
-        s_l = det_l / n2
-        s_r = det_r / n2
-    s_l[n2 < 1e-12] = np.nan
-    s_r[n2 < 1e-12] = np.nan
-    return 0.5 * (e_l + p_l * s_l[..., None] + e_r + p_r * s_r[..., None])
+        s_l = _dot(_cross(d, pr), c) / n2  # det(d, P_r, c) = (d × P_r)·c
+        s_r = _dot(_cross(d, pl), c) / n2
+    par = ~(n2 >= 1e-12)
+    s_l = np.where(par, np.nan, s_l)
+    s_r = np.where(par, np.nan, s_r)
+    return _vec([0.5 * (el[j] + pl[j] * s_l + er[j] + pr[j] * s_r) for j in range(3)])
 
 
 def table_intersection(origin_table, dir_table) -> np.ndarray:
     """Point where the line origin + s·dir (s > 0) meets the table plane z = 0.
 
-    Both in the table frame; NaN when the line points away from the table.
+    Parameters
+    ----------
+    origin_table : array_like, (..., 3)
+        Line origins, table frame (m).
+    dir_table : array_like, (..., 3)
+        Line directions, table frame.
+
+    Returns
+    -------
+    numpy.ndarray, (..., 3)
+        origin + s·dir with s = −origin_z / dir_z (m, table frame); NaN when
+        s ≤ 0 (the line points away from the table) or is undefined.
     """
-    o, d = _arr(origin_table), _arr(dir_table)
+    o, d = _cols(origin_table), _cols(dir_table)
     with np.errstate(invalid="ignore", divide="ignore"):
-        s = -o[..., 2] / d[..., 2]
+        s = -o[2] / d[2]
     s = np.where(s > 0, s, np.nan)
-    return o + d * s[..., None]
+    return _vec([o[j] + s * d[j] for j in range(3)])
 
 
 def angle_between(u, v) -> np.ndarray:
@@ -401,20 +474,12 @@ def compute_gaze(
     a_l, a_r, hold, override = _calib_parts(calibration)
     hold = np.eye(3) if hold is None else _arr(hold)
     Mtg = table_to_ground_matrix(tilt_deg)
-    # Column arithmetic on (N,) component arrays: the same equations as the general
-    # functions above (tested equal), written for speed on long recordings.
+    # Head rotation, corrected orientation and eye centres on (N,) component arrays; the
+    # angles, lines of sight, vergence point and table intersection are the public
+    # functions above.
     P = [t @ Mtg.T for t in (ta, tb, tc)]
     ga, gb, gc = ([x[:, 0], x[:, 1], x[:, 2]] for x in P)
-    dot = lambda u, v: u[0] * v[0] + u[1] * v[1] + u[2] * v[2]  # noqa: E731
-
-    def cross(u, v):
-        return [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],  # noqa: E731
-            u[0] * v[1] - u[1] * v[0],
-        ]
-
-    sub = lambda u, v: [u[0] - v[0], u[1] - v[1], u[2] - v[2]]  # noqa: E731
+    dot, cross, sub = _dot, _cross, _sub
 
     def nrm(u):
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -429,9 +494,8 @@ def compute_gaze(
     cols = (h1, f, h3)  # R_h = [H1, F, H1×F]
     # corrected orientation R_c = R_h Mᵀ: column j = Σ_k R_h[:, k] M[j, k]
     rc = [[sum(cols[k][r] * hold[j, k] for k in range(3)) for r in range(3)] for j in range(3)]
-    th = np.arctan2(rc[0][1], rc[0][0])  # C.4 (corrected)
-    ph = -np.arcsin(np.clip(rc[0][2], -1.0, 1.0))  # C.5
-    ps = np.arctan2(rc[1][2], rc[2][2])  # C.7
+    R_c = np.moveaxis(np.array([[rc[j][r] for j in range(3)] for r in range(3)]), (0, 1), (-2, -1))  # [:, r, j]
+    th, ph, ps = fick_angles_from_matrix(R_c)  # C.4, C.5, C.7 (corrected)
     bary = [(ga[j] + gb[j] + gc[j]) / 3.0 for j in range(3)]
 
     def in_corrected(v):  # R_c @ v for per-sample local v
@@ -452,8 +516,7 @@ def compute_gaze(
     eye = {e: [bary[r] + v for r, v in enumerate(in_corrected(loc[e]))] for e in ("left", "right")}
 
     out = {"head_theta_deg": np.rad2deg(th), "head_phi_deg": np.rad2deg(ph), "head_psi_deg": np.rad2deg(ps)}
-    los = {}
-    valid = {}
+    los, los_v, valid = {}, {}, {}
     for e, xy, ok, A in (("left", pupil_left_xy, valid_left, a_l), ("right", pupil_right_xy, valid_right, a_r)):
         xy = _arr(xy)
         if xy.shape != (n, 2):
@@ -472,27 +535,21 @@ def compute_gaze(
         p1[~ok] = np.nan
         h = h + 0.0 * p1  # NaN where p1 is NaN
         v = v + 0.0 * p1
-        out[f"{e}_eih_theta_deg"] = np.rad2deg(np.arctan2(h, p1))
-        out[f"{e}_eih_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(v, -1, 1)))
-        pg = in_corrected([p1, h, v])  # C.8
+        p_head = _vec([p1, h, v])
+        th_e, ph_e = direction_fick_angles(p_head, normalise=False)
+        out[f"{e}_eih_theta_deg"] = np.rad2deg(th_e)
+        out[f"{e}_eih_phi_deg"] = np.rad2deg(ph_e)
+        los_v[e] = pg_v = line_of_sight(R_c, p_head)  # C.8
+        pg = _cols(pg_v)
         fin = np.isfinite(pg[0]) & np.isfinite(pg[1]) & np.isfinite(pg[2])
-        pg = [np.where(fin, q, np.nan) for q in pg]
+        pg_v[~fin] = np.nan
         valid[e] = fin
         los[e] = pg
         out[f"{e}_valid"] = fin
 
     # vergence point (C.9–C.11) and the combined line of sight
     el, er, pl, pr = eye["left"], eye["right"], los["left"], los["right"]
-    cr = cross(pl, pr)
-    n2 = dot(cr, cr)
-    dd = sub(er, el)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s_l = dot(cross(dd, pr), cr) / n2
-        s_r = dot(cross(dd, pl), cr) / n2
-    par = ~(n2 >= 1e-12)
-    s_l[par] = np.nan
-    s_r[par] = np.nan
-    vp = [0.5 * (el[j] + pl[j] * s_l + er[j] + pr[j] * s_r) for j in range(3)]
+    vp = _cols(vergence_point(_vec(el), los_v["left"], _vec(er), los_v["right"]))
     ahead = (dot(sub(vp, el), pl) > 0) & (dot(sub(vp, er), pr) > 0)
     ec = [0.5 * (el[j] + er[j]) for j in range(3)]
     pc = nrm(sub(vp, ec))
@@ -515,15 +572,12 @@ def compute_gaze(
         out[f"{e}_ex"], out[f"{e}_ey"], out[f"{e}_ez"] = et
         out[f"{e}_gx"], out[f"{e}_gy"], out[f"{e}_gz"] = g
         out[f"{e}_tx"], out[f"{e}_ty"], out[f"{e}_tz"] = pt
-        out[f"{e}_theta_deg"] = np.rad2deg(np.arctan2(g[1], g[0]))  # C.12
-        out[f"{e}_phi_deg"] = np.rad2deg(-np.arcsin(np.clip(g[2], -1, 1)))  # C.13
+        th_g, ph_g = direction_fick_angles(los_v[e] if e in los_v else _vec(g), normalise=False)
+        out[f"{e}_theta_deg"] = np.rad2deg(th_g)  # C.12
+        out[f"{e}_phi_deg"] = np.rad2deg(ph_g)  # C.13
     out["verg_x"], out["verg_y"], out["verg_z"] = to_table(vp)
-    o, d = out, [out["cyc_tx"], out["cyc_ty"], out["cyc_tz"]]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = -o["cyc_ez"] / d[2]
-    s = np.where(s > 0, s, np.nan)
-    out["table_x"] = o["cyc_ex"] + s * d[0]
-    out["table_y"] = o["cyc_ey"] + s * d[1]
+    hit = table_intersection(_vec([out[f"cyc_e{k}"] for k in "xyz"]), _vec([out[f"cyc_t{k}"] for k in "xyz"]))
+    out["table_x"], out["table_y"] = hit[:, 0], hit[:, 1]
     out["gaze_table_theta_deg"] = np.rad2deg(np.arctan2(-out["table_x"], out["table_y"]))
     out["eyes_closed"] = ~(np.asarray(valid_left, bool) | np.asarray(valid_right, bool))
     order = (
