@@ -205,8 +205,30 @@ def test_donders_torsion_puts_orientation_on_surface():
     np.testing.assert_allclose([got[k] for k in donders.COEFF_NAMES], [c[k] for k in donders.COEFF_NAMES], atol=1e-9)
 
 
-def test_compute_gaze_fast_path_equals_general_functions():
-    """compute_gaze's component arithmetic reproduces the step-by-step Appendix C functions."""
+def test_eye_centres_with_hold_follow_c18_c19_on_moved_points():
+    """E = (2B + T')/3 ∓ ... with T' the offset-corrected points (C.18, C.19, C.32), written out."""
+    n = 40
+    off = Rotation.from_euler("ZYX", np.deg2rad([3.0, -4.0, 6.0])).as_matrix()
+    R = Rotation.from_euler("ZYX", RNG.uniform(-0.5, 0.5, (n, 3))).as_matrix() @ off
+    ta, tb, tc = markers(R, RNG.normal([0.3, 0.0, 1.4], 0.05, (n, 3)))
+    back, lat = 0.085, 0.012
+    el, er = geo.eye_centres(ta, tb, tc, hold=off, anthropometry={"eye_back_m": back, "eye_lateral_m": lat})
+    Rc = R @ off.T  # the true head orientation (corrected_head_rotation, C.B)
+    np.testing.assert_allclose(geo.corrected_head_rotation(ta, tb, tc, off), Rc, atol=1e-12)
+    b = (ta + tb + tc) / 3
+    tbp, tcp = (b + np.einsum("nij,njk,nk->ni", Rc, np.swapaxes(R, 1, 2), t - b) for t in (tb, tc))
+    np.testing.assert_allclose(geo.corrected_points(ta, tb, tc, off)[1], tbp, atol=1e-12)
+    h1, f = Rc[:, :, 0], Rc[:, :, 1]
+    np.testing.assert_allclose(el, (2 * b + tcp) / 3 - back * h1 + lat * f, atol=1e-12)
+    np.testing.assert_allclose(er, (2 * b + tbp) / 3 - back * h1 - lat * f, atol=1e-12)
+    # the moved points are the markers of the true head orientation: H/9 up, W/3 aside
+    np.testing.assert_allclose(
+        np.einsum("nji,nj->ni", Rc, el - b), np.tile([-back, W / 3 + lat, H / 9], (n, 1)), atol=1e-12
+    )
+
+
+def test_compute_gaze_composes_appendix_c_steps_and_recovers_planted_head():
+    """compute_gaze's columns are the step-by-step Appendix C functions, in the right frames."""
     n = 300
     tilt = 12.5
     G = geo.table_to_ground_matrix(tilt)

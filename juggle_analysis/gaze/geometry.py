@@ -59,6 +59,22 @@ def _vec(comps) -> np.ndarray:
     return np.moveaxis(np.stack(comps, axis=0), 0, -1)
 
 
+def _matvec(R, v) -> np.ndarray:
+    """R · v along the last axes: R (..., 3, 3) or (3, 3), v (..., 3); Σ_k R[i, k] v[k] in k order."""
+    R, v = _arr(R), _arr(v)
+    return _vec([R[..., i, 0] * v[..., 0] + R[..., i, 1] * v[..., 1] + R[..., i, 2] * v[..., 2] for i in range(3)])
+
+
+def _matmul_t(R, M) -> np.ndarray:
+    """R · Mᵀ for rotations R (..., 3, 3) and one 3×3 matrix M, entry by entry."""
+    R, M = _arr(R), _arr(M)
+    out = np.empty(R.shape)
+    for i in range(3):
+        for j in range(3):
+            out[..., i, j] = R[..., i, 0] * M[j, 0] + R[..., i, 1] * M[j, 1] + R[..., i, 2] * M[j, 2]
+    return out
+
+
 def _dot(u, v):
     return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
@@ -99,12 +115,12 @@ def table_to_ground_matrix(tilt_deg: float) -> np.ndarray:
 
 def table_to_ground(xyz_table, tilt_deg: float) -> np.ndarray:
     """Positions or directions (..., 3) from the table frame to G (same origin)."""
-    return _arr(xyz_table) @ table_to_ground_matrix(tilt_deg).T
+    return _matvec(table_to_ground_matrix(tilt_deg), xyz_table)
 
 
 def ground_to_table(xyz_ground, tilt_deg: float) -> np.ndarray:
     """Inverse of :func:`table_to_ground`."""
-    return _arr(xyz_ground) @ table_to_ground_matrix(tilt_deg)
+    return _matvec(table_to_ground_matrix(tilt_deg).T, xyz_ground)
 
 
 # --------------------------------------------------------------------------- Fick
@@ -235,16 +251,15 @@ def corrected_head_rotation(ta, tb, tc, hold=None) -> np.ndarray:
     R = head_rotation(ta, tb, tc)
     if hold is None:
         return R
-    return R @ _arr(hold).T
+    return _matmul_t(R, hold)
 
 
 def corrected_points(ta, tb, tc, hold):
     """Virtually moved points T' = R_h Mᵀ R_hᵀ (T − B_T) + B_T (C.32 with Mᵀ)."""
     R = head_rotation(ta, tb, tc)
-    Q = R @ _arr(hold).T @ np.swapaxes(R, -1, -2)
+    Rc = _matmul_t(R, hold)
     b = (_arr(ta) + _arr(tb) + _arr(tc)) / 3.0
-    out = [np.einsum("...ij,...j->...i", Q, _arr(t) - b) + b for t in (ta, tb, tc)]
-    return tuple(out)
+    return tuple(b + _matvec(Rc, _matvec(np.swapaxes(R, -1, -2), _arr(t) - b)) for t in (ta, tb, tc))
 
 
 def eye_centres(ta, tb, tc, hold=None, anthropometry=None, override=None):
@@ -258,28 +273,31 @@ def eye_centres(ta, tb, tc, hold=None, anthropometry=None, override=None):
     corrected head frame [H1, H2, H3], metres from B_T (per subject).
     """
     ta, tb, tc = _arr(ta), _arr(tb), _arr(tc)
-    R = corrected_head_rotation(ta, tb, tc, hold)
+    R_h = head_rotation(ta, tb, tc)
+    R = R_h if hold is None else _matmul_t(R_h, hold)
     b = (ta + tb + tc) / 3.0
-    res = {}
     if override is not None:
+        res = {}
         for eye in ("left", "right"):
             off = _arr(override[eye])
             if off.shape != (3,):
                 raise ValueError(f"eye_centre_override[{eye!r}] must be 3 numbers (m, head frame)")
-            res[eye] = b + R @ off
+            res[eye] = b + _matvec(R, np.broadcast_to(off, b.shape))
         return res["left"], res["right"]
     if anthropometry is None:
         raise ValueError("anthropometry (eye_back_m, eye_lateral_m) is required")
     back = float(anthropometry["eye_back_m"])
     lat = float(anthropometry["eye_lateral_m"])
-    if hold is not None:
-        _, tbp, tcp = corrected_points(ta, tb, tc, hold)
-    else:
-        tbp, tcp = tb, tc
-    h1, f = R[..., :, 0], R[..., :, 1]
-    left = (2.0 * b + tcp) / 3.0 - back * h1 + lat * f  # C.18
-    right = (2.0 * b + tbp) / 3.0 - back * h1 - lat * f  # C.19
-    return left, right
+    # (2B + T')/3 − back·H1 ± lat·F = B + R [R_hᵀ(T − B)/3 + (−back, ±lat, 0)]
+    # with T' − B = R R_hᵀ (T − B) (C.32) and H1, F the columns of R     (C.18, C.19)
+    R_ht = np.swapaxes(R_h, -1, -2)
+    out = []
+    for t, sign in ((tc, 1.0), (tb, -1.0)):
+        local = _matvec(R_ht, t - b) / 3.0
+        local[..., 0] -= back
+        local[..., 1] += sign * lat
+        out.append(b + _matvec(R, local))
+    return out[0], out[1]
 
 
 # --------------------------------------------------------------------------- eye
@@ -331,8 +349,7 @@ def line_of_sight(R_head, p_head) -> np.ndarray:
     numpy.ndarray, (..., 3)
         R_h · P, row by row as Σ_k R[i, k] P[k] summed in k order.
     """
-    R, p = _arr(R_head), _arr(p_head)
-    return _vec([R[..., i, 0] * p[..., 0] + R[..., i, 1] * p[..., 1] + R[..., i, 2] * p[..., 2] for i in range(3)])
+    return _matvec(R_head, p_head)
 
 
 def vergence_point(e_l, p_l, e_r, p_r) -> np.ndarray:
@@ -428,6 +445,24 @@ def _nan_quiet(fn):
     return wrapper
 
 
+def _combined_line_of_sight(e_l, p_l, ok_l, e_r, p_r, ok_r):
+    """Cyclopean eye centre, combined unit line of sight and vergence point, (N, 3) each.
+
+    The combined line of sight starts at the mid-point of the eye centres and points at
+    the vergence point (C.9–C.11) when both eyes are valid and that point lies ahead of
+    both eyes; otherwise it is the normalised sum of the valid eyes' lines of sight.  The
+    vergence point is NaN where it is not ahead of both eyes.
+    """
+    vp = vergence_point(e_l, p_l, e_r, p_r)
+    ahead = (np.sum((vp - e_l) * p_l, axis=-1) > 0) & (np.sum((vp - e_r) * p_r, axis=-1) > 0)
+    centre = 0.5 * (e_l + e_r)
+    towards = unit(vp - centre)
+    both = ahead & np.isfinite(towards[:, 0])
+    fallback = unit(np.where(ok_l[:, None], p_l, 0.0) + np.where(ok_r[:, None], p_r, 0.0))
+    combined = np.where(both[:, None], towards, fallback)
+    return centre, combined, np.where(ahead[:, None], vp, np.nan)
+
+
 @_nan_quiet
 def compute_gaze(
     ta, tb, tc, pupil_left_xy, pupil_right_xy, valid_left, valid_right, calibration, tilt_deg, anthropometry
@@ -472,51 +507,15 @@ def compute_gaze(
         if t.shape != (n, 3):
             raise ValueError(f"{name} must have shape (N, 3) = ({n}, 3), got {t.shape}")
     a_l, a_r, hold, override = _calib_parts(calibration)
-    hold = np.eye(3) if hold is None else _arr(hold)
-    Mtg = table_to_ground_matrix(tilt_deg)
-    # Head rotation, corrected orientation and eye centres on (N,) component arrays; the
-    # angles, lines of sight, vergence point and table intersection are the public
-    # functions above.
-    P = [t @ Mtg.T for t in (ta, tb, tc)]
-    ga, gb, gc = ([x[:, 0], x[:, 1], x[:, 2]] for x in P)
-    dot, cross, sub = _dot, _cross, _sub
-
-    def nrm(u):
-        with np.errstate(invalid="ignore", divide="ignore"):
-            k = 1.0 / np.sqrt(dot(u, u))
-        return [u[0] * k, u[1] * k, u[2] * k]
-
-    h1 = nrm(cross(sub(gc, ga), sub(gb, ga)))  # C.3
-    f = sub(gc, gb)
-    fh = dot(f, h1)
-    f = nrm([f[j] - fh * h1[j] for j in range(3)])  # F = unit(T_c − T_b)
-    h3 = cross(h1, f)
-    cols = (h1, f, h3)  # R_h = [H1, F, H1×F]
-    # corrected orientation R_c = R_h Mᵀ: column j = Σ_k R_h[:, k] M[j, k]
-    rc = [[sum(cols[k][r] * hold[j, k] for k in range(3)) for r in range(3)] for j in range(3)]
-    R_c = np.moveaxis(np.array([[rc[j][r] for j in range(3)] for r in range(3)]), (0, 1), (-2, -1))  # [:, r, j]
+    # markers to G, corrected head orientation R_h·Mᵀ, its Fick angles and the eye centres
+    ga, gb, gc = (table_to_ground(t, tilt_deg) for t in (ta, tb, tc))
+    R_c = corrected_head_rotation(ga, gb, gc, hold)  # C.3, C.B
     th, ph, ps = fick_angles_from_matrix(R_c)  # C.4, C.5, C.7 (corrected)
-    bary = [(ga[j] + gb[j] + gc[j]) / 3.0 for j in range(3)]
-
-    def in_corrected(v):  # R_c @ v for per-sample local v
-        return [rc[0][r] * v[0] + rc[1][r] * v[1] + rc[2][r] * v[2] for r in range(3)]
-
-    if override is not None:
-        loc = {e: [float(x) for x in _arr(override[e])] for e in ("left", "right")}
-    else:
-        if anthropometry is None:
-            raise ValueError("anthropometry (eye_back_m, eye_lateral_m) is required")
-        back, lat = float(anthropometry["eye_back_m"]), float(anthropometry["eye_lateral_m"])
-        loc = {}
-        for e, t, sgn in (("left", gc, 1.0), ("right", gb, -1.0)):
-            d = sub(t, bary)
-            # (2B + T')/3 − back·H1 ± lat·F with T' − B = R_c R_hᵀ (T − B)   (C.18, C.19, C.32)
-            lc = [dot(cols[k], d) / 3.0 for k in range(3)]
-            loc[e] = [lc[0] - back, lc[1] + sgn * lat, lc[2]]
-    eye = {e: [bary[r] + v for r, v in enumerate(in_corrected(loc[e]))] for e in ("left", "right")}
+    e_l, e_r = eye_centres(ga, gb, gc, hold=hold, anthropometry=anthropometry, override=override)  # C.18, C.19
+    eye = {"left": e_l, "right": e_r}
 
     out = {"head_theta_deg": np.rad2deg(th), "head_phi_deg": np.rad2deg(ph), "head_psi_deg": np.rad2deg(ps)}
-    los, los_v, valid = {}, {}, {}
+    los = {}
     for e, xy, ok, A in (("left", pupil_left_xy, valid_left, a_l), ("right", pupil_right_xy, valid_right, a_r)):
         xy = _arr(xy)
         if xy.shape != (n, 2):
@@ -524,59 +523,27 @@ def compute_gaze(
         ok = np.asarray(ok, dtype=bool)
         if ok.shape != (n,):
             raise ValueError(f"valid_{e} must have shape ({n},), got {ok.shape}")
-        A = _arr(A)
-        if A.shape not in ((2, 3), (3, 3)):
-            raise ValueError(f"A must be 2x3 (or 3x3), got shape {A.shape}")
-        x, y = xy[:, 0], xy[:, 1]
-        h = A[0, 0] * x + A[0, 1] * y + A[0, 2]  # C.1, C.2, C.27
-        v = A[1, 0] * x + A[1, 1] * y + A[1, 2]
-        with np.errstate(invalid="ignore"):
-            p1 = np.sqrt(1.0 - h * h - v * v)
-        p1[~ok] = np.nan
-        h = h + 0.0 * p1  # NaN where p1 is NaN
-        v = v + 0.0 * p1
-        p_head = _vec([p1, h, v])
+        p_head = eye_in_head_direction(xy, A)  # C.1, C.2, C.27
+        p_head[~ok] = np.nan
         th_e, ph_e = direction_fick_angles(p_head, normalise=False)
         out[f"{e}_eih_theta_deg"] = np.rad2deg(th_e)
         out[f"{e}_eih_phi_deg"] = np.rad2deg(ph_e)
-        los_v[e] = pg_v = line_of_sight(R_c, p_head)  # C.8
-        pg = _cols(pg_v)
-        fin = np.isfinite(pg[0]) & np.isfinite(pg[1]) & np.isfinite(pg[2])
-        pg_v[~fin] = np.nan
-        valid[e] = fin
-        los[e] = pg
+        los[e] = line_of_sight(R_c, p_head)  # C.8
+        fin = np.isfinite(los[e]).all(axis=-1)
+        los[e][~fin] = np.nan
         out[f"{e}_valid"] = fin
-
-    # vergence point (C.9–C.11) and the combined line of sight
-    el, er, pl, pr = eye["left"], eye["right"], los["left"], los["right"]
-    vp = _cols(vergence_point(_vec(el), los_v["left"], _vec(er), los_v["right"]))
-    ahead = (dot(sub(vp, el), pl) > 0) & (dot(sub(vp, er), pr) > 0)
-    ec = [0.5 * (el[j] + er[j]) for j in range(3)]
-    pc = nrm(sub(vp, ec))
-    vl, vr = valid["left"], valid["right"]
-    fb = nrm([np.where(vl, pl[j], 0.0) + np.where(vr, pr[j], 0.0) for j in range(3)])
-    use_v = ahead & np.isfinite(pc[0])
-    pc = [np.where(use_v, pc[j], fb[j]) for j in range(3)]
-    vp = [np.where(ahead, vp[j], np.nan) for j in range(3)]
-    los["cyc"] = pc
-    eye["cyc"] = ec
-
-    T = Mtg.T  # G → table: v_t = Mᵀ v_G
-
-    def to_table(u):
-        return [T[r, 0] * u[0] + T[r, 1] * u[1] + T[r, 2] * u[2] for r in range(3)]
-
+    eye["cyc"], los["cyc"], verg = _combined_line_of_sight(
+        eye["left"], los["left"], out["left_valid"], eye["right"], los["right"], out["right_valid"]
+    )
     for e in ("left", "right", "cyc"):
-        et, g = to_table(eye[e]), los[e]
-        pt = to_table(g)
-        out[f"{e}_ex"], out[f"{e}_ey"], out[f"{e}_ez"] = et
-        out[f"{e}_gx"], out[f"{e}_gy"], out[f"{e}_gz"] = g
-        out[f"{e}_tx"], out[f"{e}_ty"], out[f"{e}_tz"] = pt
-        th_g, ph_g = direction_fick_angles(los_v[e] if e in los_v else _vec(g), normalise=False)
+        out[f"{e}_ex"], out[f"{e}_ey"], out[f"{e}_ez"] = ground_to_table(eye[e], tilt_deg).T
+        out[f"{e}_gx"], out[f"{e}_gy"], out[f"{e}_gz"] = los[e].T
+        out[f"{e}_tx"], out[f"{e}_ty"], out[f"{e}_tz"] = ground_to_table(los[e], tilt_deg).T
+        th_g, ph_g = direction_fick_angles(los[e], normalise=False)
         out[f"{e}_theta_deg"] = np.rad2deg(th_g)  # C.12
         out[f"{e}_phi_deg"] = np.rad2deg(ph_g)  # C.13
-    out["verg_x"], out["verg_y"], out["verg_z"] = to_table(vp)
-    hit = table_intersection(_vec([out[f"cyc_e{k}"] for k in "xyz"]), _vec([out[f"cyc_t{k}"] for k in "xyz"]))
+    out["verg_x"], out["verg_y"], out["verg_z"] = ground_to_table(verg, tilt_deg).T
+    hit = table_intersection(ground_to_table(eye["cyc"], tilt_deg), ground_to_table(los["cyc"], tilt_deg))
     out["table_x"], out["table_y"] = hit[:, 0], hit[:, 1]
     out["gaze_table_theta_deg"] = np.rad2deg(np.arctan2(-out["table_x"], out["table_y"]))
     out["eyes_closed"] = ~(np.asarray(valid_left, bool) | np.asarray(valid_right, bool))
