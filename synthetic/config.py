@@ -16,11 +16,12 @@ SECTIONS = (
     "population",
     "truth",
     "controller",
+    "recording",
     "headeye",
     "headeye_simple",
 )
 # tables whose keys are fixed by defaults.toml (an unknown key is an error)
-STRICT = ("apparatus", "design", "physics", "sensors", "truth", "controller", "headeye", "headeye_simple")
+STRICT = ("apparatus", "design", "physics", "sensors", "truth", "controller", "recording", "headeye", "headeye_simple")
 #: fewest metronome periods of the slowest tempo that one synthetic block must hold
 MIN_BLOCK_PERIODS = 4
 

@@ -859,6 +859,46 @@ class Controller:
                 )
 
 
+@dataclass(frozen=True)
+class RecordingParams:
+    """One recording's events around the planner: beeps, blinks and peeks, throws, drops and
+    the event search; the ``[recording]`` table of ``synthetic/defaults.toml`` (each value is
+    documented there with its unit). Build with :meth:`from_dict` (every key required,
+    unknown keys rejected) or :meth:`defaults`."""
+
+    first_beep_min_s: float
+    blink_duration_s: tuple[float, float]
+    peek_duration_factor: tuple[float, float]
+    first_launch_s: tuple[float, float]
+    launch_position_sd_m: float
+    launch_angle_sd_deg: float
+    launch_speed_sd_frac: float
+    lost_slide_s: float
+    relaunch_pause_factor: tuple[float, float]
+    stall_impacts: int
+    stall_interval_s: float
+    restitution_range: tuple[float, float]
+    event_horizon_periods: float
+    event_horizon_extra_s: float
+    scan_dt_s: float
+    scan_chunk_periods: float
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RecordingParams:
+        """From the ``[recording]`` table; a missing or unknown key is a ValueError."""
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(d) - set(names))
+        missing = [n for n in names if n not in d]
+        if unknown or missing:
+            raise ValueError(f"config [recording]: unknown keys {unknown}, missing keys {missing}")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+    @classmethod
+    def defaults(cls) -> RecordingParams:
+        """The values of ``synthetic/defaults.toml``."""
+        return cls.from_dict(load_defaults()["recording"])
+
+
 def simulate_recording(
     app: Apparatus,
     subj: SubjectParams,
@@ -871,25 +911,27 @@ def simulate_recording(
     base_scale0: float | None = None,
     timing_bias0: float | None = None,
     params: ControllerParams | None = None,
+    recording: RecordingParams | None = None,
 ) -> RecordingSim:
     """Simulate one recording (one half-block) of ``duration_s`` seconds.
     ``base_scale0``, ``timing_bias0``: the learned steady-speed scale and
     impact-timing offset carried over from the previous recording of the
     block (``sim.extra``), None for a fresh start. ``params``: the planner's
-    fixed parts (default: ``[controller]`` of ``synthetic/defaults.toml``)."""
+    fixed parts (default: ``[controller]`` of ``synthetic/defaults.toml``);
+    ``recording``: the events around it (default: ``[recording]``)."""
+    rp = RecordingParams.defaults() if recording is None else recording
     T = tempo_ms / 1000.0
     ss = steady_state(app, subj.r_star_m, T)
     w = subj.sustained_weight(tempo_ms, vision)
     if beep_start_s is None:
-        beep_start_s = rng.uniform(0.2, 0.2 + T)
+        beep_start_s = rng.uniform(rp.first_beep_min_s, rp.first_beep_min_s + T)
     beeps = np.arange(beep_start_s, duration_s, T)
     if vision:
-        closed = _intervals(rng, duration_s, subj.blink_rate_hz, 0.08, 0.2)
+        closed = _intervals(rng, duration_s, subj.blink_rate_hz, *rp.blink_duration_s)
         eyes_open = _complement(closed, duration_s)
     else:
-        eyes_open = _intervals(
-            rng, duration_s, subj.peek_rate_hz, 0.5 * subj.peek_duration_s, 1.5 * subj.peek_duration_s
-        )
+        lo, hi = rp.peek_duration_factor
+        eyes_open = _intervals(rng, duration_s, subj.peek_rate_hz, lo * subj.peek_duration_s, hi * subj.peek_duration_s)
     ctl = Controller(
         app,
         subj,
@@ -903,35 +945,36 @@ def simulate_recording(
         timing_bias0=timing_bias0,
         params=params,
     )
-    sim = Wiper(app, scan_dt=3e-3, scan_chunk_s=1.3 * T)
+    sim = Wiper(app, scan_dt=rp.scan_dt_s, scan_chunk_s=rp.scan_chunk_periods * T)
     e_mean = app.restitution
+    e_lo, e_hi = rp.restitution_range
 
     def e_draw():
-        return float(np.clip(e_mean + restitution_sd * rng.standard_normal(), 0.05, 0.95))
+        return float(np.clip(e_mean + restitution_sd * rng.standard_normal(), e_lo, e_hi))
 
     segments, impacts, events = [], [], []
-    t = rng.uniform(0.5, 1.5)
+    t = rng.uniform(*rp.first_launch_s)
     segments.append(Segment(0.0, t, None, None))
     pending_launch = True
     n_fast = 0
     while t < duration_s:
         if pending_launch:
-            p = ss.point("left") + rng.normal(0, 0.01, 2)
+            p = ss.point("left") + rng.normal(0, rp.launch_position_sd_m, 2)
             v = ss.out_velocity("left")
-            ang = math.radians(rng.normal(0, 3.0))
+            ang = math.radians(rng.normal(0, rp.launch_angle_sd_deg))
             c, s_ = math.cos(ang), math.sin(ang)
-            v = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]]) * (1 + rng.normal(0, 0.08))
+            v = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]]) * (1 + rng.normal(0, rp.launch_speed_sd_frac))
             events.append({"t": t, "kind": "launch", "side": "left"})
             ctl.plan(t, p, v, "right", None)
             pending_launch = False
             last_side = "left"
-        t_max = min(t + 3.0 * T + 0.5, duration_s)
+        t_max = min(t + rp.event_horizon_periods * T + rp.event_horizon_extra_s, duration_s)
         ev = sim.next_event(t, p, v, ctl.arms, t_max, e_draw)
         segments.append(Segment(t, ev.t, p, v))
         if ev.kind == "lost" and ev.reason == "stall" and ev.t >= duration_s:
             break
         if ev.kind == "impact":
-            n_fast = n_fast + 1 if ev.t - t < 0.01 else 0
+            n_fast = n_fast + 1 if ev.t - t < rp.stall_interval_s else 0
             rec = {
                 "t": ev.t,
                 "kind": "impact",
@@ -950,7 +993,7 @@ def simulate_recording(
             events.append(rec)
             last_side = ev.side
             t, p, v = ev.t, ev.p, ev.v_plus
-            if n_fast >= 4:
+            if n_fast >= rp.stall_impacts:
                 ev.kind, ev.reason = "lost", "stall"
             else:
                 nxt = "left" if v[0] < 0 else "right"
@@ -969,10 +1012,10 @@ def simulate_recording(
         # lost: the puck slides on for a moment, then is picked up (hidden)
         events.append({"t": ev.t, "kind": "lost", "reason": ev.reason})
         t_l = ev.t
-        segments.append(Segment(t_l, min(t_l + 0.25, duration_s), ev.p, ev.v_minus))
+        segments.append(Segment(t_l, min(t_l + rp.lost_slide_s, duration_s), ev.p, ev.v_minus))
         ctl.rest(t_l)
-        t = t_l + subj.relaunch_pause_s * rng.uniform(0.6, 1.5)
-        hidden = (t_l + 0.25, t)
+        t = t_l + subj.relaunch_pause_s * rng.uniform(*rp.relaunch_pause_factor)
+        hidden = (t_l + rp.lost_slide_s, t)
         segments.append(Segment(hidden[0], hidden[1], None, None))
         pending_launch = True
     return RecordingSim(

@@ -44,7 +44,7 @@ from juggle_analysis.io import (
 )
 
 from . import config as cfgmod
-from .controller import ControllerParams, simulate_recording
+from .controller import ControllerParams, RecordingParams, simulate_recording
 from .headeye_simple import draw_eye_params, simulate_headeye_simple, table_to_ground
 from .physics import Apparatus
 from .sensors import lab_transform, optotrak
@@ -291,6 +291,7 @@ def _write_juggle(
         rng,
         cfg["physics"]["restitution_sd"],
         params=ControllerParams.from_dict(cfg["controller"]),
+        recording=RecordingParams.from_dict(cfg["recording"]),
         **(learned or {}),
     )
     n = int(round(dur * rate))

@@ -8,7 +8,7 @@ from __future__ import annotations
 import pandas as pd
 
 from .config import load_defaults, merge, validate
-from .controller import ControllerParams, simulate_recording
+from .controller import ControllerParams, RecordingParams, simulate_recording
 from .study import _rng, apparatus_from_config
 from .subject import draw_population
 from .truth import cycles_table
@@ -36,6 +36,7 @@ def block_outcomes(
     validate(cfg)
     app = apparatus_from_config(cfg)
     params = ControllerParams.from_dict(cfg["controller"])
+    recording = RecordingParams.from_dict(cfg["recording"])
     subjects = draw_population(cfg["population"], n_subjects, _rng(seed, 0))
     rows = []
     for i, subj in enumerate(subjects):
@@ -52,6 +53,7 @@ def block_outcomes(
                     rng,
                     cfg["physics"]["restitution_sd"],
                     params=params,
+                    recording=recording,
                     **(learned or {}),
                 )
                 learned = {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]}

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from juggle.synthetic.config import load_defaults
-from juggle.synthetic.controller import simulate_recording, steady_state
+from juggle.synthetic.controller import RecordingParams, simulate_recording, steady_state
 from juggle.synthetic.physics import Apparatus, FixedArm, Wiper
 from juggle.synthetic.subject import SubjectParams, draw_population
 from juggle.synthetic.trajectories import MixedArm, SineChain, StrokeChain
@@ -221,3 +221,22 @@ def test_eyes_closed_timing_loop_answers_a_short_flight_with_a_faster_arm_and_a_
         with_bias, without = plans
         assert abs(with_bias) - abs(without) == pytest.approx(bias, rel=1e-9)
         assert np.sign(abs(with_bias) - abs(without)) == sign
+
+
+def test_recording_parameters_come_from_the_recording_table():
+    """[recording] drives the events around the planner; a wrong table is refused."""
+    cfg = load_defaults()["recording"]
+    rp = RecordingParams.from_dict(cfg)
+    assert rp == RecordingParams.defaults()
+    subj = draw_population(load_defaults()["population"], 1, np.random.default_rng(3))[0]
+    late = RecordingParams.from_dict(dict(cfg, first_launch_s=[4.0, 4.0], first_beep_min_s=1.0))
+    for params, launch_s, beep_lo in (
+        (rp, tuple(cfg["first_launch_s"]), cfg["first_beep_min_s"]),
+        (late, (4.0, 4.0), 1.0),
+    ):
+        sim = simulate_recording(Apparatus(), subj, 600.0, True, 8.0, np.random.default_rng(5), recording=params)
+        first = next(e["t"] for e in sim.events if e["kind"] == "launch")
+        assert launch_s[0] <= first <= launch_s[1]
+        assert beep_lo <= sim.beeps[0] <= beep_lo + 0.6
+    with pytest.raises(ValueError, match=r"\[recording\].*first_launch_s"):
+        RecordingParams.from_dict({k: v for k, v in cfg.items() if k != "first_launch_s"})
