@@ -119,6 +119,17 @@ from .trajectories import MixedArm, SineChain, StrokeChain
 MJ_PEAK = 1.875  # peak / mean velocity of a minimum-jerk step
 
 
+def _table_kwargs(cls, d: dict, table: str) -> dict:
+    """Keyword arguments of dataclass ``cls`` from a config table (lists become tuples);
+    a missing or unknown key is a ValueError naming the table."""
+    names = [f.name for f in fields(cls)]
+    unknown = sorted(set(d) - set(names))
+    missing = [n for n in names if n not in d]
+    if unknown or missing:
+        raise ValueError(f"config [{table}]: unknown keys {unknown}, missing keys {missing}")
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
 @dataclass(frozen=True)
 class ControllerParams:
     """The planner's fixed parts, the same for every subject: the ``[controller]`` table of the
@@ -162,12 +173,7 @@ class ControllerParams:
     @classmethod
     def from_dict(cls, d: dict) -> ControllerParams:
         """From the ``[controller]`` table; a missing or unknown key is a ValueError."""
-        names = [f.name for f in fields(cls)]
-        unknown = sorted(set(d) - set(names))
-        missing = [n for n in names if n not in d]
-        if unknown or missing:
-            raise ValueError(f"config [controller]: unknown keys {unknown}, missing keys {missing}")
-        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        kw = _table_kwargs(cls, d, "controller")
         if len(kw["lapse_kinds"]) != len(kw["lapse_probabilities"]):
             raise ValueError("config [controller]: lapse_kinds and lapse_probabilities differ in length")
         return cls(**kw)
@@ -886,12 +892,7 @@ class RecordingParams:
     @classmethod
     def from_dict(cls, d: dict) -> RecordingParams:
         """From the ``[recording]`` table; a missing or unknown key is a ValueError."""
-        names = [f.name for f in fields(cls)]
-        unknown = sorted(set(d) - set(names))
-        missing = [n for n in names if n not in d]
-        if unknown or missing:
-            raise ValueError(f"config [recording]: unknown keys {unknown}, missing keys {missing}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+        return cls(**_table_kwargs(cls, d, "recording"))
 
     @classmethod
     def defaults(cls) -> RecordingParams:

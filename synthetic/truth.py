@@ -40,49 +40,18 @@ import math
 import numpy as np
 import pandas as pd
 
+from juggle_analysis.cycles import CYCLE_COLUMNS as ANALYSIS_CYCLE_COLUMNS
 from juggle_analysis.metrics import cumulative_trapezoid
 
+from .config import load_defaults
 from .physics import PUSH, Wiper, arm_frame
 
 FINE_HZ = 500.0
 CYCLE_COLUMNS = [
-    "subject",
-    "session",
-    "run",
-    "tempo_ms",
-    "vision",
-    "impact_index",
-    "impact_time_s",
-    "arm",
-    "flight_time_s",
-    "theta_impact_deg",
-    "r_impact_m",
-    "arm_velocity_impact_dps",
-    "arm_acceleration_impact_dps2",
-    "energy_midflight_m2s2",
-    "sync_index",
-    "activity_period_pct",
-    "arm_sq_velocity_dps2",
-    "gaze_error_lt5_frac",
-    "pursuit_gain_mid",
-    "eyes_closed_frac",
-    "selected",
-    "exclusion_reason",
+    *ANALYSIS_CYCLE_COLUMNS,
     "mode",
     "steady_state",
 ]
-
-
-#: SPEC §4.8 thresholds; the [truth] table of defaults.toml (same values as
-#: juggle_analysis.selection.SelectionConfig's defaults)
-TRUTH_RULES_DEFAULT = {
-    "min_run": 4,
-    "drop_first": 2,
-    "drop_last": 1,
-    "eyes_closed_min_frac": 0.8,
-    "flight_time_tol_frac": 0.4,
-    "weak_stroke_frac": 0.5,
-}
 
 
 def _next_event_kinds(sim) -> list:
@@ -337,7 +306,7 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None
         Samples at which a pupil is valid in either eye (default: the simulation's eyes-open
         intervals).
     rules : dict, optional
-        The [truth] table of the generator config (default :data:`TRUTH_RULES_DEFAULT`).
+        The [truth] table of the generator config (default: that of ``synthetic/defaults.toml``).
 
     Returns
     -------
@@ -361,7 +330,7 @@ def cycles_table(sim, meta: dict, gaze=None, eyes_valid=None, rules: dict | None
         df["gaze_error_lt5_frac"] = np.nan
         df["pursuit_gain_mid"] = np.nan
     # normal impacts and steady state: SPEC §4.8 on the TRUE events (module doc)
-    rules = dict(TRUTH_RULES_DEFAULT if rules is None else rules)
+    rules = dict(load_defaults()["truth"] if rules is None else rules)
     reason = _exclusion_reasons(sim, df, rules)
     steady = _steady_runs(reason, rules)
     df["steady_state"] = steady

@@ -9,7 +9,7 @@ from juggle.synthetic.config import load_defaults
 from juggle.synthetic.controller import simulate_recording
 from juggle.synthetic.physics import Apparatus
 from juggle.synthetic.subject import SubjectParams
-from juggle.synthetic.truth import TRUTH_RULES_DEFAULT, cycles_table
+from juggle.synthetic.truth import cycles_table
 
 from juggle_analysis.selection import SelectionConfig, select_cycles
 
@@ -19,7 +19,7 @@ def test_truth_thresholds_are_the_analysis_defaults():
     ana = dataclasses.asdict(SelectionConfig())
     for k, v in cfg.items():
         assert ana[k] == v, k
-        assert TRUTH_RULES_DEFAULT[k] == v, k
+    assert set(cfg) <= set(ana)
 
 
 def test_generator_anthropometry_is_the_analysis_default():

@@ -13,30 +13,10 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-REQUIRED_COLUMNS = [
-    "subject",
-    "session",
-    "run",
-    "tempo_ms",
-    "vision",
-    "impact_index",
-    "impact_time_s",
-    "arm",
-    "flight_time_s",
-    "theta_impact_deg",
-    "r_impact_m",
-    "arm_velocity_impact_dps",
-    "arm_acceleration_impact_dps2",
-    "energy_midflight_m2s2",
-    "sync_index",
-    "activity_period_pct",
-    "arm_sq_velocity_dps2",
-    "gaze_error_lt5_frac",
-    "pursuit_gain_mid",
-    "eyes_closed_frac",
-    "selected",
-    "exclusion_reason",
-]
+from ..cycles import CYCLE_COLUMNS
+
+#: the columns a cycle database must have: the cycle table (docs/outputs.md)
+REQUIRED_COLUMNS = list(CYCLE_COLUMNS)
 
 
 def check_cycles(cycles: pd.DataFrame, cfg: dict[str, Any]) -> None:
