@@ -62,16 +62,18 @@ def _vec(comps) -> np.ndarray:
 def _matvec(R, v) -> np.ndarray:
     """R · v along the last axes: R (..., 3, 3) or (3, 3), v (..., 3); Σ_k R[i, k] v[k] in k order."""
     R, v = _arr(R), _arr(v)
-    return _vec([R[..., i, 0] * v[..., 0] + R[..., i, 1] * v[..., 1] + R[..., i, 2] * v[..., 2] for i in range(3)])
+    out = R[..., :, 0] * v[..., 0, None]
+    out += R[..., :, 1] * v[..., 1, None]
+    out += R[..., :, 2] * v[..., 2, None]
+    return out
 
 
 def _matmul_t(R, M) -> np.ndarray:
-    """R · Mᵀ for rotations R (..., 3, 3) and one 3×3 matrix M, entry by entry."""
+    """R · Mᵀ for rotations R (..., 3, 3) and one 3×3 matrix M: Σ_k R[i, k] M[j, k] in k order."""
     R, M = _arr(R), _arr(M)
-    out = np.empty(R.shape)
-    for i in range(3):
-        for j in range(3):
-            out[..., i, j] = R[..., i, 0] * M[j, 0] + R[..., i, 1] * M[j, 1] + R[..., i, 2] * M[j, 2]
+    out = R[..., :, 0, None] * M[:, 0]
+    out += R[..., :, 1, None] * M[:, 1]
+    out += R[..., :, 2, None] * M[:, 2]
     return out
 
 
@@ -275,6 +277,11 @@ def eye_centres(ta, tb, tc, hold=None, anthropometry=None, override=None):
     ta, tb, tc = _arr(ta), _arr(tb), _arr(tc)
     R_h = head_rotation(ta, tb, tc)
     R = R_h if hold is None else _matmul_t(R_h, hold)
+    return _eye_centres(ta, tb, tc, R_h, R, anthropometry, override)
+
+
+def _eye_centres(ta, tb, tc, R_h, R, anthropometry, override):
+    """:func:`eye_centres` given the measured (R_h) and corrected (R) head rotations."""
     b = (ta + tb + tc) / 3.0
     if override is not None:
         res = {}
@@ -509,9 +516,10 @@ def compute_gaze(
     a_l, a_r, hold, override = _calib_parts(calibration)
     # markers to G, corrected head orientation R_h·Mᵀ, its Fick angles and the eye centres
     ga, gb, gc = (table_to_ground(t, tilt_deg) for t in (ta, tb, tc))
-    R_c = corrected_head_rotation(ga, gb, gc, hold)  # C.3, C.B
+    R_h = head_rotation(ga, gb, gc)  # C.3
+    R_c = R_h if hold is None else _matmul_t(R_h, hold)  # corrected_head_rotation (C.B)
     th, ph, ps = fick_angles_from_matrix(R_c)  # C.4, C.5, C.7 (corrected)
-    e_l, e_r = eye_centres(ga, gb, gc, hold=hold, anthropometry=anthropometry, override=override)  # C.18, C.19
+    e_l, e_r = _eye_centres(ga, gb, gc, R_h, R_c, anthropometry, override)  # eye_centres (C.18, C.19)
     eye = {"left": e_l, "right": e_r}
 
     out = {"head_theta_deg": np.rad2deg(th), "head_phi_deg": np.rad2deg(ph), "head_psi_deg": np.rad2deg(ps)}
@@ -535,15 +543,17 @@ def compute_gaze(
     eye["cyc"], los["cyc"], verg = _combined_line_of_sight(
         eye["left"], los["left"], out["left_valid"], eye["right"], los["right"], out["right_valid"]
     )
+    in_table = {}
     for e in ("left", "right", "cyc"):
-        out[f"{e}_ex"], out[f"{e}_ey"], out[f"{e}_ez"] = ground_to_table(eye[e], tilt_deg).T
+        in_table[e] = ground_to_table(eye[e], tilt_deg), ground_to_table(los[e], tilt_deg)
+        out[f"{e}_ex"], out[f"{e}_ey"], out[f"{e}_ez"] = in_table[e][0].T
         out[f"{e}_gx"], out[f"{e}_gy"], out[f"{e}_gz"] = los[e].T
-        out[f"{e}_tx"], out[f"{e}_ty"], out[f"{e}_tz"] = ground_to_table(los[e], tilt_deg).T
+        out[f"{e}_tx"], out[f"{e}_ty"], out[f"{e}_tz"] = in_table[e][1].T
         th_g, ph_g = direction_fick_angles(los[e], normalise=False)
         out[f"{e}_theta_deg"] = np.rad2deg(th_g)  # C.12
         out[f"{e}_phi_deg"] = np.rad2deg(ph_g)  # C.13
     out["verg_x"], out["verg_y"], out["verg_z"] = ground_to_table(verg, tilt_deg).T
-    hit = table_intersection(ground_to_table(eye["cyc"], tilt_deg), ground_to_table(los["cyc"], tilt_deg))
+    hit = table_intersection(*in_table["cyc"])
     out["table_x"], out["table_y"] = hit[:, 0], hit[:, 1]
     out["gaze_table_theta_deg"] = np.rad2deg(np.arctan2(-out["table_x"], out["table_y"]))
     out["eyes_closed"] = ~(np.asarray(valid_left, bool) | np.asarray(valid_right, bool))
