@@ -158,6 +158,9 @@ class ControllerParams:
     rest_duration_s: float
     rest_sine_delay_s: float
     rest_sine_duration_s: float
+    table_learn_tau_e_s: float
+    table_learn_tau_g_s: float
+    model_refresh_tol: float
 
     @classmethod
     def from_dict(cls, d: dict) -> ControllerParams:
@@ -209,10 +212,14 @@ class SteadyState:
         return np.array([s * 2 * a / self.tempo_s, self.g * self.tempo_s / 2])
 
 
-def steady_state(app: Apparatus, r_star: float, tempo_s: float, e: float | None = None) -> SteadyState:
+def steady_state(
+    app: Apparatus, r_star: float, tempo_s: float, e: float | None = None, g: float | None = None
+) -> SteadyState:
     """Period-one orbit with the puck centre at distance r_star from the
-    origin at impact and flight time tempo_s (see module doc)."""
-    g = app.g_eff
+    origin at impact and flight time tempo_s (see module doc). ``e``, ``g``: the
+    restitution and in-plane gravity (m/s^2) of the orbit (default: the
+    apparatus's; the subject's internal estimates for its planned orbit)."""
+    g = app.g_eff if g is None else g
     e = app.restitution if e is None else e
     PL = app.pivot("left")
     T = tempo_s
@@ -237,6 +244,28 @@ def steady_state(app: Apparatus, r_star: float, tempo_s: float, e: float | None 
     arm_speed = (1 - e) / (1 + e) * speed
     ss = SteadyState(T, th, r_star, mu, s, speed, arm_speed, arm_speed / s, g * Q[1] + 0.5 * speed * speed, e, g)
     return ss
+
+
+def _gamma_stat(ss: SteadyState) -> float:
+    """|gamma_stat| of eq. 4.20 for the orbit's e, in the arm's angular coordinate (rad/s^2): the
+    middle of the stable range (0, 2 gamma_stat) of the impact acceleration (eq. 3.19), with the
+    gravity along the arm's normal g_eff sin(mu*) at the contact distance (§7.3.2)."""
+    e = ss.e
+    return (1 + e * e) / (1 + e) ** 2 * ss.g * math.sin(ss.mu) / ss.s_contact
+
+
+def reference_apparatus() -> Apparatus:
+    """The table the population's parameters are stated for: ``[apparatus]`` of the packaged
+    ``synthetic/defaults.toml`` (the lab's table, on which the defaults reproduce Chapter 8). On it
+    every task-relative parameter equals its stated value, and its e and g_eff are the subject's
+    prior for a new table."""
+    return Apparatus.from_dict(load_defaults()["apparatus"])
+
+
+def task_r_star(r_star_m: float, app: Apparatus, ref: Apparatus) -> float:
+    """The subject's radial impact distance on ``app`` (m): ``r_star_m`` is stated for the
+    reference table's arms and scales with the arm length (the same place along the arm)."""
+    return r_star_m * app.arm_length_m / ref.arm_length_m
 
 
 # --------------------------------------------------------------- recording
@@ -322,41 +351,21 @@ class Controller:
         base_scale0: float | None = None,
         timing_bias0: float | None = None,
         params: ControllerParams | None = None,
+        reference: Apparatus | None = None,
     ):
-        self.app, self.subj, self.ss, self.vision = app, subj, ss, vision
+        self.app, self.subj, self.vision = app, subj, vision
         self.prm = ControllerParams.defaults() if params is None else params
         self.w = weight
         self.beeps = beeps
         self.eyes_open = eyes_open
         self.rng = rng
-        self.g = app.g_eff
         self.T = ss.tempo_s
         self.omega = math.pi / self.T
-        e = ss.e
-        # sustained impact phase after the velocity peak: the CPG places the
-        # impact a fixed phase ``impact_phase_deg`` after its velocity peak, so
-        # the deceleration at impact, |mu''| = omega mu_dot tan(phi), grows with
-        # the frequency: the impact is more robust (more negative acceleration,
-        # eq. 3.19) at fast tempi, where the delays weigh most (§8.3.4, §8.4).
-        # Eyes closed, the impact is deeper into the deceleration (tan(phi) x
-        # ``accel_ratio_novision``; negative acceleration at impact is the
-        # condition of sensorless control, §8.4). Either way the acceleration
-        # is kept inside the stable range (0, 2) gamma_stat of eq. 3.19 (eq.
-        # 4.20 in the local normal coordinate S = s/sin(theta), §7.3.2)
-        tan_phi = math.tan(math.radians(min(max(subj.impact_phase_deg, 0.0), self.prm.impact_phase_max_deg)))
-        tan_phi *= 1.0 if vision else subj.accel_ratio_novision
-        mudd = self.omega * ss.mu_dot * tan_phi  # |mu''| rad/s^2
-        g_stat = (1 + e * e) / (1 + e) ** 2 * self.g * math.sin(ss.mu) / ss.s_contact
-        self.accel_factor = min(mudd / g_stat, self.prm.accel_factor_max)  # |mu''| / gamma_stat
-        mudd = self.accel_factor * g_stat
-        self.phi = math.atan2(mudd, self.omega * ss.mu_dot)
-        self.amp_star = ss.mu_dot / (self.omega * math.cos(self.phi))
-        self.D = subj.stroke_duration_s
-        self.delta_star = ss.mu_dot * self.D / MJ_PEAK
-        self.ready = {s: ss.arm_angle(s) - PUSH[s] * self.delta_star / 2 for s in ("left", "right")}
-        self.chain = {s: StrokeChain(self.ready[s]) for s in ("left", "right")}
-        self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
-        self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
+        # the table the population's parameters are stated for, and the subject's steady state
+        # there at this tempo: the task-relative parameters are scaled by this table's steady state
+        # against that one (:meth:`_set_model`), 1 on the reference table itself
+        self.ref = reference_apparatus() if reference is None else reference
+        self.ss_ref = steady_state(self.ref, subj.r_star_m, self.T)
         # how a re-planned sinusoid takes over (trajectories.SineChain): with
         # vision, a visually guided correction superimposed on the rhythm
         # (position blend); eyes closed, with no seen target to correct
@@ -368,8 +377,15 @@ class Controller:
         # as one coupled unit (intrinsic in-phase coordination, Swinnen 2002,
         # thesis §8.4), so the other arm's centre follows the aim correction
         self.coupling = min(max(subj.aim_coupling if vision else subj.aim_coupling_novision, 0.0), 1.0)
-        self.S_db = self._deadbeat_sensitivity()
-        self.S_t = self._orbit_timing_sensitivity()
+        # the subject's internal model of the table: the restitution and in-plane gravity of its
+        # planned steady state ``ss`` (learned from the seen impacts, :meth:`_learn_table`)
+        self.e_hat, self.g_hat = ss.e, ss.g
+        self.t_last_event = None  # time of the last impact, launch or frame contact (learning clock)
+        self.seen_flight = False  # were the eyes open during the flight from the last event?
+        self._set_model(ss)
+        self.chain = {s: StrokeChain(self.ready[s]) for s in ("left", "right")}
+        self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
+        self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
         self.timing_bias = 0.0  # rad/s, integral of the flight-time errors
         self.aim_bias = 0.0  # rad (+ = wider aperture), the same errors' integral on the aim
         if timing_bias0 is not None:
@@ -381,6 +397,69 @@ class Controller:
         # the steady speed learned in the previous recording of this tempo
         # (the with-vision half of the block), or the model's at a fresh start
         self.base_scale = 1.0 if base_scale0 is None else float(base_scale0)
+
+    def _set_model(self, ss: SteadyState) -> None:
+        """Take ``ss`` (the period-one orbit of the subject's internal model of the table) as the
+        planned steady state, and derive from it the task-relative quantities of the plan.
+
+        * ``k_aperture`` = theta*(this table) / theta*(reference table) at this tempo: the
+          angular parameters (aim noise, aim limit, the learned aperture's gain and bound) are
+          stated for the reference table and scale with the aperture the tempo needs here.
+        * the sustained impact acceleration: ``impact_phase_deg`` places the impact a phase after
+          the velocity peak *on the reference table*, |mu''| = omega mu_dot*_ref tan(phase); the
+          subject keeps that acceleration's fraction of gamma_stat (eq. 4.20 for its own e, the
+          middle of the stable range of eq. 3.19) on every table, within ``accel_factor_max``.
+        * the deadbeat and orbit-timing sensitivities S and S_t of its internal model.
+        """
+        subj, prm, e = self.subj, self.prm, ss.e
+        self.ss, self.g = ss, ss.g
+        self.k_aperture = ss.theta_c / self.ss_ref.theta_c
+        # sustained impact phase after the velocity peak: the CPG places the
+        # impact a fixed phase ``impact_phase_deg`` after its velocity peak, so
+        # the deceleration at impact, |mu''| = omega mu_dot tan(phi), grows with
+        # the frequency: the impact is more robust (more negative acceleration,
+        # eq. 3.19) at fast tempi, where the delays weigh most (§8.3.4, §8.4).
+        # Eyes closed, the impact is deeper into the deceleration (tan(phi) x
+        # ``accel_ratio_novision``; negative acceleration at impact is the
+        # condition of sensorless control, §8.4). Either way the acceleration
+        # is kept inside the stable range (0, 2) gamma_stat of eq. 3.19 (eq.
+        # 4.20 in the local normal coordinate S = s/sin(theta), §7.3.2), as the
+        # fraction of gamma_stat it has on the reference table
+        tan_phi = math.tan(math.radians(min(max(subj.impact_phase_deg, 0.0), prm.impact_phase_max_deg)))
+        tan_phi *= 1.0 if self.vision else subj.accel_ratio_novision
+        ref = self.ss_ref
+        mudd_ref = self.omega * ref.mu_dot * tan_phi  # |mu''| rad/s^2 on the reference table
+        self.accel_factor = min(mudd_ref / _gamma_stat(ref), prm.accel_factor_max)  # |mu''| / gamma_stat
+        mudd = self.accel_factor * _gamma_stat(ss)
+        self.phi = math.atan2(mudd, self.omega * ss.mu_dot)
+        self.amp_star = ss.mu_dot / (self.omega * math.cos(self.phi))
+        self.D = subj.stroke_duration_s
+        self.delta_star = ss.mu_dot * self.D / MJ_PEAK
+        self.ready = {s: ss.arm_angle(s) - PUSH[s] * self.delta_star / 2 for s in ("left", "right")}
+        self.S_db = self._deadbeat_sensitivity()
+        self.S_t = self._orbit_timing_sensitivity()
+        self.model_e, self.model_g = e, ss.g
+
+    def _learn_table(self, t_now, hit_side):
+        """Learning the table (thesis §4.3: the mean e is easy to determine; the per-impact
+        variation is the perturbation the loop rejects). The internal estimates of the mean
+        restitution and of g_eff follow the table's first-order, with the time constants
+        ``table_learn_tau_e_s`` and ``table_learn_tau_g_s`` in seconds of seen flight: at each impact
+        that ends a seen flight (from the previous impact, launch or frame contact), x_hat <- x +
+        (x_hat - x) exp(-dt/tau), dt the flight's duration, the exact solution of
+        dx_hat/dt = (x - x_hat)/tau over it. Flights with the eyes closed, and the time between a
+        drop and the relaunch, teach nothing. When an estimate has moved by more than
+        ``model_refresh_tol`` (relative) from the one the plan is built on, the planned steady
+        state is recomputed from the estimates (:meth:`_set_model`)."""
+        t_prev, self.t_last_event = self.t_last_event, t_now
+        if hit_side is None or t_prev is None or not self.seen_flight:
+            return
+        dt, prm, app = t_now - t_prev, self.prm, self.app
+        self.e_hat = app.restitution + (self.e_hat - app.restitution) * math.exp(-dt / prm.table_learn_tau_e_s)
+        self.g_hat = app.g_eff + (self.g_hat - app.g_eff) * math.exp(-dt / prm.table_learn_tau_g_s)
+        tol = prm.model_refresh_tol
+        if abs(self.e_hat / self.model_e - 1) > tol or abs(self.g_hat / self.model_g - 1) > tol:
+            self._set_model(steady_state(app, self.ss.r_c, self.T, self.e_hat, self.g_hat))
 
     def _deadbeat_sensitivity(self, d=0.02):
         """Relative sensitivity (dV/V*)/(dE/E*) of the deadbeat arm speed to
@@ -413,10 +492,10 @@ class Controller:
             T = self.T * (1 + sgn * d)
 
             def f(r, T=T):
-                return steady_state(app, r, T, ss.e).mu - ss.mu
+                return steady_state(app, r, T, ss.e, ss.g).mu - ss.mu
 
             r = brentq(f, 0.3 * ss.r_c, 2.0 * ss.r_c, xtol=1e-12)
-            out.append(steady_state(app, r, T, ss.e).mu_dot)
+            out.append(steady_state(app, r, T, ss.e, ss.g).mu_dot)
         return (out[0] - out[1]) / (2 * d * self.T)
 
     # ------------------------------------------------------------ helpers
@@ -567,7 +646,9 @@ class Controller:
         """
         subj, rng = self.subj, self.rng
         other = "right" if side == "left" else "left"
+        self._learn_table(t_now, hit_side)
         vis = self._eyes_open_during(t_now)  # the estimate is good when the eyes were open during the flight
+        self.seen_flight = vis
         if not vis and v_pred is not None:
             # eyes closed: the subject plans from its prediction of the puck, whose error is the
             # restitution's variation (a noisy estimate of the energy whose reliability dilutes the
@@ -644,8 +725,8 @@ class Controller:
         # (+ = wider aperture)
         bias = 0.0 if vis else (self.aim_bias if mu_s >= 0 else -self.aim_bias)
         mu_imp += bias
-        mu_imp += math.radians(subj.aim_noise_deg) * self.rng.standard_normal()
-        lim = math.radians(prm.aim_limit_deg)
+        mu_imp += math.radians(subj.aim_noise_deg) * self.k_aperture * self.rng.standard_normal()
+        lim = math.radians(prm.aim_limit_deg) * self.k_aperture
         mu_imp = min(max(mu_imp, mu_s - lim), mu_s + lim)
         tau = self._contact_fixed(p, v, mu_imp, side) or tau_d
         if not vis:
@@ -717,8 +798,8 @@ class Controller:
                 self.timing_bias += subj.timing_adapt_gain * abs(self.S_t) * (T - ft)
                 lim_b = prm.timing_bias_limit * self.ss.mu_dot
                 self.timing_bias = min(max(self.timing_bias, -lim_b), lim_b)
-                self.aim_bias += subj.aperture_adapt_gain * (T - ft) / T
-                lim_a = math.radians(prm.aperture_bias_limit_deg)
+                self.aim_bias += subj.aperture_adapt_gain * self.k_aperture * (T - ft) / T
+                lim_a = math.radians(prm.aperture_bias_limit_deg) * self.k_aperture
                 self.aim_bias = min(max(self.aim_bias, -lim_a), lim_a)
         self.last_t = t_now if hit_side is not None else None
         self.closed_last = not vis
@@ -841,6 +922,7 @@ class Controller:
     def rest(self, t_now):
         """Bring both arms to rest at their ready positions (after a drop)."""
         prm = self.prm
+        self.t_last_event = None  # the time until the relaunch teaches nothing
         for s in ("left", "right"):
             if self.w < 1.0:
                 ch = self.chain[s]
@@ -871,14 +953,20 @@ def simulate_recording(
     base_scale0: float | None = None,
     timing_bias0: float | None = None,
     params: ControllerParams | None = None,
+    table0: tuple[float, float] | None = None,
 ) -> RecordingSim:
     """Simulate one recording (one half-block) of ``duration_s`` seconds.
     ``base_scale0``, ``timing_bias0``: the learned steady-speed scale and
     impact-timing offset carried over from the previous recording of the
     block (``sim.extra``), None for a fresh start. ``params``: the planner's
-    fixed parts (default: ``[controller]`` of ``synthetic/defaults.toml``)."""
+    fixed parts (default: ``[controller]`` of ``synthetic/defaults.toml``).
+    ``table0``: the subject's estimates (e, g_eff in m/s^2) of the table carried over from its
+    previous recording of the session (``sim.extra["table"]``), None at the start of a session:
+    the prior, the reference table's (:func:`reference_apparatus`)."""
     T = tempo_ms / 1000.0
-    ss = steady_state(app, subj.r_star_m, T)
+    ref = reference_apparatus()
+    e0, g0 = (ref.restitution, ref.g_eff) if table0 is None else (float(table0[0]), float(table0[1]))
+    ss = steady_state(app, task_r_star(subj.r_star_m, app, ref), T, e0, g0)
     w = subj.sustained_weight(tempo_ms, vision)
     if beep_start_s is None:
         beep_start_s = rng.uniform(0.2, 0.2 + T)
@@ -902,6 +990,7 @@ def simulate_recording(
         base_scale0=base_scale0,
         timing_bias0=timing_bias0,
         params=params,
+        reference=ref,
     )
     sim = Wiper(app, scan_dt=3e-3, scan_chunk_s=1.3 * T)
     e_mean = app.restitution
@@ -916,8 +1005,8 @@ def simulate_recording(
     n_fast = 0
     while t < duration_s:
         if pending_launch:
-            p = ss.point("left") + rng.normal(0, 0.01, 2)
-            v = ss.out_velocity("left")
+            p = ctl.ss.point("left") + rng.normal(0, 0.01, 2)
+            v = ctl.ss.out_velocity("left")
             ang = math.radians(rng.normal(0, 3.0))
             c, s_ = math.cos(ang), math.sin(ang)
             v = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]]) * (1 + rng.normal(0, 0.08))
@@ -956,7 +1045,7 @@ def simulate_recording(
                 nxt = "left" if v[0] < 0 else "right"
                 u_a, n_a = arm_frame(ev.mu, ev.side)
                 sv = arm_point_velocity(p - app.radius * n_a, app.pivot(ev.side), ev.mu_dot)
-                v_pred = newton_impact(ev.v_minus, n_a, sv, e_mean)
+                v_pred = newton_impact(ev.v_minus, n_a, sv, ctl.e_hat)
                 info = ctl.plan(t, p, v, nxt, ev.side, v_pred=v_pred)
                 rec.update(info)
                 continue
@@ -989,5 +1078,5 @@ def simulate_recording(
         eyes_open,
         ss,
         app,
-        extra={"base_scale": ctl.base_scale, "timing_bias": ctl.timing_bias},
+        extra={"base_scale": ctl.base_scale, "timing_bias": ctl.timing_bias, "table": (ctl.e_hat, ctl.g_hat)},
     )

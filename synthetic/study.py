@@ -395,7 +395,11 @@ def _write_juggle(
         "drops": sum(e["kind"] == "lost" for e in sim.events),
         "mode": sim.mode,
         "weight": sim.weight,
-        "learned": {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]},
+        "learned": {
+            "base_scale0": sim.extra["base_scale"],
+            "timing_bias0": sim.extra["timing_bias"],
+            "table0": list(sim.extra["table"]),
+        },
         ENERGY_LOOP_KEY: energy_loop_cycles(sim, cyc),
     }
 
@@ -449,8 +453,11 @@ def _session_job(args):
             t_clock += timedelta(seconds=c["duration_s"] + 20.0)
 
     do_calib(0)
+    table = None  # the subject's estimates of the table (e, g_eff): the prior at the session's start
     for b, tempo in enumerate(order, start=1):
-        learned = None  # the steady speed learned with vision carries over to the eyes-closed half
+        # the steady speed learned with vision carries over to the eyes-closed half, the table's
+        # estimates from block to block
+        learned = None if table is None else {"table0": table}
         for half, vision in ((0, True), (1, False)):
             run = 2 * b - 1 + half
             stem = f"{pre}_task-juggle_run-{run:02d}"
@@ -480,6 +487,7 @@ def _session_job(args):
                 )
             )
             learned = out[-1]["learned"]
+            table = learned["table0"]
             t_clock += timedelta(seconds=float(d["block_s"]) + GAP_BETWEEN_RECORDINGS_S)
         do_calib(b)
     return {
@@ -595,12 +603,14 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None, force: b
     )
     app = apparatus_from_config(cfg)
     truth_subj = {}
-    from .controller import steady_state
+    from .controller import reference_apparatus, steady_state, task_r_star
+
+    ref = reference_apparatus()
 
     for i, (s, e) in enumerate(zip(subjects, eyes, strict=True)):
         steady = {}
         for tempo in sorted(set(float(b) for b in d["blocks_ms"])):
-            ss = steady_state(app, s.r_star_m, tempo / 1000)
+            ss = steady_state(app, task_r_star(s.r_star_m, app, ref), tempo / 1000)
             steady[str(int(tempo))] = {
                 "theta_deg": math.degrees(ss.theta_c),
                 "arm_angle_deg": math.degrees(ss.mu),

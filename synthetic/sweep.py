@@ -21,7 +21,8 @@ def block_outcomes(
     eyes-closed half of ``block_s`` s on the apparatus ``apparatus`` (keys of
     the ``[apparatus]`` table overriding the defaults; ``overrides``: other
     tables of the generator configuration to merge), and summarise each
-    recording's true cycles.
+    recording's true cycles. A subject's tempi are one session: its estimates of the
+    table (e, g_eff) start from the prior and carry over from block to block.
 
     Returns
     -------
@@ -39,8 +40,9 @@ def block_outcomes(
     subjects = draw_population(cfg["population"], n_subjects, _rng(seed, 0))
     rows = []
     for i, subj in enumerate(subjects):
+        table = None  # the subject's estimates of the table: the prior at the start, then learned
         for k, tempo in enumerate(tempi_ms):
-            learned = None
+            learned = None if table is None else {"table0": table}
             for half, vision in enumerate((True, False)):
                 rng = _rng(seed, 7, i, k, half)
                 sim = simulate_recording(
@@ -54,7 +56,12 @@ def block_outcomes(
                     params=params,
                     **(learned or {}),
                 )
-                learned = {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]}
+                learned = {
+                    "base_scale0": sim.extra["base_scale"],
+                    "timing_bias0": sim.extra["timing_bias"],
+                    "table0": sim.extra["table"],
+                }
+                table = sim.extra["table"]
                 meta = {
                     "subject": f"{i + 1:02d}",
                     "session": "1",
