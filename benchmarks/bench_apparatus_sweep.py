@@ -6,11 +6,12 @@ eyes-closed 45-s block; the table gives per tempo x vision the worst block's |me
 time / tempo - 1| and the smallest share of steady-state impacts (truth cycles), and counts the
 blocks that miss the targets (5 %; 50 % with vision, 25 % eyes closed).
 
-Usage: python benchmarks/bench_apparatus_sweep.py [--subjects 3] [--tempi 400,650,900,1100]
+Usage: python benchmarks/bench_apparatus_sweep.py [--subjects 3] [--tempi 400,650,900,1100] [--config TOML]
 """
 
 import argparse
 import time
+import tomllib
 
 import pandas as pd
 from juggle.synthetic.sweep import block_outcomes
@@ -30,12 +31,17 @@ def main():
     ap.add_argument("--subjects", type=int, default=3)
     ap.add_argument("--tempi", default="400,650,900,1100")
     ap.add_argument("--block-s", type=float, default=45.0)
+    ap.add_argument("--config", default=None, help="generator TOML merged over the defaults (e.g. a candidate)")
     args = ap.parse_args()
+    overrides = None
+    if args.config:
+        with open(args.config, "rb") as fh:
+            overrides = tomllib.load(fh)
     tempi = [float(x) for x in args.tempi.split(",")]
     pd.set_option("display.width", 200)
     for name, app in CORNERS.items():
         t0 = time.perf_counter()
-        df = block_outcomes(app, tempi, n_subjects=args.subjects, block_s=args.block_s)
+        df = block_outcomes(app, tempi, n_subjects=args.subjects, block_s=args.block_s, overrides=overrides)
         df["abs_err"] = df["flight_err"].abs()
         miss = (~(df["abs_err"] <= 0.05)) | (df["steady_share"] < df["vision"].map(MIN_STEADY))
         g = df.groupby(["tempo_ms", "vision"]).agg(

@@ -8,15 +8,17 @@ the F-ratio of the variances without / with vision) and the Fig. 8.5 energy-loop
 The truth's tables are the pipeline's to about 0.01 (docs/design.md); this script does not run
 the analysis pipeline. Long: several minutes per seed on two cores.
 
-Usage: python benchmarks/bench_chapter8_seeds.py [--seeds 101,202,303] [--sessions 1] [--out DIR]
+Usage: python benchmarks/bench_chapter8_seeds.py [--seeds 101,202,303] [--sessions 1] [--out DIR] [--config TOML]
 """
 
 import argparse
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 
 import pandas as pd
+from juggle.synthetic.config import merge
 from juggle.synthetic.study import write_study
 from juggle.synthetic.summary import by_condition, energy_loop, load_truth_cycles, table_8_1, table_8_2
 
@@ -83,9 +85,13 @@ def main():
     ap.add_argument("--block-s", type=float, default=120.0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default=None, help="keep the studies here (default: a temporary folder)")
+    ap.add_argument("--config", default=None, help="generator TOML merged over the defaults (e.g. a candidate)")
     args = ap.parse_args()
     design = {"subjects": args.subjects, "sessions": args.sessions, "block_s": args.block_s}
     config = {"design": design, "sensors": {"headeye": "simple"}}  # the gaze does not enter these tables
+    if args.config:
+        with open(args.config, "rb") as fh:
+            config = merge(tomllib.load(fh), config)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.out or tmp)
         for seed in (int(s) for s in args.seeds.split(",")):

@@ -642,7 +642,8 @@ class Controller:
         -------
         dict
             The plan, for the truth: ``t_pred`` (s), ``mu_plan`` (rad), ``v_plan`` (rad/s),
-            ``lapse``, ``energy_est`` (m²/s²), ``t_des`` (s), ``base_scale``, ``vd_scale``.
+            ``lapse``, ``energy_est`` (m²/s²), ``t_des`` (s), ``base_scale``, ``vd_scale``, and the
+            internal estimates of the table after this event, ``table_e`` and ``table_g`` (m/s²).
         """
         subj, rng = self.subj, self.rng
         other = "right" if side == "left" else "left"
@@ -682,6 +683,8 @@ class Controller:
             "t_des": t_des,
             "base_scale": self.base_scale,
             "vd_scale": V_d / self.ss.mu_dot,
+            "table_e": self.e_hat,
+            "table_g": self.g_hat,
         }
 
     def _eyes_open_during(self, t_now):

@@ -66,10 +66,13 @@ def _quiet(**kw):
 
 @pytest.mark.parametrize("tilt,e", [(20.0, 0.48), (12.5, 0.65)])
 def test_simulated_subject_follows_non_default_apparatus(tilt, e):
+    # the subject starts from the reference table's e and g_eff and learns this table's (time
+    # constants of seconds): after 20 s it juggles the table's steady state
     app = Apparatus(tilt_deg=tilt, restitution=e)
     ss = steady_state(app, 0.58, 0.8)
-    _, c = _cycles(app, _quiet(switch_tempo_ms=10.0), 800, True, 40.0, 3, restitution_sd=0.02)
-    s = c[c.steady_state]
+    sim, c = _cycles(app, _quiet(switch_tempo_ms=10.0), 800, True, 60.0, 3, restitution_sd=0.02)
+    assert sim.extra["table"] == pytest.approx((e, app.g_eff), rel=1e-3)
+    s = c[c.steady_state & (c.impact_time_s > 20.0)]
     assert len(s) > 20
     assert s.theta_impact_deg.mean() == pytest.approx(math.degrees(ss.theta_c), abs=1.5)
     assert s.flight_time_s.mean() == pytest.approx(0.8, rel=0.03)

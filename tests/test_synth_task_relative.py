@@ -1,0 +1,164 @@
+"""The subject on any table: task-relative controller parameters and the learning of the table's
+e and g_eff (docs/model.md, sections 2a and 2b)."""
+
+import math
+
+import numpy as np
+import pytest
+from juggle.synthetic.config import load_defaults
+from juggle.synthetic.controller import (
+    Controller,
+    ControllerParams,
+    reference_apparatus,
+    simulate_recording,
+    steady_state,
+    task_r_star,
+)
+from juggle.synthetic.physics import Apparatus
+from juggle.synthetic.subject import SubjectParams
+
+PRM = ControllerParams.defaults()
+
+
+class _UnitNoise:
+    """A stand-in generator: every standard normal draw is +1, no lapse is ever drawn."""
+
+    def standard_normal(self, *a):
+        return 1.0
+
+    def uniform(self, *a):
+        return 0.999
+
+
+def _quiet(**kw):
+    return SubjectParams(**{"lapse_rate_vision": 0.0, "lapse_rate_novision": 0.0, **kw})
+
+
+def _gamma_stat(e, g, mu, s):
+    # thesis eq. 4.20 in the arm's angular coordinate: gravity along the normal g sin(mu), at s
+    return (1 + e * e) / (1 + e) ** 2 * g * math.sin(mu) / s
+
+
+def test_reference_table_is_the_packaged_apparatus():
+    app = load_defaults()["apparatus"]
+    ref = reference_apparatus()
+    for key in ("tilt_deg", "restitution", "arm_length_m", "puck_diameter_m"):
+        assert getattr(ref, key) == app[key]
+    assert ref.pivot_x_m == tuple(app["pivot_x_m"])
+
+
+@pytest.mark.parametrize("tempo", [0.4, 0.6, 0.8, 1.0])
+def test_on_the_reference_table_every_factor_is_one(tempo):
+    """On the reference table the task-relative parameters are their stated values: the aperture
+    factor is exactly 1 and the sustained impact acceleration is omega mu_dot* tan(phase), capped at
+    accel_factor_max gamma_stat (the stated model)."""
+    app = Apparatus()
+    subj = _quiet(impact_phase_deg=10.0)
+    assert task_r_star(subj.r_star_m, app, reference_apparatus()) == subj.r_star_m
+    ss = steady_state(app, subj.r_star_m, tempo)
+    c = Controller(app, subj, ss, True, 1.0, np.array([]), [], np.random.default_rng(0))
+    assert c.k_aperture == 1.0
+    mudd = c.amp_star * c.omega**2 * math.sin(c.phi)
+    stated = c.omega * ss.mu_dot * math.tan(math.radians(10.0))
+    g_stat = _gamma_stat(ss.e, ss.g, ss.mu, ss.s_contact)
+    assert mudd == pytest.approx(min(stated, PRM.accel_factor_max * g_stat), rel=1e-12)
+
+
+TABLES = {
+    "steep_lively": Apparatus(tilt_deg=16.0, restitution=0.65),
+    "flat_dead_wide": Apparatus(tilt_deg=8.0, restitution=0.35, pivot_x_m=(-0.07, 0.07)),
+    "short_arms": Apparatus(arm_length_m=0.8, pivot_x_m=(-0.03, 0.03)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TABLES))
+def test_parameters_scale_with_the_task_elsewhere(name):
+    """Elsewhere (a subject that knows the table): r* scales with the arm length; the aim noise with
+    the aperture theta*(table)/theta*(reference) at the tempo; the sustained impact acceleration
+    keeps its fraction of gamma_stat (eq. 4.20 with the table's e), inside the stable range
+    (0, 2) gamma_stat of eq. 3.19."""
+    app, ref, tempo = TABLES[name], Apparatus(), 0.6
+    subj = _quiet(impact_phase_deg=10.0, aim_gain=0.0, aim_noise_deg=0.4)
+    r = subj.r_star_m * app.arm_length_m / ref.arm_length_m
+    ss = steady_state(app, r, tempo)
+    ss_ref = steady_state(ref, subj.r_star_m, tempo)
+    c = Controller(app, subj, ss, True, 1.0, np.arange(0.0, 5.0, tempo), [(0.0, 5.0)], _UnitNoise())
+    k = ss.theta_c / ss_ref.theta_c
+    assert c.k_aperture == pytest.approx(k, rel=1e-12)
+    assert abs(k - 1) > 0.05 or name == "short_arms"  # the tables differ in the aperture needed ...
+    # aim: no correction (aim_gain 0), the +1 SD aiming error, in the table's aperture units
+    info = c.plan(1.0, ss.point("left"), ss.out_velocity("left"), "right", "left")
+    assert info["mu_plan"] - ss.arm_angle("right") == pytest.approx(math.radians(0.4) * k, rel=1e-9)
+    # impact acceleration: the reference table's fraction of gamma_stat
+    frac_ref = (
+        c.omega
+        * ss_ref.mu_dot
+        * math.tan(math.radians(10.0))
+        / _gamma_stat(ss_ref.e, ss_ref.g, ss_ref.mu, ss_ref.s_contact)
+    )
+    mudd = c.amp_star * c.omega**2 * math.sin(c.phi)
+    frac = mudd / _gamma_stat(app.restitution, app.g_eff, ss.mu, ss.s_contact)
+    assert frac == pytest.approx(frac_ref, rel=1e-12)
+    assert 0 < frac < 2  # eq. 3.19
+    assert c.amp_star * c.omega * math.cos(c.phi) == pytest.approx(ss.mu_dot, rel=1e-12)
+
+
+def test_short_arms_move_the_impacts_along_the_arm():
+    app = TABLES["short_arms"]
+    assert task_r_star(0.56, app, Apparatus()) == pytest.approx(0.56 * 0.8, rel=1e-15)
+
+
+def _seen_flight_clock(sim):
+    """Seconds of seen flight before each impact, from the event list: every flight from an impact,
+    launch or frame contact to an impact counts (the eyes are always open here); a drop stops the
+    clock until the relaunch."""
+    t_prev, clock, out = None, 0.0, []
+    for ev in sim.events:
+        if ev["kind"] == "lost":
+            t_prev = None
+            continue
+        if ev["kind"] == "impact" and t_prev is not None:
+            clock += ev["t"] - t_prev
+        if ev["kind"] == "impact":
+            out.append(clock)
+        t_prev = ev["t"]
+    return np.array(out)
+
+
+def test_learnt_table_follows_the_first_order_solution():
+    """A subject with the reference table's prior on a livelier, steeper table with a constant e:
+    its estimates are the analytic first-order solution x + (x0 - x) exp(-t/tau) in seconds of seen
+    flight, and after 30 s of juggling they are the table's."""
+    app = Apparatus(tilt_deg=14.0, restitution=0.56)
+    ref = Apparatus()
+    subj = _quiet(blink_rate_hz=0.0, switch_tempo_ms=5000.0)
+    sim = simulate_recording(app, subj, 600.0, True, 40.0, np.random.default_rng(5), restitution_sd=0.0)
+    t = _seen_flight_clock(sim)
+    e_hat = np.array([i["table_e"] for i in sim.impacts])
+    g_hat = np.array([i["table_g"] for i in sim.impacts])
+    np.testing.assert_allclose(
+        e_hat, app.restitution + (ref.restitution - app.restitution) * np.exp(-t / PRM.table_learn_tau_e_s), rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        g_hat, app.g_eff + (ref.g_eff - app.g_eff) * np.exp(-t / PRM.table_learn_tau_g_s), rtol=1e-12
+    )
+    assert t[-1] > 3 * PRM.table_learn_tau_e_s
+    assert abs(e_hat[-1] - app.restitution) < 0.05 * abs(ref.restitution - app.restitution)
+    assert sim.extra["table"] == (e_hat[-1], g_hat[-1])
+
+
+def test_eyes_closed_flights_teach_nothing():
+    app = Apparatus(restitution=0.6)
+    subj = _quiet(peek_rate_hz=0.0, switch_tempo_ms=5000.0)
+    sim = simulate_recording(app, subj, 600.0, False, 20.0, np.random.default_rng(2), table0=(0.5, app.g_eff))
+    assert len(sim.impacts) > 10
+    assert {i["table_e"] for i in sim.impacts} == {0.5}
+
+
+def test_nothing_is_learnt_on_the_reference_table():
+    """The prior is the reference table's: with the per-impact spread of e (the perturbation, not
+    learnt) the estimates stay exactly the table's mean."""
+    app = Apparatus()
+    sim = simulate_recording(app, _quiet(), 600.0, True, 20.0, np.random.default_rng(1), restitution_sd=0.04)
+    assert len({round(i["e"], 6) for i in sim.impacts}) > 10  # e does vary from impact to impact
+    assert {(i["table_e"], i["table_g"]) for i in sim.impacts} == {(app.restitution, app.g_eff)}
