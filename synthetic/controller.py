@@ -83,6 +83,15 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
     most at 400 ms; coupled, the eyes-closed sync index falls with the tempo
     from 400 ms on, and the coupled arm's extra motion is part of the
     eyes-closed energy expense (Fig. 8.6).
+* **The table the subject knows** (:meth:`Controller._set_model`, :meth:`Controller._learn_table`):
+  the plan is built on the subject's internal model of the table, its estimates of the mean e
+  and of g_eff, which start at the reference table's (``[apparatus]`` of the packaged defaults,
+  :func:`reference_apparatus`) and follow the table's first-order with time constants in seconds
+  of seen flight (``table_learn_tau_e_s``, ``table_learn_tau_g_s``); the population's parameters
+  are stated for the reference table and the few that are not already relative to the task are
+  scaled by it: r* with the arm length (:func:`task_r_star`), the angular ones with the aperture
+  theta* / theta*_ref, the sustained impact acceleration as its fraction of gamma_stat (eq. 4.20).
+  On the reference table every factor is 1 and nothing is learned.
 * **Intermittent mode** (discrete generator): one minimum-jerk stroke whose
   bell-shaped velocity peaks at the predicted impact with the planned speed,
   then a pause and a return to the ready position, then rest.

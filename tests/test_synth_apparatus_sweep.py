@@ -38,8 +38,9 @@ def test_sweep_harness_measures_each_block(outcomes):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the eyes-closed controller is not yet adapted to the apparatus: eyes-closed blocks at "
-    "slow tempi keep < 25 % steady impacts and miss the tempo by > 5 % (docs/model.md, limits)",
+    reason="the eyes-closed loop (partial re-aim, speed-through plan) lets the puck drift along the "
+    "arms at slow tempi: eyes-closed blocks keep < 25 % steady impacts or miss the tempo by > 5 %, on "
+    "the default table too (docs/model.md, limits)",
 )
 def test_tempo_keeping_and_steady_share(outcomes):
     name, df = outcomes
