@@ -125,15 +125,22 @@ def build_pipeline(study_root: str | os.PathLike, deriv: str | os.PathLike, conf
     return Pipeline(study_root=index.root, deriv=index.deriv, config=config, tasks=tasks, problems=index.problems)
 
 
-def skip_stages(pipe: Pipeline, skip) -> Pipeline:
-    """Leave the tasks of the ``skip`` steps out of the graph (only steps nothing requires)."""
+def skip_stages(pipe: Pipeline, skip, per_recording_ok: bool = False) -> Pipeline:
+    """Leave the tasks of the ``skip`` steps out of the graph (only steps nothing requires).
+
+    Per-recording steps are refused (the study's tables are built from every
+    recording) unless ``per_recording_ok``: a caller that uses only tables those
+    steps do not feed (``juggle power`` leaves out the gaze calibration and
+    validation steps, whose results reach only the gaze columns and the gaze
+    tables) may leave them out too.
+    """
     if not skip:
         return pipe
     unknown = sorted(set(skip) - set(STEP_ORDER))
     if unknown:
         raise ValueError(f"unknown stage(s) {unknown}; stages are {STEP_ORDER}")
     per_recording = sorted({t.stage for t in pipe.tasks if t.remote} & set(skip))
-    if per_recording:
+    if per_recording and not per_recording_ok:
         remote = {t.stage for t in pipe.tasks if t.remote}
         required = {d.split("/", 1)[0] for t in pipe.tasks for d in t.required_deps()}
         present = {t.stage for t in pipe.tasks}

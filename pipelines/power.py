@@ -2,9 +2,16 @@
 
 For each number of subjects and each replicate r (seed = ``seed + r``, the same
 seeds at every size), a study of the design is simulated with the generator's
-population (``juggle.synthetic.write_study``), analysed by the pipeline (the
-report and the figure examples are skipped), and the findings are decided from
-its statistics (``juggle_analysis.stats.power``).  Replicates run in parallel
+population (``juggle.synthetic.write_study``, without the ground-truth files:
+the recordings are the same bytes), analysed by the pipeline without the steps
+the findings do not use (:data:`SKIP_STAGES`), and the findings are decided
+from the statistics tables they use (:data:`NEEDED_TABLES`, computed from the
+study's cycle table as the stats step computes them;
+``juggle_analysis.stats.power``).  Leaving these out does not change a
+replicate's findings: the gaze calibration and validation steps feed only the
+gaze columns of the cycle table (``gaze_error_lt5_frac``, ``pursuit_gain_mid``)
+and the gaze tables, and no finding uses them (every statistics table is
+computed per variable).  Replicates run in parallel
 (a local process pool, or a Dask cluster); each is a pure function of
 (design, subjects, seed), so ``power.csv`` does not depend on the executor.
 Streaming: a replicate's study and derivatives are deleted once analysed,
@@ -21,6 +28,7 @@ from __future__ import annotations
 import base64
 import copy
 import html
+import io
 import shutil
 import tempfile
 from collections.abc import Iterable
@@ -32,8 +40,10 @@ from juggle_analysis.io.files import atomic_write_bytes
 from juggle_analysis.stats.power import FINDINGS, LEVELS, detect_findings, power_table
 
 ALPHA = 0.05
-#: the pipeline stages a replicate does not need (nothing the findings use)
-SKIP_STAGES = ("report", "examples")
+#: the pipeline stages a replicate does not need: nothing the findings use comes from them
+#: (calibration, validation: the gaze columns and tables; examples, report: figures; stats: the
+#: tables are computed here, only :data:`NEEDED_TABLES`)
+SKIP_STAGES = ("calibration", "validation", "examples", "stats", "report")
 #: the stats tables the findings are decided from
 NEEDED_TABLES = (
     "homogeneity_of_slopes",
@@ -53,6 +63,57 @@ def replicate_design(design: dict, subjects: int) -> dict:
     return cfg
 
 
+def needed_tables(deriv: Path, config) -> dict[str, pd.DataFrame]:
+    """The :data:`NEEDED_TABLES` of an analysed study, as the stats step writes and ``juggle power`` reads them.
+
+    Parameters
+    ----------
+    deriv : path
+        The derivatives folder (its ``cycles.parquet``, written by the database step).
+    config : juggle.pipelines.config.PipelineConfig
+        The analysis configuration (its ``stats`` section).
+
+    Returns
+    -------
+    dict
+        Table name → DataFrame, parsed from the CSV bytes the stats step would write.
+    """
+    from juggle_analysis.stats import run_all_stats
+
+    from .steps import stats as stats_step
+    from .steps._common import csv, stats_config
+
+    path = Path(deriv) / "cycles.parquet"
+    if not path.is_file():
+        raise RuntimeError("no recording was analysed successfully: nothing to run statistics on")
+    cycles = pd.read_parquet(path)
+    tables = run_all_stats(cycles, stats_config(config.subset(stats_step.CONFIG_KEYS)), tables=NEEDED_TABLES)
+    return {name: _read_table(csv(tables[name])) for name in NEEDED_TABLES}
+
+
+def _read_table(data: bytes) -> pd.DataFrame:
+    return pd.read_csv(io.BytesIO(data), keep_default_na=False, na_values=[""])
+
+
+def analyse_replicate(study: Path, deriv: Path, skip: bool = True) -> dict[str, pd.DataFrame]:
+    """Analyse one simulated study; return the :data:`NEEDED_TABLES`.
+
+    ``skip`` (the power runner's way) leaves :data:`SKIP_STAGES` out and computes only the
+    needed tables; ``skip=False`` runs every step and reads DERIV/stats/ (the same tables).
+    """
+    from . import config as C
+    from .pipeline import build_pipeline, run_pipeline, skip_stages
+
+    config = C.load_config(None)
+    pipe = build_pipeline(study, deriv, config)
+    if not skip:
+        run_pipeline(pipe, jobs=1, progress=False)
+        return {name: _read_table((Path(deriv) / "stats" / f"{name}.csv").read_bytes()) for name in NEEDED_TABLES}
+    skip_stages(pipe, SKIP_STAGES, per_recording_ok=True)
+    run_pipeline(pipe, jobs=1, progress=False)
+    return needed_tables(deriv, config)
+
+
 def run_replicate(job: dict) -> dict:
     """Simulate and analyse one study; return its detections (a picklable dict).
 
@@ -62,22 +123,13 @@ def run_replicate(job: dict) -> dict:
     """
     from juggle.synthetic import write_study
 
-    from . import config as C
-    from .pipeline import build_pipeline, run_pipeline
-
     n, r, seed = int(job["subjects"]), int(job["replicate"]), int(job["seed"])
     work = Path(job["workdir"]) / f"subjects-{n}_replicate-{r:04d}"
     study, deriv = work / "study", work / "derivatives"
     status = "ok"
     try:
-        write_study(study, replicate_design(job["design"], n), seed, jobs=1)
-        pipe = build_pipeline(study, deriv, C.load_config(None))
-        run_pipeline(pipe, jobs=1, progress=False, skip=SKIP_STAGES)
-        tables = {
-            name: pd.read_csv(deriv / "stats" / f"{name}.csv", keep_default_na=False, na_values=[""])
-            for name in NEEDED_TABLES
-        }
-        det = detect_findings(tables, float(job["alpha"]))
+        write_study(study, replicate_design(job["design"], n), seed, jobs=1, truth=False)
+        det = detect_findings(analyse_replicate(study, deriv), float(job["alpha"]))
     except Exception as exc:  # noqa: BLE001 - a failed replicate is data (not detected)
         status = f"failed: {type(exc).__name__}: {exc}"
         det = pd.DataFrame(
@@ -260,8 +312,6 @@ def run_power(
     power = power_table(per, alpha)
     atomic_write_bytes(out / "power.csv", power.to_csv(index=False, lineterminator="\n").encode())
     atomic_write_bytes(out / "replicates.csv", per.to_csv(index=False, lineterminator="\n").encode())
-    import io
-
     buf = io.BytesIO()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 

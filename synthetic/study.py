@@ -12,7 +12,11 @@ subject of ``headeye_simple`` and writes no calibration recordings.
 
 Determinism: every session and every recording has its own random stream,
 ``SeedSequence(seed, spawn_key=...)`` keyed by its indices, so the bytes do
-not depend on the number of worker processes.
+not depend on the number of worker processes. The ground truth is computed
+after a recording's last random draw, so ``write_study(..., truth=False)``
+(which leaves out the per-recording truth files and ``truth/energy_loop.tsv``,
+for callers that only analyse the recordings, such as ``juggle power``) writes
+the same recordings, byte for byte.
 """
 
 from __future__ import annotations
@@ -186,7 +190,9 @@ def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _write_calib(sdir, tdir, stem, subj_id, ses, entry, cfg, eye_par, app, R, o, start, clock_s, seed_key, seed):
+def _write_calib(
+    sdir, tdir, stem, subj_id, ses, entry, cfg, eye_par, app, R, o, start, clock_s, seed_key, seed, truth=True
+):
     """One gaze calibration / validation recording (App. C.2.3) with the
     gaze helper's simulate_calibration: helmet markers and the fixation
     target in the Optotrak file, pupils in the eye file, true lines of sight."""
@@ -245,6 +251,8 @@ def _write_calib(sdir, tdir, stem, subj_id, ses, entry, cfg, eye_par, app, R, o,
             "purpose": entry["purpose"],
         },
     )
+    if not truth:
+        return {"stem": stem}
     _write_gaze_truth(
         tdir / f"{stem}_gaze.tsv",
         res.time_s,
@@ -278,6 +286,7 @@ def _write_juggle(
     seed,
     clock_s=0.0,
     learned=None,
+    truth=True,
 ):
     rng = _rng(seed, *seed_key)
     rate = float(cfg["apparatus"]["optotrak_rate_hz"])
@@ -370,7 +379,10 @@ def _write_juggle(
             "block": block,
         },
     )
-    # ground truth
+    learned_next = {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]}
+    if not truth:  # every random draw is above: the recording's files are the same with or without its truth
+        return {"stem": stem, "learned": learned_next}
+    # ground truth (no random draw below)
     M = table_to_ground(app.tilt_deg)
     cyc_dir_t = gaze_truth["cyclopean"][0] @ M
     cyc_centre = gaze_truth["cyclopean"][1]
@@ -395,13 +407,13 @@ def _write_juggle(
         "drops": sum(e["kind"] == "lost" for e in sim.events),
         "mode": sim.mode,
         "weight": sim.weight,
-        "learned": {"base_scale0": sim.extra["base_scale"], "timing_bias0": sim.extra["timing_bias"]},
+        "learned": learned_next,
         ENERGY_LOOP_KEY: energy_loop_cycles(sim, cyc),
     }
 
 
 def _session_job(args):
-    root, cfg, seed, i, j, subj_dict, eye_par = args
+    root, cfg, seed, i, j, subj_dict, eye_par, truth = args
     root = Path(root)
     subj = SubjectParams(**subj_dict)
     subj_id = f"{i + 1:02d}"
@@ -443,7 +455,22 @@ def _session_job(args):
             clock = (t_clock - t0_clock).total_seconds()
             out.append(
                 _write_calib(
-                    sdir, tdir, stem, subj_id, ses, c, cfg, eye_par, app, R, o, t_clock, clock, (5, i, j, k), seed
+                    sdir,
+                    tdir,
+                    stem,
+                    subj_id,
+                    ses,
+                    c,
+                    cfg,
+                    eye_par,
+                    app,
+                    R,
+                    o,
+                    t_clock,
+                    clock,
+                    (5, i, j, k),
+                    seed,
+                    truth=truth,
                 )
             )
             t_clock += timedelta(seconds=c["duration_s"] + 20.0)
@@ -477,6 +504,7 @@ def _session_job(args):
                     seed,
                     clock,
                     learned=learned,
+                    truth=truth,
                 )
             )
             learned = out[-1]["learned"]
@@ -550,12 +578,17 @@ def prepare_folder(root: Path, force: bool) -> None:
     root.mkdir(parents=True, exist_ok=True)
 
 
-def write_study(path, config: dict, seed: int, jobs: int | None = None, force: bool = False) -> None:
+def write_study(
+    path, config: dict, seed: int, jobs: int | None = None, force: bool = False, truth: bool = True
+) -> None:
     """Write a synthetic study at ``path`` (see module doc). ``config`` is a
     (partial) configuration dict merged over the defaults; ``jobs`` worker
     processes (default: all CPUs). A non-empty ``path`` is refused unless
     ``force`` (see :func:`prepare_folder`); the configuration is checked
-    before anything is written."""
+    before anything is written. ``truth=False`` leaves out the per-recording
+    ground truth (``truth/<stem>_*.tsv``) and ``truth/energy_loop.tsv``; the
+    recordings are the same bytes (``truth/subjects.json`` and
+    ``truth/generator.json`` are written either way)."""
     try:
         cfg = cfgmod.merge(cfgmod.load_defaults(), config or {})
         cfgmod.validate(cfg)
@@ -620,7 +653,9 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None, force: b
         truth_subj[f"sub-{i + 1:02d}"] = entry
     (root / "truth" / "subjects.json").write_text(json.dumps(truth_subj, indent=1, sort_keys=True) + "\n")
     args = [
-        (str(root), cfg, int(seed), i, j, subjects[i].to_dict(), eyes[i]) for i in range(n_sub) for j in range(n_ses)
+        (str(root), cfg, int(seed), i, j, subjects[i].to_dict(), eyes[i], bool(truth))
+        for i in range(n_sub)
+        for j in range(n_ses)
     ]
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs > 1 and len(args) > 1:
@@ -629,7 +664,8 @@ def write_study(path, config: dict, seed: int, jobs: int | None = None, force: b
     else:
         results = [_session_job(a) for a in args]
     per_cycle = [r.pop(ENERGY_LOOP_KEY) for res in results for r in res["recordings"] if ENERGY_LOOP_KEY in r]
-    _write_energy_loop_truth(root / "truth" / "energy_loop.tsv", per_cycle)
+    if truth:
+        _write_energy_loop_truth(root / "truth" / "energy_loop.tsv", per_cycle)
     calib = (
         "written (synthetic.headeye.simulate_calibration)"
         if cfg["sensors"]["headeye"] == "full"

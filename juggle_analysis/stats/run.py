@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -74,7 +74,10 @@ def not_computable(name: str, exc: BaseException, sel: pd.DataFrame, cfg: Mappin
 
 
 def run_all_stats(
-    cycles: pd.DataFrame, config: Mapping[str, Any] | None = None, timings: dict[str, float] | None = None
+    cycles: pd.DataFrame,
+    config: Mapping[str, Any] | None = None,
+    timings: dict[str, float] | None = None,
+    tables: Iterable[str] | None = None,
 ) -> dict[str, pd.DataFrame]:
     """All statistics of the study from the cycle table (SPEC §4.7; the selected rows are used).
 
@@ -82,8 +85,14 @@ def run_all_stats(
     {name: DataFrame} for :data:`TABLE_NAMES`.  ``rm_anova`` holds both the
     repeated-measures ANOVA on subject means (level ``subject_means``) and the
     thesis's factorial ANOVA on pooled cycles (level ``pooled_cycles``).  When
-    ``timings`` is a dict it receives the seconds spent per table.
+    ``timings`` is a dict it receives the seconds spent per table.  ``tables``
+    (names of :data:`TABLE_NAMES`) computes only those: each table depends on the
+    cycles and the configuration alone, so it is the same as in the full run.
     """
+    wanted = set(TABLE_NAMES if tables is None else tables)
+    unknown = sorted(wanted - set(TABLE_NAMES))
+    if unknown:
+        raise ValueError(f"run_all_stats: unknown table(s) {unknown}; tables are {TABLE_NAMES}")
     cfg = make_config(config)
     check_cycles(cycles, cfg)
     sel = selected_cycles(cycles, cfg)
@@ -96,6 +105,8 @@ def run_all_stats(
     clock = time.perf_counter
 
     def put(name, fn, *args):
+        if name not in wanted:
+            return
         t0 = clock()
         try:
             out[name] = fn(*args)
@@ -106,7 +117,7 @@ def run_all_stats(
 
     put("database_counts", database_counts, cycles, cfg)
     put("exclusion_reasons", exclusion_reasons, cycles, cfg)
-    loop = normalised_energy_loop(sel, cfg)
+    loop = normalised_energy_loop(sel, cfg) if wanted & {"energy_loop", "homogeneity_of_slopes"} else None
     put("energy_loop", energy_loop, loop, cfg)
     put("homogeneity_of_slopes", homogeneity_of_slopes, loop, cfg)
     put("lilliefors", lilliefors_table, sel, cfg)
