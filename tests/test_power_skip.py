@@ -99,17 +99,19 @@ def test_findings_are_the_same(studies):
     pd.testing.assert_frame_equal(a, b, check_exact=True)
 
 
-def test_run_all_stats_subset_is_the_full_run(studies):
+def test_needed_tables_are_the_stats_step_tables_of_the_same_cycles(studies):
+    """run_all_stats(tables=...) on the full study's cycles = the full stats step's CSV files, gaze rows too."""
+    from juggle.pipelines import config as C
+    from juggle.pipelines.power import NEEDED_TABLES, needed_tables
+
     from juggle_analysis.stats import run_all_stats
 
-    root = studies[0]
+    root, full, _ = studies
+    again = needed_tables(root / "deriv-full", C.load_config(None))
+    for name in NEEDED_TABLES:
+        pd.testing.assert_frame_equal(again[name], full[name], check_exact=True, obj=name)
     cycles = pd.read_parquet(root / "deriv-full" / "cycles.parquet")
-    few = ["f_ratio", "friedman", "condition_means"]
-    sub = run_all_stats(cycles, tables=few)
-    assert sorted(sub) == sorted(few)
-    every = run_all_stats(cycles)
-    for name in few:
-        pd.testing.assert_frame_equal(sub[name], every[name], check_exact=True)
+    assert sorted(run_all_stats(cycles, tables=["f_ratio", "energy_loop"])) == ["energy_loop", "f_ratio"]
     with pytest.raises(ValueError, match="unknown table"):
         run_all_stats(cycles, tables=["f_ratio", "no_such_table"])
 
