@@ -1,69 +1,199 @@
-"""`juggle power` cost: one replicate of a design, and the wall time of K replicates at 3/6/9 subjects.
+"""`juggle power` cost: one replicate of a design, where its time goes, and the wall time of K replicates.
 
 Usage: ``python benchmarks/bench_power.py [--sessions 4] [--block-s 120] [--replicates 20]
-[--subjects 3,6,9] [--jobs 2] [--skip-sweep]``. Defaults are the thesis design (9 subjects x 4 sessions
-x 12 recordings of 120 s, with calibrations). Prints
+[--subjects 3,6,9] [--jobs 2] [--seed 0] [--skip-sweep] [--compare-skip] [--extrapolate-to K]``.
+Defaults are the thesis design (9 subjects x 4 sessions x 12 recordings of 120 s, with calibrations).
+Prints, with the 1-minute load average before and after each figure (the machine may be shared):
 
-* the wall time of one replicate (simulate + analyse, one process) at the largest size, split into
-  the simulation and the analysis;
-* the wall time of ``run_power`` with K replicates per size on ``--jobs`` processes (``--skip-sweep``
-  leaves it out) and the replicate throughput.
+* one replicate at the largest size, in one process, as ``juggle power`` runs it (no ground-truth
+  files; the gaze calibration/validation, examples, stats and report steps left out; only the
+  statistics tables the findings use): the simulation per kind of recording and the analysis per
+  pipeline step (the steps' own times, from the cache manifests);
+* ``--compare-skip``: the same replicate (same seed) the way that leaves nothing out (truth files
+  written, every step but examples and report, every statistics table), its split, the ratio of
+  the two in this run, and whether the two give the same findings;
+* unless ``--skip-sweep``: the wall time of ``run_power`` with K replicates per size on ``--jobs``
+  processes, the throughput, and (``--extrapolate-to``) the wall time of another K scaled from the
+  measured one, labelled as an extrapolation.
 
 Smaller ``--sessions`` / ``--block-s`` give a reduced design (say so when quoting the figures).
+User documentation of the costs: docs/power.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import tempfile
 import time
+from collections import defaultdict
+from contextlib import contextmanager
+from datetime import UTC, datetime
 from pathlib import Path
+
+import pandas as pd
+
+#: the generator's per-recording writers (timed separately; the rest of write_study is "other")
+WRITERS = {"_write_juggle": "juggle", "_write_calib": "calib/validation", "_write_table_recording": "table"}
+
+
+def _load() -> str:
+    return f"load {os.getloadavg()[0]:.2f}"
+
+
+@contextmanager
+def _timed_writers(times: dict):
+    """Time the generator's per-recording writers (same process: write_study(jobs=1))."""
+    from juggle.synthetic import study as S
+
+    saved = {name: getattr(S, name) for name in WRITERS}
+
+    def wrap(name, fn):
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                times[WRITERS[name]] += time.perf_counter() - t0
+
+        return timed
+
+    for name, fn in saved.items():
+        setattr(S, name, wrap(name, fn))
+    try:
+        yield
+    finally:
+        for name, fn in saved.items():
+            setattr(S, name, fn)
+
+
+def _stage_times(deriv: Path) -> dict:
+    """Seconds per pipeline step: the sum of its tasks' own times (cache manifests)."""
+    by = defaultdict(float)
+    for m in (deriv / "cache").rglob("manifest.json"):
+        j = json.loads(m.read_text())
+        by[j["task"].split("/", 1)[0]] += float(j.get("elapsed_s", 0.0))
+    return dict(by)
+
+
+def one_replicate(design: dict, n: int, seed: int, lean: bool, tmp: Path) -> dict:
+    """Simulate and analyse one replicate; its times and findings."""
+    from juggle.pipelines import config as C
+    from juggle.pipelines.pipeline import build_pipeline, run_pipeline, skip_stages
+    from juggle.pipelines.power import NEEDED_TABLES, SKIP_STAGES, needed_tables, replicate_design
+    from juggle.synthetic import write_study
+
+    from juggle_analysis.stats.power import detect_findings
+
+    name = "lean" if lean else "full"
+    study, deriv = tmp / f"study-{name}", tmp / f"deriv-{name}"
+    sim = defaultdict(float)
+    load0 = _load()
+    t0 = time.perf_counter()
+    with _timed_writers(sim):
+        write_study(study, replicate_design(design, n), seed, jobs=1, truth=not lean)
+    t1 = time.perf_counter()
+    sim["other"] = (t1 - t0) - sum(sim.values())
+    config = C.load_config(None)
+    pipe = build_pipeline(study, deriv, config)
+    if lean:
+        skip_stages(pipe, SKIP_STAGES, per_recording_ok=True)
+    else:
+        skip_stages(pipe, ("examples", "report"))
+    run_pipeline(pipe, jobs=1, progress=False)
+    t2 = time.perf_counter()
+    if lean:
+        tables = needed_tables(deriv, config)
+    else:
+        tables = {
+            t: pd.read_csv(deriv / "stats" / f"{t}.csv", keep_default_na=False, na_values=[""]) for t in NEEDED_TABLES
+        }
+    t3 = time.perf_counter()
+    stages = _stage_times(deriv)
+    if lean:
+        stages["needed stats tables"] = t3 - t2
+    stages["runner overhead"] = (t3 - t1) - sum(stages.values())
+    return {
+        "name": name,
+        "total": t3 - t0,
+        "simulate": t1 - t0,
+        "analyse": t3 - t1,
+        "sim": dict(sim),
+        "stages": stages,
+        "findings": detect_findings(tables),
+        "load": f"{load0} -> {_load()}",
+    }
+
+
+def _print_replicate(r: dict, n: int) -> None:
+    how = (
+        "as juggle power runs it (no truth files; calibration, validation, examples, stats, report left out)"
+        if r["name"] == "lean"
+        else "leaving nothing out (truth files, every step but examples/report, every stats table)"
+    )
+    print(f"one replicate, {n} subjects, 1 process, {how}:")
+    print(f"  total {r['total']:.1f} s = simulate {r['simulate']:.1f} s + analyse {r['analyse']:.1f} s  [{r['load']}]")
+    print("  simulate: " + ", ".join(f"{k} {v:.1f} s" for k, v in sorted(r["sim"].items(), key=lambda kv: -kv[1])))
+    print("  analyse:  " + ", ".join(f"{k} {v:.1f} s" for k, v in sorted(r["stages"].items(), key=lambda kv: -kv[1])))
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sessions", type=int, default=4)
     ap.add_argument("--block-s", type=float, default=120.0)
     ap.add_argument("--replicates", type=int, default=20)
     ap.add_argument("--subjects", default="3,6,9")
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--skip-sweep", action="store_true")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--skip-sweep", action="store_true", help="only the one-replicate figures")
+    ap.add_argument("--compare-skip", action="store_true", help="also time the replicate leaving nothing out")
+    ap.add_argument("--extrapolate-to", type=int, default=None, help="scale the sweep's wall time to this K")
     args = ap.parse_args()
 
-    from juggle.pipelines import config as C
-    from juggle.pipelines.pipeline import build_pipeline, run_pipeline
-    from juggle.pipelines.power import SKIP_STAGES, run_power
-    from juggle.synthetic import write_study
+    from juggle.pipelines.power import run_power
     from juggle.synthetic.config import load_defaults, merge
 
-    sizes = [int(x) for x in args.subjects.split(",")]
+    sizes = sorted(int(x) for x in args.subjects.split(","))
     design = merge(load_defaults(), {"design": {"sessions": args.sessions, "block_s": args.block_s}})
     d = design["design"]
+    print(f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC, {os.cpu_count()} CPUs, {_load()}")
     print(
         f"design: {d['sessions']} session(s) x {2 * len(d['blocks_ms'])} recordings of {d['block_s']} s, "
         f"calibrations {d['calibrations_per_session']}, validation {d['validation_protocol']}"
     )
+    n = max(sizes)
     with tempfile.TemporaryDirectory(prefix="bench-power-") as tmp:
-        study, deriv = Path(tmp) / "study", Path(tmp) / "deriv"
-        design["design"]["subjects"] = max(sizes)
-        t0 = time.perf_counter()
-        write_study(study, design, seed=0, jobs=1)
-        t1 = time.perf_counter()
-        run_pipeline(build_pipeline(study, deriv, C.load_config(None)), jobs=1, progress=False, skip=SKIP_STAGES)
-        t2 = time.perf_counter()
-        print(
-            f"one replicate, {max(sizes)} subjects, 1 process: {t2 - t0:.1f} s "
-            f"(simulate {t1 - t0:.1f} s, analyse {t2 - t1:.1f} s)"
-        )
+        lean = one_replicate(design, n, args.seed, True, Path(tmp))
+        _print_replicate(lean, n)
+        if args.compare_skip:
+            full = one_replicate(design, n, args.seed, False, Path(tmp))
+            _print_replicate(full, n)
+            same = lean["findings"].equals(full["findings"])
+            print(
+                f"ratio (this run, seed {args.seed}): leaving nothing out / as juggle power runs it = "
+                f"{full['total'] / lean['total']:.2f} (simulate {full['simulate'] / lean['simulate']:.2f}, "
+                f"analyse {full['analyse'] / lean['analyse']:.2f}); same findings: {same}"
+            )
     if args.skip_sweep:
         return
     with tempfile.TemporaryDirectory(prefix="bench-power-sweep-") as tmp:
+        load0 = _load()
         t0 = time.perf_counter()
-        run_power(design, tmp, args.replicates, sizes, seed=0, jobs=args.jobs, progress=True)
+        run_power(design, tmp, args.replicates, sizes, seed=args.seed, jobs=args.jobs, progress=True)
         wall = time.perf_counter() - t0
-    n = args.replicates * len(sizes)
-    print(f"K = {args.replicates} at {sizes} subjects ({n} studies), --jobs {args.jobs}: {wall:.1f} s wall")
-    print(f"throughput: {n / wall * 3600:.1f} studies/hour")
+    k = args.replicates * len(sizes)
+    print(
+        f"K = {args.replicates} at {sizes} subjects ({k} studies), --jobs {args.jobs}: {wall:.1f} s wall "
+        f"[{load0} -> {_load()}]"
+    )
+    print(f"throughput: {k / wall * 3600:.1f} studies/hour")
+    if args.extrapolate_to:
+        est = wall * args.extrapolate_to / args.replicates
+        print(
+            f"extrapolated, not measured: K = {args.extrapolate_to} at {sizes} subjects, --jobs {args.jobs} "
+            f"~ {est:.0f} s ({est / 3600:.1f} h), the measured wall time x {args.extrapolate_to}/{args.replicates}"
+        )
 
 
 if __name__ == "__main__":
