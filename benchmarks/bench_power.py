@@ -6,9 +6,10 @@ Defaults are the thesis design (9 subjects x 4 sessions x 12 recordings of 120 s
 Prints, with the 1-minute load average before and after each figure (the machine may be shared):
 
 * one replicate at the largest size, in one process, as ``juggle power`` runs it (no ground-truth
-  files; the gaze calibration/validation, examples, stats and report steps left out; only the
-  statistics tables the findings use): the simulation per kind of recording and the analysis per
-  pipeline step (the steps' own times, from the cache manifests);
+  files and no calibration/validation recordings; the gaze calibration/validation, examples, stats
+  and report steps left out; only the statistics tables the findings use): the simulation per
+  kind of recording and the analysis per pipeline step (the steps' own times, from the cache
+  manifests);
 * ``--compare-skip``: the same replicate (same seed) the way that leaves nothing out (truth files
   written, every step but examples and report, every statistics table), its split, the ratio of
   the two in this run, and whether the two give the same findings;
@@ -92,7 +93,7 @@ def one_replicate(design: dict, n: int, seed: int, lean: bool, tmp: Path) -> dic
     load0 = _load()
     t0 = time.perf_counter()
     with _timed_writers(sim):
-        write_study(study, replicate_design(design, n), seed, jobs=1, truth=not lean)
+        write_study(study, replicate_design(design, n), seed, jobs=1, truth=not lean, calibrations=not lean)
     t1 = time.perf_counter()
     sim["other"] = (t1 - t0) - sum(sim.values())
     config = C.load_config(None)
@@ -128,7 +129,7 @@ def one_replicate(design: dict, n: int, seed: int, lean: bool, tmp: Path) -> dic
 
 def _print_replicate(r: dict, n: int) -> None:
     how = (
-        "as juggle power runs it (no truth files; calibration, validation, examples, stats, report left out)"
+        "as juggle power runs it (no truth files, no calib recordings; examples, stats, report left out)"
         if r["name"] == "lean"
         else "leaving nothing out (truth files, every step but examples/report, every stats table)"
     )

@@ -2,13 +2,14 @@
 
 For each number of subjects and each replicate r (seed = ``seed + r``, the same
 seeds at every size), a study of the design is simulated with the generator's
-population (``juggle.synthetic.write_study``, without the ground-truth files:
-the recordings are the same bytes), analysed by the pipeline without the steps
+population (``juggle.synthetic.write_study``, without the ground-truth files
+and the gaze calibration/validation recordings: the juggling and table
+recordings are the same bytes), analysed by the pipeline without the steps
 the findings do not use (:data:`SKIP_STAGES`), and the findings are decided
 from the statistics tables they use (:data:`NEEDED_TABLES`, computed from the
 study's cycle table as the stats step computes them;
 ``juggle_analysis.stats.power``).  Leaving these out does not change a
-replicate's findings: the gaze calibration and validation steps feed only the
+replicate's findings: the gaze calibration and validation recordings and steps feed only the
 gaze columns of the cycle table (``gaze_error_lt5_frac``, ``pursuit_gain_mid``)
 and the gaze tables, and no finding uses them (every statistics table is
 computed per variable).  Replicates run in parallel
@@ -128,7 +129,7 @@ def run_replicate(job: dict) -> dict:
     study, deriv = work / "study", work / "derivatives"
     status = "ok"
     try:
-        write_study(study, replicate_design(job["design"], n), seed, jobs=1, truth=False)
+        write_study(study, replicate_design(job["design"], n), seed, jobs=1, truth=False, calibrations=False)
         det = detect_findings(analyse_replicate(study, deriv), float(job["alpha"]))
     except Exception as exc:  # noqa: BLE001 - a failed replicate is data (not detected)
         status = f"failed: {type(exc).__name__}: {exc}"

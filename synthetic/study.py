@@ -16,7 +16,9 @@ not depend on the number of worker processes. The ground truth is computed
 after a recording's last random draw, so ``write_study(..., truth=False)``
 (which leaves out the per-recording truth files and ``truth/energy_loop.tsv``,
 for callers that only analyse the recordings, such as ``juggle power``) writes
-the same recordings, byte for byte.
+the same recordings, byte for byte. Likewise ``calibrations=False`` leaves out
+the task-calib recordings (their streams are their own and the session clock
+still advances over them): the other recordings are the same bytes.
 """
 
 from __future__ import annotations
@@ -413,7 +415,7 @@ def _write_juggle(
 
 
 def _session_job(args):
-    root, cfg, seed, i, j, subj_dict, eye_par, truth = args
+    root, cfg, seed, i, j, subj_dict, eye_par, truth, calibrations = args
     root = Path(root)
     subj = SubjectParams(**subj_dict)
     subj_id = f"{i + 1:02d}"
@@ -453,26 +455,27 @@ def _session_job(args):
                 continue
             stem = f"{pre}_task-calib_acq-{c['position']}_pattern-{c['pattern']}_run-{c['run']:02d}"
             clock = (t_clock - t0_clock).total_seconds()
-            out.append(
-                _write_calib(
-                    sdir,
-                    tdir,
-                    stem,
-                    subj_id,
-                    ses,
-                    c,
-                    cfg,
-                    eye_par,
-                    app,
-                    R,
-                    o,
-                    t_clock,
-                    clock,
-                    (5, i, j, k),
-                    seed,
-                    truth=truth,
+            if calibrations:
+                out.append(
+                    _write_calib(
+                        sdir,
+                        tdir,
+                        stem,
+                        subj_id,
+                        ses,
+                        c,
+                        cfg,
+                        eye_par,
+                        app,
+                        R,
+                        o,
+                        t_clock,
+                        clock,
+                        (5, i, j, k),
+                        seed,
+                        truth=truth,
+                    )
                 )
-            )
             t_clock += timedelta(seconds=c["duration_s"] + 20.0)
 
     do_calib(0)
@@ -579,7 +582,13 @@ def prepare_folder(root: Path, force: bool) -> None:
 
 
 def write_study(
-    path, config: dict, seed: int, jobs: int | None = None, force: bool = False, truth: bool = True
+    path,
+    config: dict,
+    seed: int,
+    jobs: int | None = None,
+    force: bool = False,
+    truth: bool = True,
+    calibrations: bool = True,
 ) -> None:
     """Write a synthetic study at ``path`` (see module doc). ``config`` is a
     (partial) configuration dict merged over the defaults; ``jobs`` worker
@@ -588,7 +597,9 @@ def write_study(
     before anything is written. ``truth=False`` leaves out the per-recording
     ground truth (``truth/<stem>_*.tsv``) and ``truth/energy_loop.tsv``; the
     recordings are the same bytes (``truth/subjects.json`` and
-    ``truth/generator.json`` are written either way)."""
+    ``truth/generator.json`` are written either way). ``calibrations=False``
+    leaves out the task-calib (calibration and validation) recordings; the
+    others are the same bytes."""
     try:
         cfg = cfgmod.merge(cfgmod.load_defaults(), config or {})
         cfgmod.validate(cfg)
@@ -653,7 +664,7 @@ def write_study(
         truth_subj[f"sub-{i + 1:02d}"] = entry
     (root / "truth" / "subjects.json").write_text(json.dumps(truth_subj, indent=1, sort_keys=True) + "\n")
     args = [
-        (str(root), cfg, int(seed), i, j, subjects[i].to_dict(), eyes[i], bool(truth))
+        (str(root), cfg, int(seed), i, j, subjects[i].to_dict(), eyes[i], bool(truth), bool(calibrations))
         for i in range(n_sub)
         for j in range(n_ses)
     ]

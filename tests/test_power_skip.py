@@ -1,9 +1,10 @@
 """What a power replicate leaves out does not change its findings.
 
-A replicate is simulated without the ground-truth files and analysed without the
+A replicate is simulated without the ground-truth files and the calibration and
+validation recordings, and analysed without the
 gaze calibration/validation, examples, stats and report steps, computing only the
 statistics tables the findings use (juggle.pipelines.power).  Checked here on a
-small study with calibration and validation recordings: the recordings are the
+small study with calibration and validation recordings: the other recordings are the
 same bytes, the cycle table differs only in its gaze columns, the needed tables
 equal the full stats step's (outside the gaze variables) and the findings are
 identical.
@@ -43,18 +44,20 @@ def studies(tmp_path_factory):
     root = tmp_path_factory.mktemp("power-skip")
     cfg = merge(load_defaults(), DESIGN)
     write_study(root / "full", cfg, seed=21, jobs=1)
-    write_study(root / "lean", cfg, seed=21, jobs=1, truth=False)
+    write_study(root / "lean", cfg, seed=21, jobs=1, truth=False, calibrations=False)
     full = analyse_replicate(root / "full", root / "deriv-full", skip=False)
     lean = analyse_replicate(root / "lean", root / "deriv-lean", skip=True)
     return root, full, lean
 
 
-def test_recordings_are_the_same_bytes_without_truth(studies):
+def test_recordings_are_the_same_bytes_without_truth_and_calibrations(studies):
     root = studies[0]
     full, lean = _files(root / "full"), _files(root / "lean")
-    rec_full = {k: v for k, v in full.items() if not k.startswith("truth/")}
+    rec_full = {k: v for k, v in full.items() if not k.startswith("truth/") and "task-calib" not in k}
     rec_lean = {k: v for k, v in lean.items() if not k.startswith("truth/")}
-    assert any("task-calib" in k for k in rec_full)  # the study has calibration recordings
+    assert sum("task-calib" in k for k in full) >= 3 * 4  # the full study has calibration recordings
+    assert not any("task-calib" in k for k in lean)
+    assert sum("task-juggle" in k for k in rec_lean) == 3 * 4 * 4  # 3 subjects x 4 blocks x 4 files
     assert rec_full.keys() == rec_lean.keys()
     assert [k for k in rec_full if rec_full[k] != rec_lean[k]] == []
     assert "truth/energy_loop.tsv" in full and "truth/energy_loop.tsv" not in lean
