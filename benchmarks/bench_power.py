@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import tempfile
 import time
 from collections import defaultdict
@@ -166,6 +167,7 @@ def main() -> None:
     n = max(sizes)
     with tempfile.TemporaryDirectory(prefix="bench-power-") as tmp:
         lean = one_replicate(design, n, args.seed, True, Path(tmp))
+        shutil.rmtree(Path(tmp) / "study-lean", ignore_errors=True)  # disk: a thesis-size study is gigabytes
         _print_replicate(lean, n)
         if args.compare_skip:
             full = one_replicate(design, n, args.seed, False, Path(tmp))
@@ -190,10 +192,14 @@ def main() -> None:
     )
     print(f"throughput: {k / wall * 3600:.1f} studies/hour")
     if args.extrapolate_to:
-        est = wall * args.extrapolate_to / args.replicates
+        kt = args.extrapolate_to
+        est = wall * kt / args.replicates
+        per = lean["total"] * sum(sizes) / n / args.jobs
         print(
-            f"extrapolated, not measured: K = {args.extrapolate_to} at {sizes} subjects, --jobs {args.jobs} "
-            f"~ {est:.0f} s ({est / 3600:.1f} h), the measured wall time x {args.extrapolate_to}/{args.replicates}"
+            f"extrapolated, not measured: K = {kt} at {sizes} subjects, --jobs {args.jobs}: "
+            f"~ {est:.0f} s ({est / 3600:.1f} h) = the sweep's wall time x {kt}/{args.replicates}; "
+            f"~ {kt * per:.0f} s ({kt * per / 3600:.1f} h) = K x the one-replicate time x sum(sizes)/{n} / jobs "
+            "(cost taken as proportional to the subjects, the jobs as fully parallel)"
         )
 
 
