@@ -5,6 +5,7 @@ test suite (a few corners) and by ``benchmarks/bench_apparatus_sweep.py``."""
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from .config import load_defaults, merge, validate
@@ -14,22 +15,21 @@ from .subject import draw_population
 from .truth import cycles_table
 
 
-def block_outcomes(
+def simulate_blocks(
     apparatus: dict, tempi_ms, n_subjects: int = 3, block_s: float = 45.0, seed: int = 1, overrides: dict | None = None
 ):
     """Simulate, for each subject and tempo, a with-vision half then an
     eyes-closed half of ``block_s`` s on the apparatus ``apparatus`` (keys of
     the ``[apparatus]`` table overriding the defaults; ``overrides``: other
-    tables of the generator configuration to merge), and summarise each
-    recording's true cycles. A subject's tempi are one session: its estimates of the
-    table (e, g_eff) start from the prior and carry over from block to block.
+    tables of the generator configuration to merge). A subject's tempi are one
+    session: its estimates of the table (e, g_eff) start from the prior and carry
+    over from block to block.
 
-    Returns
-    -------
-    pandas.DataFrame
-        One row per recording: subject, tempo_ms, vision, ``flight_err`` (mean
-        steady flight time / tempo - 1), ``steady_share`` (steady-state
-        impacts / impacts), ``n_impacts``.
+    Yields
+    ------
+    (meta, subject, sim, cycles)
+        ``meta`` (subject, session, run, tempo_ms, vision), the subject's parameters,
+        the recording's simulation and its true cycles (``truth.cycles_table``).
     """
     cfg = merge(load_defaults(), {"apparatus": dict(apparatus)})
     if overrides:
@@ -39,7 +39,6 @@ def block_outcomes(
     params = ControllerParams.from_dict(cfg["controller"])
     recording = RecordingParams.from_dict(cfg["recording"])
     subjects = draw_population(cfg["population"], n_subjects, _rng(seed, 0))
-    rows = []
     for i, subj in enumerate(subjects):
         table = None  # the subject's estimates of the table: the prior at the start, then learned
         for k, tempo in enumerate(tempi_ms):
@@ -71,17 +70,73 @@ def block_outcomes(
                     "tempo_ms": float(tempo),
                     "vision": vision,
                 }
-                cyc = cycles_table(sim, meta, rules=cfg["truth"])
-                st = cyc[cyc["steady_state"].astype(bool)]
-                ft = float(st["flight_time_s"].mean()) if len(st) else float("nan")
-                rows.append(
-                    {
-                        "subject": meta["subject"],
-                        "tempo_ms": float(tempo),
-                        "vision": "with" if vision else "without",
-                        "flight_err": ft / (tempo / 1000.0) - 1.0,
-                        "steady_share": len(st) / max(len(cyc), 1),
-                        "n_impacts": len(cyc),
-                    }
-                )
+                yield meta, subj, sim, cycles_table(sim, meta, rules=cfg["truth"])
+
+
+def block_outcomes(
+    apparatus: dict, tempi_ms, n_subjects: int = 3, block_s: float = 45.0, seed: int = 1, overrides: dict | None = None
+):
+    """Tempo keeping and steady share of each block of :func:`simulate_blocks` (same arguments).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per recording: subject, tempo_ms, vision, ``flight_err`` (mean
+        steady flight time / tempo - 1), ``steady_share`` (steady-state
+        impacts / impacts), ``n_impacts``.
+    """
+    rows = []
+    for meta, _, _, cyc in simulate_blocks(apparatus, tempi_ms, n_subjects, block_s, seed, overrides):
+        tempo = meta["tempo_ms"]
+        st = cyc[cyc["steady_state"].astype(bool)]
+        ft = float(st["flight_time_s"].mean()) if len(st) else float("nan")
+        rows.append(
+            {
+                "subject": meta["subject"],
+                "tempo_ms": tempo,
+                "vision": "with" if meta["vision"] else "without",
+                "flight_err": ft / (tempo / 1000.0) - 1.0,
+                "steady_share": len(st) / max(len(cyc), 1),
+                "n_impacts": len(cyc),
+            }
+        )
     return pd.DataFrame(rows)
+
+
+def impact_timing(sim, tempo_ms: float, tol_frac: float = 0.4) -> dict:
+    """Planned against actual impact times of one recording (flights between the two arms).
+
+    For each impact that follows a planned one on the other arm with a flight within
+    ``tol_frac`` of the tempo: the actual impact time minus the planned one (``t_pred`` of
+    the plan made at the previous impact, s) and the flight's relative error.
+
+    Returns
+    -------
+    dict
+        ``n``, ``hit_minus_plan_ms`` (mean), ``hit_minus_plan_sd_ms``, ``flight_err`` (mean
+        flight / tempo - 1).
+    """
+    T = tempo_ms / 1000.0
+    early, err = [], []
+    for a, b in zip(sim.impacts[:-1], sim.impacts[1:], strict=True):
+        if a["side"] == b["side"] or "t_pred" not in a:
+            continue
+        flight = b["t"] - a["t"]
+        if abs(flight / T - 1.0) > tol_frac:
+            continue
+        early.append(b["t"] - a["t_pred"])
+        err.append(flight / T - 1.0)
+    if not early:
+        return {
+            "n": 0,
+            "hit_minus_plan_ms": float("nan"),
+            "hit_minus_plan_sd_ms": float("nan"),
+            "flight_err": float("nan"),
+        }
+    e = np.asarray(early)
+    return {
+        "n": len(e),
+        "hit_minus_plan_ms": 1000.0 * float(e.mean()),
+        "hit_minus_plan_sd_ms": 1000.0 * float(e.std(ddof=1)) if len(e) > 1 else float("nan"),
+        "flight_err": float(np.mean(err)),
+    }

@@ -3,9 +3,11 @@ who adapts to a new table within minutes): every 45-s block keeps its mean stead
 within 5 % of the tempo and juggles steadily (>= 50 % of the impacts steady-state with vision,
 >= 25 % with the eyes closed), on the true cycles."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
-from juggle.synthetic.sweep import block_outcomes
+from juggle.synthetic.sweep import block_outcomes, impact_timing
 
 # corners of the apparatus range (tilt 8-16 deg, e 0.35-0.65, pivots +-3-7 cm, arms 0.8-1.2 m),
 # at tempi between the thesis's
@@ -46,3 +48,20 @@ def test_tempo_keeping_and_steady_share(outcomes):
     name, df = outcomes
     bad = df[~(df["flight_err"].abs() <= FLIGHT_TOL) | (df["steady_share"] < df["vision"].map(MIN_STEADY))]
     assert bad.empty, f"{name}: blocks off the tempo or unsteady:\n{bad.round(3).to_string()}"
+
+
+def test_impact_timing_compares_each_impact_with_the_previous_plan():
+    """Planned vs actual impact times, flights between the arms within 40 % of the tempo only."""
+    imps = [
+        {"t": 0.0, "side": "left", "t_pred": 0.61},  # planned the next impact at 0.61
+        {"t": 0.58, "side": "right", "t_pred": 1.22},  # 30 ms early; flight 0.58 (-3.3 %)
+        {"t": 1.20, "side": "left", "t_pred": 2.0},  # 20 ms early; flight 0.62 (+3.3 %)
+        {"t": 1.25, "side": "left", "t_pred": 9.0},  # same arm: ignored
+        {"t": 2.40, "side": "right"},  # flight 1.15 s (> 40 % off 0.6 s): ignored
+    ]
+    got = impact_timing(SimpleNamespace(impacts=imps), 600.0)
+    assert got["n"] == 2
+    assert got["hit_minus_plan_ms"] == pytest.approx(-25.0)
+    assert got["hit_minus_plan_sd_ms"] == pytest.approx(np.std([-30.0, -20.0], ddof=1))
+    assert got["flight_err"] == pytest.approx(0.0, abs=1e-12)
+    assert impact_timing(SimpleNamespace(impacts=imps[:1]), 600.0)["n"] == 0
