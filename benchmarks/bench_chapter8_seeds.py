@@ -12,14 +12,16 @@ Usage: python benchmarks/bench_chapter8_seeds.py [--seeds 101,202,303] [--sessio
 """
 
 import argparse
+import math
 import tempfile
 import time
 import tomllib
 from pathlib import Path
 
 import pandas as pd
-from juggle.synthetic.config import merge
-from juggle.synthetic.study import write_study
+from juggle.synthetic.config import load_defaults, merge
+from juggle.synthetic.controller import steady_state_at_angle
+from juggle.synthetic.study import apparatus_from_config, write_study
 from juggle.synthetic.summary import by_condition, energy_loop, load_truth_cycles, table_8_1, table_8_2
 
 TEMPI = [400, 600, 800, 1000]
@@ -55,6 +57,69 @@ def _thesis(key, t):
     return f"[{a}/{b}]"
 
 
+# the issue's tolerances around the thesis (docs/model.md, "Chapter 8 on untuned seeds")
+TOL = {"dt_frac": 0.04, "theta_deg": 1.5, "t82_subjects": 2, "mean_frac": 0.10, "sd_frac": 0.25}
+RANGES = {
+    "f_ratio": (1.3, 2.4),
+    "slope_with": (-1.25, -0.90),
+    "slope_without": (-0.70, -0.40),
+    "slope_ratio": (1.5, 2.5),
+    "r_with": (-0.78, -0.55),
+    "r_without": (-0.60, -0.35),
+}
+
+
+def misses(res: dict) -> list[str]:
+    """The Chapter 8 numbers of ``res`` outside the tolerances ``TOL`` / ``RANGES``."""
+    out = []
+    t1, bc, el = res["t81"], res["bc"], res["el"]
+    for t in TEMPI:
+        for i, vis in enumerate(("with", "without")):
+            dt, th = t1.loc[(t, vis), "flight_time_ms"], t1.loc[(t, vis), "theta_impact_deg"]
+            if abs(dt / THESIS["flight_time_ms"][t][i] - 1) > TOL["dt_frac"]:
+                out.append(f"dt {t} {vis}")
+            if abs(th - THESIS["theta_impact_deg"][t][i]) > TOL["theta_deg"]:
+                out.append(f"theta {t} {vis}")
+            if abs(bc.loc[(t, vis), "energy_midflight_m2s2"] / THESIS["energy_mean"][t][i] - 1) > TOL["mean_frac"]:
+                out.append(f"E mean {t} {vis}")
+            if abs(bc.loc[(t, vis), "energy_sd"] / THESIS["energy_sd"][t][i] - 1) > TOL["sd_frac"]:
+                out.append(f"E SD {t} {vis}")
+            lo, hi = RANGES[f"slope_{vis}"]
+            if not lo <= el.loc[(t, vis), "slope"] <= hi:
+                out.append(f"slope {t} {vis}")
+            lo, hi = RANGES[f"r_{vis}"]
+            if not lo <= el.loc[(t, vis), "r"] <= hi:
+                out.append(f"r {t} {vis}")
+        lo, hi = RANGES["f_ratio"]
+        if not lo <= res["f_ratio"][t] <= hi:
+            out.append(f"F {t}")
+        ratio = el.loc[(t, "with"), "slope"] / el.loc[(t, "without"), "slope"]
+        lo, hi = RANGES["slope_ratio"]
+        if not lo <= ratio <= hi:
+            out.append(f"slope ratio {t}")
+    t82 = res["t82"].reindex(index=list(THESIS["table_8_2"]), columns=TEMPI, fill_value=0)
+    for beh, row in t82.iterrows():
+        for t, v, th in zip(TEMPI, row, THESIS["table_8_2"][beh], strict=True):
+            if abs(int(v) - th) > TOL["t82_subjects"]:
+                out.append(f"Table 8.2 {beh} {t}")
+    return out
+
+
+def implied_energy(app, flight_ms: float, theta_deg: float) -> float:
+    """Mid-flight energy (m²/s²) of the period-one orbit with this flight time and impact angle on
+    ``app`` (thesis eqs. 6.11-6.12 with the table's pivots and puck radius)."""
+    return steady_state_at_angle(app, math.radians(theta_deg), flight_ms / 1000.0).energy
+
+
+def report_implied(app) -> None:
+    """What Table 8.1 implies for Table 8.3: the energy of the orbit with the thesis's mean flight
+    time and impact angle, beside the thesis's mean energy."""
+    print("== Table 8.1 -> orbit energy on this table (thesis eqs. 6.11-6.12) [Table 8.3 mean], with/without")
+    for t in TEMPI:
+        e = [implied_energy(app, THESIS["flight_time_ms"][t][i], THESIS["theta_impact_deg"][t][i]) for i in (0, 1)]
+        print(f"  {t:4d} ms  E {e[0]:.2f}/{e[1]:.2f} {_thesis('energy_mean', t)}")
+
+
 def report(seed: int, res: dict) -> None:
     print(f"== seed {seed}: model with/without [thesis with/without]")
     for t in TEMPI:
@@ -75,6 +140,8 @@ def report(seed: int, res: dict) -> None:
         model = "/".join(str(int(v)) for v in row)
         thesis = "/".join(map(str, THESIS["table_8_2"][beh]))
         print(f"  Table 8.2 {beh:13s} {model} [{thesis}]")
+    m = misses(res)
+    print(f"  outside the tolerances ({len(m)}): {', '.join(m) if m else 'none'}")
 
 
 def main():
@@ -92,6 +159,8 @@ def main():
     if args.config:
         with open(args.config, "rb") as fh:
             config = merge(tomllib.load(fh), config)
+    cfg = merge(load_defaults(), config)
+    report_implied(apparatus_from_config(cfg))
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.out or tmp)
         for seed in (int(s) for s in args.seeds.split(",")):

@@ -261,6 +261,64 @@ def steady_state(
     return ss
 
 
+def steady_state_at_angle(
+    app: Apparatus, theta: float, tempo_s: float, e: float | None = None, g: float | None = None
+) -> SteadyState:
+    """Period-one orbit with flight time ``tempo_s`` whose impacts are at the polar angle
+    ``theta`` (rad, of the puck centre from the vertical, table frame): the inverse of
+    :func:`steady_state` in the radial distance. On a table of the thesis's design the angle
+    falls as the orbit moves up the arms (thesis §8.3.1, eqs. 6.11-6.12); the orbit is sought on
+    that branch, above the distance at which the angle is largest.
+
+    Parameters
+    ----------
+    app : Apparatus
+    theta : float
+        Polar angle of the puck centre at impact (rad).
+    tempo_s : float
+        Flight time between impacts (s).
+    e, g : float, optional
+        Restitution and in-plane gravity (m/s^2), as in :func:`steady_state`.
+
+    Returns
+    -------
+    SteadyState
+        Its ``energy`` (m^2/s^2) is the mid-flight energy a juggler keeping this flight time and
+        impact angle has, the quantity of Table 8.3.
+
+    Raises
+    ------
+    ValueError
+        If no orbit of this tempo has its impacts at ``theta``.
+
+    Examples
+    --------
+    >>> ss = steady_state(app, 0.56, 0.8)
+    >>> abs(steady_state_at_angle(app, ss.theta_c, 0.8).r_c - 0.56) < 1e-9
+    True
+    """
+
+    def th(r):
+        return steady_state(app, r, tempo_s, e, g).theta_c
+
+    grid = np.linspace(0.05, 3.0, 60) * app.arm_length_m
+    vals = []
+    for r in grid:
+        try:
+            vals.append(th(r))
+        except ValueError:
+            vals.append(-math.inf)
+    i = int(np.argmax(vals))
+    lo, hi = grid[i], grid[-1]
+    if not th(hi) <= theta <= vals[i]:
+        raise ValueError(
+            f"no period-one orbit of flight time {tempo_s} s has its impacts at {math.degrees(theta):.2f} deg "
+            f"(range {math.degrees(th(hi)):.2f}-{math.degrees(vals[i]):.2f} deg on this table)"
+        )
+    r = brentq(lambda r: th(r) - theta, lo, hi, xtol=1e-13)
+    return steady_state(app, r, tempo_s, e, g)
+
+
 def _gamma_stat(ss: SteadyState) -> float:
     """|gamma_stat| of eq. 4.20 for the orbit's e, in the arm's angular coordinate (rad/s^2): the
     middle of the stable range (0, 2 gamma_stat) of the impact acceleration (eq. 3.19), with the
