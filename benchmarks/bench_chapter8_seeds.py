@@ -35,6 +35,7 @@ THESIS = {
     "f_ratio": {400: 1.67, 600: 1.86, 800: 1.66, 1000: 1.56},
     "slope": {"with": "-1.00 ... -1.15", "without": "-0.49 ... -0.59"},
     "r": {"with": "about -0.66", "without": "about -0.47"},
+    "kept": 31997 / 74880,
 }
 
 
@@ -120,6 +121,17 @@ def report_implied(app) -> None:
         print(f"  {t:4d} ms  E {e[0]:.2f}/{e[1]:.2f} {_thesis('energy_mean', t)}")
 
 
+def kept_share(cyc: pd.DataFrame, design: dict) -> dict:
+    """Selected cycles / the impacts the design's beeps allow (block_s / tempo per recording), per
+    vision and overall; the thesis kept 31,997 of 9 x 4 x 2 x 1040 = 74,880 (§8.2.2)."""
+    per_session = sum(design["block_s"] / (t / 1000.0) for t in design["blocks_ms"])
+    per_vision = design["subjects"] * design["sessions"] * per_session
+    sel = cyc[cyc["selected"].astype(bool)]
+    out = {v: float((sel["vision"] == v).sum()) / per_vision for v in ("with", "without")}
+    out["overall"] = len(sel) / (2 * per_vision)
+    return out
+
+
 def report(seed: int, res: dict) -> None:
     print(f"== seed {seed}: model with/without [thesis with/without]")
     for t in TEMPI:
@@ -140,6 +152,11 @@ def report(seed: int, res: dict) -> None:
         model = "/".join(str(int(v)) for v in row)
         thesis = "/".join(map(str, THESIS["table_8_2"][beh]))
         print(f"  Table 8.2 {beh:13s} {model} [{thesis}]")
+    k = res["kept"]
+    print(
+        f"  selected / possible impacts: with {k['with']:.3f}, without {k['without']:.3f}, overall {k['overall']:.3f}"
+        f" [thesis overall {THESIS['kept']:.3f}]"
+    )
     m = misses(res)
     print(f"  outside the tolerances ({len(m)}): {', '.join(m) if m else 'none'}")
 
@@ -167,7 +184,10 @@ def main():
             t0 = time.perf_counter()
             study = root / f"seed-{seed}"
             write_study(study, config, seed=seed, jobs=args.jobs)
-            report(seed, chapter8(load_truth_cycles(study)))
+            cyc = load_truth_cycles(study)
+            res = chapter8(cyc)
+            res["kept"] = kept_share(cyc, {**cfg["design"], **design})
+            report(seed, res)
             print(f"  ({time.perf_counter() - t0:.0f} s)")
 
 
