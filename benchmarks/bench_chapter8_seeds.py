@@ -5,6 +5,9 @@ For each seed a study with the thesis design (9 subjects, 400/600/800/800/1000/1
 Chapter 8 tables are computed on its ground truth (``truth/*_cycles.tsv``, selected cycles, with
 ``juggle.synthetic.summary``): Table 8.1, Table 8.2, Table 8.3 (mid-flight energy mean, SD and
 the F-ratio of the variances without / with vision) and the Fig. 8.5 energy-loop slopes and r.
+Each seed's report ends with the share of the possible impacts kept as selected cycles and the
+numbers outside the tolerances of docs/model.md section 7; before the seeds, the energy of the
+orbit that Table 8.1's flight time and angle imply on the configured table, beside Table 8.3.
 The truth's tables are the pipeline's to about 0.01 (docs/design.md); this script does not run
 the analysis pipeline. Long: several minutes per seed on two cores.
 
