@@ -6,7 +6,11 @@ eyes-closed 45-s block; the table gives per tempo x vision the worst block's |me
 time / tempo - 1| and the smallest share of steady-state impacts (truth cycles), and counts the
 blocks that miss the targets (5 %; 50 % with vision, 25 % eyes closed).
 
-Usage: python benchmarks/bench_apparatus_sweep.py [--subjects 3] [--tempi 400,650,900,1100] [--config TOML]
+``--config benchmarks/candidates/noise_free.toml`` measures the planner without any noise inside
+a block (its deterministic stability on each table); ``--misses`` lists the blocks that miss.
+
+Usage: python benchmarks/bench_apparatus_sweep.py [--subjects 3] [--tempi 400,650,900,1100] [--seed 1]
+[--config TOML] [--misses]
 """
 
 import argparse
@@ -31,7 +35,9 @@ def main():
     ap.add_argument("--subjects", type=int, default=3)
     ap.add_argument("--tempi", default="400,650,900,1100")
     ap.add_argument("--block-s", type=float, default=45.0)
+    ap.add_argument("--seed", type=int, default=1, help="population and simulation seed")
     ap.add_argument("--config", default=None, help="generator TOML merged over the defaults (e.g. a candidate)")
+    ap.add_argument("--misses", action="store_true", help="list every block that misses a target")
     args = ap.parse_args()
     overrides = None
     if args.config:
@@ -39,9 +45,12 @@ def main():
             overrides = tomllib.load(fh)
     tempi = [float(x) for x in args.tempi.split(",")]
     pd.set_option("display.width", 200)
+    total = {"with": [0, 0], "without": [0, 0]}
     for name, app in CORNERS.items():
         t0 = time.perf_counter()
-        df = block_outcomes(app, tempi, n_subjects=args.subjects, block_s=args.block_s, overrides=overrides)
+        df = block_outcomes(
+            app, tempi, n_subjects=args.subjects, block_s=args.block_s, seed=args.seed, overrides=overrides
+        )
         df["abs_err"] = df["flight_err"].abs()
         miss = (~(df["abs_err"] <= 0.05)) | (df["steady_share"] < df["vision"].map(MIN_STEADY))
         g = df.groupby(["tempo_ms", "vision"]).agg(
@@ -51,6 +60,18 @@ def main():
         )
         print(f"== {name} {app}  ({time.perf_counter() - t0:.0f} s): {int(miss.sum())}/{len(df)} blocks miss")
         print(g.round(3).to_string())
+        if args.misses and miss.any():
+            cols = ["subject", "tempo_ms", "vision", "flight_err", "steady_share", "n_impacts"]
+            print("  missed blocks:\n" + df.loc[miss, cols].round(3).to_string(index=False))
+        for v in total:
+            total[v][0] += int(miss[df["vision"] == v].sum())
+            total[v][1] += int((df["vision"] == v).sum())
+    n_miss = sum(m for m, _ in total.values())
+    n_all = sum(n for _, n in total.values())
+    print(
+        f"TOTAL {n_miss} of {n_all} blocks miss "
+        f"(with vision {total['with'][0]}/{total['with'][1]}, eyes closed {total['without'][0]}/{total['without'][1]})"
+    )
 
 
 if __name__ == "__main__":
