@@ -10,17 +10,41 @@ Two measurements for a generator configuration (the defaults, or a candidate giv
 * **Energy loop** (``--slopes``; default table, the thesis's tempi): the pooled Fig. 8.5 slope and
   r per tempo x vision of the true selected cycles (ΔV% on ΔE%, normalised as the analysis does)
   and the with/without slope ratio, beside the thesis's ranges.
+* **Gain the noiseless loop needs** (``--kappa-scan GAINS``; default table, the sweep's subjects,
+  every in-block noise off with ``benchmarks/candidates/noise_free.toml``): per tempo and subject,
+  for each eyes-closed energy-loop gain G of the list, the fraction kappa = G / S of the deadbeat
+  correction it applies and in how many of two 45-s eyes-closed blocks the subject holds the
+  orbit (>= 80 % of the impacts steady-state, steady flights within 5 % of the tempo);
+  ``--aim-gain`` sets the eyes-closed aim gain as well.
 
 Usage: python benchmarks/bench_eyes_closed.py [--subjects 3] [--tempi 400,650,900,1100]
 [--block-s 45] [--seed 1] [--config TOML] [--slopes [--slope-subjects 6] [--slope-block-s 60]]
+[--kappa-scan=-0.6,-1.0,-1.6 [--aim-gain 0.4]]
 """
 
 import argparse
+import dataclasses
+import math
 import time
 import tomllib
+from pathlib import Path
 
+import numpy as np
 import pandas as pd
+from juggle.synthetic.config import load_defaults, merge
+from juggle.synthetic.controller import (
+    Controller,
+    ControllerParams,
+    RecordingParams,
+    reference_apparatus,
+    simulate_recording,
+    steady_state,
+    task_r_star,
+)
+from juggle.synthetic.study import _rng, apparatus_from_config
+from juggle.synthetic.subject import draw_population
 from juggle.synthetic.sweep import impact_timing, simulate_blocks
+from juggle.synthetic.truth import cycles_table
 from scipy import stats as sps
 
 from juggle_analysis.stats.energy import energy_loop_points
@@ -69,6 +93,48 @@ def slope_table(overrides, n_subjects, block_s, seed) -> pd.DataFrame:
     return out
 
 
+def kappa_scan(tempi, gains, n_subjects, seed, aim_gain=None, reps=2, block_s=45.0) -> pd.DataFrame:
+    """Noiseless eyes-closed blocks on the default table at each gain (see the module doc)."""
+    with open(Path(__file__).resolve().parent / "candidates" / "noise_free.toml", "rb") as fh:
+        cfg = merge(load_defaults(), tomllib.load(fh))
+    app = apparatus_from_config(cfg)
+    params = ControllerParams.from_dict(cfg["controller"])
+    recording = RecordingParams.from_dict(cfg["recording"])
+    rows = []
+    for i, subj0 in enumerate(draw_population(cfg["population"], n_subjects, _rng(seed, 0))):
+        for tempo in tempi:
+            T = tempo / 1000.0
+            ss = steady_state(app, task_r_star(subj0.r_star_m, app, reference_apparatus()), T)
+            S = Controller(app, subj0, ss, False, 0.0, np.array([]), [], np.random.default_rng(0), params=params).S_db
+            for G in gains:
+                subj = dataclasses.replace(subj0, gain_novision=G)
+                if aim_gain is not None:
+                    subj = dataclasses.replace(subj, aim_gain_novision=aim_gain)
+                held = 0
+                for r in range(reps):
+                    sim = simulate_recording(
+                        app, subj, tempo, False, block_s, np.random.default_rng(500 + r), 0.0,
+                        params=params, recording=recording, table0=(app.restitution, app.g_eff),
+                    )  # fmt: skip
+                    meta = {"subject": f"{i + 1:02d}", "session": "1", "run": 1, "tempo_ms": tempo, "vision": False}
+                    cyc = cycles_table(sim, meta, rules=cfg["truth"])
+                    st = cyc[cyc["steady_state"].astype(bool)]
+                    err = abs(st["flight_time_s"].mean() / T - 1.0) if len(st) else math.inf
+                    held += int(len(st) >= 0.8 * max(len(cyc), 1) and err <= 0.05)
+                rows.append(
+                    {
+                        "tempo_ms": tempo,
+                        "subject": f"{i + 1:02d}",
+                        "theta_deg": round(math.degrees(ss.theta_c), 1),
+                        "w": round(subj0.sustained_weight(tempo, False), 2),
+                        "gain": G,
+                        "kappa": min(max(G / S, 0.0), 1.0),
+                        "held": f"{held}/{reps}",
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--subjects", type=int, default=3)
@@ -80,7 +146,25 @@ def main():
     ap.add_argument("--slope-subjects", type=int, default=6)
     ap.add_argument("--slope-block-s", type=float, default=60.0)
     ap.add_argument("--slope-seed", type=int, default=5)
+    ap.add_argument("--kappa-scan", default=None, help="comma-separated eyes-closed gains G (noiseless blocks)")
+    ap.add_argument("--aim-gain", type=float, default=None, help="with --kappa-scan: the eyes-closed aim gain")
     args = ap.parse_args()
+    if args.kappa_scan:
+        t0 = time.perf_counter()
+        gains = [float(x) for x in args.kappa_scan.split(",")]
+        tempi = [float(x) for x in args.tempi.split(",")]
+        ks = kappa_scan(tempi, gains, args.subjects, args.seed, args.aim_gain)
+        print(
+            f"== noiseless eyes-closed blocks, default table, seed {args.seed}, aim gain "
+            f"{'the subjects' if args.aim_gain is None else args.aim_gain} ({time.perf_counter() - t0:.0f} s); "
+            "kappa:held = the fraction of the deadbeat correction and the blocks (of 2) that hold the orbit"
+        )
+        ks["cell"] = ks["kappa"].map("{:.2f}".format) + ":" + ks["held"]
+        wide = ks.pivot_table(
+            index=["tempo_ms", "subject", "theta_deg", "w"], columns="gain", values="cell", aggfunc="first"
+        )
+        print(wide.sort_index(axis=1, ascending=False).round(2).to_string())
+        return
     overrides = None
     if args.config:
         with open(args.config, "rb") as fh:
