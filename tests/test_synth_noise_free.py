@@ -32,7 +32,7 @@ def noise_free():
 
 @pytest.fixture(scope="module", params=sorted(CORNERS))
 def outcomes(request, noise_free):
-    df = block_outcomes(CORNERS[request.param], TEMPI_MS, n_subjects=2, block_s=30.0, seed=3, overrides=noise_free)
+    df = block_outcomes(CORNERS[request.param], TEMPI_MS, n_subjects=2, block_s=45.0, seed=3, overrides=noise_free)
     return request.param, df
 
 
