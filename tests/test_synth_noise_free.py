@@ -73,9 +73,9 @@ def test_eyes_closed_at_a_fast_tempo_the_noise_free_subject_returns_to_the_orbit
 
 @pytest.mark.xfail(
     strict=True,
-    reason="without noise the eyes-closed loop is unstable at slow tempi for the subjects whose energy-loop "
-    "fraction G/S is below about a half (apertures near or above 45 deg; docs/model.md, 'The planner "
-    "without noise')",
+    reason="without noise the eyes-closed loop does not hold the orbit at slow tempi: above an aperture of about "
+    "45 deg it needs half the deadbeat correction or more, and the eyes-closed gain applies about a third "
+    "(docs/model.md, 'The planner without noise')",
 )
 def test_eyes_closed_at_a_slow_tempo_the_noise_free_subject_returns_to_the_orbit(outcomes):
     name, df = outcomes
