@@ -18,16 +18,7 @@ import time
 import tomllib
 
 import pandas as pd
-from juggle.synthetic.sweep import block_outcomes
-
-CORNERS = {
-    "default": {},
-    "steep_lively": {"tilt_deg": 16.0, "restitution": 0.65},
-    "flat_wide_dead": {"tilt_deg": 8.0, "restitution": 0.35, "pivot_x_m": [-0.07, 0.07]},
-    "short_arms_250hz": {"arm_length_m": 0.8, "optotrak_rate_hz": 250.0, "pivot_x_m": [-0.03, 0.03]},
-    "long_narrow_steep_dead": {"arm_length_m": 1.2, "pivot_x_m": [-0.03, 0.03], "tilt_deg": 16.0, "restitution": 0.35},
-}
-MIN_STEADY = {"with": 0.5, "without": 0.25}
+from juggle.synthetic.sweep import CORNERS, FLIGHT_TOL, MIN_STEADY, block_outcomes
 
 
 def main():
@@ -52,7 +43,7 @@ def main():
             app, tempi, n_subjects=args.subjects, block_s=args.block_s, seed=args.seed, overrides=overrides
         )
         df["abs_err"] = df["flight_err"].abs()
-        miss = (~(df["abs_err"] <= 0.05)) | (df["steady_share"] < df["vision"].map(MIN_STEADY))
+        miss = (~(df["abs_err"] <= FLIGHT_TOL)) | (df["steady_share"] < df["vision"].map(MIN_STEADY))
         g = df.groupby(["tempo_ms", "vision"]).agg(
             worst_flight_err=("abs_err", "max"),
             min_steady=("steady_share", "min"),

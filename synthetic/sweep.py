@@ -14,6 +14,21 @@ from .study import _rng, apparatus_from_config
 from .subject import draw_population
 from .truth import cycles_table
 
+#: Corners of the apparatus range the population is tried on (``[apparatus]`` keys overriding the
+#: defaults; tilt 8-16 deg, e 0.35-0.65, pivots +-3-7 cm, arms 0.8-1.2 m, Optotrak 100-500 Hz),
+#: the default table first.
+CORNERS = {
+    "default": {},
+    "steep_lively": {"tilt_deg": 16.0, "restitution": 0.65},
+    "flat_wide_dead": {"tilt_deg": 8.0, "restitution": 0.35, "pivot_x_m": [-0.07, 0.07]},
+    "short_arms_250hz": {"arm_length_m": 0.8, "optotrak_rate_hz": 250.0, "pivot_x_m": [-0.03, 0.03]},
+    "long_narrow_steep_dead": {"arm_length_m": 1.2, "pivot_x_m": [-0.03, 0.03], "tilt_deg": 16.0, "restitution": 0.35},
+}
+#: Each block's targets: mean steady flight time within this fraction of the tempo ...
+FLIGHT_TOL = 0.05
+#: ... and at least this share of its impacts steady-state, with vision and eyes closed.
+MIN_STEADY = {"with": 0.5, "without": 0.25}
+
 
 def simulate_blocks(
     apparatus: dict, tempi_ms, n_subjects: int = 3, block_s: float = 45.0, seed: int = 1, overrides: dict | None = None

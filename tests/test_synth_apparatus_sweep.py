@@ -7,18 +7,12 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from juggle.synthetic.sweep import block_outcomes, impact_timing
+from juggle.synthetic.sweep import CORNERS as ALL_CORNERS
+from juggle.synthetic.sweep import FLIGHT_TOL, MIN_STEADY, block_outcomes, impact_timing
 
-# corners of the apparatus range (tilt 8-16 deg, e 0.35-0.65, pivots +-3-7 cm, arms 0.8-1.2 m),
-# at tempi between the thesis's
-CORNERS = {
-    "steep_lively": {"tilt_deg": 16.0, "restitution": 0.65},
-    "flat_wide_dead": {"tilt_deg": 8.0, "restitution": 0.35, "pivot_x_m": [-0.07, 0.07]},
-    "short_arms_250hz": {"arm_length_m": 0.8, "optotrak_rate_hz": 250.0, "pivot_x_m": [-0.03, 0.03]},
-}
+# three corners of the apparatus range, at tempi between the thesis's
+CORNERS = {k: ALL_CORNERS[k] for k in ("steep_lively", "flat_wide_dead", "short_arms_250hz")}
 TEMPI_MS = [500.0, 900.0]
-FLIGHT_TOL = 0.05
-MIN_STEADY = {"with": 0.5, "without": 0.25}
 
 
 @pytest.fixture(scope="module", params=sorted(CORNERS))

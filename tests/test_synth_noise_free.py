@@ -9,19 +9,13 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from juggle.synthetic.sweep import block_outcomes
+from juggle.synthetic.sweep import CORNERS, FLIGHT_TOL, block_outcomes
 
 ROOT = Path(__file__).resolve().parents[1]
-CORNERS = {
-    "default": {},
-    "steep_lively": {"tilt_deg": 16.0, "restitution": 0.65},
-    "flat_wide_dead": {"tilt_deg": 8.0, "restitution": 0.35, "pivot_x_m": [-0.07, 0.07]},
-    "short_arms_250hz": {"arm_length_m": 0.8, "optotrak_rate_hz": 250.0, "pivot_x_m": [-0.03, 0.03]},
-    "long_narrow_steep_dead": {"arm_length_m": 1.2, "pivot_x_m": [-0.03, 0.03], "tilt_deg": 16.0, "restitution": 0.35},
-}
 TEMPI_MS = [500.0, 900.0]
-FLIGHT_TOL = 0.05  # the sweep's target; on a new table the first block includes learning its e and g_eff
-MIN_STEADY = 0.8  # ... and at least 80 % of the impacts are steady-state (the rest: the throw's transient)
+# the sweep's flight-time target (on a new table the first block includes learning its e and g_eff), and
+# at least 80 % of the impacts steady-state (the rest: the throw's transient)
+MIN_STEADY = 0.8
 
 
 @pytest.fixture(scope="module")
