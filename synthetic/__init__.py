@@ -7,6 +7,7 @@ outputs show the Chapter 8 findings because of its mechanisms:
   :class:`~juggle.synthetic.physics.Apparatus`, :class:`~juggle.synthetic.physics.Wiper`
   (``next_event``), kernels ``flight``, ``newton_impact``;
   :mod:`juggle.synthetic.bouncing_ball` — the 1-D bouncing ball (eq. 3.4–3.17).
+  :mod:`juggle.synthetic.sensorless` — the wedge under open-loop sinusoidal actuation (§6.5).
 * :mod:`juggle.synthetic.trajectories` — minimum-jerk stroke chains (discrete
   generator) and blended sinusoids (CPG), §9.3 Fig. 9.2.
 * :mod:`juggle.synthetic.controller` — ``steady_state``, the subject's
