@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from juggle.synthetic.controller import _gamma_stat, steady_state
+from juggle.synthetic.controller import _gamma_stat, steady_state, steady_state_at_angle
 from juggle.synthetic.physics import Apparatus
 from juggle.synthetic.sensorless import holds_perturbation, open_loop_run, sinusoidal_arms
 
@@ -80,3 +80,35 @@ def test_the_restitution_spread_defeats_the_open_loop_orbit():
     for i in range(3):
         run = open_loop_run(APP, ss, 2.5, 1.0, 45, restitution_sd=0.04, rng=np.random.default_rng(i))
         assert run.end != "", f"run {i} kept the puck for 45 impacts"
+
+
+def _ideal(e):
+    """The ideal wedge of §6.2: pivots at the origin, a 2-mm puck, long arms, a far frame."""
+    return Apparatus(
+        restitution=e, pivot_x_m=(0.0, 0.0), puck_diameter_m=0.002, arm_length_m=5.0,
+        frame_half_width_m=9.0, frame_top_m=9.0,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("theta_deg", [30.0, 45.0])
+def test_on_the_ideal_wedge_with_a_lively_puck_the_band_is_the_bouncing_balls(theta_deg):
+    """e = 0.9, small arm amplitudes (1-3 deg): the open-loop band is the bouncing ball's
+    (0, 2) gamma_stat of eq. 3.19, as the thesis finds the rotational wedge's stability region
+    close to the double bouncing ball's for a lively puck (§6.5.2, Fig. 6.6)."""
+    app = _ideal(0.9)
+    ss = steady_state_at_angle(app, math.radians(theta_deg), 0.6)
+    for k in (0.1, 1.9):
+        assert holds_perturbation(app, ss, k, 0.005, 120), k
+    assert not holds_perturbation(app, ss, 2.1, 0.005, 120)
+
+
+def test_a_deader_puck_loses_the_band_at_a_wide_aperture():
+    """55 deg on the ideal wedge: with e = 0.9 a band of decelerations holds the orbit, with
+    e = 0.48 none does (§6.5.1: a lower e shrinks the stability region towards narrower wedges)."""
+    grid = (1.0, 1.5, 1.9, 2.5, 3.0)
+    held = {}
+    for e in (0.9, 0.48):
+        app = _ideal(e)
+        ss = steady_state_at_angle(app, math.radians(55.0), 1.0)
+        held[e] = [k for k in grid if holds_perturbation(app, ss, k, 0.005, 120)]
+    assert held[0.9] and not held[0.48]
