@@ -59,10 +59,12 @@ def energy_loop(cyc: pd.DataFrame) -> pd.DataFrame:
         s[new] = (s[col] - mean) / mean * 100
     rows = []
     for (tempo, vis), g in s.groupby(["tempo_ms", "vision"]):
-        if len(g) < 3:
+        x, y = g["dE"].to_numpy(float, na_value=np.nan), g["dV"].to_numpy(float, na_value=np.nan)
+        ok = np.isfinite(x) & np.isfinite(y)  # as the analysis: cycles with finite energy and velocity
+        if ok.sum() < 3:
             continue
-        lr = stats.linregress(g["dE"], g["dV"])
-        rows.append({"tempo_ms": tempo, "vision": vis, "slope": lr.slope, "r": lr.rvalue, "n": len(g)})
+        lr = stats.linregress(x[ok], y[ok])
+        rows.append({"tempo_ms": tempo, "vision": vis, "slope": lr.slope, "r": lr.rvalue, "n": int(ok.sum())})
     return pd.DataFrame(rows)
 
 

@@ -221,3 +221,25 @@ def test_truth_shows_the_vision_effects_of_figs_8_4_8_6_8_7(study):
             assert diff < 2 * math.hypot(se[(tempo, "with")], se[(tempo, "without")]), (tempo, diff)
     acc_with = [bc.loc[(t, "with")].arm_acceleration_impact_dps2 for t in (400, 600, 800, 1000)]
     assert acc_with[0] == min(acc_with)
+
+
+def test_energy_loop_summary_skips_cycles_without_an_arm_velocity():
+    """A selected cycle whose arm velocity is missing (a nullable column with <NA>, or NaN) is left
+    out of the Fig. 8.5 regression, as the analysis does, rather than breaking it."""
+    u = np.tile([-2.0, -1.0, 0.0, 1.0, 2.0], 4)
+    cyc = pd.DataFrame(
+        {
+            "subject": "01",
+            "tempo_ms": 600.0,
+            "vision": "with",
+            "selected": True,
+            "energy_midflight_m2s2": 2.0 + 0.1 * u,
+            "arm_velocity_impact_dps": pd.array(100.0 - 5.0 * u, dtype="Float64"),
+        }
+    )
+    cyc.loc[[3, 11], "arm_velocity_impact_dps"] = pd.NA
+    out = energy_loop(cyc)
+    assert len(out) == 1 and int(out["n"].iloc[0]) == 18
+    # dV% = -dE% up to the shift of the means by the two missing cycles
+    assert out["slope"].iloc[0] == pytest.approx(-1.0, abs=0.02)
+    assert out["r"].iloc[0] == pytest.approx(-1.0, abs=1e-6)
