@@ -20,7 +20,9 @@ def load_truth_cycles(study) -> pd.DataFrame:
     if not files:
         raise ValueError(f"no truth cycles in {study}/truth")
     dfs = [pd.read_csv(f, sep="\t", dtype={"subject": str, "session": str}) for f in files]
-    return pd.concat(dfs, ignore_index=True)
+    # a recording without a cycle (the puck never juggled) has a header only, whose columns read as
+    # text: leave it out so that the numbers stay numbers
+    return pd.concat([d for d in dfs if len(d)] or dfs[:1], ignore_index=True)
 
 
 def table_8_1(cyc: pd.DataFrame) -> pd.DataFrame:

@@ -243,3 +243,14 @@ def test_energy_loop_summary_skips_cycles_without_an_arm_velocity():
     # dV% = -dE% up to the shift of the means by the two missing cycles
     assert out["slope"].iloc[0] == pytest.approx(-1.0, abs=0.02)
     assert out["r"].iloc[0] == pytest.approx(-1.0, abs=1e-6)
+
+
+def test_truth_cycles_stay_numeric_beside_a_recording_without_cycles(tmp_path):
+    truth = tmp_path / "truth"
+    truth.mkdir()
+    head = "subject\tsession\ttempo_ms\tvision\tselected\tenergy_midflight_m2s2\tarm_velocity_impact_dps\n"
+    (truth / "sub-01_ses-1_task-juggle_run-01_cycles.tsv").write_text(head + "01\t1\t600\twith\tTrue\t1.9\t52.5\n")
+    (truth / "sub-01_ses-1_task-juggle_run-02_cycles.tsv").write_text(head)
+    cyc = load_truth_cycles(tmp_path)
+    assert len(cyc) == 1
+    assert cyc["energy_midflight_m2s2"].dtype.kind == "f" and cyc["subject"].iloc[0] == "01"
