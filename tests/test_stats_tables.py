@@ -288,3 +288,25 @@ def test_describe_database_counts_and_exclusion_rows():
     assert describe(dc) == "subject=01, tempo_ms=600, vision=without: 3 of 4 cycles selected (75.0 %), 1 recording"
     ex = exclusion_reasons(cyc, cfg)
     assert describe(ex.iloc[0]) == "flight_time (tempo_ms=600, vision=without): 1 cycle (100.0 % of the excluded)"
+
+
+def test_a_table_whose_numbers_are_text_gives_the_same_statistics():
+    """A cycle table concatenated with an empty one (or read as text) holds its numbers in
+    columns of dtype object; the statistics are those of the typed table, and the text
+    columns stay text."""
+    cy = _small()
+    obj = pd.concat([cy.iloc[:0].astype(object), cy], ignore_index=True)
+    assert all(pd.api.types.is_object_dtype(d) for d in obj.dtypes)
+    cfg = {"variables": ["energy_midflight_m2s2"], "tukey_variables": [], "mixed_model_variables": []}
+    typed, text = run_all_stats(cy, cfg), run_all_stats(obj, cfg)
+    assert set(typed) == set(text)
+    for key in typed:
+        if isinstance(typed[key], pd.DataFrame):
+            pd.testing.assert_frame_equal(typed[key], text[key], check_dtype=False, obj=key)
+    from juggle_analysis.stats import selected_cycles
+
+    arm = pd.Series(np.where(obj.index % 2, "left", "right"), dtype=object)
+    sel = selected_cycles(obj.assign(arm=arm), make_config())
+    assert sel["energy_midflight_m2s2"].dtype.kind == "f"
+    assert pd.api.types.is_object_dtype(sel["arm"])
+    assert sel["arm"].tolist() == arm[obj["selected"].astype(bool)].tolist()

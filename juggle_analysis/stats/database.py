@@ -34,9 +34,27 @@ def check_cycles(cycles: pd.DataFrame, cfg: dict[str, Any]) -> None:
         raise ValueError(f"column {cfg['vision']!r} holds {sorted(bad)}; expected {cfg['vision_levels']}")
 
 
+def _numbers_as_numbers(df: pd.DataFrame, keep: set) -> pd.DataFrame:
+    """Columns of dtype object whose every value is a number (a table concatenated with an empty
+    one, or read as text) as numeric columns; text columns and those in ``keep`` are left as
+    they are. Lossless: a column with any non-numeric value is not touched."""
+    for col in df.columns:
+        if col in keep or not pd.api.types.is_object_dtype(df[col]):
+            continue
+        present = df[col].notna()
+        if df[col][present].map(lambda x: isinstance(x, bool)).any():
+            continue
+        conv = pd.to_numeric(df[col], errors="coerce")
+        if int(conv.notna().sum()) == int(present.sum()):
+            df[col] = conv.astype(float)
+    return df
+
+
 def selected_cycles(cycles: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFrame:
-    """The selected rows, with subject as str, tempo as int and vision as str (a new frame)."""
+    """The selected rows, with subject as str, tempo as int and vision as str (a new frame);
+    numeric columns held as text (dtype object) become numeric."""
     sel = cycles.loc[cycles["selected"].astype(bool)].copy()
+    sel = _numbers_as_numbers(sel, {cfg["subject"], cfg["tempo"], cfg["vision"], "selected", "session"})
     sel[cfg["subject"]] = sel[cfg["subject"]].astype(str)
     sel[cfg["tempo"]] = sel[cfg["tempo"]].astype(int)
     sel[cfg["vision"]] = sel[cfg["vision"]].astype(str)
