@@ -92,7 +92,7 @@ def _ideal(e):
 
 @pytest.mark.parametrize("theta_deg", [30.0, 45.0])
 def test_on_the_ideal_wedge_with_a_lively_puck_the_band_is_the_bouncing_balls(theta_deg):
-    """e = 0.9, small arm amplitudes (1-3 deg): the open-loop band is the bouncing ball's
+    """e = 0.9 (arm amplitudes 1-12 deg over the band): the open-loop band is the bouncing ball's
     (0, 2) gamma_stat of eq. 3.19, as the thesis finds the rotational wedge's stability region
     close to the double bouncing ball's for a lively puck (§6.5.2, Fig. 6.6)."""
     app = _ideal(0.9)
