@@ -178,6 +178,8 @@ class ControllerParams:
     rest_duration_s: float
     rest_sine_delay_s: float
     rest_sine_duration_s: float
+    energy_gain_error_scale_novision: float
+    energy_gain_error_power: float
     table_learn_tau_e_s: float
     table_learn_tau_g_s: float
     model_refresh_tol: float
@@ -188,6 +190,10 @@ class ControllerParams:
         kw = _table_kwargs(cls, d, "controller")
         if len(kw["lapse_kinds"]) != len(kw["lapse_probabilities"]):
             raise ValueError("config [controller]: lapse_kinds and lapse_probabilities differ in length")
+        if kw["energy_gain_error_scale_novision"] < 0:
+            raise ValueError("config [controller]: energy_gain_error_scale_novision must be >= 0 (0 = off)")
+        if kw["energy_gain_error_power"] <= 0:
+            raise ValueError("config [controller]: energy_gain_error_power must be > 0")
         return cls(**kw)
 
     @classmethod
@@ -325,6 +331,43 @@ def _gamma_stat(ss: SteadyState) -> float:
     gravity along the arm's normal g_eff sin(mu*) at the contact distance (§7.3.2)."""
     e = ss.e
     return (1 + e * e) / (1 + e) ** 2 * ss.g * math.sin(ss.mu) / ss.s_contact
+
+
+def error_dependent_fraction(kappa: float, rel_error: float, scale: float, power: float = 2.0) -> float:
+    """Fraction of the deadbeat correction applied for a relative energy error.
+
+    ``kappa`` at small errors, rising towards 1 (the full deadbeat correction) as the error grows:
+    ``kappa + (1 - kappa) * x**p / (1 + x**p)`` with ``x = |rel_error| / scale``, halfway at
+    ``|rel_error| = scale``. ``scale <= 0`` switches it off (``kappa`` whatever the error).
+
+    Parameters
+    ----------
+    kappa : float
+        The linear loop's fraction (1), in [0, 1].
+    rel_error : float
+        Estimated relative energy error E_hat / E* - 1 (1).
+    scale : float
+        Relative error at which the fraction is halfway from ``kappa`` to 1 (1).
+    power : float
+        Steepness p of the rise (1).
+
+    Returns
+    -------
+    float
+        The fraction, in [kappa, 1).
+
+    Examples
+    --------
+    >>> round(error_dependent_fraction(0.3, 0.2, 0.2), 6)
+    0.65
+    >>> error_dependent_fraction(0.3, 0.2, 0.0)
+    0.3
+    """
+    if scale <= 0.0:
+        return kappa
+    x = abs(rel_error) / scale
+    s = x**power / (1.0 + x**power)
+    return kappa + (1.0 - kappa) * s
 
 
 def reference_apparatus() -> Apparatus:
@@ -892,11 +935,20 @@ class Controller:
         learned steady speed, eq. 7.9) instead of the deadbeat plan for the predicted puck. Eyes
         closed, the correction around the learned steady speed saturates at
         ``speed_correction_limit_novision`` (relative): extreme plans from the predicted puck are
-        not trusted.
+        not trusted. With ``energy_gain_error_scale_novision`` > 0 the eyes-closed fraction rises
+        from kappa towards 1 with the estimated relative energy error
+        (:func:`error_dependent_fraction`; off by default).
         """
         subj, ss = self.subj, self.ss
         G = subj.gain_vision if self.vision else subj.gain_novision
         kappa = min(max(G / self.S_db, 0.0), 1.0)
+        if not self.vision:
+            kappa = error_dependent_fraction(
+                kappa,
+                E_hat / ss.energy - 1.0,
+                self.prm.energy_gain_error_scale_novision,
+                self.prm.energy_gain_error_power,
+            )
         base = ss.mu_dot * self.base_scale + self.timing_bias
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
         V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)

@@ -8,7 +8,7 @@ import tomllib
 import numpy as np
 import pytest
 from juggle.synthetic import config as cfgmod
-from juggle.synthetic.controller import Controller, ControllerParams, steady_state
+from juggle.synthetic.controller import Controller, ControllerParams, error_dependent_fraction, steady_state
 from juggle.synthetic.physics import Apparatus
 from juggle.synthetic.subject import SubjectParams
 
@@ -118,6 +118,48 @@ def test_energy_loop_applies_the_subjects_gain_around_the_steady_speed():
     assert c._energy_loop(E, E, ss.mu_dot, "right", rhythm=False) == pytest.approx(ss.mu_dot)
     more = c._energy_loop(E, 1.05 * E, ss.mu_dot, "right", rhythm=False)
     assert more < ss.mu_dot  # more energy estimated: a slower arm (G < 0)
+
+
+def test_error_dependent_fraction_rises_from_kappa_towards_one():
+    assert error_dependent_fraction(0.3, 0.5, 0.0) == 0.3  # off
+    assert error_dependent_fraction(0.3, 0.2, 0.2) == pytest.approx(0.65)  # halfway at the scale
+    assert error_dependent_fraction(0.3, -0.2, 0.2) == error_dependent_fraction(0.3, 0.2, 0.2)
+    f = [error_dependent_fraction(0.3, d, 0.2, 2.0) for d in (0.0, 0.05, 0.1, 0.4, 2.0)]
+    assert f[0] == pytest.approx(0.3) and all(np.diff(f) > 0) and 0.98 < f[-1] < 1.0
+    # a steeper rise: less at half the scale, more at twice it
+    assert error_dependent_fraction(0.3, 0.1, 0.2, 4.0) < error_dependent_fraction(0.3, 0.1, 0.2, 2.0)
+    assert error_dependent_fraction(0.3, 0.4, 0.2, 4.0) > error_dependent_fraction(0.3, 0.4, 0.2, 2.0)
+
+
+@pytest.mark.parametrize("d", [0.03, 0.1, 0.25])
+def test_eyes_closed_energy_loop_corrects_large_errors_more(d):
+    """With ``energy_gain_error_scale_novision`` the eyes-closed correction of an estimated energy
+    error d is the linear loop's times error_dependent_fraction(kappa, d) / kappa; with vision,
+    or with the scale at 0, it is the linear loop's."""
+    on = dataclasses.replace(ControllerParams.defaults(), energy_gain_error_scale_novision=0.1)
+    kw = dict(speed_correction_limit_novision=10.0)  # no saturation here
+    c0, ss = _ctl(vision=False, **kw)
+    c1, _ = _ctl(vision=False, params=on, **kw)
+    E = ss.energy
+    dev0 = c0._energy_loop(E, (1 + d) * E, ss.mu_dot, "right", rhythm=False) - ss.mu_dot
+    dev1 = c1._energy_loop(E, (1 + d) * E, ss.mu_dot, "right", rhythm=False) - ss.mu_dot
+    kappa = min(max(c0.subj.gain_novision / c0.S_db, 0.0), 1.0)
+    assert 0.0 < kappa < 1.0 and dev0 < 0.0
+    assert dev1 / dev0 == pytest.approx(error_dependent_fraction(kappa, d, 0.1) / kappa, rel=1e-9)
+    assert dev1 / dev0 > 1.0
+    v0, _ = _ctl(vision=True)
+    v1, _ = _ctl(vision=True, params=on)
+    assert v1._energy_loop(E, (1 + d) * E, ss.mu_dot, "right", rhythm=False) == v0._energy_loop(
+        E, (1 + d) * E, ss.mu_dot, "right", rhythm=False
+    )
+
+
+def test_error_dependent_gain_parameters_are_checked():
+    d = {f.name: getattr(ControllerParams.defaults(), f.name) for f in dataclasses.fields(ControllerParams)}
+    with pytest.raises(ValueError, match="energy_gain_error_scale_novision"):
+        ControllerParams.from_dict({**d, "energy_gain_error_scale_novision": -0.1})
+    with pytest.raises(ValueError, match="energy_gain_error_power"):
+        ControllerParams.from_dict({**d, "energy_gain_error_power": 0.0})
 
 
 def test_lapses_draw_the_configured_kinds_and_ranges():
