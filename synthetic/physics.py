@@ -21,7 +21,9 @@ solved in closed form.
 
 The arm trajectories are supplied by the caller as objects with
 ``eval(t) -> (mu, mu_dot, mu_ddot)`` for a scalar t and
-``eval_array(t) -> (mu, mu_dot, mu_ddot)`` for an array.
+``eval_array(t) -> (mu, mu_dot, mu_ddot)`` for an array; an object may also
+have ``angle_array(t) -> mu`` (the angle alone, for an increasing array), which
+the gap scan then uses instead of ``eval_array`` (the same values, less work).
 """
 
 from __future__ import annotations
@@ -205,7 +207,7 @@ class Wiper:
         tau = t - t0
         x = p0[0] + v0[0] * tau - self.piv[side][0]
         y = p0[1] + v0[1] * tau - 0.5 * self.g * tau * tau
-        mu = arm.eval_array(t)[0]
+        mu = arm.angle_array(t) if hasattr(arm, "angle_array") else arm.eval_array(t)[0]
         k = NSIGN[side]
         return k * (x * np.cos(mu) + y * np.sin(mu)) - self.rho
 
@@ -216,13 +218,16 @@ class Wiper:
         mu = arm.eval(t)[0]
         return NSIGN[side] * (x * math.cos(mu) + y * math.sin(mu)) - self.rho
 
-    def next_event(self, t0, p0, v0, arms: dict, t_max: float, e_draw=None) -> Event:
+    def next_event(self, t0, p0, v0, arms: dict, t_max: float, e_draw=None, first_chunk_s=None) -> Event:
         """First event after t0 of the puck launched at (p0, v0).
 
         ``arms`` maps 'left'/'right' to arm trajectories; ``e_draw`` is a
         callable returning the restitution of an arm impact (default: the
-        apparatus mean). Returns an :class:`Event` (``v_plus`` set for
-        impacts and frame contacts)."""
+        apparatus mean); ``first_chunk_s``: length of the scan's first chunk
+        (s; default ``scan_chunk_s``) -- a caller that knows about when the
+        contact comes scans just past it first, and the rest of the horizon
+        only when nothing is found there. Returns an :class:`Event`
+        (``v_plus`` set for impacts and frame contacts)."""
         p0 = np.asarray(p0, float)
         v0 = np.asarray(v0, float)
         g, rho = self.g, self.rho
@@ -237,7 +242,7 @@ class Wiper:
         # vectorised scan of both gaps, in chunks (most flights end in the first)
         best = None
         a0 = t0
-        chunk = self.scan_chunk_s
+        chunk = self.scan_chunk_s if first_chunk_s is None else float(first_chunk_s)
         while best is None and a0 < horizon:
             b0 = min(horizon, a0 + chunk)
             n = max(int(math.ceil((b0 - a0) / self.scan_dt)), 1) + 1
@@ -322,6 +327,9 @@ class FixedArm:
     def eval_array(self, t):
         t = np.asarray(t, float)
         return np.full(t.shape, self.mu), np.zeros(t.shape), np.zeros(t.shape)
+
+    def angle_array(self, t):
+        return np.full(np.shape(t), self.mu)
 
 
 class FunctionArm:

@@ -38,6 +38,13 @@ def _mj(tau):
     return pos, vel, acc
 
 
+def _mj_pos(tau):
+    """The position of :func:`_mj` alone (the same arithmetic, so the same bits)."""
+    t2 = tau * tau
+    t3 = t2 * tau
+    return t3 * (10 - 15 * tau + 6 * t2)
+
+
 PHASE_RAMP = 0.2  # oscillator blend: share of the blend over which its rate rises (and falls)
 
 
@@ -83,6 +90,20 @@ def _phase_ramp(s, r=PHASE_RAMP):
     dg = np.where(up, P * dS0 / r, np.where(down, -P * dS1 / r, 0.0))
     u = np.where(up, P * r * S_int(x0), np.where(down, 1.0 - P * r * S_int(x1), P * (0.5 * r + (s_ - r))))
     return u, g, dg
+
+
+def _phase_ramp_u(s, r=PHASE_RAMP):
+    """u(s) of :func:`_phase_ramp` alone for an array s (the same arithmetic)."""
+    P = 1.0 / (1.0 - r)
+    s_ = np.asarray(s, float)
+    x0 = np.clip(s_ / r, 0.0, 1.0)
+    x1 = np.clip((1.0 - s_) / r, 0.0, 1.0)
+
+    def S_int(x):
+        return x**6 - 3 * x**5 + 2.5 * x**4
+
+    up, down = s_ < r, s_ > 1.0 - r
+    return np.where(up, P * r * S_int(x0), np.where(down, 1.0 - P * r * S_int(x1), P * (0.5 * r + (s_ - r))))
 
 
 class StrokeChain:
@@ -169,6 +190,28 @@ class StrokeChain:
         for o, src in zip(out, (mm, vv, aa), strict=True):
             o[order] = src
         return tuple(o.reshape(t.shape) for o in out)
+
+    def angle_array(self, t):
+        """mu alone of :meth:`eval_array` for a 1-D array t in increasing order
+        (the event search's scan): the same values, a third of the work."""
+        ts = np.asarray(t, float)
+        mm = np.full(ts.shape, self.x0)
+        if not self.t or not ts.size:
+            return mm
+        j_lo = bisect.bisect_left(self.t, ts[0] - MAX_STEP_S)
+        j_hi = bisect.bisect_right(self.t, ts[-1])
+        mm += self.cum[j_lo]
+        tj = np.asarray(self.t[j_lo:j_hi])
+        Dj = np.asarray(self.D[j_lo:j_hi])
+        dj = np.asarray(self.d[j_lo:j_hi])
+        i0 = np.searchsorted(ts, tj, "left")
+        i1 = np.searchsorted(ts, tj + Dj, "left")
+        if dj.size:
+            mm += np.cumsum(np.bincount(i1, weights=dj, minlength=ts.size + 1))[:-1]
+        for j in np.nonzero(i1 > i0)[0]:
+            sl = slice(i0[j], i1[j])
+            mm[sl] += dj[j] * _mj_pos((ts[sl] - tj[j]) / Dj[j])
+        return mm
 
 
 def _smooth(s):
@@ -340,6 +383,39 @@ class SineChain:
             m, v, a = out
         return m.reshape(shape), v.reshape(shape), a.reshape(shape)
 
+    def angle_array(self, t):
+        """mu alone of :meth:`eval_array` for a 1-D array t in increasing order
+        (the event search's scan): the same values, less than half the work."""
+        t = np.asarray(t, float)
+        m = np.empty(t.shape)
+        if t.size == 0:
+            return m
+        first = max(bisect.bisect_right(self.T, t[0]) - 1, 0)
+        last = max(bisect.bisect_right(self.T, t[-1]) - 1, 0)
+        for i in range(first, last + 1):
+            lo = 0 if i == first else int(np.searchsorted(t, self.T[i], "left"))
+            hi = t.size if i == last else int(np.searchsorted(t, self.T[i + 1], "left"))
+            if hi <= lo:
+                continue
+            ts = t[lo:hi]
+            c, a, w, r, phi = self.P[i]
+            mi = c + a * np.sin(w * (ts - r) + phi)
+            if i > 0:
+                W = self.W[i]
+                nb = int(np.searchsorted(ts, self.T[i] + W, "left"))
+                if nb > 0 and self.K[i] == "oscillator":
+                    tb = ts[:nb]
+                    u = _phase_ramp_u((tb - self.T[i]) / W)
+                    c0, dc, a0, da, w, psi0, dpsi = self._osc_params(i)
+                    mi[:nb] = c0 + u * dc + (a0 + u * da) * np.sin(w * tb + psi0 + u * dpsi)
+                elif nb > 0:
+                    tb = ts[:nb]
+                    c0, a0, w0, r0, f0 = self.P[i - 1]
+                    m0 = c0 + a0 * np.sin(w0 * (tb - r0) + f0)
+                    mi[:nb] = m0 + _mj_pos((tb - self.T[i]) / W) * (mi[:nb] - m0)
+            m[lo:hi] = mi
+        return m
+
 
 class MixedArm:
     """w * sine + (1 - w) * stroke; with w = 0 or 1 only one family is used."""
@@ -366,3 +442,12 @@ class MixedArm:
         b = self.sine.eval_array(t)
         w = self.w
         return tuple((1 - w) * x + w * y for x, y in zip(a, b, strict=True))
+
+    def angle_array(self, t):
+        """mu alone of :meth:`eval_array` for a 1-D array t in increasing order."""
+        if self.w <= 0.0:
+            return self.stroke.angle_array(t)
+        if self.w >= 1.0:
+            return self.sine.angle_array(t)
+        w = self.w
+        return (1 - w) * self.stroke.angle_array(t) + w * self.sine.angle_array(t)

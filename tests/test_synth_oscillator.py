@@ -157,3 +157,28 @@ def test_phase_ramp_is_c2_with_an_even_rate(r):
     # scalar and array evaluations agree
     for x in (0.03, 0.5, 0.97):
         assert _phase_ramp(x, r) == pytest.approx(tuple(a[int(round(x * 200000))] for a in (u, g, dg)), abs=1e-9)
+
+
+@pytest.mark.parametrize("tempo_ms,vision", [(400.0, True), (650.0, False), (1000.0, True), (1000.0, False)])
+def test_angle_array_is_eval_array_angle_bit_for_bit(tempo_ms, vision):
+    """The gap scan's angle-only path gives the very values of ``eval_array``
+    on arms a simulation built (strokes, sinusoids, both blends, mixtures)."""
+    from juggle.synthetic.controller import simulate_recording
+
+    sim = simulate_recording(Apparatus(), SubjectParams(), tempo_ms, vision, 12.0, np.random.default_rng(5))
+    t = np.linspace(-0.5, 12.5, 13001)
+    kinds = set()
+    for arm in sim.arms.values():
+        kinds.add(type(arm).__name__)
+        for part in (arm, getattr(arm, "stroke", None), getattr(arm, "sine", None)):
+            if part is None:
+                continue
+            for a, b in ((0, t.size), (3000, 3400), (6000, 6001)):
+                ref = part.eval_array(t[a:b])[0]
+                got = part.angle_array(t[a:b])
+                assert got.shape == ref.shape
+                assert np.array_equal(got, ref), type(part).__name__
+    assert kinds == {"MixedArm"}
+    chains = [arm.sine for arm in sim.arms.values()]
+    assert any(len(c.T) > 3 for c in chains)
+    assert any("oscillator" in c.K for c in chains) or any("position" in c.K[1:] for c in chains)
