@@ -314,7 +314,7 @@ def _write_juggle(
     puck_xyz[np.isnan(puck[:, 0])] = np.nan
     tips = []
     for side in ("left", "right"):
-        mu = sim.arms[side].eval_array(t)[0]
+        mu = sim.arms[side].angle_array(t)  # the angle alone (t increasing)
         P = app.pivot(side)
         L = app.arm_length_m
         tips.append(np.column_stack([P[0] - L * np.sin(mu), L * np.cos(mu), np.full(n, sens["arm_tip_height_m"])]))
