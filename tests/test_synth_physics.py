@@ -159,3 +159,23 @@ def test_bouncing_ball_converges_inside_bounds():
     assert len(out) == 150
     assert abs(out[-1, 2] - v) < 1e-6
     assert np.allclose(np.diff(out[-10:, 0]), 2 * math.pi / w, atol=1e-7)
+
+
+@pytest.mark.parametrize("first", [0.05, 0.3, 0.9, 3.0])
+def test_first_chunk_of_the_scan_does_not_change_the_event(first):
+    """A first scan chunk that ends before the contact (the rest of the horizon is then
+    scanned), just past it, or past the horizon finds the event of the default scan."""
+    app = Apparatus()
+    th = math.radians(40.0)
+    arms = {
+        "left": FixedArm(th),
+        "right": FunctionArm(lambda t: (-th + 0.05 * np.sin(3 * t), 0.15 * np.cos(3 * t), -0.45 * np.sin(3 * t))),
+    }
+    p0, v0, T = period_one_state(app, th, 0.5)
+    sim = Wiper(app)
+    ref = sim.next_event(0.0, p0, v0 * 1.02, arms, t_max=3.0)
+    got = sim.next_event(0.0, p0, v0 * 1.02, arms, t_max=3.0, first_chunk_s=first)
+    assert ref.kind == got.kind == "impact" and ref.side == got.side == "right"
+    assert 0.3 < ref.t < 0.9
+    assert got.t == pytest.approx(ref.t, abs=1e-11)
+    np.testing.assert_allclose(got.v_plus, ref.v_plus, atol=1e-9)
