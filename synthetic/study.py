@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
 from juggle_analysis.io import (
@@ -135,18 +136,20 @@ def _write_gaze_truth(path, t, gaze):
     """truth/<stem>_gaze.tsv: time_s, eye, gx, gy, gz (unit line of sight in
     G), ex, ey, ez (eye centre, table frame, m); values rounded to 1e-7
     (pyarrow's C++ CSV writer: fast, deterministic)."""
-    cols = {"time_s": [], "eye": [], "gx": [], "gy": [], "gz": [], "ex": [], "ey": [], "ez": []}
+    cols = {"time_s": [], "gx": [], "gy": [], "gz": [], "ex": [], "ey": [], "ez": []}
     for s in gaze:
         g, e = gaze[s]
         cols["time_s"].append(t)
-        cols["eye"].append(np.full(t.size, s))
         for k, arr in zip(
             ("gx", "gy", "gz", "ex", "ey", "ez"), (g[:, 0], g[:, 1], g[:, 2], e[:, 0], e[:, 1], e[:, 2]), strict=True
         ):
             cols[k].append(np.round(arr, 7))
-    table = pa.table({k: np.concatenate(v) for k, v in cols.items()})
+    data = {k: np.concatenate(v) for k, v in cols.items()}
+    # the eye's name per row, taken from a two-string array (a numpy string column converts slowly)
+    eye = pc.take(pa.array(list(gaze)), pa.array(np.repeat(np.arange(len(gaze), dtype=np.int32), t.size)))
+    table = pa.table({"time_s": data.pop("time_s"), "eye": eye, **data})
     with open(path, "wb") as fh:
-        fh.write(("\t".join(cols) + "\n").encode())
+        fh.write(("\t".join(table.column_names) + "\n").encode())
         pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False, delimiter="\t", quoting_style="none"))
 
 
