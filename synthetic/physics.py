@@ -22,8 +22,9 @@ solved in closed form.
 The arm trajectories are supplied by the caller as objects with
 ``eval(t) -> (mu, mu_dot, mu_ddot)`` for a scalar t and
 ``eval_array(t) -> (mu, mu_dot, mu_ddot)`` for an array; an object may also
-have ``angle_array(t) -> mu`` (the angle alone, for an increasing array), which
-the gap scan then uses instead of ``eval_array`` (the same values, less work).
+have ``angle_array(t) -> mu`` (the angle alone, for an increasing array) and
+``angle(t) -> mu`` (a scalar t), which the gap scan and the root finding then
+use instead of ``eval_array`` and ``eval`` (the same values, less work).
 """
 
 from __future__ import annotations
@@ -215,7 +216,7 @@ class Wiper:
         tau = t - t0
         x = p0[0] + v0[0] * tau - self.piv[side][0]
         y = p0[1] + v0[1] * tau - 0.5 * self.g * tau * tau
-        mu = arm.eval(t)[0]
+        mu = arm.angle(t) if hasattr(arm, "angle") else arm.eval(t)[0]
         return NSIGN[side] * (x * math.cos(mu) + y * math.sin(mu)) - self.rho
 
     def next_event(self, t0, p0, v0, arms: dict, t_max: float, e_draw=None, first_chunk_s=None) -> Event:
@@ -330,6 +331,9 @@ class FixedArm:
 
     def angle_array(self, t):
         return np.full(np.shape(t), self.mu)
+
+    def angle(self, t):
+        return self.mu
 
 
 class FunctionArm:

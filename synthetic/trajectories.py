@@ -149,6 +149,19 @@ class StrokeChain:
                 mdd += self.d[j] * a / self.D[j] ** 2
         return m, md, mdd
 
+    def angle(self, t: float) -> float:
+        """mu alone of :meth:`eval` (the same arithmetic; the contact search's root finding)."""
+        hi = bisect.bisect_right(self.t, t)
+        lo = bisect.bisect_left(self.t, t - MAX_STEP_S, 0, hi)
+        m = self.x0 + self.cum[lo]
+        for j in range(lo, hi):
+            tau = (t - self.t[j]) / self.D[j]
+            if tau >= 1.0:
+                m += self.d[j]
+            else:
+                m += self.d[j] * _mj_pos(tau)
+        return m
+
     def eval_array(self, t):
         t = np.asarray(t, float)
         m = np.full(t.shape, self.x0)
@@ -334,6 +347,22 @@ class SineChain:
             return m, v, a
         return self._f1(self.P[i], t)
 
+    def angle(self, t: float) -> float:
+        """mu alone of :meth:`eval` (the same arithmetic; the contact search's root finding)."""
+        i = max(bisect.bisect_right(self.T, t) - 1, 0)
+        c, a, w, r, phi = self.P[i]
+        m = c + a * math.sin(w * (t - r) + phi)
+        if i > 0 and t < self.T[i] + self.W[i]:
+            W = self.W[i]
+            if self.K[i] == "oscillator":
+                u = _phase_ramp((t - self.T[i]) / W)[0]
+                c0, dc, a0, da, w, psi0, dpsi = self._osc_params(i)
+                return c0 + u * dc + (a0 + u * da) * math.sin(w * t + psi0 + u * dpsi)
+            c0, a0, w0, r0, f0 = self.P[i - 1]
+            m0 = c0 + a0 * math.sin(w0 * (t - r0) + f0)
+            return m0 + _mj_pos((t - self.T[i]) / W) * (m - m0)
+        return m
+
     def eval_array(self, t):
         t = np.asarray(t, float)
         shape = t.shape
@@ -432,6 +461,15 @@ class MixedArm:
         b = self.sine.eval(t)
         w = self.w
         return tuple((1 - w) * x + w * y for x, y in zip(a, b, strict=True))
+
+    def angle(self, t: float) -> float:
+        """mu alone of :meth:`eval` (the same arithmetic)."""
+        if self.w <= 0.0:
+            return self.stroke.angle(t)
+        if self.w >= 1.0:
+            return self.sine.angle(t)
+        w = self.w
+        return (1 - w) * self.stroke.angle(t) + w * self.sine.angle(t)
 
     def eval_array(self, t):
         if self.w <= 0.0:

@@ -160,9 +160,9 @@ def test_phase_ramp_is_c2_with_an_even_rate(r):
 
 
 @pytest.mark.parametrize("tempo_ms,vision", [(400.0, True), (650.0, False), (1000.0, True), (1000.0, False)])
-def test_angle_array_is_eval_array_angle_bit_for_bit(tempo_ms, vision):
-    """The gap scan's angle-only path gives the very values of ``eval_array``
-    on arms a simulation built (strokes, sinusoids, both blends, mixtures)."""
+def test_angle_paths_are_the_eval_angle_bit_for_bit(tempo_ms, vision):
+    """The contact search's angle-only paths give the very values of ``eval_array``
+    and ``eval`` on arms a simulation built (strokes, sinusoids, both blends, mixtures)."""
     from juggle.synthetic.controller import simulate_recording
 
     sim = simulate_recording(Apparatus(), SubjectParams(), tempo_ms, vision, 12.0, np.random.default_rng(5))
@@ -178,6 +178,9 @@ def test_angle_array_is_eval_array_angle_bit_for_bit(tempo_ms, vision):
                 got = part.angle_array(t[a:b])
                 assert got.shape == ref.shape
                 assert np.array_equal(got, ref), type(part).__name__
+            ts = t[::7]
+            scalar = np.array([part.angle(float(x)) for x in ts])
+            assert np.array_equal(scalar, np.array([part.eval(float(x))[0] for x in ts])), type(part).__name__
     assert kinds == {"MixedArm"}
     chains = [arm.sine for arm in sim.arms.values()]
     assert any(len(c.T) > 3 for c in chains)
