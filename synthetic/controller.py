@@ -1168,6 +1168,7 @@ def simulate_recording(
     t = rng.uniform(*rp.first_launch_s)
     segments.append(Segment(0.0, t, None, None))
     pending_launch = True
+    t_plan = None  # the planned time of the coming contact (s)
     n_fast = 0
     while t < duration_s:
         if pending_launch:
@@ -1177,11 +1178,14 @@ def simulate_recording(
             c, s_ = math.cos(ang), math.sin(ang)
             v = np.array([c * v[0] - s_ * v[1], s_ * v[0] + c * v[1]]) * (1 + rng.normal(0, rp.launch_speed_sd_frac))
             events.append({"t": t, "kind": "launch", "side": "left"})
-            ctl.plan(t, p, v, "right", None)
+            t_plan = ctl.plan(t, p, v, "right", None)["t_pred"]
             pending_launch = False
             last_side = "left"
         t_max = min(t + rp.event_horizon_periods * T + rp.event_horizon_extra_s, duration_s)
-        ev = sim.next_event(t, p, v, ctl.arms, t_max, e_draw)
+        # the contact search looks first up to a tenth of a period past the planned contact
+        ahead = t_plan - t + 0.1 * T if t_plan is not None and t_plan > t else None
+        ev = sim.next_event(t, p, v, ctl.arms, t_max, e_draw, scan_first_s=ahead)
+        t_plan = None
         segments.append(Segment(t, ev.t, p, v))
         if ev.kind == "lost" and ev.reason == "stall" and ev.t >= duration_s:
             break
@@ -1214,12 +1218,13 @@ def simulate_recording(
                 v_pred = newton_impact(ev.v_minus, n_a, sv, ctl.e_hat)
                 info = ctl.plan(t, p, v, nxt, ev.side, v_pred=v_pred)
                 rec.update(info)
+                t_plan = info["t_pred"]
                 continue
         if ev.kind == "frame":
             events.append({"t": ev.t, "kind": "frame", "p": ev.p})
             t, p, v = ev.t, ev.p, ev.v_plus
             nxt = "left" if v[0] < 0 else "right"
-            ctl.plan(t, p, v, nxt, None)
+            t_plan = ctl.plan(t, p, v, nxt, None)["t_pred"]
             continue
         # lost: the puck slides on for a moment, then is picked up (hidden)
         events.append({"t": ev.t, "kind": "lost", "reason": ev.reason})

@@ -219,15 +219,60 @@ class Wiper:
         mu = arm.angle(t) if hasattr(arm, "angle") else arm.eval(t)[0]
         return NSIGN[side] * (x * math.cos(mu) + y * math.sin(mu)) - self.rho
 
-    def next_event(self, t0, p0, v0, arms: dict, t_max: float, e_draw=None, first_chunk_s=None) -> Event:
+    def _scan(self, ts, parts, arms, t0, p0, v0):
+        """Earliest arm contact (t, side) on the grid ``ts``, scanned in ``parts`` (index ranges
+        sharing their end points) in order, or None: per side the first of at most four
+        candidate brackets of the grid that holds a root; a part ends the scan when a contact
+        lies inside it."""
+        found = {}
+        tries = dict.fromkeys(SIDES, 4)
+        for lo, hi in parts:
+            tp = ts[lo:hi]
+            for side in SIDES:
+                if side not in found and tries[side] > 0:
+                    tc, tries[side] = self._first_root(side, arms[side], tp, tries[side], t0, p0, v0)
+                    if tc is not None:
+                        found[side] = tc
+            if found and min(found.values()) < tp[-1]:
+                break
+        best = None
+        for side in SIDES:
+            if side in found and (best is None or found[side] < best[0]):
+                best = (found[side], side)
+        return best
+
+    def _first_root(self, side, arm, tp, tries, t0, p0, v0):
+        """(contact time or None, tries left) of ``side`` on the grid ``tp``."""
+        d = self.gap_array(side, arm, tp, t0, p0, v0)
+        ok = d[1:] <= 0.0
+        prev_pos = d[:-1] > 0.0  # skips the touching start just after an impact
+        idx = np.nonzero(ok & prev_pos)[0]
+
+        def f(t):
+            return self.gap(side, arm, t, t0, p0, v0)
+
+        for i in idx[:tries]:
+            tries -= 1
+            fa, fb = f(tp[i]), f(tp[i + 1])
+            if fb == 0.0:
+                return tp[i + 1], tries
+            if fa > 0.0 > fb:
+                return brentq(f, tp[i], tp[i + 1], xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=200), tries
+            if fa <= 0.0 and fb < 0.0 and tp[i] > t0 + 1e-9:
+                # array and scalar evaluations disagree by rounding at the
+                # bracket start: the root is there to rounding accuracy
+                return tp[i], tries
+        return None, tries
+
+    def next_event(self, t0, p0, v0, arms: dict, t_max: float, e_draw=None, scan_first_s=None) -> Event:
         """First event after t0 of the puck launched at (p0, v0).
 
         ``arms`` maps 'left'/'right' to arm trajectories; ``e_draw`` is a
         callable returning the restitution of an arm impact (default: the
-        apparatus mean); ``first_chunk_s``: length of the scan's first chunk
-        (s; default ``scan_chunk_s``) -- a caller that knows about when the
-        contact comes scans just past it first, and the rest of the horizon
-        only when nothing is found there. Returns an :class:`Event`
+        apparatus mean); ``scan_first_s``: a caller that knows about when the
+        contact comes has the scan look at the first chunk's grid up to t0 +
+        ``scan_first_s`` first, and at the rest only when no contact lies
+        there (the same event as the whole scan, for less work). Returns an :class:`Event`
         (``v_plus`` set for impacts and frame contacts)."""
         p0 = np.asarray(p0, float)
         v0 = np.asarray(v0, float)
@@ -243,37 +288,22 @@ class Wiper:
         # vectorised scan of both gaps, in chunks (most flights end in the first)
         best = None
         a0 = t0
-        chunk = self.scan_chunk_s if first_chunk_s is None else float(first_chunk_s)
+        chunk = self.scan_chunk_s
+        first = True
         while best is None and a0 < horizon:
             b0 = min(horizon, a0 + chunk)
             n = max(int(math.ceil((b0 - a0) / self.scan_dt)), 1) + 1
             ts = np.linspace(a0, b0, n)
-            for side in SIDES:
-                d = self.gap_array(side, arms[side], ts, t0, p0, v0)
-                ok = d[1:] <= 0.0
-                prev_pos = d[:-1] > 0.0  # skips the touching start just after an impact
-                idx = np.nonzero(ok & prev_pos)[0]
-
-                def f(t, side=side):
-                    return self.gap(side, arms[side], t, t0, p0, v0)
-
-                tc = None
-                for i in idx[:4]:
-                    fa, fb = f(ts[i]), f(ts[i + 1])
-                    if fb == 0.0:
-                        tc = ts[i + 1]
-                    elif fa > 0.0 > fb:
-                        tc = brentq(f, ts[i], ts[i + 1], xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=200)
-                    elif fa <= 0.0 and fb < 0.0 and ts[i] > t0 + 1e-9:
-                        # array and scalar evaluations disagree by rounding at the
-                        # bracket start: the root is there to rounding accuracy
-                        tc = ts[i]
-                    if tc is not None:
-                        break
-                if tc is None:
-                    continue
-                if best is None or tc < best[0]:
-                    best = (tc, side)
+            # the chunk's grid in parts: with ``scan_first_s``, its points up to a0 + scan_first_s
+            # first; a part ends the chunk's scan when a contact lies inside it (so the earliest
+            # contact and its bracket are those of the whole chunk's scan)
+            parts = [(0, n)]
+            if first and scan_first_s is not None:
+                m = int(np.searchsorted(ts, a0 + float(scan_first_s))) + 1
+                if 1 < m < n:
+                    parts = [(0, m), (m - 1, n)]
+            first = False
+            best = self._scan(ts, parts, arms, t0, p0, v0)
             a0 = b0
             chunk = horizon - a0
         if best is not None:

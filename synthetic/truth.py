@@ -360,9 +360,9 @@ def _perturbed_arm_speed(sim, wiper, k: int, rel: float) -> float:
     the launch velocity along the launching arm's normal (the direction an impact
     changes it, eq. 5.2): v0 + eps n0 with eps²/2 + (v0·n0) eps = rel E.  The perturbed
     puck is followed from mid-flight (past the launching arm); its contact comes within
-    a few % of the flight of the real one, so the scan's first chunk ends a tenth of a
-    flight past the real contact (the rest of the horizon is scanned only when nothing is
-    found there).  NaN when it does not meet the same arm.
+    a few % of the flight of the real one, so the scan looks first up to a tenth of a
+    flight past the real contact (the rest only when no contact lies there).  NaN when it
+    does not meet the same arm.
     """
     prev, imp = sim.impacts[k - 1], sim.impacts[k]
     g = sim.app.g_eff
@@ -375,7 +375,7 @@ def _perturbed_arm_speed(sim, wiper, k: int, rel: float) -> float:
     tau = 0.5 * (imp["t"] - prev["t"])
     p_mid = p0 + v1 * tau + np.array([0.0, -0.5 * g * tau * tau])
     v_mid = v1 + np.array([0.0, -g * tau])
-    ev = wiper.next_event(prev["t"] + tau, p_mid, v_mid, sim.arms, imp["t"] + tau, first_chunk_s=1.2 * tau)
+    ev = wiper.next_event(prev["t"] + tau, p_mid, v_mid, sim.arms, imp["t"] + tau, scan_first_s=1.2 * tau)
     if ev.kind != "impact" or ev.side != imp["side"]:
         return math.nan
     return math.degrees(PUSH[ev.side] * ev.mu_dot)

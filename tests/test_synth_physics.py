@@ -162,9 +162,9 @@ def test_bouncing_ball_converges_inside_bounds():
 
 
 @pytest.mark.parametrize("first", [0.05, 0.3, 0.9, 3.0])
-def test_first_chunk_of_the_scan_does_not_change_the_event(first):
-    """A first scan chunk that ends before the contact (the rest of the horizon is then
-    scanned), just past it, or past the horizon finds the event of the default scan."""
+def test_scanning_a_first_part_does_not_change_the_event(first):
+    """Scanning first up to before the contact (the rest is then scanned), just past it, or
+    past the first chunk finds the event of the default scan, bit for bit."""
     app = Apparatus()
     th = math.radians(40.0)
     arms = {
@@ -174,8 +174,8 @@ def test_first_chunk_of_the_scan_does_not_change_the_event(first):
     p0, v0, T = period_one_state(app, th, 0.5)
     sim = Wiper(app)
     ref = sim.next_event(0.0, p0, v0 * 1.02, arms, t_max=3.0)
-    got = sim.next_event(0.0, p0, v0 * 1.02, arms, t_max=3.0, first_chunk_s=first)
+    got = sim.next_event(0.0, p0, v0 * 1.02, arms, t_max=3.0, scan_first_s=first)
     assert ref.kind == got.kind == "impact" and ref.side == got.side == "right"
     assert 0.3 < ref.t < 0.9
-    assert got.t == pytest.approx(ref.t, abs=1e-11)
-    np.testing.assert_allclose(got.v_plus, ref.v_plus, atol=1e-9)
+    assert got.t == ref.t  # the same bracket, so the same root
+    np.testing.assert_array_equal(got.v_plus, ref.v_plus)

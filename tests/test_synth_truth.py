@@ -103,9 +103,9 @@ def test_truth_exclusion_reasons_are_physical():
 
 
 @pytest.mark.parametrize("tempo_ms,vision", [(400.0, True), (1000.0, False)])
-def test_counterfactual_first_chunk_finds_the_full_scans_contacts(tempo_ms, vision, monkeypatch):
-    """The energy-loop counterfactual scans first to a tenth of a flight past the real
-    contact; on every impact of a recording it gives the full-horizon scan's arm speeds
+def test_counterfactual_scanning_first_near_the_contact_is_the_whole_scan(tempo_ms, vision, monkeypatch):
+    """The energy-loop counterfactual scans first up to a tenth of a flight past the real
+    contact; on every impact of a recording it gives the whole scan's arm speeds bit for bit
     (the same NaNs: the perturbed puck meeting the other arm or nothing)."""
     import juggle.synthetic.truth as truth
     from juggle.synthetic.physics import Wiper
@@ -115,12 +115,11 @@ def test_counterfactual_first_chunk_finds_the_full_scans_contacts(tempo_ms, visi
     fast = [truth._perturbed_arm_speed(sim, wiper, k, r) for k in range(2, len(sim.impacts)) for r in (0.01, -0.01)]
     full_scan = Wiper.next_event
 
-    def next_event(self, *a, first_chunk_s=None, **kw):
+    def next_event(self, *a, scan_first_s=None, **kw):
         return full_scan(self, *a, **kw)
 
     monkeypatch.setattr(Wiper, "next_event", next_event)
     full = [truth._perturbed_arm_speed(sim, wiper, k, r) for k in range(2, len(sim.impacts)) for r in (0.01, -0.01)]
     fast, full = np.array(fast), np.array(full)
     assert len(full) > 30 and np.isfinite(full).mean() > 0.5
-    assert np.array_equal(np.isnan(fast), np.isnan(full))
-    np.testing.assert_allclose(fast[np.isfinite(fast)], full[np.isfinite(full)], rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(fast, full)  # the same floats, NaN where NaN
