@@ -185,6 +185,9 @@ class ControllerParams:
     deadbeat_min_contact_frac: float
     lever_arm_deadzone_novision: float
     aim_noise_factor_novision: float
+    r_star_tempo_exponent: float
+    r_star_tempo_exponent_novision: float
+    r_star_novision_factor: float
     table_learn_tau_e_s: float
     table_learn_tau_g_s: float
     model_refresh_tol: float
@@ -203,9 +206,13 @@ class ControllerParams:
             "aim_noise_factor_novision",
             "energy_linearisation_min_speed_frac",
             "deadbeat_min_contact_frac",
+            "r_star_tempo_exponent",
+            "r_star_tempo_exponent_novision",
         ):
             if kw[key] < 0:
                 raise ValueError(f"config [controller]: {key} must be >= 0")
+        if not kw["r_star_novision_factor"] > 0:
+            raise ValueError("config [controller]: r_star_novision_factor must be > 0")
         if kw["energy_gain_error_power"] <= 0:
             raise ValueError("config [controller]: energy_gain_error_power must be > 0")
         return cls(**kw)
@@ -398,6 +405,45 @@ def task_r_star(r_star_m: float, app: Apparatus, ref: Apparatus) -> float:
     return r_star_m * app.arm_length_m / ref.arm_length_m
 
 
+def preferred_distance(r_star: float, tempo_s: float, vision: bool, params: ControllerParams) -> float:
+    """The radial impact distance (m) a subject juggles at, at one tempo and vision condition.
+
+    ``r_star`` is its distance at the 1-s tempo with vision (``r_star_m``, scaled to the table by
+    :func:`task_r_star`); at the tempo T it is r_star (T / 1 s)^(-alpha), alpha
+    ``r_star_tempo_exponent`` with vision (impacts further up the arms at fast tempi), and eyes
+    closed c r_star (T / 1 s)^(-alpha_nv), alpha_nv ``r_star_tempo_exponent_novision`` and c
+    ``r_star_novision_factor``. All are off (0, 0 and 1) by default: Table 8.1's flight times and
+    angles imply distances that fall with the period (docs/model.md section 7, "The impact
+    distance by tempo").
+
+    Parameters
+    ----------
+    r_star : float
+        Distance at the 1-s tempo with vision (m).
+    tempo_s : float
+        The tempo (s).
+    vision : bool
+        With vision (True) or eyes closed.
+    params : ControllerParams
+        ``r_star_tempo_exponent``, ``r_star_tempo_exponent_novision`` and
+        ``r_star_novision_factor`` (all dimensionless).
+
+    Returns
+    -------
+    float
+        The distance (m).
+
+    Examples
+    --------
+    >>> prm = ControllerParams.defaults()
+    >>> preferred_distance(0.56, 0.4, True, prm)
+    0.56
+    """
+    if vision:
+        return r_star * tempo_s ** (-params.r_star_tempo_exponent)
+    return params.r_star_novision_factor * r_star * tempo_s ** (-params.r_star_tempo_exponent_novision)
+
+
 # --------------------------------------------------------------- recording
 @dataclass
 class Segment:
@@ -495,7 +541,7 @@ class Controller:
         # there at this tempo: the task-relative parameters are scaled by this table's steady state
         # against that one (:meth:`_set_model`), 1 on the reference table itself
         self.ref = reference_apparatus() if reference is None else reference
-        self.ss_ref = steady_state(self.ref, subj.r_star_m, self.T)
+        self.ss_ref = steady_state(self.ref, preferred_distance(subj.r_star_m, self.T, vision, self.prm), self.T)
         # how a re-planned sinusoid takes over (trajectories.SineChain): with
         # vision, a visually guided correction superimposed on the rhythm
         # (position blend); eyes closed, with no seen target to correct
@@ -1168,7 +1214,8 @@ def simulate_recording(
     T = tempo_ms / 1000.0
     ref = reference_apparatus()
     e0, g0 = (ref.restitution, ref.g_eff) if table0 is None else (float(table0[0]), float(table0[1]))
-    ss = steady_state(app, task_r_star(subj.r_star_m, app, ref), T, e0, g0)
+    prm = ControllerParams.defaults() if params is None else params
+    ss = steady_state(app, preferred_distance(task_r_star(subj.r_star_m, app, ref), T, vision, prm), T, e0, g0)
     w = subj.sustained_weight(tempo_ms, vision)
     if beep_start_s is None:
         beep_start_s = rng.uniform(rp.first_beep_min_s, rp.first_beep_min_s + T)

@@ -651,14 +651,17 @@ def write_study(
     )
     app = apparatus_from_config(cfg)
     truth_subj = {}
-    from .controller import reference_apparatus, steady_state, task_r_star
+    from .controller import ControllerParams, preferred_distance, reference_apparatus, steady_state, task_r_star
 
     ref = reference_apparatus()
+    prm = ControllerParams.from_dict(cfg["controller"])
 
     for i, (s, e) in enumerate(zip(subjects, eyes, strict=True)):
         steady = {}
         for tempo in sorted(set(float(b) for b in d["blocks_ms"])):
-            ss = steady_state(app, task_r_star(s.r_star_m, app, ref), tempo / 1000)
+            # the with-vision orbit of the tempo (the impact distance eyes closed: r_star_novision_factor x)
+            r_t = preferred_distance(task_r_star(s.r_star_m, app, ref), tempo / 1000, True, prm)
+            ss = steady_state(app, r_t, tempo / 1000)
             steady[str(int(tempo))] = {
                 "theta_deg": math.degrees(ss.theta_c),
                 "arm_angle_deg": math.degrees(ss.mu),

@@ -9,6 +9,7 @@ from juggle.synthetic.config import load_defaults
 from juggle.synthetic.controller import (
     Controller,
     ControllerParams,
+    preferred_distance,
     reference_apparatus,
     simulate_recording,
     steady_state,
@@ -106,6 +107,59 @@ def test_parameters_scale_with_the_task_elsewhere(name):
 def test_short_arms_move_the_impacts_along_the_arm():
     app = TABLES["short_arms"]
     assert task_r_star(0.56, app, Apparatus()) == pytest.approx(0.56 * 0.8, rel=1e-15)
+
+
+def _by_tempo(alpha=0.12, alpha_nv=0.07, factor=1.05):
+    d = load_defaults()["controller"]
+    d.update(r_star_tempo_exponent=alpha, r_star_tempo_exponent_novision=alpha_nv, r_star_novision_factor=factor)
+    return ControllerParams.from_dict(d)
+
+
+@pytest.mark.parametrize("tempo", [0.4, 0.65, 1.0, 1.1])
+def test_the_impact_distance_is_the_same_at_every_tempo_by_default(tempo):
+    for vision in (True, False):
+        assert preferred_distance(0.56, tempo, vision, PRM) == 0.56
+
+
+def test_the_impact_distance_by_tempo_and_vision():
+    prm = _by_tempo()
+    # the stated distance is the one at the 1-s tempo with vision
+    assert preferred_distance(0.56, 1.0, True, prm) == pytest.approx(0.56, rel=1e-15)
+    assert preferred_distance(0.56, 0.4, True, prm) == pytest.approx(0.56 * 2.5**0.12, rel=1e-12)
+    assert preferred_distance(0.56, 0.4, False, prm) == pytest.approx(1.05 * 0.56 * 2.5**0.07, rel=1e-12)
+    # faster tempi further up the arms
+    r = [preferred_distance(0.56, t, True, prm) for t in (0.4, 0.6, 0.8, 1.0, 1.1)]
+    assert all(a > b for a, b in zip(r[:-1], r[1:], strict=True))
+
+
+@pytest.mark.parametrize(
+    "key, value",
+    [("r_star_tempo_exponent", -0.1), ("r_star_tempo_exponent_novision", -0.1), ("r_star_novision_factor", 0.0)],
+)
+def test_bad_impact_distance_parameters_are_refused(key, value):
+    d = load_defaults()["controller"]
+    d[key] = value
+    with pytest.raises(ValueError, match=key):
+        ControllerParams.from_dict(d)
+
+
+@pytest.mark.parametrize("vision", [True, False])
+def test_a_recording_juggles_the_orbit_of_its_tempo_and_vision(vision):
+    """The recording's planned orbit is at the distance of its tempo and vision condition (on the
+    1.2-m arms: r_star_m scaled to the arm first), and on the reference table the task-relative
+    factors stay exactly 1 with the distance moved."""
+    prm = _by_tempo()
+    subj = _quiet()
+    app = Apparatus(arm_length_m=1.2)
+    rng = np.random.default_rng(3)
+    sim = simulate_recording(app, subj, 400.0, vision, 2.0, rng, params=prm)
+    want = preferred_distance(subj.r_star_m * 1.2, 0.4, vision, prm)
+    assert sim.steady.r_c == pytest.approx(want, rel=1e-12)
+    assert want > subj.r_star_m * 1.2 * 1.1  # 12 % (with vision) / 11 % (eyes closed) further up
+    ref = Apparatus()
+    ss = steady_state(ref, preferred_distance(subj.r_star_m, 0.4, vision, prm), 0.4)
+    c = Controller(ref, subj, ss, vision, 1.0, np.array([]), [], np.random.default_rng(0), params=prm)
+    assert c.k_aperture == 1.0
 
 
 def _seen_flight_clock(sim):
