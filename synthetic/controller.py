@@ -190,6 +190,7 @@ class ControllerParams:
     r_star_novision_factor: float
     table_learn_tau_e_s: float
     table_learn_tau_g_s: float
+    familiarisation_s: float
     model_refresh_tol: float
 
     @classmethod
@@ -208,6 +209,7 @@ class ControllerParams:
             "deadbeat_min_contact_frac",
             "r_star_tempo_exponent",
             "r_star_tempo_exponent_novision",
+            "familiarisation_s",
         ):
             if kw[key] < 0:
                 raise ValueError(f"config [controller]: {key} must be >= 0")
@@ -403,6 +405,42 @@ def task_r_star(r_star_m: float, app: Apparatus, ref: Apparatus) -> float:
     """The subject's radial impact distance on ``app`` (m): ``r_star_m`` is stated for the
     reference table's arms and scales with the arm length (the same place along the arm)."""
     return r_star_m * app.arm_length_m / ref.arm_length_m
+
+
+def familiarised_table(app: Apparatus, ref: Apparatus, params: ControllerParams) -> tuple[float, float]:
+    """The subject's estimates of the table's mean restitution and g_eff when a session starts.
+
+    The subjects acquaint themselves with the task before the first session (thesis §8.2.1: 15
+    minutes), starting from the reference table's values (the prior) and learning as in a block
+    (:meth:`Controller._learn_table`, first order with the time constants ``table_learn_tau_e_s``
+    and ``table_learn_tau_g_s``) for ``familiarisation_s`` seconds of juggling:
+    x_hat = x + (x_prior - x) exp(-t_fam / tau). With ``familiarisation_s`` = 0 a session starts
+    from the prior.
+
+    Parameters
+    ----------
+    app : Apparatus
+        The table juggled on.
+    ref : Apparatus
+        The reference table (the prior).
+    params : ControllerParams
+        ``familiarisation_s`` (s) and the two time constants (s).
+
+    Returns
+    -------
+    (float, float)
+        The estimated restitution (1) and g_eff (m/s²).
+
+    Examples
+    --------
+    >>> ref = reference_apparatus()
+    >>> familiarised_table(ref, ref, ControllerParams.defaults()) == (ref.restitution, ref.g_eff)
+    True
+    """
+    t = params.familiarisation_s
+    e = app.restitution + (ref.restitution - app.restitution) * math.exp(-t / params.table_learn_tau_e_s)
+    g = app.g_eff + (ref.g_eff - app.g_eff) * math.exp(-t / params.table_learn_tau_g_s)
+    return e, g
 
 
 def preferred_distance(r_star: float, tempo_s: float, vision: bool, params: ControllerParams) -> float:
@@ -1213,8 +1251,8 @@ def simulate_recording(
     rp = RecordingParams.defaults() if recording is None else recording
     T = tempo_ms / 1000.0
     ref = reference_apparatus()
-    e0, g0 = (ref.restitution, ref.g_eff) if table0 is None else (float(table0[0]), float(table0[1]))
     prm = ControllerParams.defaults() if params is None else params
+    e0, g0 = familiarised_table(app, ref, prm) if table0 is None else (float(table0[0]), float(table0[1]))
     ss = steady_state(app, preferred_distance(task_r_star(subj.r_star_m, app, ref), T, vision, prm), T, e0, g0)
     w = subj.sustained_weight(tempo_ms, vision)
     if beep_start_s is None:

@@ -487,7 +487,9 @@ def _session_job(args):
             t_clock += timedelta(seconds=c["duration_s"] + 20.0)
 
     do_calib(0)
-    table = None  # the subject's estimates of the table (e, g_eff): the prior at the session's start
+    # the subject's estimates of the table (e, g_eff): at the session's start, those the
+    # familiarisation before it leaves (controller.familiarised_table)
+    table = None
     for b, tempo in enumerate(order, start=1):
         # the steady speed learned with vision carries over to the eyes-closed half, the table's
         # estimates from block to block

@@ -37,7 +37,8 @@ def simulate_blocks(
     eyes-closed half of ``block_s`` s on the apparatus ``apparatus`` (keys of
     the ``[apparatus]`` table overriding the defaults; ``overrides``: other
     tables of the generator configuration to merge). A subject's tempi are one
-    session: its estimates of the table (e, g_eff) start from the prior and carry
+    session: its estimates of the table (e, g_eff) start where the familiarisation before the
+    session leaves them (``controller.familiarised_table``) and carry
     over from block to block.
 
     Yields
@@ -55,7 +56,7 @@ def simulate_blocks(
     recording = RecordingParams.from_dict(cfg["recording"])
     subjects = draw_population(cfg["population"], n_subjects, _rng(seed, 0))
     for i, subj in enumerate(subjects):
-        table = None  # the subject's estimates of the table: the prior at the start, then learned
+        table = None  # the subject's estimates of the table: familiarised at the start, then learned
         for k, tempo in enumerate(tempi_ms):
             learned = None if table is None else {"table0": table}
             for half, vision in enumerate((True, False)):

@@ -22,9 +22,10 @@ MIN_STEADY = 0.8
 def noise_free():
     with open(ROOT / "benchmarks" / "candidates" / "noise_free.toml", "rb") as fh:
         over = tomllib.load(fh)
-    # the planner of the defaults: the candidate also switches the near-pivot guard off, as
-    # docs/model.md section 10 was measured
+    # the planner and protocol of the defaults: the candidate also switches the near-pivot guard
+    # and the familiarisation before a session off, as docs/model.md section 10 was measured
     over["controller"].pop("deadbeat_min_contact_frac")
+    over["controller"].pop("familiarisation_s")  # and sessions that start from the prior
     return over
 
 

@@ -9,6 +9,7 @@ from juggle.synthetic.config import load_defaults
 from juggle.synthetic.controller import (
     Controller,
     ControllerParams,
+    familiarised_table,
     preferred_distance,
     reference_apparatus,
     simulate_recording,
@@ -186,7 +187,8 @@ def test_learnt_table_follows_the_first_order_solution():
     app = Apparatus(tilt_deg=14.0, restitution=0.56)
     ref = Apparatus()
     subj = _quiet(blink_rate_hz=0.0, switch_tempo_ms=5000.0)
-    sim = simulate_recording(app, subj, 600.0, True, 40.0, np.random.default_rng(5), restitution_sd=0.0)
+    prm = _familiarised(0.0)
+    sim = simulate_recording(app, subj, 600.0, True, 40.0, np.random.default_rng(5), restitution_sd=0.0, params=prm)
     t = _seen_flight_clock(sim)
     e_hat = np.array([i["table_e"] for i in sim.impacts])
     g_hat = np.array([i["table_g"] for i in sim.impacts])
@@ -199,6 +201,46 @@ def test_learnt_table_follows_the_first_order_solution():
     assert t[-1] > 3 * PRM.table_learn_tau_e_s
     assert abs(e_hat[-1] - app.restitution) < 0.05 * abs(ref.restitution - app.restitution)
     assert sim.extra["table"] == (e_hat[-1], g_hat[-1])
+
+
+def _familiarised(seconds):
+    d = load_defaults()["controller"]
+    d["familiarisation_s"] = seconds
+    return ControllerParams.from_dict(d)
+
+
+@pytest.mark.parametrize("fam_s", [5.0, 20.0])
+def test_a_session_starts_after_the_familiarisation(fam_s):
+    """Juggling before the session is learning as in a block: the estimates continue the same
+    first-order solution, fam_s seconds further on."""
+    app = Apparatus(tilt_deg=14.0, restitution=0.56)
+    ref = Apparatus()
+    subj = _quiet(blink_rate_hz=0.0, switch_tempo_ms=5000.0)
+    sim = simulate_recording(
+        app, subj, 600.0, True, 20.0, np.random.default_rng(5), restitution_sd=0.0, params=_familiarised(fam_s)
+    )
+    t = _seen_flight_clock(sim) + fam_s
+    e_hat = np.array([i["table_e"] for i in sim.impacts])
+    g_hat = np.array([i["table_g"] for i in sim.impacts])
+    np.testing.assert_allclose(
+        e_hat, app.restitution + (ref.restitution - app.restitution) * np.exp(-t / PRM.table_learn_tau_e_s), rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        g_hat, app.g_eff + (ref.g_eff - app.g_eff) * np.exp(-t / PRM.table_learn_tau_g_s), rtol=1e-12
+    )
+
+
+def test_by_default_a_session_starts_on_the_learnt_table():
+    # the thesis's 15 minutes of practice (§8.2.1): the estimates start at the table's own values
+    assert PRM.familiarisation_s == 900.0
+    app = Apparatus(tilt_deg=8.0, restitution=0.35, pivot_x_m=(-0.07, 0.07))
+    e, g = familiarised_table(app, reference_apparatus(), PRM)
+    assert (e, g) == pytest.approx((0.35, app.g_eff), rel=1e-12)
+    assert familiarised_table(app, reference_apparatus(), _familiarised(0.0)) == pytest.approx(
+        (0.48, Apparatus().g_eff), rel=1e-12
+    )
+    with pytest.raises(ValueError, match="familiarisation_s"):
+        _familiarised(-1.0)
 
 
 def test_eyes_closed_flights_teach_nothing():
