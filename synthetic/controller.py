@@ -322,6 +322,7 @@ def steady_state_at_angle(
 
     Examples
     --------
+    >>> app = reference_apparatus()
     >>> ss = steady_state(app, 0.56, 0.8)
     >>> abs(steady_state_at_angle(app, ss.theta_c, 0.8).r_c - 0.56) < 1e-9
     True
