@@ -84,7 +84,40 @@ class SubjectParams:
 _NUMERIC = [f.name for f in fields(SubjectParams) if f.type in ("float", float)]
 
 
+#: the keys each distribution of the population table needs
+_DIST_KEYS = {
+    "const": ("value",),
+    "normal": ("mean", "sd"),
+    "lognormal": ("median", "sigma"),
+    "uniform": ("low", "high"),
+}
+
+
+def _check_spec(spec: dict, name: str) -> None:
+    """Refuse a distribution that cannot be drawn from (a clear error, not NaN parameters)."""
+    if not isinstance(spec, dict):
+        raise ValueError(f"population.{name}: expected a table {{dist = ..., ...}}, got {spec!r}")
+    dist = spec.get("dist", "const")
+    if dist not in _DIST_KEYS:
+        raise ValueError(f"population.{name}: unknown dist {dist!r} (one of {', '.join(_DIST_KEYS)})")
+    for key in (*_DIST_KEYS[dist], *(k for k in ("offset", "min", "max") if k in spec)):
+        if key not in spec:
+            raise ValueError(f"population.{name}: dist = {dist!r} needs {key!r}")
+        v = spec[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"population.{name}: {key} must be a finite number, got {v!r}")
+    if dist == "normal" and not spec["sd"] > 0:
+        raise ValueError(f"population.{name}: sd must be > 0 (got {spec['sd']}; a fixed value is dist = 'const')")
+    if dist == "lognormal" and spec["sigma"] < 0:
+        raise ValueError(f"population.{name}: sigma must be >= 0 (got {spec['sigma']})")
+    if dist == "uniform" and not spec["high"] >= spec["low"]:
+        raise ValueError(f"population.{name}: high ({spec['high']}) must be >= low ({spec['low']})")
+    if "min" in spec and "max" in spec and not spec["max"] >= spec["min"]:
+        raise ValueError(f"population.{name}: max ({spec['max']}) must be >= min ({spec['min']})")
+
+
 def _ppf(spec: dict, q: np.ndarray, name: str) -> np.ndarray:
+    _check_spec(spec, name)
     dist = spec.get("dist", "const")
     if dist == "const":
         return np.full(q.shape, float(spec["value"]))
@@ -93,10 +126,8 @@ def _ppf(spec: dict, q: np.ndarray, name: str) -> np.ndarray:
     elif dist == "lognormal":
         # offset + median * exp(sigma * z)
         x = spec.get("offset", 0.0) + spec["median"] * np.exp(spec["sigma"] * stats.norm.ppf(q))
-    elif dist == "uniform":
+    else:  # uniform
         x = spec["low"] + q * (spec["high"] - spec["low"])
-    else:
-        raise ValueError(f"population.{name}: unknown dist {dist!r}")
     lo, hi = spec.get("min", -np.inf), spec.get("max", np.inf)
     return np.clip(x, lo, hi)
 

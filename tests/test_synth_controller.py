@@ -174,6 +174,36 @@ def test_population_stratified_and_switching_tempo():
         draw_population({"nonsense": {"dist": "const", "value": 1}}, 2, np.random.default_rng(0))
 
 
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ({"dist": "normal", "mean": 0.5, "sd": 0.0}, "sd must be > 0"),
+        ({"dist": "normal", "mean": 0.5}, "needs 'sd'"),
+        ({"dist": "normal", "mean": float("nan"), "sd": 0.1}, "mean must be a finite number"),
+        ({"dist": "lognormal", "median": 70.0, "sigma": -0.5}, "sigma must be >= 0"),
+        ({"dist": "uniform", "low": 0.6, "high": 0.4}, "high"),
+        ({"dist": "normal", "mean": 0.5, "sd": 0.1, "min": 0.9, "max": 0.1}, "max"),
+        ({"dist": "gamma", "shape": 2.0}, "unknown dist"),
+        ({"dist": "const", "value": "0.5"}, "value must be a finite number"),
+        (0.5, "expected a table"),
+    ],
+)
+def test_a_population_distribution_that_cannot_be_drawn_is_refused(spec, message):
+    # a clear error naming the parameter, never NaN parameters
+    pop = {**load_defaults()["population"], "metronome_gain": spec}
+    with pytest.raises(ValueError, match=f"population.metronome_gain: .*{message}"):
+        draw_population(pop, 3, np.random.default_rng(0))
+
+
+def test_synth_refuses_an_undrawable_population_before_writing(tmp_path):
+    from juggle.synthetic.study import SynthConfigError, write_study
+
+    cfg = {"population": {"metronome_gain": {"dist": "normal", "mean": 0.5, "sd": 0.0}}}
+    with pytest.raises(SynthConfigError, match="metronome_gain"):
+        write_study(tmp_path / "study", cfg, seed=1)
+    assert not (tmp_path / "study").exists()
+
+
 def test_trajectory_derivatives_are_consistent():
     sc = SineChain(0.1)
     sc.add_plan(1.0, 0.5, 0.2, 0.1, 3.0, 1.2, 0.3)
