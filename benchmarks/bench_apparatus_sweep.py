@@ -8,9 +8,12 @@ blocks that miss the targets (5 %; 50 % with vision, 25 % eyes closed).
 
 ``--config benchmarks/candidates/noise_free.toml`` measures the planner without any noise inside
 a block (its deterministic stability on each table); ``--misses`` lists the blocks that miss.
+``--seeds 1,2,3,4,5`` runs the sweep for each seed (population and simulation) in turn and ends with
+the misses per seed and their sum: the blocks are chaotic, so a comparison of two configurations
+needs several seeds (docs/model.md section 6).
 
-Usage: python benchmarks/bench_apparatus_sweep.py [--subjects 3] [--tempi 400,650,900,1100] [--seed 1]
-[--config TOML] [--misses]
+Usage: python benchmarks/bench_apparatus_sweep.py [--subjects 3] [--tempi 400,650,900,1100]
+[--seed 1 | --seeds 1,2,...] [--config TOML] [--misses]
 """
 
 import argparse
@@ -27,6 +30,7 @@ def main():
     ap.add_argument("--tempi", default="400,650,900,1100")
     ap.add_argument("--block-s", type=float, default=45.0)
     ap.add_argument("--seed", type=int, default=1, help="population and simulation seed")
+    ap.add_argument("--seeds", default=None, help="comma-separated seeds, each swept in turn (overrides --seed)")
     ap.add_argument("--config", default=None, help="generator TOML merged over the defaults (e.g. a candidate)")
     ap.add_argument("--misses", action="store_true", help="list every block that misses a target")
     args = ap.parse_args()
@@ -36,12 +40,28 @@ def main():
             overrides = tomllib.load(fh)
     tempi = [float(x) for x in args.tempi.split(",")]
     pd.set_option("display.width", 200)
+    seeds = [int(x) for x in args.seeds.split(",")] if args.seeds else [args.seed]
+    per_seed = []
+    for seed in seeds:
+        if len(seeds) > 1:
+            print(f"### seed {seed}")
+        per_seed.append(sweep(tempi, args.subjects, args.block_s, seed, overrides, args.misses))
+    if len(seeds) > 1:
+        cols = ["seed", "missed", "with vision", "eyes closed"]
+        rows = [[s, m["with"] + m["without"], m["with"], m["without"]] for s, m in zip(seeds, per_seed, strict=True)]
+        rows.append(["sum", *(sum(r[i] for r in rows) for i in (1, 2, 3))])
+        n = per_seed[0]["n"]
+        n_all = n["with"] + n["without"]
+        print(f"SEEDS (blocks missed of {n_all} per seed; with vision / eyes closed of {n['with']} each)")
+        print(pd.DataFrame(rows, columns=cols).to_string(index=False))
+
+
+def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
+    """One seed's sweep over the corners; prints the tables and returns the misses by vision."""
     total = {"with": [0, 0], "without": [0, 0]}
     for name, app in CORNERS.items():
         t0 = time.perf_counter()
-        df = block_outcomes(
-            app, tempi, n_subjects=args.subjects, block_s=args.block_s, seed=args.seed, overrides=overrides
-        )
+        df = block_outcomes(app, tempi, n_subjects=n_subjects, block_s=block_s, seed=seed, overrides=overrides)
         df["abs_err"] = df["flight_err"].abs()
         miss = (~(df["abs_err"] <= FLIGHT_TOL)) | (df["steady_share"] < df["vision"].map(MIN_STEADY))
         g = df.groupby(["tempo_ms", "vision"]).agg(
@@ -51,7 +71,7 @@ def main():
         )
         print(f"== {name} {app}  ({time.perf_counter() - t0:.0f} s): {int(miss.sum())}/{len(df)} blocks miss")
         print(g.round(3).to_string())
-        if args.misses and miss.any():
+        if misses and miss.any():
             cols = ["subject", "tempo_ms", "vision", "flight_err", "steady_share", "n_impacts"]
             print("  missed blocks:\n" + df.loc[miss, cols].round(3).to_string(index=False))
         for v in total:
@@ -63,6 +83,7 @@ def main():
         f"TOTAL {n_miss} of {n_all} blocks miss "
         f"(with vision {total['with'][0]}/{total['with'][1]}, eyes closed {total['without'][0]}/{total['without'][1]})"
     )
+    return {"with": total["with"][0], "without": total["without"][0], "n": {v: total[v][1] for v in total}}
 
 
 if __name__ == "__main__":
