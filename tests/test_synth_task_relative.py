@@ -180,54 +180,49 @@ def _seen_flight_clock(sim):
     return np.array(out)
 
 
-def test_learnt_table_follows_the_first_order_solution():
-    """A subject with the reference table's prior on a livelier, steeper table with a constant e:
-    its estimates are the analytic first-order solution x + (x0 - x) exp(-t/tau) in seconds of seen
-    flight, and after 30 s of juggling they are the table's."""
-    app = Apparatus(tilt_deg=14.0, restitution=0.56)
-    ref = Apparatus()
-    subj = _quiet(blink_rate_hz=0.0, switch_tempo_ms=5000.0)
-    prm = _familiarised(0.0)
-    sim = simulate_recording(app, subj, 600.0, True, 40.0, np.random.default_rng(5), restitution_sd=0.0, params=prm)
-    t = _seen_flight_clock(sim)
-    e_hat = np.array([i["table_e"] for i in sim.impacts])
-    g_hat = np.array([i["table_g"] for i in sim.impacts])
-    np.testing.assert_allclose(
-        e_hat, app.restitution + (ref.restitution - app.restitution) * np.exp(-t / PRM.table_learn_tau_e_s), rtol=1e-12
-    )
-    np.testing.assert_allclose(
-        g_hat, app.g_eff + (ref.g_eff - app.g_eff) * np.exp(-t / PRM.table_learn_tau_g_s), rtol=1e-12
-    )
-    assert t[-1] > 3 * PRM.table_learn_tau_e_s
-    assert abs(e_hat[-1] - app.restitution) < 0.05 * abs(ref.restitution - app.restitution)
-    assert sim.extra["table"] == (e_hat[-1], g_hat[-1])
-
-
 def _familiarised(seconds):
     d = load_defaults()["controller"]
     d["familiarisation_s"] = seconds
     return ControllerParams.from_dict(d)
 
 
+def _learning(fam_s, duration_s):
+    """A subject with the reference table's prior on a livelier, steeper table with a constant e,
+    after fam_s seconds of familiarisation: the recording, and its estimates at each impact against
+    the analytic first-order solution x + (x0 - x) exp(-t/tau), t in seconds of seen flight
+    (familiarisation included)."""
+    app, ref = Apparatus(tilt_deg=14.0, restitution=0.56), Apparatus()
+    subj = _quiet(blink_rate_hz=0.0, switch_tempo_ms=5000.0)
+    rng = np.random.default_rng(5)
+    sim = simulate_recording(app, subj, 600.0, True, duration_s, rng, restitution_sd=0.0, params=_familiarised(fam_s))
+    t = _seen_flight_clock(sim) + fam_s
+    e_hat = np.array([i["table_e"] for i in sim.impacts])
+    g_hat = np.array([i["table_g"] for i in sim.impacts])
+    e_want = app.restitution + (ref.restitution - app.restitution) * np.exp(-t / PRM.table_learn_tau_e_s)
+    g_want = app.g_eff + (ref.g_eff - app.g_eff) * np.exp(-t / PRM.table_learn_tau_g_s)
+    return app, ref, sim, t, (e_hat, e_want), (g_hat, g_want)
+
+
+def test_learnt_table_follows_the_first_order_solution():
+    """From the prior (no familiarisation) the estimates are the first-order solution, and after
+    30 s of juggling they are the table's."""
+    app, ref, sim, t, (e_hat, e_want), (g_hat, g_want) = _learning(0.0, 40.0)
+    np.testing.assert_allclose(e_hat, e_want, rtol=1e-12)
+    np.testing.assert_allclose(g_hat, g_want, rtol=1e-12)
+    assert t[-1] > 3 * PRM.table_learn_tau_e_s
+    assert abs(e_hat[-1] - app.restitution) < 0.05 * abs(ref.restitution - app.restitution)
+    assert sim.extra["table"] == (e_hat[-1], g_hat[-1])
+
+
 @pytest.mark.parametrize("fam_s", [5.0, 20.0])
 def test_a_session_starts_after_the_familiarisation(fam_s):
     """Juggling before the session is learning as in a block: the estimates continue the same
     first-order solution, fam_s seconds further on."""
-    app = Apparatus(tilt_deg=14.0, restitution=0.56)
-    ref = Apparatus()
-    subj = _quiet(blink_rate_hz=0.0, switch_tempo_ms=5000.0)
-    sim = simulate_recording(
-        app, subj, 600.0, True, 20.0, np.random.default_rng(5), restitution_sd=0.0, params=_familiarised(fam_s)
-    )
-    t = _seen_flight_clock(sim) + fam_s
-    e_hat = np.array([i["table_e"] for i in sim.impacts])
-    g_hat = np.array([i["table_g"] for i in sim.impacts])
-    np.testing.assert_allclose(
-        e_hat, app.restitution + (ref.restitution - app.restitution) * np.exp(-t / PRM.table_learn_tau_e_s), rtol=1e-12
-    )
-    np.testing.assert_allclose(
-        g_hat, app.g_eff + (ref.g_eff - app.g_eff) * np.exp(-t / PRM.table_learn_tau_g_s), rtol=1e-12
-    )
+    _, _, _, _, (e_hat, e_want), (g_hat, g_want) = _learning(fam_s, 20.0)
+    np.testing.assert_allclose(e_hat, e_want, rtol=1e-12)
+    np.testing.assert_allclose(g_hat, g_want, rtol=1e-12)
+    # and not the prior's solution
+    assert abs(e_hat[0] - _learning(0.0, 20.0)[4][0][0]) > 1e-4
 
 
 def test_by_default_a_session_starts_on_the_learnt_table():
