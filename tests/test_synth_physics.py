@@ -202,3 +202,19 @@ def test_period_one_orbits_scale_with_the_impact_radius():
         o2 = steady_state_at_angle(app, math.radians(theta_deg), tempo_s * math.sqrt(1.05))
         ratio = math.log(o2.energy / o.energy) / math.log(o2.r_c / o.r_c)
         assert 0.9 < ratio < 1.1, (tempo_s, ratio)
+
+
+@pytest.mark.parametrize("tempo_s", [0.4, 0.6, 0.8, 1.0])
+def test_at_one_tempo_too_the_orbits_energy_follows_the_impact_radius(tempo_s):
+    """Along the other family, the period-one orbits of one flight time (the aperture varying), the
+    radius also grows about as fast as the mid-flight energy on the default table (d ln r / d ln E
+    0.95-1.1 at 0.5-0.62 m): whichever way a flight's energy varies, its impact moves up the arm in
+    proportion (docs/model.md section 12)."""
+    from juggle.synthetic.controller import steady_state
+
+    app = Apparatus()
+    for r in (0.5, 0.56, 0.62):
+        a, b = steady_state(app, r, tempo_s), steady_state(app, r * 1.01, tempo_s)
+        assert b.theta_c < a.theta_c  # the same tempo further up the arm: a narrower aperture
+        slope = math.log(1.01) / math.log(b.energy / a.energy)
+        assert 0.95 < slope < 1.1, (tempo_s, r, slope)
