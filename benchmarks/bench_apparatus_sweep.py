@@ -21,7 +21,7 @@ import time
 import tomllib
 
 import pandas as pd
-from juggle.synthetic.sweep import CORNERS, FLIGHT_TOL, MIN_STEADY, block_outcomes
+from juggle.synthetic.sweep import CORNERS, block_outcomes, missed
 
 
 def main():
@@ -63,7 +63,7 @@ def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
         t0 = time.perf_counter()
         df = block_outcomes(app, tempi, n_subjects=n_subjects, block_s=block_s, seed=seed, overrides=overrides)
         df["abs_err"] = df["flight_err"].abs()
-        miss = (~(df["abs_err"] <= FLIGHT_TOL)) | (df["steady_share"] < df["vision"].map(MIN_STEADY))
+        miss = missed(df)
         g = df.groupby(["tempo_ms", "vision"]).agg(
             worst_flight_err=("abs_err", "max"),
             min_steady=("steady_share", "min"),

@@ -32,7 +32,7 @@ import numpy as np
 import pandas as pd
 from bench_chapter8_seeds import THESIS
 from juggle.synthetic.config import load_defaults, merge
-from juggle.synthetic.sweep import CORNERS, FLIGHT_TOL, MIN_STEADY, block_outcomes, simulate_blocks
+from juggle.synthetic.sweep import CORNERS, block_outcomes, missed, simulate_blocks
 
 from juggle_analysis.stats.energy import energy_loop_points
 
@@ -111,7 +111,7 @@ def corner_numbers(overrides: dict, n_subjects: int, block_s: float, seed: int) 
     rows = []
     for name, app in CORNERS.items():
         df = block_outcomes(app, [400, 650, 900, 1100], n_subjects, block_s, seed, overrides)
-        miss = (~(df["flight_err"].abs() <= FLIGHT_TOL)) | (df["steady_share"] < df["vision"].map(MIN_STEADY))
+        miss = missed(df)
         for vision, g in df.assign(miss=miss).groupby("vision"):
             rows.append(
                 {

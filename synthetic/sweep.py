@@ -30,6 +30,14 @@ FLIGHT_TOL = 0.05
 MIN_STEADY = {"with": 0.5, "without": 0.25}
 
 
+def missed(outcomes: pd.DataFrame) -> pd.Series:
+    """Which blocks of :func:`block_outcomes` miss a target: the mean steady flight time more
+    than ``FLIGHT_TOL`` off the tempo (or no steady flight at all), or a steady share under
+    ``MIN_STEADY`` of its vision condition (bool, one per row)."""
+    off_tempo = ~(outcomes["flight_err"].abs() <= FLIGHT_TOL)
+    return off_tempo | (outcomes["steady_share"] < outcomes["vision"].map(MIN_STEADY))
+
+
 def simulate_blocks(
     apparatus: dict, tempi_ms, n_subjects: int = 3, block_s: float = 45.0, seed: int = 1, overrides: dict | None = None
 ):

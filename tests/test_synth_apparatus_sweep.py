@@ -6,9 +6,10 @@ within 5 % of the tempo and juggles steadily (>= 50 % of the impacts steady-stat
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 import pytest
 from juggle.synthetic.sweep import CORNERS as ALL_CORNERS
-from juggle.synthetic.sweep import FLIGHT_TOL, MIN_STEADY, block_outcomes, impact_timing
+from juggle.synthetic.sweep import block_outcomes, impact_timing, missed
 
 # three corners of the apparatus range, at tempi between the thesis's
 CORNERS = {k: ALL_CORNERS[k] for k in ("steep_lively", "flat_wide_dead", "short_arms_250hz")}
@@ -40,7 +41,7 @@ def test_sweep_harness_measures_each_block(outcomes):
 )
 def test_tempo_keeping_and_steady_share(outcomes):
     name, df = outcomes
-    bad = df[~(df["flight_err"].abs() <= FLIGHT_TOL) | (df["steady_share"] < df["vision"].map(MIN_STEADY))]
+    bad = df[missed(df)]
     assert bad.empty, f"{name}: blocks off the tempo or unsteady:\n{bad.round(3).to_string()}"
 
 
@@ -59,3 +60,16 @@ def test_impact_timing_compares_each_impact_with_the_previous_plan():
     assert got["hit_minus_plan_sd_ms"] == pytest.approx(np.std([-30.0, -20.0], ddof=1))
     assert got["flight_err"] == pytest.approx(0.0, abs=1e-12)
     assert impact_timing(SimpleNamespace(impacts=imps[:1]), 600.0)["n"] == 0
+
+
+def test_missed_flags_blocks_off_the_tempo_or_unsteady():
+    df = pd.DataFrame(
+        {
+            "vision": ["with", "with", "with", "without", "without", "with"],
+            "flight_err": [0.01, -0.06, float("nan"), 0.049, 0.0, -0.05],
+            "steady_share": [0.9, 0.9, 0.0, 0.25, 0.24, 0.5],
+        }
+    )
+    # on the tempo and steady; 6 % short; no steady flight at all; 4.9 % long and steady enough
+    # eyes closed; under a quarter eyes closed; exactly at both limits (kept)
+    assert missed(df).tolist() == [False, True, True, False, True, False]
