@@ -1,5 +1,7 @@
 """Round trips and the real NDI export for every marker/eye/event format (SPEC §3)."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -11,6 +13,7 @@ from juggle_analysis.io import (
     EyeData,
     EyeSide,
     MarkerData,
+    RecordingFormatError,
     read_events,
     read_eye,
     read_markers,
@@ -18,7 +21,7 @@ from juggle_analysis.io import (
     write_eye,
     write_markers,
 )
-from juggle_analysis.io.n3d import HEADER, HEADER_SIZE, MISSING
+from juggle_analysis.io.n3d import HEADER, HEADER_SIZE, MISSING, read_n3d
 
 
 def _markers(rng, frames=50, n=4, missing_frac=0.1):
@@ -115,6 +118,48 @@ def test_n3d_header_layout_and_missing_sentinel(tmp_path):
     np.testing.assert_allclose(vals[:3], [1.0, 2.0, 3.0], rtol=1e-7)
     assert (vals[3:] == MISSING).all()
 
+
+
+@pytest.mark.parametrize(
+    ("value", "sample"),
+    [
+        (np.inf, 0),  # a measured sample
+        (np.nan, 0),
+        (3.0e30, 0),
+        (np.inf, 1),  # a sample whose other coordinates are NDI's missing value
+        (np.nan, 1),
+        (3.0e30, 1),
+        (2.0e6, 1),  # 2 km: finite, but no coordinate of the Optotrak's volume
+    ],
+)
+def test_n3d_value_that_is_neither_a_coordinate_nor_missing_is_refused(tmp_path, value, sample):
+    # frame 1: marker a measured, marker b missing (three MISSING values)
+    path = tmp_path / "v.n3d"
+    write_markers(path, MarkerData(["a", "b"], 200.0, np.array([[[0.001, 0.002, 0.003], [np.nan] * 3]])))
+    raw = bytearray(path.read_bytes())
+    k = HEADER_SIZE + 4 * (3 * sample + 1)  # the y coordinate of marker a or b
+    raw[k : k + 4] = np.float32(value).tobytes()
+    path.write_bytes(bytes(raw))
+    with pytest.raises(RecordingFormatError, match=rf"frame 1, item {sample + 1}, y: value .* mm is neither") as exc:
+        read_n3d(path)
+    assert exc.value.path is not None and Path(exc.value.path).name == "v.n3d"
+
+
+def test_n3d_minus_infinity_and_large_negative_values_are_missing(tmp_path):
+    # below -1e25 is NDI's missing marker, -inf included; one such coordinate makes the whole
+    # sample missing; a large negative value above the threshold (-5e24 mm) is no coordinate
+    path = tmp_path / "m.n3d"
+    write_markers(path, MarkerData(["a"], 200.0, np.array([[[0.001, 0.002, 0.003]], [[0.004, 0.005, 0.006]]])))
+    raw = bytearray(path.read_bytes())
+    raw[HEADER_SIZE + 4 : HEADER_SIZE + 8] = np.float32(-np.inf).tobytes()
+    raw[HEADER_SIZE + 12 : HEADER_SIZE + 16] = np.float32(-2.0e25).tobytes()
+    path.write_bytes(bytes(raw))
+    xyz, rate = read_n3d(path)
+    assert rate == 200.0 and np.isnan(xyz).all()
+    raw[HEADER_SIZE + 12 : HEADER_SIZE + 16] = np.float32(-5.0e24).tobytes()
+    path.write_bytes(bytes(raw))
+    with pytest.raises(RecordingFormatError, match="frame 2, item 1, x"):
+        read_n3d(path)
 
 def _eye(rng, n=100, rate=200.0):
     t = 3.25 + np.arange(n) / rate

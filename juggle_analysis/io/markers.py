@@ -15,12 +15,10 @@ from .errors import RecordingFormatError
 from .labels import check_label_map, duplicate_message, map_labels
 from .n3d import read_n3d, read_n3d_header, write_n3d
 from .ndi_tsv import read_ndi_tsv, read_ndi_tsv_header, write_ndi_tsv
-from .safe import MAX_DATA_BYTES, check_input_file, duplicates, run_isolated
+from .safe import MAX_ABS_COORDINATE_M, MAX_DATA_BYTES, check_input_file, duplicates, run_isolated
 
 MARKER_EXTENSIONS = (".n3d", ".tsv", ".csv", ".c3d")
 _SUFFIX = re.compile(r"_optotrak$")
-#: largest plausible marker coordinate, metres (the Optotrak's volume is a few metres across)
-MAX_ABS_COORDINATE_M = 1000.0
 _C3D_PROCESSORS = {84: "<", 85: "<", 86: ">"}  # Intel, DEC (little-endian words), SGI/MIPS (big-endian)
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import RecordingFormatError
+from .safe import MAX_ABS_COORDINATE_M
 
 #: uint8 file type; int16 items; int16 subitems; int32 frames; float32 frequency;
 #: char[60] user comments; char[60] system comments; char[30] description;
@@ -83,11 +84,25 @@ def read_n3d(path: str | os.PathLike) -> tuple[np.ndarray, float]:
 
     Missing markers (values below −1e25) become NaN in all three coordinates.
     The header is checked against the file size before any data is allocated.
+    Any other value must be a coordinate within ±``MAX_ABS_COORDINATE_M``: a NaN, an
+    infinity or a larger value is a :class:`RecordingFormatError` naming the frame, the
+    item and the axis, even in a sample that another of its coordinates marks missing.
     """
     head = read_n3d_header(path)
     n = head["frames"] * head["items"] * 3
     raw = np.fromfile(path, dtype="<f4", count=n, offset=HEADER_SIZE)
-    low = np.flatnonzero(raw < MISSING_THRESHOLD)
+    missing = raw < MISSING_THRESHOLD
+    with np.errstate(invalid="ignore"):
+        bad = ~missing & ~(np.abs(raw) <= MAX_ABS_COORDINATE_M * 1e3)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        f, m, a = (int(k) for k in np.unravel_index(i, (head["frames"], head["items"], 3)))
+        raise RecordingFormatError(
+            path,
+            f"frame {f + 1}, item {m + 1}, {'xyz'[a]}: value {float(raw[i])!r} mm is neither a coordinate "
+            f"within ±{MAX_ABS_COORDINATE_M:g} m nor NDI's missing value (below −1e25)",
+        )
+    low = np.flatnonzero(missing)
     xyz = raw.astype(np.float64).reshape(head["frames"], head["items"], 3)
     xyz *= 1e-3
     if low.size:  # a missing coordinate makes the whole marker sample missing
