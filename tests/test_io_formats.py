@@ -119,7 +119,6 @@ def test_n3d_header_layout_and_missing_sentinel(tmp_path):
     assert (vals[3:] == MISSING).all()
 
 
-
 @pytest.mark.parametrize(
     ("value", "sample"),
     [
@@ -160,6 +159,7 @@ def test_n3d_minus_infinity_and_large_negative_values_are_missing(tmp_path):
     path.write_bytes(bytes(raw))
     with pytest.raises(RecordingFormatError, match="frame 2, item 1, x"):
         read_n3d(path)
+
 
 def _eye(rng, n=100, rate=200.0):
     t = 3.25 + np.arange(n) / rate
