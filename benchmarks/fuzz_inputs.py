@@ -98,8 +98,11 @@ def c3d_cases(root: Path, n: int, seed: int) -> list:
         d.mkdir(parents=True)
         p = d / src.name
         p.write_bytes(bytes(b))
-        # a truncated file must be refused; a changed byte may leave a valid file
-        out.append(F.Case(f"c3d/{i:04d} {kind} of {src.name}", p, "c3d-any", kind, kind == "truncate"))
+        # a truncated file must be refused unless the cut lies in the padding after the data (the
+        # file then reads as the original: compared in classify_c3d); a changed byte may leave a
+        # valid file
+        ref = str(src) if kind == "truncate" else None
+        out.append(F.Case(f"c3d/{i:04d} {kind} of {src.name}", p, "c3d-any", kind, kind == "truncate", ref))
     return out
 
 
@@ -107,12 +110,16 @@ def classify_c3d(case) -> tuple[str, str]:
     from juggle_analysis.io import RecordingFormatError, read_markers
 
     try:
-        read_markers(case.path)
+        got = read_markers(case.path)
     except RecordingFormatError as exc:
         ok = exc.path is not None and Path(exc.path).name == case.path.name
         return ("clear error", exc.problem) if ok else ("other exception", str(exc))
     except Exception as exc:  # noqa: BLE001
         return "other exception", f"{type(exc).__name__}: {exc}"
+    if case.reference is not None:  # a truncation: harmless only if it cut nothing but padding
+        orig = read_markers(case.reference)
+        if F.same((got.labels, got.rate_hz, got.xyz), (orig.labels, orig.rate_hz, orig.xyz)):
+            return "accepted identical", ""
     return ("accepted wrong" if case.must_refuse else "accepted changed"), ""
 
 

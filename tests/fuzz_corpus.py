@@ -212,7 +212,11 @@ def _text_mutations(reader: str, text: str, rng: random.Random):
     yield "invalid UTF-8", b[:i] + b"\xff\xfe" + b[i:], True
     if len(lines) > 2:
         j = rng.randrange(1, len(lines) - 1)
-        yield "drop line", "\n".join(lines[:j] + lines[j + 1 :]).encode(), reader in ("eye", "ndi")
+        # the eye table has no row count: without its last row it is a valid shorter table, any
+        # other row missing is a gap in its frame numbers; the NDI export has a frame count
+        last_row = max(k for k in range(len(lines)) if lines[k].strip())
+        refuse_drop = reader == "ndi" or (reader == "eye" and j != last_row)
+        yield "drop line", "\n".join(lines[:j] + lines[j + 1 :]).encode(), refuse_drop
         yield "duplicate line", "\n".join(lines[: j + 1] + lines[j:]).encode(), reader in ("eye", "ndi", "participants")
     yield "CRLF", text.replace("\n", "\r\n").encode(), False
     yield "empty", b"", True
@@ -229,7 +233,9 @@ def _cut_in_data(reader: str, text: str, cut: int) -> bool:
     if reader == "participants":
         return False
     # a table without a row count can lose whole rows undetected; a row cut short must be noticed
-    return text[cut:].strip() != "" and text[cut - 1] != "\n"
+    # (a cut just before a line's newline leaves that row whole)
+    at_line_end = text[cut - 1] == "\n" or text[cut] == "\n"
+    return text[cut:].strip() != "" and not at_line_end
 
 
 def _numeric_mutations(reader: str, lines: list[str], rng: random.Random):
