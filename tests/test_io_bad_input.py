@@ -163,6 +163,8 @@ EYE_HEAD = "frame\ttime_s\tleft_x\tleft_y\tleft_valid\tright_x\tright_y\tright_v
         (EYE_HEAD + "0\t0.000\t1\t2\t2\t3\t4\t1\n", "must be 0 or 1"),
         (EYE_HEAD + "0\t0.000\t1\t2\t1\t3\t4\t1\n2\t0.005\t1\t2\t1\t3\t4\t1\n", "without gaps"),
         (EYE_HEAD + "0\t0.010\t1\t2\t1\t3\t4\t1\n1\t0.005\t1\t2\t1\t3\t4\t1\n", "does not increase"),
+        (EYE_HEAD + "0\t0.000\t1\t2\t1\t3\t4\t1\n1\t0.005\t1\t2\t1\t3e30\t4\t1\n", r"line 3: right_x is 3e\+30 px"),
+        (EYE_HEAD + "0\t0.000\t1\t-2e5\t0\t3\t4\t1\n", r"line 2: left_y is -200000 px, beyond"),  # even if invalid
     ],
 )
 def test_eye_bad(tmp_path, text, match):

@@ -117,3 +117,66 @@ def test_bad_pupil_rows(tmp_path, export):
     p.write_text("\n".join(only3d) + "\n")
     with pytest.raises(RecordingFormatError, match="no 2-D detector rows"):
         read_eye(p, rate_hz=RATE)
+
+
+def _mutated(tmp_path, src, name, edit):
+    lines = src.read_text().splitlines()
+    k = next(i for i in range(40, len(lines)) if ",2d c++," in lines[i])  # a 2-D row inside the file
+    lines = edit(lines, k)
+    p = tmp_path / f"{name}.csv"
+    p.write_text("\n".join(lines) + "\n")
+    return p, k
+
+
+def _cell(lines, k, col, value):
+    row = lines[k].split(",")
+    row[col] = value
+    return lines[:k] + [",".join(row)] + lines[k + 1 :]
+
+
+@pytest.mark.parametrize(
+    ("name", "col", "value", "message"),
+    [
+        ("ts_inf", 0, "inf", "pupil_timestamp is not a finite number"),
+        ("ts_far", 0, "1e9", "pupil_timestamp 1000000000.0 comes after that of its next 2-D datum"),
+        ("ts_huge", 0, "1e300", "comes after that of its next 2-D datum"),
+        ("x_inf", 8, "inf", "ellipse_center_x is not a finite number"),
+        ("y_far", 9, "-3e30", r"ellipse_center_y is -3e\+30 px, beyond"),
+    ],
+)
+def test_corrupted_pupil_cells_are_refused(tmp_path, export, name, col, value, message):
+    # one corrupted cell of a 2-D row: a clear error naming its line, not a silently invalid sample
+    # or (for a timestamp far off) a clock of 10^11 samples
+    p, k = _mutated(tmp_path, export[0], name, lambda lines, k: _cell(lines, k, col, value))
+    with pytest.raises(RecordingFormatError, match=rf"line {k + 1}: .*{message}"):
+        read_eye(p, rate_hz=RATE)
+
+
+def test_a_last_timestamp_far_off_is_refused(tmp_path, export):
+    # in time order, but the clock would span 31 years: the span is checked against the data count
+    def edit(lines, k):
+        last = max(i for i in range(len(lines)) if ",2d c++," in lines[i])
+        return _cell(lines, last, 0, "1e9")
+
+    p, _ = _mutated(tmp_path, export[0], "last_far", edit)
+    with pytest.raises(RecordingFormatError, match=r"2-D data span 1e\+09 s .*a timestamp far off"):
+        read_eye(p, rate_hz=RATE)
+
+
+@pytest.mark.parametrize("keep", [1, 8, 12])
+def test_a_last_row_cut_short_is_refused(tmp_path, export, keep):
+    # a file cut inside its last row: the CSV parser would fill the missing cells with blanks
+    def edit(lines, k):
+        last = lines[-1].split(",")
+        return lines[:-1] + [",".join(last[:keep])]
+
+    p, _ = _mutated(tmp_path, export[0], f"cut{keep}", edit)
+    with pytest.raises(RecordingFormatError, match=rf"the last row has {keep} of the header's 34 fields"):
+        read_eye(p, rate_hz=RATE)
+
+
+def test_the_unmutated_export_still_reads(tmp_path, export):
+    # the checks above pass a real export's own quirks (negative times, interleaved eyes, blinks)
+    p, _ = _mutated(tmp_path, export[0], "same", lambda lines, k: lines)
+    e = read_eye(p, rate_hz=RATE)
+    assert e.time_s.size > 400 and e.left.valid.any() and e.right.valid.any()

@@ -18,7 +18,7 @@ import pyarrow.csv as pacsv
 from .data import EyeData, EyeSide
 from .errors import RecordingFormatError
 from .pupil import PUPIL_MIN_CONFIDENCE, is_pupil_header, read_pupil_positions
-from .safe import MAX_DATA_BYTES, check_input_file
+from .safe import MAX_ABS_PIXEL, MAX_DATA_BYTES, check_input_file
 
 EYE_COLUMNS = ["frame", "time_s", "left_x", "left_y", "left_valid", "right_x", "right_y", "right_valid"]
 EVENT_COLUMNS = ["onset_s", "type"]
@@ -52,6 +52,17 @@ def _read_table(path: Path, columns: list[str], dtypes: dict) -> pd.DataFrame:
             if inf.size:
                 raise RecordingFormatError(path, f"line {int(inf[0]) + 2}: {col} is not a finite number")
     return df
+
+
+def _check_pixels(path: Path, columns: dict) -> None:
+    """Pupil centres (eye-camera pixels) within ±``MAX_ABS_PIXEL`` (NaN = no pupil)."""
+    for col, v in columns.items():
+        with np.errstate(invalid="ignore"):
+            bad = np.flatnonzero(np.abs(v) > MAX_ABS_PIXEL)
+        if bad.size:
+            raise RecordingFormatError(
+                path, f"line {int(bad[0]) + 2}: {col} is {float(v[bad[0]]):g} px, beyond ±{MAX_ABS_PIXEL:g} px"
+            )
 
 
 def _first_line(path: Path) -> str:
@@ -107,6 +118,7 @@ def read_eye(
         if not np.isin(valid, (0, 1)).all():
             raise RecordingFormatError(path, f"{side}_valid must be 0 or 1")
         x, y = df[f"{side}_x"].to_numpy(), df[f"{side}_y"].to_numpy()
+        _check_pixels(path, {f"{side}_x": x, f"{side}_y": y})
         missing = (np.isnan(x) | np.isnan(y)) & (valid == 1)
         if missing.any():
             i = int(np.flatnonzero(missing)[0])

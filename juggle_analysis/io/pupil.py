@@ -27,6 +27,7 @@ clock minus Optotrak clock) converts it, as for the TSV format.
 
 from __future__ import annotations
 
+import csv
 import os
 from pathlib import Path
 
@@ -35,6 +36,7 @@ import pandas as pd
 
 from .data import EyeData, EyeSide
 from .errors import RecordingFormatError
+from .safe import MAX_ABS_PIXEL
 
 #: columns the reader needs; an export has more (3-D model, norm_pos, …)
 PUPIL_COLUMNS = ["pupil_timestamp", "eye_id", "confidence", "method", "ellipse_center_x", "ellipse_center_y"]
@@ -43,6 +45,9 @@ PUPIL_MIN_CONFIDENCE = 0.6
 #: each eye's measured camera rate may differ this much from the nominal rate
 RATE_TOLERANCE = 0.10
 EYE_OF_ID = {0: "right", 1: "left"}
+#: the 2-D data of an eye may span at most this many clock periods per datum (plus a minute):
+#: a longer span is a timestamp far off, whose clock would not fit in memory
+MAX_PERIODS_PER_DATUM = 4.0
 
 
 def is_pupil_header(line: str) -> bool:
@@ -68,13 +73,47 @@ def _read(path: Path) -> pd.DataFrame:
             bad = pd.to_numeric(df[col], errors="coerce").isna() & df[col].notna()
             i = int(np.flatnonzero(bad.to_numpy())[0])
             raise RecordingFormatError(path, f"line {i + 2}: {col} is {df[col].iloc[i]!r}, not a number")
+        v = df[col].to_numpy(float)
+        inf = np.flatnonzero(np.isinf(v))
+        if inf.size:
+            raise RecordingFormatError(path, f"line {int(inf[0]) + 2}: {col} is not a finite number")
+        with np.errstate(invalid="ignore"):
+            far = np.flatnonzero(np.abs(v) > MAX_ABS_PIXEL) if col.startswith("ellipse_center") else []
+        if len(far):
+            i = int(far[0])
+            raise RecordingFormatError(path, f"line {i + 2}: {col} is {v[i]:g} px, beyond ±{MAX_ABS_PIXEL:g} px")
+    _check_last_row(path)
     return df
+
+
+def _check_last_row(path: Path) -> None:
+    """The export's rows all have the header's fields (csv.DictWriter); a last row with fewer is a
+    file cut short, which the CSV parser would fill with empty cells."""
+    with open(path, "rb") as fh:
+        header = fh.readline()
+        fh.seek(0, os.SEEK_END)
+        size = fh.tell()
+        fh.seek(max(size - 65536, 0))
+        tail = fh.read()
+    lines = [ln for ln in tail.splitlines() if ln.strip()]
+    if len(lines) < 2 and size <= 65536:
+        return  # header only, or one row after it: nothing cut that the checks below miss
+    last = lines[-1]
+    try:
+        n_head = len(next(csv.reader([header.decode("utf-8")])))
+        n_last = len(next(csv.reader([last.decode("utf-8")])))
+    except (UnicodeDecodeError, StopIteration, csv.Error):
+        raise RecordingFormatError(path, "malformed Pupil Labs export (unreadable last row)") from None
+    if n_last < n_head:
+        raise RecordingFormatError(
+            path, f"the last row has {n_last} of the header's {n_head} fields: the file is cut short"
+        )
 
 
 def _check(path: Path, df: pd.DataFrame) -> None:
     t = df["pupil_timestamp"].to_numpy(float)
-    if not np.isfinite(t).all():
-        i = int(np.flatnonzero(~np.isfinite(t))[0])
+    if np.isnan(t).any():
+        i = int(np.flatnonzero(np.isnan(t))[0])
         raise RecordingFormatError(path, f"line {i + 2}: pupil_timestamp is missing")
     eye = df["eye_id"].to_numpy(float)
     if not np.isin(eye, (0, 1)).all():
@@ -88,6 +127,33 @@ def _check(path: Path, df: pd.DataFrame) -> None:
     if df["method"].isna().any():
         i = int(np.flatnonzero(df["method"].isna().to_numpy())[0])
         raise RecordingFormatError(path, f"line {i + 2}: empty method")
+
+
+def _check_times(path: Path, df: pd.DataFrame, period: float) -> None:
+    """Each eye's 2-D data come in time order (Pupil Player exports them so) and span no more than
+    ``MAX_PERIODS_PER_DATUM`` periods per datum plus a minute: one corrupted timestamp otherwise
+    stretches the output clock over years."""
+    for eye_id in EYE_OF_ID:
+        d = df[df["eye_id"] == eye_id]
+        t = d["pupil_timestamp"].to_numpy(float)
+        if t.size < 2:
+            continue
+        back = np.flatnonzero(np.diff(t) < 0)
+        if back.size:
+            i = back[0]
+            line_a, line_b = int(d.index[i]) + 2, int(d.index[i + 1]) + 2
+            raise RecordingFormatError(
+                path,
+                f"line {line_a}: eye {eye_id}'s pupil_timestamp {float(t[i])!r} comes after that of its next "
+                f"2-D datum (line {line_b}, {float(t[i + 1])!r}): the export's rows are in time order",
+            )
+        span = float(t[-1] - t[0])
+        if span / period > MAX_PERIODS_PER_DATUM * t.size + 60.0 / period:
+            raise RecordingFormatError(
+                path,
+                f"eye {eye_id}'s {t.size} 2-D data span {span:.6g} s (lines {int(d.index[0]) + 2}-"
+                f"{int(d.index[-1]) + 2}): a timestamp far off",
+            )
 
 
 def _resample(t: np.ndarray, x: np.ndarray, y: np.ndarray, ok: np.ndarray, clock: np.ndarray, period: float):
@@ -168,6 +234,7 @@ def read_pupil_positions(
     if df.empty:
         raise RecordingFormatError(path, "no 2-D detector rows (method '2d …'): the pupil centres are unknown")
     period = 1.0 / float(rate_hz)
+    _check_times(path, df, period)
     t_all = df["pupil_timestamp"].to_numpy(float)
     t0 = float(t_all.min())
     n = int(np.floor((float(t_all.max()) - t0) / period + 1e-9)) + 1

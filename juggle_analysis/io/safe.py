@@ -33,6 +33,8 @@ MAX_METADATA_BYTES = 16 * 2**20
 MAX_DATA_BYTES = 2 * 2**30
 #: largest plausible marker coordinate, metres (the Optotrak's volume is a few metres across)
 MAX_ABS_COORDINATE_M = 1000.0
+#: largest plausible pupil-centre coordinate, eye-camera pixels (eye cameras are a few hundred pixels across)
+MAX_ABS_PIXEL = 1.0e5
 #: seconds a native parser may take on one file before the file is declared unreadable
 READER_TIMEOUT_S = 30.0
 TIMEOUT_ENV = "JUGGLE_READER_TIMEOUT_S"
