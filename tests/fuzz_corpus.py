@@ -45,16 +45,20 @@ from juggle_analysis.io import (
 from juggle_analysis.io.n3d import write_n3d
 from juggle_analysis.io.ndi_tsv import write_ndi_tsv
 
+sys.path.insert(0, str(Path(__file__).parent))
+from pupil_export import write_export  # noqa: E402
+
 LABELS = ["head_a", "head_b", "puck"]
 N_FRAMES = 12
 RATE = 200.0
+PUPIL_RATE = 120.0  # the Pupil export's camera rate (pupil_export.write_export's default)
 
 
 @dataclass
 class Case:
     name: str
     path: Path
-    reader: str  # sidecar | study | participants | eye | events | n3d | ndi | c3d
+    reader: str  # sidecar | study | participants | eye | pupil | events | n3d | ndi | c3d
     mutation: str
     must_refuse: bool
     reference: object = None  # the parsed unmutated file
@@ -127,6 +131,7 @@ def write_bases(root: Path) -> dict[str, Path]:
         "study": d / "study.json",
         "participants": d / "participants.tsv",
         "eye": d / "x_eye.tsv",
+        "pupil": d / "pupil_positions.csv",
         "events": d / "x_events.tsv",
         "n3d": d / "x_optotrak.n3d",
         "ndi": d / "x_optotrak.tsv",
@@ -135,6 +140,7 @@ def write_bases(root: Path) -> dict[str, Path]:
     paths["study"].write_text(json.dumps(_study(), indent=2))
     paths["participants"].write_text("participant_id\tsex\tage\thandedness\nsub-01\tF\t24\tR\nsub-02\tM\t27\tL\n")
     write_eye(paths["eye"], _eye())
+    write_export(paths["pupil"], np.random.default_rng(3), start=-0.5, duration=0.4, blinks=((-0.3, -0.27),))
     paths["events"].write_text("onset_s\ttype\n0.100000\tbeep\n0.700000\tbeep\n")
     write_n3d(paths["n3d"], _xyz(), RATE)
     write_ndi_tsv(paths["ndi"], LABELS, _xyz(), RATE)
@@ -154,6 +160,9 @@ def read(reader: str, path: Path):
         return read_participants(path).to_dict("list")
     if reader == "eye":
         e = read_eye(path, rate_hz=RATE)
+        return (e.time_s, e.left.x, e.left.y, e.left.valid, e.right.x, e.right.y, e.right.valid)
+    if reader == "pupil":
+        e = read_eye(path, rate_hz=PUPIL_RATE)
         return (e.time_s, e.left.x, e.left.y, e.left.valid, e.right.x, e.right.y, e.right.valid)
     if reader == "events":
         return read_events(path).to_dict("list")
@@ -196,7 +205,9 @@ def classify(case: Case) -> tuple[str, str]:
 
 # ---------------------------------------------------------------------------- mutations
 
-TEXT_READERS = ("sidecar", "study", "participants", "eye", "events", "ndi")
+TEXT_READERS = ("sidecar", "study", "participants", "eye", "pupil", "events", "ndi")
+#: the Pupil export's columns the reader uses (timestamp, eye id, confidence, method, ellipse centre)
+PUPIL_USED = (0, 2, 3, 7, 8, 9)
 NON_FINITE = ("inf", "-inf", "Infinity", "-Infinity", "1e999", "-1e999", "NaN")
 
 
@@ -220,7 +231,7 @@ def _text_mutations(reader: str, text: str, rng: random.Random):
         yield "duplicate line", "\n".join(lines[: j + 1] + lines[j:]).encode(), reader in ("eye", "ndi", "participants")
     yield "CRLF", text.replace("\n", "\r\n").encode(), False
     yield "empty", b"", True
-    if reader in ("eye", "events", "ndi"):
+    if reader in ("eye", "pupil", "events", "ndi"):
         yield from _numeric_mutations(reader, lines, rng)
     if reader in ("sidecar", "study"):
         yield from _json_mutations(reader, text, rng)
@@ -232,6 +243,9 @@ def _cut_in_data(reader: str, text: str, cut: int) -> bool:
         return True  # frame count in the header, trailing delimiter on every row
     if reader == "participants":
         return False
+    if reader == "pupil":  # every row has the header's fields: a cut that loses one must be noticed
+        rest = text[cut:].split("\n", 1)[0]
+        return "," in rest
     # a table without a row count can lose whole rows undetected; a row cut short must be noticed
     # (a cut just before a line's newline leaves that row whole)
     at_line_end = text[cut - 1] == "\n" or text[cut] == "\n"
@@ -239,8 +253,8 @@ def _cut_in_data(reader: str, text: str, cut: int) -> bool:
 
 
 def _numeric_mutations(reader: str, lines: list[str], rng: random.Random):
-    delim = "\t"
-    first = 1 if reader in ("eye", "events") else 5
+    delim = "," if reader == "pupil" else "\t"
+    first = 1 if reader in ("eye", "pupil", "events") else 5
     rows = [k for k in range(first, len(lines)) if lines[k].strip()]
     k = rng.choice(rows)
     cells = lines[k].split(delim)
@@ -252,11 +266,15 @@ def _numeric_mutations(reader: str, lines: list[str], rng: random.Random):
         new = list(cells)
         new[c] = token
         mutated = lines[:k] + [delim.join(new)] + lines[k + 1 :]
-        refuse = token != "NaN" or (reader in ("events",) or (reader == "eye" and c in (0, 1, 4, 7)))
+        if reader == "pupil":  # the reader reads only its columns; any of those must be a finite number
+            refuse = c in PUPIL_USED
+        else:
+            refuse = token != "NaN" or (reader in ("events",) or (reader == "eye" and c in (0, 1, 4, 7)))
         yield f"cell {token}", "\n".join(mutated).encode(), refuse
     new = list(cells)
     new[c] = "12abc"
-    yield "non-numeric cell", "\n".join(lines[:k] + [delim.join(new)] + lines[k + 1 :]).encode(), True
+    refuse = c in PUPIL_USED if reader == "pupil" else True
+    yield "non-numeric cell", "\n".join(lines[:k] + [delim.join(new)] + lines[k + 1 :]).encode(), refuse
     if reader == "ndi":
         last = max(rows)
         cut_row = lines[last].rstrip(delim)

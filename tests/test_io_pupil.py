@@ -171,7 +171,33 @@ def test_a_last_row_cut_short_is_refused(tmp_path, export, keep):
         return lines[:-1] + [",".join(last[:keep])]
 
     p, _ = _mutated(tmp_path, export[0], f"cut{keep}", edit)
-    with pytest.raises(RecordingFormatError, match=rf"the last row has {keep} of the header's 34 fields"):
+    n = len(p.read_text().splitlines())
+    with pytest.raises(
+        RecordingFormatError, match=rf"line {n}: {keep} fields, the header has 34 \(the file is cut short\)"
+    ):
+        read_eye(p, rate_hz=RATE)
+
+
+def test_a_row_with_other_fields_or_bytes_that_are_not_utf8_is_refused(tmp_path, export):
+    # a short row inside the file, and bytes that are not UTF-8 in a column the reader does not use
+    def short(lines, k):
+        return lines[:k] + [",".join(lines[k].split(",")[:20])] + lines[k + 1 :]
+
+    p, k = _mutated(tmp_path, export[0], "short", short)
+    with pytest.raises(RecordingFormatError, match=rf"line {k + 1}: 20 fields, the header has 34"):
+        read_eye(p, rate_hz=RATE)
+    p, k = _mutated(tmp_path, export[0], "utf8", lambda lines, k: lines)
+    raw = p.read_bytes()
+    i = raw.index(b"2d c++", 100_000)  # past the first line's read-ahead
+    p.write_bytes(raw[: i - 3] + b"\xff\xfe" + raw[i - 3 :])  # inside the diameter cell
+    with pytest.raises(RecordingFormatError, match="not UTF-8 text"):
+        read_eye(p, rate_hz=RATE)
+
+
+def test_a_header_without_rows_is_refused(tmp_path, export):
+    p = tmp_path / "head.csv"
+    p.write_text(export[0].read_text().splitlines()[0][:-20])  # the header alone, cut
+    with pytest.raises(RecordingFormatError, match="no data rows after the header"):
         read_eye(p, rate_hz=RATE)
 
 

@@ -68,6 +68,8 @@ def _read(path: Path) -> pd.DataFrame:
         )
     except (OSError, ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise RecordingFormatError(path, f"malformed Pupil Labs export ({str(exc).splitlines()[0]})") from None
+    if df.empty:
+        raise RecordingFormatError(path, "no data rows after the header")
     for col in ("pupil_timestamp", "eye_id", "confidence", "ellipse_center_x", "ellipse_center_y"):
         if not pd.api.types.is_numeric_dtype(df[col]):
             bad = pd.to_numeric(df[col], errors="coerce").isna() & df[col].notna()
@@ -82,32 +84,30 @@ def _read(path: Path) -> pd.DataFrame:
         if len(far):
             i = int(far[0])
             raise RecordingFormatError(path, f"line {i + 2}: {col} is {v[i]:g} px, beyond ±{MAX_ABS_PIXEL:g} px")
-    _check_last_row(path)
+    _check_rows(path)
     return df
 
 
-def _check_last_row(path: Path) -> None:
-    """The export's rows all have the header's fields (csv.DictWriter); a last row with fewer is a
-    file cut short, which the CSV parser would fill with empty cells."""
-    with open(path, "rb") as fh:
-        header = fh.readline()
-        fh.seek(0, os.SEEK_END)
-        size = fh.tell()
-        fh.seek(max(size - 65536, 0))
-        tail = fh.read()
-    lines = [ln for ln in tail.splitlines() if ln.strip()]
-    if len(lines) < 2 and size <= 65536:
-        return  # header only, or one row after it: nothing cut that the checks below miss
-    last = lines[-1]
+def _check_rows(path: Path) -> None:
+    """Every row has the header's fields (csv.DictWriter writes them all) and the file is UTF-8:
+    the CSV parser would fill a row cut short with blank cells and skip the bytes of columns it
+    does not read."""
+    line = 1
     try:
-        n_head = len(next(csv.reader([header.decode("utf-8")])))
-        n_last = len(next(csv.reader([last.decode("utf-8")])))
-    except (UnicodeDecodeError, StopIteration, csv.Error):
-        raise RecordingFormatError(path, "malformed Pupil Labs export (unreadable last row)") from None
-    if n_last < n_head:
-        raise RecordingFormatError(
-            path, f"the last row has {n_last} of the header's {n_head} fields: the file is cut short"
-        )
+        with open(path, encoding="utf-8", newline="") as fh:
+            rows = csv.reader(fh)
+            n_head = len(next(rows, []))
+            for line, row in enumerate(rows, start=2):
+                if row and len(row) != n_head:
+                    raise RecordingFormatError(
+                        path,
+                        f"line {line}: {len(row)} fields, the header has {n_head}"
+                        + (" (the file is cut short)" if len(row) < n_head else ""),
+                    )
+    except UnicodeDecodeError:
+        raise RecordingFormatError(path, f"not UTF-8 text (after line {line})") from None
+    except csv.Error as exc:
+        raise RecordingFormatError(path, f"line {line + 1}: malformed CSV ({exc})") from None
 
 
 def _check(path: Path, df: pd.DataFrame) -> None:
