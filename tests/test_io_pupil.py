@@ -163,6 +163,22 @@ def test_a_last_timestamp_far_off_is_refused(tmp_path, export):
         read_eye(p, rate_hz=RATE)
 
 
+def test_one_eye_far_off_the_other_is_refused(tmp_path, export):
+    # each eye's own data in order and compact, but eye 1 shifted by a day: one clock of 10^7 samples
+    def edit(lines, k):
+        out = [lines[0]]
+        for ln in lines[1:]:
+            c = ln.split(",")
+            if len(c) > 2 and c[2] == "1":
+                c[0] = repr(float(c[0]) + 86400.0)
+            out.append(",".join(c))
+        return out
+
+    p, _ = _mutated(tmp_path, export[0], "shifted", edit)
+    with pytest.raises(RecordingFormatError, match=r"the two eyes' 2-D data span 8640\d s together"):
+        read_eye(p, rate_hz=RATE)
+
+
 @pytest.mark.parametrize("keep", [1, 8, 12])
 def test_a_last_row_cut_short_is_refused(tmp_path, export, keep):
     # a file cut inside its last row: the CSV parser would fill the missing cells with blanks

@@ -23,6 +23,12 @@ only (``method`` starting with ``2d``):
 
 ``time_s`` stays on the Pupil clock: the sidecar's ``eye_offset_s`` (eye
 clock minus Optotrak clock) converts it, as for the TSV format.
+
+A corrupted export is a :class:`RecordingFormatError` naming the line where it
+can: a row with other fields than the header, bytes that are not UTF-8, a used
+cell that is not a finite number, an ellipse centre beyond ±``MAX_ABS_PIXEL``,
+an eye's 2-D timestamps out of time order, or spans far longer than the data
+(``MAX_PERIODS_PER_DATUM``).
 """
 
 from __future__ import annotations
@@ -132,7 +138,9 @@ def _check(path: Path, df: pd.DataFrame) -> None:
 def _check_times(path: Path, df: pd.DataFrame, period: float) -> None:
     """Each eye's 2-D data come in time order (Pupil Player exports them so) and span no more than
     ``MAX_PERIODS_PER_DATUM`` periods per datum plus a minute: one corrupted timestamp otherwise
-    stretches the output clock over years."""
+    stretches the output clock over years. The two eyes together, on their one clock, span no
+    more than that of the eye with more data."""
+    counts = []
     for eye_id in EYE_OF_ID:
         d = df[df["eye_id"] == eye_id]
         t = d["pupil_timestamp"].to_numpy(float)
@@ -154,6 +162,13 @@ def _check_times(path: Path, df: pd.DataFrame, period: float) -> None:
                 f"eye {eye_id}'s {t.size} 2-D data span {span:.6g} s (lines {int(d.index[0]) + 2}-"
                 f"{int(d.index[-1]) + 2}): a timestamp far off",
             )
+        counts.append(t.size)
+    t = df["pupil_timestamp"].to_numpy(float)
+    span = float(t.max() - t.min()) if t.size else 0.0
+    if counts and span / period > MAX_PERIODS_PER_DATUM * max(counts) + 60.0 / period:
+        raise RecordingFormatError(
+            path, f"the two eyes' 2-D data span {span:.6g} s together: one eye's timestamps are far off the other's"
+        )
 
 
 def _resample(t: np.ndarray, x: np.ndarray, y: np.ndarray, ok: np.ndarray, clock: np.ndarray, period: float):
