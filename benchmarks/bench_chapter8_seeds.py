@@ -4,7 +4,9 @@ For each seed a study with the thesis design (9 subjects, 400/600/800/800/1000/1
 120-s halves; ``--sessions`` sessions, 1 by default) is written with ``juggle.synthetic``, and the
 Chapter 8 tables are computed on its ground truth (``truth/*_cycles.tsv``, selected cycles, with
 ``juggle.synthetic.summary``): Table 8.1, Table 8.2, Table 8.3 (mid-flight energy mean, SD and
-the F-ratio of the variances without / with vision) and the Fig. 8.5 energy-loop slopes and r.
+the F-ratio of the variances without / with vision) and the Fig. 8.5 energy-loop slopes and r,
+with the slope's split into the lever arm and the arm's speed at the contact (docs/model.md section
+12) and the energy's return map beside what the thesis's slope and r imply on it (section 13).
 Each seed's report ends with the share of the possible impacts kept as selected cycles and the
 numbers outside the tolerances of docs/model.md section 7; before the seeds, the energy of the
 orbit that Table 8.1's flight time and angle imply on the configured table, beside Table 8.3.
@@ -29,6 +31,7 @@ from juggle.synthetic.summary import (
     by_condition,
     energy_loop,
     energy_loop_kinematics,
+    energy_return_map,
     load_truth_cycles,
     table_8_1,
     table_8_2,
@@ -44,6 +47,8 @@ THESIS = {
     "energy_sd": {400: (0.40, 0.56), 600: (0.37, 0.50), 800: (0.38, 0.49), 1000: (0.38, 0.47)},
     "f_ratio": {400: 1.67, 600: 1.86, 800: 1.66, 1000: 1.56},
     "slope": {"with": "-1.00 ... -1.15", "without": "-0.49 ... -0.59"},
+    "slope_mid": {"with": -1.075, "without": -0.54},
+    "r_mid": {"with": -0.66, "without": -0.47},
     "r": {"with": "about -0.66", "without": "about -0.47"},
     "kept": 31997 / 74880,
 }
@@ -55,7 +60,8 @@ def chapter8(cyc: pd.DataFrame) -> dict:
     bc = by_condition(cyc).set_index(["tempo_ms", "vision"])
     el = energy_loop(cyc).set_index(["tempo_ms", "vision"])
     kin = energy_loop_kinematics(cyc).set_index(["tempo_ms", "vision"])
-    out = {"t81": t1, "t82": table_8_2(cyc), "bc": bc, "el": el, "kin": kin}
+    rmap = energy_return_map(cyc).set_index(["tempo_ms", "vision"])
+    out = {"t81": t1, "t82": table_8_2(cyc), "bc": bc, "el": el, "kin": kin, "map": rmap}
     out["f_ratio"] = {t: (bc.loc[(t, "without"), "energy_sd"] / bc.loc[(t, "with"), "energy_sd"]) ** 2 for t in TEMPI}
     return out
 
@@ -143,6 +149,23 @@ def kept_share(cyc: pd.DataFrame, design: dict) -> dict:
     return out
 
 
+def _both(th: dict, key: str) -> str:
+    return "/".join(f"{th[v][key]:.2f}" if v in th else "nan" for v in ("with", "without"))
+
+
+def thesis_map(m: pd.Series, vision: str) -> dict:
+    """What the thesis's Fig. 8.5 slope g and r mean on the model's energy return map ``m``
+    (a row of ``energy_return_map``): ``lam`` = a + b g + c rho with the model's radius slope rho;
+    ``lam_max``, the largest lam that r allows for a loop whose arm-speed scatter off the line,
+    SD(ΔV%) sqrt(1 - r²), all reaches the next energy through b: var(ΔE)(1 - lam²) >= b² g²
+    var(ΔE) (1 - r²) / r²; ``rho_max``, the radius slope at which lam = lam_max (docs/model.md
+    section 13)."""
+    g, r = THESIS["slope_mid"][vision], THESIS["r_mid"][vision]
+    a, b, c = m["a"], m["b"], m["c"]
+    lam_max = math.sqrt(max(0.0, 1.0 - b * b * g * g * (1 - r * r) / (r * r)))
+    return {"lam": a + b * g + c * m["radius_slope"], "lam_max": lam_max, "rho_max": (lam_max - a - b * g) / c}
+
+
 def report(seed: int, res: dict) -> None:
     print(f"== seed {seed}: model with/without [thesis with/without]")
     for t in TEMPI:
@@ -159,6 +182,20 @@ def report(seed: int, res: dict) -> None:
         print(
             f"  {t:4d} ms  radius {_pair(res['kin'], t, 'radius_slope')} (r {_pair(res['kin'], t, 'r_radius')})"
             f"  local {_pair(res['kin'], t, 'local_slope')}  energy lag-1 r {_pair(res['kin'], t, 'energy_lag1_r')}"
+        )
+    print(
+        "  energy return map dE(k+1) = a dE(k) + b dV(k) + c dR(k) (docs/model.md section 13), with/without:"
+        " lam = a + b slope + c radius slope; at the thesis's mid slope (-1.075/-0.54) lam would be"
+        " a + b g + c rho, its r allows at most lam_max, which the radius slope meets at rho_max"
+    )
+    mp = res["map"]
+    for t in TEMPI:
+        th = {v: thesis_map(mp.loc[(t, v)], v) for v in ("with", "without") if (t, v) in mp.index}
+        print(
+            f"  {t:4d} ms  a {_pair(mp, t, 'a')}  b {_pair(mp, t, 'b')}  c {_pair(mp, t, 'c')}"
+            f"  lam {_pair(mp, t, 'lam')}  slope at lam 1 {_pair(mp, t, 'slope_at_unit_lam')}"
+            f"  | thesis's slope: lam {_both(th, 'lam')}  lam_max {_both(th, 'lam_max')}"
+            f"  rho_max {_both(th, 'rho_max')}"
         )
     print(
         f"  Fig. 8.5 thesis: slope with {THESIS['slope']['with']}, without {THESIS['slope']['without']};"

@@ -192,6 +192,8 @@ class ControllerParams:
     table_learn_tau_g_s: float
     familiarisation_s: float
     model_refresh_tol: float
+    aperture_energy_gain_novision: float
+    aperture_flight_gain_novision: float
 
     @classmethod
     def from_dict(cls, d: dict) -> ControllerParams:
@@ -608,6 +610,10 @@ class Controller:
             self.timing_bias = float(timing_bias0)
         self.last_t = None
         self.closed_last = False
+        # eyes closed, what the aperture's proportional terms answer (set by each plan): the
+        # relative error of the energy estimate and of the flight just heard, (dt* - flight) / dt*
+        self.energy_err = 0.0
+        self.heard_flight_err = 0.0
         # weight of the sensorless (rhythm-timed) sustained plan, eyes-closed blocks only
         self.rhythm_w = 0.0 if vision else min(max(subj.rhythm_weight_novision, 0.0), 1.0) * weight
         # the steady speed learned in the previous recording of this tempo
@@ -880,6 +886,8 @@ class Controller:
         E = self.g * p[1] + 0.5 * float(v @ v)
         E_hat = E * (1 + en_sd * rng.standard_normal())
         t_des = self._metronome_target(t_now, p, v, side)
+        self.energy_err = E_hat / self.ss.energy - 1.0
+        self.heard_flight_err = self._heard_flight_error(t_now, hit_side)
         plan, mu_imp, V_d, bias, t_pred = self._plan_aim(p, v, side, vis, t_des)
         rhythm = self.rhythm_w > 0.0 and not vis and hit_side is not None
         t_u = self._plan_timing(t_now, t_pred, vis, rhythm)
@@ -924,6 +932,11 @@ class Controller:
         """Where: the deadbeat aim at the opposite steady impact point from the tracked puck,
         applied with the partial gain ``aim_gain`` (``aim_gain_novision``), plus the learned
         aperture (eyes closed) and aiming noise, within ± ``aim_limit_deg`` of the steady angle.
+        Eyes closed the aperture also has two proportional terms, off by default:
+        ``aperture_flight_gain_novision`` × the relative error of the flight just heard (the
+        integral's direction: a short flight widens it) and ``aperture_energy_gain_novision`` × the
+        energy estimate's relative error (a puck with more energy widens it), in degrees on the
+        reference table.
         Sets ``self.s_plan``, the contact distance along the arm of the planned impact (m), which
         the energy loop's lever-arm term uses.
 
@@ -949,6 +962,13 @@ class Controller:
         # eyes closed: the aperture learned from the heard flight times, signed for this arm's angle
         # (+ = wider aperture)
         bias = 0.0 if vis else (self.aim_bias if mu_s >= 0 else -self.aim_bias)
+        if not vis:
+            # the proportional terms of the aperture (off by default; docs/model.md section 13)
+            d_ap = self.k_aperture * math.radians(
+                prm.aperture_flight_gain_novision * self.heard_flight_err
+                + prm.aperture_energy_gain_novision * self.energy_err
+            )
+            bias += d_ap if mu_s >= 0 else -d_ap
         mu_imp += bias
         aim_sd = subj.aim_noise_deg * (1.0 if vis else self.prm.aim_noise_factor_novision)
         mu_imp += math.radians(aim_sd) * self.k_aperture * self.rng.standard_normal()
@@ -1004,6 +1024,17 @@ class Controller:
         target = min(max(V_d / self.ss.mu_dot, prm.learn_target_range[0]), prm.learn_target_range[1])
         self.base_scale += rate * (target - self.base_scale)
         self.base_scale = min(max(self.base_scale, prm.base_scale_range[0]), prm.base_scale_range[1])
+
+    def _heard_flight_error(self, t_now, hit_side):
+        """(dt* - flight) / dt* of the flight that ends at ``t_now`` when it was flown with the
+        eyes closed from an impact and is within ``timing_flight_tol_frac`` of dt* (the flights the
+        impact-timing loop counts), else 0."""
+        if hit_side is None or self.last_t is None or not self.closed_last:
+            return 0.0
+        ft = t_now - self.last_t
+        if abs(ft - self.T) >= self.prm.timing_flight_tol_frac * self.T:
+            return 0.0
+        return (self.T - ft) / self.T
 
     def _adapt_to_flight_times(self, t_now, hit_side, vis):
         """Impact-timing loop (auditory / haptic, thesis §8.4), on the flights flown with the eyes

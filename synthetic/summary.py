@@ -70,6 +70,23 @@ def energy_loop(cyc: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _relative_successive(cyc: pd.DataFrame) -> pd.DataFrame:
+    """The selected cycles with ΔE%, ΔV%, ΔR% (from the subject x tempo x vision mean, as
+    :func:`energy_loop`) and ``dE_next``, the ΔE% of the next flight when the next impact of the
+    recording (impact index k + 1) is selected too (NaN otherwise)."""
+    s = cyc[cyc["selected"].astype(bool)].copy()
+    keys = ["subject", "tempo_ms", "vision"]
+    cols = (("energy_midflight_m2s2", "dE"), ("arm_velocity_impact_dps", "dV"), ("r_impact_m", "dR"))
+    for col, new in cols:
+        mean = s.groupby(keys)[col].transform("mean")
+        s[new] = (s[col] - mean) / mean * 100
+    rec = ["subject", "session", "run"]
+    s = s.sort_values([*rec, "impact_index"])
+    nxt = s.groupby(rec)["impact_index"].shift(-1)
+    s["dE_next"] = np.where(nxt == s["impact_index"] + 1, s.groupby(rec)["dE"].shift(-1), np.nan)
+    return s
+
+
 def energy_loop_kinematics(cyc: pd.DataFrame) -> pd.DataFrame:
     """What Fig. 8.5's slope is made of, per tempo x vision (selected cycles, the relative
     changes of :func:`energy_loop`: ΔX% from the subject x tempo x vision mean).
@@ -98,16 +115,7 @@ def energy_loop_kinematics(cyc: pd.DataFrame) -> pd.DataFrame:
     >>> round(float(energy_loop_kinematics(d)["local_slope"].iloc[0]), 6)
     0.0
     """
-    s = cyc[cyc["selected"].astype(bool)].copy()
-    keys = ["subject", "tempo_ms", "vision"]
-    cols = (("energy_midflight_m2s2", "dE"), ("arm_velocity_impact_dps", "dV"), ("r_impact_m", "dR"))
-    for col, new in cols:
-        mean = s.groupby(keys)[col].transform("mean")
-        s[new] = (s[col] - mean) / mean * 100
-    rec = ["subject", "session", "run"]
-    s = s.sort_values([*rec, "impact_index"])
-    nxt = s.groupby(rec)["impact_index"].shift(-1)
-    s["dE_next"] = np.where(nxt == s["impact_index"] + 1, s.groupby(rec)["dE"].shift(-1), np.nan)
+    s = _relative_successive(cyc)
     rows = []
     for (tempo, vis), g in s.groupby(["tempo_ms", "vision"]):
         g = g[np.isfinite(g[["dE", "dV", "dR"]].to_numpy(float)).all(axis=1)]
@@ -131,6 +139,83 @@ def energy_loop_kinematics(cyc: pd.DataFrame) -> pd.DataFrame:
                 "local_slope": ols(dv + dr),
                 "r_radius": float(np.corrcoef(x, dr)[0, 1]),
                 "energy_lag1_r": lag1,
+                "n": len(g),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def energy_return_map(cyc: pd.DataFrame) -> pd.DataFrame:
+    """The energy loop as a linear map from one flight to the next, per tempo x vision (selected
+    cycles, the relative changes of :func:`energy_loop`).
+
+    Over the pairs of successive selected flights of a recording, the OLS fit (with intercept)
+
+        ΔE%(k+1) = a · ΔE%(k) + b · ΔV%(k) + c · ΔR%(k) + const
+
+    splits the next flight's energy into what the puck keeps when the arm meets it at the same
+    angular speed and the same distance along the arm (``a``: the restitution and the kept
+    tangential speed), what the arm's angular speed at the impact gives it (``b``) and what the
+    impact's distance along the arm gives it (``c``: the lever arm and the contact's height). The
+    arm's own scatter and the radius's scatter identify ``b`` and ``c``. With Fig. 8.5's slope g
+    (ΔV% on ΔE%) and the radius slope ρ (ΔR% on ΔE%) of the same cycles, an energy error of one
+    flight leaves ``lam`` = a + b·g + c·ρ of itself in the next (exactly the OLS slope of
+    ΔE%(k+1) on ΔE%(k)): the loop damps it when |lam| < 1, and ``slope_at_unit_lam`` =
+    (1 - a - c·ρ) / b is the Fig. 8.5 slope at which it stops doing so (for b > 0 a loop with a
+    shallower slope does not hold the energy). docs/model.md section 13 measures these.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns tempo_ms, vision, a, b, c, slope, radius_slope, lam, slope_at_unit_lam,
+        resid_sd_pct (of the fit), energy_sd_pct, energy_lag1_r, n (pairs).
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> rng = np.random.default_rng(0)
+    >>> n = 3000
+    >>> de, dv, dr = np.zeros(n), rng.normal(0, 10, n), rng.normal(0, 5, n)
+    >>> for k in range(n - 1):
+    ...     de[k + 1] = 0.5 * de[k] + 0.4 * dv[k] + 0.8 * dr[k]
+    ...     dv[k + 1] += -1.0 * de[k + 1]
+    ...     dr[k + 1] += 0.9 * de[k + 1]
+    >>> d = pd.DataFrame({"subject": "01", "session": "1", "run": 1, "impact_index": range(n),
+    ...     "tempo_ms": 800, "vision": "with", "selected": True,
+    ...     "energy_midflight_m2s2": 1.8 * (1 + de / 100), "r_impact_m": 0.55 * (1 + dr / 100),
+    ...     "arm_velocity_impact_dps": 60 * (1 + dv / 100)})
+    >>> m = energy_return_map(d).iloc[0]
+    >>> [round(float(m[k]), 2) for k in ("a", "b", "c")]
+    [0.5, 0.4, 0.8]
+    """
+    s = _relative_successive(cyc)
+    rows = []
+    for (tempo, vis), g in s.groupby(["tempo_ms", "vision"]):
+        g = g[np.isfinite(g[["dE", "dV", "dR", "dE_next"]].to_numpy(float)).all(axis=1)]
+        if len(g) < 6:
+            continue
+        e, v, r, y = (g[c].to_numpy(float) for c in ("dE", "dV", "dR", "dE_next"))
+        X = np.column_stack([e, v, r, np.ones_like(e)])
+        coef = np.linalg.lstsq(X, y, rcond=None)[0]
+        a, b, c = (float(x) for x in coef[:3])
+        resid = y - X @ coef
+        ec = e - e.mean()
+        slope = float(ec @ (v - v.mean()) / (ec @ ec))
+        rho = float(ec @ (r - r.mean()) / (ec @ ec))
+        rows.append(
+            {
+                "tempo_ms": tempo,
+                "vision": vis,
+                "a": a,
+                "b": b,
+                "c": c,
+                "slope": slope,
+                "radius_slope": rho,
+                "lam": a + b * slope + c * rho,
+                "slope_at_unit_lam": (1 - a - c * rho) / b if b != 0 else float("nan"),
+                "resid_sd_pct": float(resid.std(ddof=4)),
+                "energy_sd_pct": float(e.std(ddof=1)),
+                "energy_lag1_r": float(np.corrcoef(e, y)[0, 1]),
                 "n": len(g),
             }
         )

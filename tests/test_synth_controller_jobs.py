@@ -192,6 +192,43 @@ def test_eyes_closed_lever_arm_keeps_the_steady_speed_at_the_contact():
             ControllerParams.from_dict({**d, key: -0.5})
 
 
+def test_eyes_closed_aperture_proportional_terms():
+    """Eyes closed, the aperture's proportional terms widen the planned arm angle by gain x error
+    degrees (reference table: k_aperture = 1): a flight heard 10 % short with
+    ``aperture_flight_gain_novision`` = 10 widens it by 1°, an energy estimate 20 % high with
+    ``aperture_energy_gain_novision`` = 5 by another 1°; with the gains at 0, or with vision,
+    nothing changes. The heard error is that of the impact-timing loop's flights only."""
+    on = dataclasses.replace(
+        ControllerParams.defaults(), aperture_flight_gain_novision=10.0, aperture_energy_gain_novision=5.0
+    )
+    c0, ss = _ctl(vision=False)
+    c1, _ = _ctl(vision=False, params=on)
+    assert c1.k_aperture == 1.0
+    p, v = ss.point("left"), ss.out_velocity("left")
+    mu_s = ss.arm_angle("right")
+    for c in (c0, c1):
+        c.heard_flight_err, c.energy_err = 0.1, 0.2
+    mu0 = c0._plan_aim(p, v, "right", False, ss.tempo_s)[1]
+    mu1 = c1._plan_aim(p, v, "right", False, ss.tempo_s)[1]
+    assert (mu1 - mu0) * math.copysign(1.0, mu_s) == pytest.approx(math.radians(2.0), rel=1e-9)
+    c1.energy_err = 0.0
+    mu2 = c1._plan_aim(p, v, "right", False, ss.tempo_s)[1]
+    assert (mu2 - mu0) * math.copysign(1.0, mu_s) == pytest.approx(math.radians(1.0), rel=1e-9)
+    v1, _ = _ctl(vision=True, params=on)
+    v0, _ = _ctl(vision=True)
+    v1.heard_flight_err, v1.energy_err = 0.1, 0.2
+    assert v1._plan_aim(p, v, "right", True, ss.tempo_s)[1] == v0._plan_aim(p, v, "right", True, ss.tempo_s)[1]
+    # the heard error: a flight 0.1 dt* short after an eyes-closed flight from an impact; none after
+    # a launch, after a seen flight, or off by more than the loop's tolerance
+    T = ss.tempo_s
+    c1.last_t, c1.closed_last = 1.0, True
+    assert c1._heard_flight_error(1.0 + 0.9 * T, "left") == pytest.approx(0.1, rel=1e-9)
+    assert c1._heard_flight_error(1.0 + 0.9 * T, None) == 0.0
+    assert c1._heard_flight_error(1.0 + (1 + c1.prm.timing_flight_tol_frac + 0.01) * T, "left") == 0.0
+    c1.closed_last = False
+    assert c1._heard_flight_error(1.0 + 0.9 * T, "left") == 0.0
+
+
 def test_energy_estimate_error_acts_through_a_bounded_sensitivity():
     """The estimate's error moves the deadbeat speed by dV/dE ∝ 1 / (incoming speed at the steady
     impact point): for a puck whose energy is below that point's potential energy the incoming

@@ -11,7 +11,14 @@ import pytest
 from click.testing import CliRunner
 from juggle.synthetic.cli import synth
 from juggle.synthetic.study import write_study
-from juggle.synthetic.summary import by_condition, energy_loop, energy_loop_kinematics, load_truth_cycles, table_8_1
+from juggle.synthetic.summary import (
+    by_condition,
+    energy_loop,
+    energy_loop_kinematics,
+    energy_return_map,
+    load_truth_cycles,
+    table_8_1,
+)
 from juggle.synthetic.truth import CYCLE_COLUMNS
 
 from juggle_analysis.io import read_events, read_eye, read_sidecar, scan_study
@@ -256,6 +263,26 @@ def test_truth_cycles_stay_numeric_beside_a_recording_without_cycles(tmp_path):
     assert cyc["energy_midflight_m2s2"].dtype.kind == "f" and cyc["subject"].iloc[0] == "01"
 
 
+def _two_recordings(de, dr, dv, tempo_ms, vision):
+    """A cycles table of two recordings of equal length (one subject) whose energy, impact radius
+    and arm speed at impact have the given relative changes (%)."""
+    n = len(de)
+    return pd.DataFrame(
+        {
+            "subject": "01",
+            "session": "1",
+            "run": np.repeat([1, 2], n // 2),
+            "impact_index": np.tile(np.arange(n // 2), 2),
+            "tempo_ms": tempo_ms,
+            "vision": vision,
+            "selected": True,
+            "energy_midflight_m2s2": 1.8 * (1 + de / 100),
+            "r_impact_m": 0.55 * (1 + dr / 100),
+            "arm_velocity_impact_dps": 60.0 * (1 + dv / 100),
+        }
+    )
+
+
 def test_energy_loop_kinematics_splits_the_slope_into_lever_arm_and_local_speed():
     """Planted relations: the impact radius follows the energy with slope 0.8 plus independent
     scatter, the arm's speed at that radius with slope +0.3, so the angular speed's slope is
@@ -269,20 +296,7 @@ def test_energy_loop_kinematics_splits_the_slope_into_lever_arm_and_local_speed(
         de[k] = 0.6 * de[k - 1] + rng.normal(0.0, 8.0)
     dr = 0.8 * de + rng.normal(0.0, 4.0, n)
     dl = 0.3 * de + rng.normal(0.0, 4.0, n)
-    cyc = pd.DataFrame(
-        {
-            "subject": "01",
-            "session": "1",
-            "run": np.repeat([1, 2], n // 2),
-            "impact_index": np.tile(np.arange(n // 2), 2),
-            "tempo_ms": 800.0,
-            "vision": "without",
-            "selected": True,
-            "energy_midflight_m2s2": 1.8 * (1 + de / 100),
-            "r_impact_m": 0.55 * (1 + dr / 100),
-            "arm_velocity_impact_dps": 60.0 * (1 + (dl - dr) / 100),
-        }
-    )
+    cyc = _two_recordings(de, dr, dl - dr, 800.0, "without")
     cyc.loc[1000, "selected"] = False
     out = energy_loop_kinematics(cyc).iloc[0]
     assert out["n"] == n - 1
@@ -293,6 +307,42 @@ def test_energy_loop_kinematics_splits_the_slope_into_lever_arm_and_local_speed(
     # an energy without memory: the lag-1 correlation falls to about 0
     shuffled = cyc.assign(energy_midflight_m2s2=rng.permutation(cyc["energy_midflight_m2s2"].to_numpy()))
     assert abs(energy_loop_kinematics(shuffled)["energy_lag1_r"].iloc[0]) < 0.05
+
+
+def test_energy_return_map_recovers_a_planted_loop():
+    """A planted linear loop with noise in the arm's speed, in the impact radius, in the energy
+    the puck keeps and in the energy estimate the arm answers: ΔE(k+1) = 0.45 ΔE(k) + 0.38 ΔV(k)
+    + 0.8 ΔR(k) + w, ΔV(k) = -0.6 (ΔE(k) + ε) + m, ΔR(k) = 0.9 ΔE(k) + ξ, so that lam =
+    0.45 - 0.6 x 0.38 + 0.9 x 0.8 and the slope at which lam = 1 is (1 - 0.45 - 0.72) / 0.38; two
+    recordings, and an unselected cycle breaks two pairs."""
+    rng = np.random.default_rng(11)
+    n = 6000
+    de, dv, dr = np.zeros(n), np.zeros(n), np.zeros(n)
+    for k in range(n):
+        if k:
+            de[k] = 0.45 * de[k - 1] + 0.38 * dv[k - 1] + 0.8 * dr[k - 1] + rng.normal(0.0, 3.0)
+        dv[k] = -0.6 * (de[k] + rng.normal(0.0, 5.0)) + rng.normal(0.0, 8.0)
+        dr[k] = 0.9 * de[k] + rng.normal(0.0, 4.0)
+    cyc = _two_recordings(de, dr, dv, 1000.0, "without")
+    cyc.loc[2500, "selected"] = False
+    m = energy_return_map(cyc).iloc[0]
+    assert m["n"] == n - 4  # the last flight of each recording and the two pairs around row 2500
+    assert m["a"] == pytest.approx(0.45, abs=0.03)
+    assert m["b"] == pytest.approx(0.38, abs=0.02)
+    assert m["c"] == pytest.approx(0.8, abs=0.04)
+    assert m["radius_slope"] == pytest.approx(0.9, abs=0.03)
+    # Fig. 8.5's slope, on the pairs' cycles (the kinematics take every selected cycle)
+    assert m["slope"] == pytest.approx(energy_loop_kinematics(cyc)["slope"].iloc[0], abs=0.01)
+    planted = 0.45 + 0.38 * m["slope"] + 0.8 * m["radius_slope"]
+    assert m["lam"] == pytest.approx(planted, abs=0.04)
+    # lam is the regression of the next flight's energy on this one's, on the same pairs
+    s = cyc.sort_values(["run", "impact_index"])
+    e = s["energy_midflight_m2s2"].to_numpy()
+    ok = s["selected"].to_numpy() & np.r_[s["selected"].to_numpy()[1:], False] & np.r_[np.diff(s["run"]) == 0, False]
+    assert m["lam"] == pytest.approx(np.polyfit(e[:-1][ok[:-1]], e[1:][ok[:-1]], 1)[0], abs=1e-9)
+    assert m["slope_at_unit_lam"] == pytest.approx((1 - 0.45 - 0.8 * 0.9) / 0.38, abs=0.15)
+    assert m["lam"] < 1.0 and m["slope"] < m["slope_at_unit_lam"]
+    assert m["energy_lag1_r"] == pytest.approx(energy_loop_kinematics(cyc)["energy_lag1_r"].iloc[0], abs=1e-9)
 
 
 def test_energy_loop_kinematics_of_a_study_adds_up_to_fig_8_5(study):
@@ -306,3 +356,16 @@ def test_energy_loop_kinematics_of_a_study_adds_up_to_fig_8_5(study):
         assert row["slope"] == pytest.approx(el.loc[key, "slope"], abs=1e-9), key
         assert row["slope"] == pytest.approx(row["local_slope"] - row["radius_slope"], abs=1e-9), key
         assert row["radius_slope"] > 0.5 and row["r_radius"] > 0.5, key
+
+
+def test_energy_return_map_of_a_study(study):
+    """On the truth of a small study, in every cell: a faster arm and an impact further up the arm
+    give the next flight more energy (b, c > 0), the puck keeps part of its own energy error
+    (0 < a < 1 at the same arm speed and radius), and lam is the loop's a + b g + c rho."""
+    m = energy_return_map(load_truth_cycles(study)).set_index(["tempo_ms", "vision"])
+    assert len(m) == 8
+    for key, row in m.iterrows():
+        assert row["b"] > 0.1 and row["c"] > 0.2, key
+        assert 0.0 < row["a"] < 1.0, key
+        assert row["lam"] == pytest.approx(row["a"] + row["b"] * row["slope"] + row["c"] * row["radius_slope"]), key
+        assert abs(row["lam"]) < 1.2 and row["resid_sd_pct"] < row["energy_sd_pct"], key
