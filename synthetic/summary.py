@@ -154,8 +154,8 @@ def energy_return_map(cyc: pd.DataFrame) -> pd.DataFrame:
         ΔE%(k+1) = a · ΔE%(k) + b · ΔV%(k) + c · ΔR%(k) + const
 
     splits the next flight's energy into what the puck keeps when the arm meets it at the same
-    angular speed and the same distance along the arm (``a``: the restitution and the kept
-    tangential speed), what the arm's angular speed at the impact gives it (``b``) and what the
+    angular speed and the same distance along the arm (``a``: chiefly the restitution of its
+    incoming speed), what the arm's angular speed at the impact gives it (``b``) and what the
     impact's distance along the arm gives it (``c``: the lever arm and the contact's height). The
     arm's own scatter and the radius's scatter identify ``b`` and ``c``. With Fig. 8.5's slope g
     (ΔV% on ΔE%) and the radius slope ρ (ΔR% on ΔE%) of the same cycles, an energy error of one
