@@ -422,7 +422,8 @@ def energy_loop_truth(per_cycle: pd.DataFrame, min_n: int = 3) -> pd.DataFrame:
     ``total_slope`` = OLS slope of Δv% on ΔE% of the noise-free cycles,
     ``passive_slope`` = mean over the cycles of dv_de x Ē / v̄ (the counterfactual,
     relative as in §5); pooled rows (``subject`` empty) per tempo x vision: the OLS
-    slope over the pooled cycles and the mean of the pooled per-cycle passive slopes.
+    slope over the pooled cycles of every subject (also those with fewer than ``min_n`` in the
+    cell, which get no row of their own) and the mean of the pooled per-cycle passive slopes.
     ``n`` = cycles.
     """
     d = per_cycle.copy()
@@ -434,15 +435,13 @@ def energy_loop_truth(per_cycle: pd.DataFrame, min_n: int = 3) -> pd.DataFrame:
     d["pas"] = d["dv_de"] * em / vm
     rows = []
     for (tempo, vis), gc in d.groupby(["tempo_ms", "vision"], sort=True):
-        subj = []
         for s, gs in gc.groupby("subject", sort=True):
             if len(gs) < min_n:
                 continue
-            subj.append(gs)
             x, y = gs["de"].to_numpy(float), gs["dv"].to_numpy(float)
             rows.append([s, int(tempo), vis, _slope(x, y), float(np.nanmean(gs["pas"])), len(gs)])
-        if subj:
-            a = pd.concat(subj)
-            x, y = a["de"].to_numpy(float), a["dv"].to_numpy(float)
-            rows.append(["", int(tempo), vis, _slope(x, y), float(np.nanmean(a["pas"])), len(a)])
+        # the pooled cell pools every subject's cycles, as Fig. 8.5's pooled slope does
+        if len(gc) >= min_n:
+            x, y = gc["de"].to_numpy(float), gc["dv"].to_numpy(float)
+            rows.append(["", int(tempo), vis, _slope(x, y), float(np.nanmean(gc["pas"])), len(gc)])
     return pd.DataFrame(rows, columns=ENERGY_LOOP_COLUMNS)

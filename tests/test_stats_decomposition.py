@@ -178,6 +178,38 @@ def test_truth_aggregation_matches_the_estimator_definition():
     assert (t["subject"] == "").sum() == 1
 
 
+def test_a_subject_with_too_few_cycles_still_enters_the_pooled_cell():
+    """A subject cell under min_n selected cycles gets no row of its own, but its cycles are in
+    the pooled cell: the pooled total slope is energy_loop.csv's pooled slope over every cycle, in
+    the estimator and in the truth's aggregation alike."""
+    cfg = make_config()
+    c = _fake_cycles(subjects=3, n=60)
+    few = (c["subject"] == "03") & (c["vision"] == "without") & (c["impact_index"] >= cfg["min_n"] - 1)
+    c = c[~few].reset_index(drop=True)  # subject 03, eyes closed: min_n - 2 selected cycles
+    d = energy_loop_decomposition(c, AAPP, n_boot=20, seed=3)
+    wo = d[d["vision"] == "without"]
+    assert set(wo.loc[wo["level"] == "subject", "subject"]) == {"01", "02"}
+    pooled = wo[wo["level"] == "pooled_cycles"].iloc[0]
+    el = energy_loop(normalised_energy_loop(c[c["selected"]], cfg), cfg)
+    el = el[(el["level"] == "pooled_cycles") & (el["vision"] == "without")].iloc[0]
+    assert pooled["total_slope"] == pytest.approx(el["slope"], rel=1e-12)
+    assert pooled["n"] == int((c["selected"] & (c["vision"] == "without")).sum())
+    # the truth's pooled row the same way
+    rng = np.random.default_rng(2)
+    rows = pd.DataFrame(
+        {
+            "subject": ["01"] * 40 + ["02"] * 2,
+            "tempo_ms": 400,
+            "vision": "without",
+            "energy": 1 + rng.normal(0, 0.05, 42),
+            "arm_velocity": 40 + rng.normal(0, 2, 42),
+            "dv_de": rng.normal(-10.0, 1.0, 42),
+        }
+    )
+    t = energy_loop_truth(rows)
+    assert list(t["subject"]) == ["01", ""] and t.loc[t["subject"] == "", "n"].iloc[0] == 42
+
+
 SMALL_DESIGN = {
     "design": {
         "subjects": 2,

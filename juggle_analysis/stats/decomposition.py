@@ -313,15 +313,17 @@ def energy_loop_decomposition(
         groups, subj_rows = [], []
         for subj, gs in gc.groupby(s, sort=True, observed=True):
             x, y, p = (gs[c].to_numpy(float) for c in (DE, DV, PASSIVE))
+            # every subject's cycles enter the pooled cell (energy_loop.csv's pooled_cycles slope
+            # pools them all); a subject cell of its own needs min_n of them
+            groups.append((x, y, p))
             if len(x) < cfg["min_n"]:
                 continue
-            groups.append((x, y, p))
             est = _triple(_ols_slope(x, y), _nanmean(p))
             lo, hi = _ci(_subject_boot(x, y, p, n_boot, rng), level)
             subj_rows.append(_row("subject", str(subj), tempo, vv, est, lo, hi, len(x)))
-        if not groups:
-            continue
         x, y, p = (np.concatenate([gr[j] for gr in groups]) for j in range(3))
+        if len(x) < cfg["min_n"]:
+            continue
         est = _triple(_ols_slope(x, y), _nanmean(p))
         if len(groups) >= 2:
             lo, hi = _ci(_pooled_boot(groups, n_boot, rng), level)

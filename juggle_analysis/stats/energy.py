@@ -179,8 +179,6 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
     ``subject_means``: two-way RM-ANOVA (pingouin) of the per-subject slopes,
     within tempo x vision; the vision row is the subject-level test.
     """
-    import pingouin as pg
-
     t, vis, s = cfg["tempo"], cfg["vision"], cfg["subject"]
     lw, lwo = cfg["vision_levels"]
     d = loop[[s, t, vis, DE, DV]].rename(columns={t: "tempo", vis: "vision", s: "subject"})
@@ -256,41 +254,20 @@ def homogeneity_of_slopes(loop: pd.DataFrame, cfg: dict[str, Any]) -> pd.DataFra
             )
     per = pd.DataFrame(per)
     if not per.empty and per["vision"].nunique() == 2:
-        per = _complete_subjects(per, ["tempo", "vision"])
+        from .tests_anova import complete_design, dropped_levels_note, rm_anova_rows
+
+        per, dropped = complete_design(per.dropna(), "subject", ["tempo", "vision"])
+        cond = dropped_levels_note(t, dropped) or "all tempi"
         if per["subject"].nunique() >= 2:
-            within = ["tempo", "vision"] if per["tempo"].nunique() > 1 else "vision"
-            from .tests_anova import _quiet_pingouin
-
-            with _quiet_pingouin():
-                aov = pg.rm_anova(data=per, dv="slope", within=within, subject="subject", detailed=True, effsize="np2")
-            nsub = per["subject"].nunique()
-            for r in aov.itertuples():
-                eff = str(r.Source).replace("tempo", t).replace("vision", vis)
-                rows.append(
-                    row(
-                        test="RM-ANOVA of per-subject slopes",
-                        level="subject_means",
-                        variable=f"slope({DV} ~ {DE})",
-                        condition="all tempi",
-                        effect=eff,
-                        statistic=float(r.F),
-                        statistic_name="F",
-                        df1=float(r.ddof1),
-                        df2=float(r.ddof2),
-                        p=float(r.p_unc),
-                        effect_size=float(r.np2),
-                        effect_size_name="np2",
-                        n=nsub,
-                    )
-                )
+            # one- or two-way: a study (or what is left of it) with one tempo tests vision alone
+            within = ["tempo", "vision"] if per["tempo"].nunique() > 1 else ["vision"]
+            for r in rm_anova_rows(per, "slope", within, "subject", variable=f"slope({DV} ~ {DE})", condition=cond):
+                r.pop("p_gg", None)
+                r.pop("eps", None)
+                r["test"] = "RM-ANOVA of per-subject slopes"
+                r["effect"] = str(r["effect"]).replace("tempo", t).replace("vision", vis)
+                rows.append(r)
     return frame(rows)
-
-
-def _complete_subjects(df: pd.DataFrame, within: list[str]) -> pd.DataFrame:
-    """Keep the subjects that have a value in every cell of ``within`` (listwise deletion)."""
-    from .tests_anova import complete_subjects
-
-    return complete_subjects(df.dropna(), "subject", within)
 
 
 def energy_loop_points(cycles: pd.DataFrame, config: dict[str, Any] | None = None) -> pd.DataFrame:

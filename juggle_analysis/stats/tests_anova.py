@@ -45,13 +45,56 @@ def _factors(d: pd.DataFrame, cfg: dict[str, Any]) -> list[str]:
     return [f for f in (cfg["tempo"], cfg["vision"]) if d[f].nunique() > 1]
 
 
-def complete_subjects(df: pd.DataFrame, subject: str, within: list[str]) -> pd.DataFrame:
-    """The rows of subjects that have a value in every cell of ``within`` (listwise deletion)."""
-    u = df[[subject] + list(within)].drop_duplicates()
-    cells = u[list(within)].drop_duplicates().shape[0]
+def complete_design(df: pd.DataFrame, subject: str, within: list[str]) -> tuple[pd.DataFrame, list]:
+    """The rows of a complete within-subject design, for a repeated-measures test.
+
+    With two or more factors, the levels of the first factor (the tempo) at which some
+    combination of the other factors' levels has no value in any subject are dropped first (a
+    tempo at which no subject has an eyes-closed value cannot enter a tempo × vision design);
+    then the subjects lacking any cell of the full factorial of the remaining levels are
+    removed (listwise deletion).
+
+    Returns
+    -------
+    (pandas.DataFrame, list)
+        The rows kept, and the dropped levels of the first factor (sorted).
+
+    Examples
+    --------
+    >>> d = pd.DataFrame({"s": [1, 1, 1, 2, 2, 2], "t": [4, 4, 10, 4, 4, 10], "v": ["a", "b", "a"] * 2})
+    >>> rows, dropped = complete_design(d, "s", ["t", "v"])
+    >>> rows["t"].unique().tolist(), dropped
+    ([4], [10])
+    """
+    within = list(within)
+    df = df.reset_index(drop=True)
+    dropped: list = []
+    if len(within) > 1:
+        first, rest = within[0], within[1:]
+        n_rest = int(np.prod([df[f].nunique() for f in rest]))
+        combos = df[[first] + rest].drop_duplicates().groupby(first).size()
+        dropped = sorted(combos.index[combos < n_rest].tolist())
+        df = df[~df[first].isin(dropped)].reset_index(drop=True)
+    u = df[[subject] + within].drop_duplicates()
+    cells = int(np.prod([df[f].nunique() for f in within])) if len(df) else 0
     counts = u[subject].value_counts()
     keep = counts.index[counts == cells]
-    return df[df[subject].isin(keep)].reset_index(drop=True)
+    return df[df[subject].isin(keep)].reset_index(drop=True), dropped
+
+
+def complete_subjects(df: pd.DataFrame, subject: str, within: list[str]) -> pd.DataFrame:
+    """The rows of :func:`complete_design` (a complete within-subject design: first-factor levels
+    that lack a combination dropped, then listwise deletion of the subjects lacking a cell)."""
+    return complete_design(df, subject, within)[0]
+
+
+def dropped_levels_note(factor: str, dropped: list) -> str:
+    """The ``condition`` of a test run without some levels of ``factor`` (empty when none)."""
+    if not dropped:
+        return ""
+    fmt = [f"{x:g}" if isinstance(x, float | np.floating) else str(_py(x)) for x in dropped]
+    levels = ", ".join(f"{factor}={x}" for x in fmt)
+    return f"without {levels} (a cell empty in every subject)"
 
 
 # ----------------------------------------------------------------------------- normality
@@ -169,9 +212,11 @@ def rm_anova_rows(
     """pingouin.rm_anova (detailed, partial η²) as tidy rows; one- or two-way, long format.
 
     ``p`` is the uncorrected p; ``p_gg`` (Greenhouse-Geisser) and ``eps`` are extra
-    columns.  Subjects lacking a cell are removed by pingouin (listwise).
+    columns.  The design is made complete first (:func:`complete_design`: first-factor levels
+    with an empty cell in every subject dropped, then subjects lacking a cell removed).
     """
     within = [within] if isinstance(within, str) else list(within)
+    data = complete_subjects(data.dropna(subset=[dv]), subject, within)
     with _quiet_pingouin():
         aov = pg.rm_anova(
             data=data,
@@ -276,10 +321,9 @@ def anova_table(sel: pd.DataFrame, sm: pd.DataFrame, cfg: dict[str, Any]) -> pd.
         fac = _factors(d, cfg)
         if not fac:
             continue
-        m = _finite(sm, var)
-        m = complete_subjects(m, s, fac)
+        m, dropped = complete_design(_finite(sm, var), s, fac)
         if m[s].nunique() >= 2:
-            rows += rm_anova_rows(m, var, fac, s)
+            rows += rm_anova_rows(m, var, fac, s, condition=dropped_levels_note(fac[0], dropped))
         rows += factorial_anova_rows(d, var, fac)
     return frame(rows)
 
