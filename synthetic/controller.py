@@ -195,6 +195,7 @@ class ControllerParams:
     aperture_energy_gain_novision: float
     aperture_flight_gain_novision: float
     tangential_restitution_known: bool
+    learn_experienced_restitution: bool
 
     @classmethod
     def from_dict(cls, d: dict) -> ControllerParams:
@@ -411,7 +412,32 @@ def task_r_star(r_star_m: float, app: Apparatus, ref: Apparatus) -> float:
     return r_star_m * app.arm_length_m / ref.arm_length_m
 
 
-def familiarised_table(app: Apparatus, ref: Apparatus, params: ControllerParams) -> tuple[float, float]:
+def orbit_restitution(app: Apparatus, speed: float) -> float:
+    """The table's mean restitution at the impacts of a period-one orbit whose impact speed is
+    ``speed`` (m/s): e at the normal approach speed relative to the arm, 2 |v*| / (1 + e) (the
+    puck's |v*| plus the arm's (1 - e)/(1 + e) |v*|, eq. 6.9), solved for e by fixed-point
+    iteration (:meth:`Apparatus.restitution_at`; the table's e itself when the restitution does
+    not depend on the speed).
+
+    Examples
+    --------
+    >>> app = reference_apparatus()
+    >>> e = orbit_restitution(app, 1.0)
+    >>> abs(e - app.restitution_at(app.restitution, 2.0 / (1.0 + e))) < 1e-12
+    True
+    """
+    e = app.restitution
+    for _ in range(100):
+        e_new = app.restitution_at(app.restitution, 2.0 * speed / (1.0 + e))
+        if abs(e_new - e) < 1e-14:
+            return e_new
+        e = e_new
+    return e
+
+
+def familiarised_table(
+    app: Apparatus, ref: Apparatus, params: ControllerParams, e_table: float | None = None
+) -> tuple[float, float]:
     """The subject's estimates of the table's mean restitution and g_eff when a session starts.
 
     The subjects acquaint themselves with the task before the first session (thesis §8.2.1: 15
@@ -429,6 +455,9 @@ def familiarised_table(app: Apparatus, ref: Apparatus, params: ControllerParams)
         The reference table (the prior).
     params : ControllerParams
         ``familiarisation_s`` (s) and the two time constants (s).
+    e_table : float, optional
+        The mean restitution the subject experiences on ``app`` (:func:`orbit_restitution` at the
+        session's first orbit); default the table's ``restitution``.
 
     Returns
     -------
@@ -442,7 +471,8 @@ def familiarised_table(app: Apparatus, ref: Apparatus, params: ControllerParams)
     True
     """
     t = params.familiarisation_s
-    e = app.restitution + (ref.restitution - app.restitution) * math.exp(-t / params.table_learn_tau_e_s)
+    e_x = app.restitution if e_table is None else float(e_table)
+    e = e_x + (ref.restitution - e_x) * math.exp(-t / params.table_learn_tau_e_s)
     g = app.g_eff + (ref.g_eff - app.g_eff) * math.exp(-t / params.table_learn_tau_g_s)
     return e, g
 
@@ -669,7 +699,7 @@ class Controller:
         self.S_t = self._orbit_timing_sensitivity()
         self.model_e, self.model_g = e, ss.g
 
-    def _learn_table(self, t_now, hit_side):
+    def _learn_table(self, t_now, hit_side, e_seen=None):
         """Learning the table (thesis §4.3: the mean e is easy to determine; the per-impact
         variation is the perturbation the loop rejects). The internal estimates of the mean
         restitution and of g_eff follow the table's first-order, with the time constants
@@ -679,12 +709,18 @@ class Controller:
         dx_hat/dt = (x - x_hat)/tau over it. Flights with the eyes closed, and the time between a
         drop and the relaunch, teach nothing. When an estimate has moved by more than
         ``model_refresh_tol`` (relative) from the one the plan is built on, the planned steady
-        state is recomputed from the estimates (:meth:`_set_model`)."""
+        state is recomputed from the estimates (:meth:`_set_model`).
+
+        The restitution learned is ``e_seen``, the table's mean e at the approach speed of the
+        impact just made (``[physics] restitution_speed_exponent``: the e the subject experiences at
+        the speeds it juggles at) when ``learn_experienced_restitution``, else the table's
+        ``restitution`` (its e at the reference speed)."""
         t_prev, self.t_last_event = self.t_last_event, t_now
         if hit_side is None or t_prev is None or not self.seen_flight:
             return
         dt, prm, app = t_now - t_prev, self.prm, self.app
-        self.e_hat = app.restitution + (self.e_hat - app.restitution) * math.exp(-dt / prm.table_learn_tau_e_s)
+        e_x = e_seen if (e_seen is not None and prm.learn_experienced_restitution) else app.restitution
+        self.e_hat = e_x + (self.e_hat - e_x) * math.exp(-dt / prm.table_learn_tau_e_s)
         self.g_hat = app.g_eff + (self.g_hat - app.g_eff) * math.exp(-dt / prm.table_learn_tau_g_s)
         tol = prm.model_refresh_tol
         if abs(self.e_hat / self.model_e - 1) > tol or abs(self.g_hat / self.model_g - 1) > tol:
@@ -854,7 +890,7 @@ class Controller:
         return float(d[np.argmin(np.abs(d))])
 
     # ------------------------------------------------------------ planning
-    def plan(self, t_now, p, v, side, hit_side, v_pred=None):
+    def plan(self, t_now, p, v, side, hit_side, v_pred=None, e_seen=None):
         """Plan the next impact of ``side`` after an event at ``t_now``.
 
         Parameters
@@ -872,6 +908,9 @@ class Controller:
             mean restitution, the incoming puck and its own arm speed: efference copy and the heard
             / felt impact, thesis §8.4); used instead of the seen velocity when the eyes are closed
             during the flight.
+        e_seen : float, optional
+            The table's mean restitution at the approach speed of the impact just made (what the
+            subject learns the table's e from, :meth:`_learn_table`).
 
         Returns
         -------
@@ -882,7 +921,7 @@ class Controller:
         """
         subj, rng = self.subj, self.rng
         other = "right" if side == "left" else "left"
-        self._learn_table(t_now, hit_side)
+        self._learn_table(t_now, hit_side, e_seen)
         vis = self._eyes_open_during(t_now)  # the estimate is good when the eyes were open during the flight
         self.seen_flight = vis
         if not vis and v_pred is not None:
@@ -1293,8 +1332,14 @@ def simulate_recording(
     T = tempo_ms / 1000.0
     ref = reference_apparatus()
     prm = ControllerParams.defaults() if params is None else params
-    e0, g0 = familiarised_table(app, ref, prm) if table0 is None else (float(table0[0]), float(table0[1]))
-    ss = steady_state(app, preferred_distance(task_r_star(subj.r_star_m, app, ref), T, vision, prm), T, e0, g0)
+    r_plan = preferred_distance(task_r_star(subj.r_star_m, app, ref), T, vision, prm)
+    if table0 is None:
+        # the e the subject experienced in its familiarisation: the table's at this orbit's impacts
+        e_x = orbit_restitution(app, steady_state(app, r_plan, T).speed) if prm.learn_experienced_restitution else None
+        e0, g0 = familiarised_table(app, ref, prm, e_x)
+    else:
+        e0, g0 = float(table0[0]), float(table0[1])
+    ss = steady_state(app, r_plan, T, e0, g0)
     w = subj.sustained_weight(tempo_ms, vision)
     if beep_start_s is None:
         beep_start_s = rng.uniform(rp.first_beep_min_s, rp.first_beep_min_s + T)
@@ -1379,7 +1424,9 @@ def simulate_recording(
                 u_a, n_a = arm_frame(ev.mu, ev.side)
                 sv = arm_point_velocity(p - app.radius * n_a, app.pivot(ev.side), ev.mu_dot)
                 v_pred = newton_impact(ev.v_minus, n_a, sv, ctl.e_hat, ctl.e_t)
-                info = ctl.plan(t, p, v, nxt, ev.side, v_pred=v_pred)
+                # the table's mean e at this impact's approach speed (what the subject sees of e)
+                e_seen = app.restitution_at(app.restitution, -float((ev.v_minus - sv) @ n_a))
+                info = ctl.plan(t, p, v, nxt, ev.side, v_pred=v_pred, e_seen=e_seen)
                 rec.update(info)
                 t_plan = info["t_pred"]
                 continue

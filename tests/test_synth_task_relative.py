@@ -10,6 +10,7 @@ from juggle.synthetic.controller import (
     Controller,
     ControllerParams,
     familiarised_table,
+    orbit_restitution,
     preferred_distance,
     reference_apparatus,
     simulate_recording,
@@ -263,3 +264,44 @@ def test_nothing_is_learnt_on_the_reference_table():
     sim = simulate_recording(app, _quiet(), 600.0, True, 20.0, np.random.default_rng(1), restitution_sd=0.04)
     assert len({round(i["e"], 6) for i in sim.impacts}) > 10  # e does vary from impact to impact
     assert {(i["table_e"], i["table_g"]) for i in sim.impacts} == {(app.restitution, app.g_eff)}
+
+
+def _speed_dependent_table():
+    # a table whose restitution falls with the impact speed (e ~ u^-1/4 about 1.7 m/s)
+    return Apparatus(tilt_deg=16.0, restitution=0.35, arm_length_m=1.2, restitution_speed_exponent=0.25)
+
+
+def test_orbit_restitution_is_the_e_at_the_orbit_s_approach_speed():
+    app = _speed_dependent_table()
+    ss = steady_state(app, 0.7, 1.0)
+    e = orbit_restitution(app, ss.speed)
+    # the approach speed relative to the arm: the puck's |v*| plus the arm's (1 - e)/(1 + e) |v*|
+    u = ss.speed + (1 - e) / (1 + e) * ss.speed
+    assert e == pytest.approx(app.restitution_at(app.restitution, u), abs=1e-12)
+    assert u > app.restitution_reference_speed_m_s and e < app.restitution - 0.01  # faster, deader
+    # with the speed-independent restitution of the thesis's model, the table's own e
+    assert orbit_restitution(Apparatus(restitution=0.35), ss.speed) == 0.35
+
+
+@pytest.mark.parametrize("experienced", [True, False])
+def test_the_subject_learns_the_restitution_it_experiences(experienced):
+    """With a speed-dependent restitution the estimate of e follows, first order, the table's mean e
+    at each impact's approach speed (without it: the table's e at the reference speed), and a
+    familiarised session starts at the e of its orbit's impacts."""
+    app = _speed_dependent_table()
+    d = load_defaults()["controller"]
+    d["learn_experienced_restitution"] = experienced
+    prm = ControllerParams.from_dict(d)
+    subj = _quiet(blink_rate_hz=0.0, switch_tempo_ms=5000.0, motor_noise=0.0, energy_noise_vision=0.0)
+    sim = simulate_recording(app, subj, 900.0, True, 30.0, np.random.default_rng(3), restitution_sd=0.0, params=prm)
+    e_hat = np.array([i["table_e"] for i in sim.impacts])
+    e_imp = np.array([i["e"] for i in sim.impacts])  # restitution_sd 0: each impact's e is the mean e at its speed
+    ss0 = steady_state(app, preferred_distance(task_r_star(_quiet().r_star_m, app, Apparatus()), 0.9, True, prm), 0.9)
+    if experienced:
+        assert sim.steady.e == pytest.approx(orbit_restitution(app, ss0.speed), abs=1e-12)  # the start
+        # the last estimates are the mean e of the impacts the subject made, not the table's 0.35
+        assert e_hat[-1] == pytest.approx(float(np.mean(e_imp[-20:])), abs=0.01)
+        assert e_hat[-1] < app.restitution - 0.01
+    else:
+        assert sim.steady.e == pytest.approx(app.restitution, rel=1e-12)
+        np.testing.assert_allclose(e_hat, app.restitution, rtol=1e-12)
