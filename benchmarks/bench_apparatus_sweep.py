@@ -6,6 +6,8 @@ eyes-closed 45-s block; the table gives per tempo x vision the worst block's |me
 time / tempo - 1| and the smallest share of steady-state impacts (truth cycles), and counts the
 blocks that miss the targets (5 %; 50 % with vision, 25 % eyes closed).
 
+The run ends with the missed blocks per corner, vision and tempo, summed over the seeds.
+
 ``--config benchmarks/candidates/noise_free.toml`` measures the planner without any noise inside
 a block (its deterministic stability on each table); ``--misses`` lists the blocks that miss.
 ``--seeds 1,2,3,4,5`` runs the sweep for each seed (population and simulation) in turn and ends with
@@ -54,11 +56,19 @@ def main():
         n_all = n["with"] + n["without"]
         print(f"SEEDS (blocks missed of {n_all} per seed; with vision / eyes closed of {n['with']} each)")
         print(pd.DataFrame(rows, columns=cols).to_string(index=False))
+    # where the misses are: blocks missed per corner, tempo and vision, summed over the seeds
+    cells = pd.Series({k: sum(m["cells"].get(k, 0) for m in per_seed) for k in per_seed[0]["cells"]})
+    cells.index = cells.index.set_names(["corner", "tempo_ms", "vision"])
+    table = cells.unstack(["vision", "tempo_ms"]).sort_index(axis=1).reindex(list(CORNERS))
+    print(f"MISSED BLOCKS by corner, vision and tempo (of {args.subjects * len(seeds)} each, summed over the seeds)")
+    print(table.to_string())
 
 
 def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
-    """One seed's sweep over the corners; prints the tables and returns the misses by vision."""
+    """One seed's sweep over the corners; prints the tables and returns the misses by vision and,
+    under ``cells``, by corner x tempo x vision."""
     total = {"with": [0, 0], "without": [0, 0]}
+    cells = {}
     for name, app in CORNERS.items():
         t0 = time.perf_counter()
         df = block_outcomes(app, tempi, n_subjects=n_subjects, block_s=block_s, seed=seed, overrides=overrides)
@@ -74,6 +84,8 @@ def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
         if misses and miss.any():
             cols = ["subject", "tempo_ms", "vision", "flight_err", "steady_share", "n_impacts"]
             print("  missed blocks:\n" + df.loc[miss, cols].round(3).to_string(index=False))
+        for (tempo, vis), m in miss.groupby([df["tempo_ms"], df["vision"]]):
+            cells[(name, tempo, vis)] = int(m.sum())
         for v in total:
             total[v][0] += int(miss[df["vision"] == v].sum())
             total[v][1] += int((df["vision"] == v).sum())
@@ -83,7 +95,12 @@ def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
         f"TOTAL {n_miss} of {n_all} blocks miss "
         f"(with vision {total['with'][0]}/{total['with'][1]}, eyes closed {total['without'][0]}/{total['without'][1]})"
     )
-    return {"with": total["with"][0], "without": total["without"][0], "n": {v: total[v][1] for v in total}}
+    return {
+        "with": total["with"][0],
+        "without": total["without"][0],
+        "n": {v: total[v][1] for v in total},
+        "cells": cells,
+    }
 
 
 if __name__ == "__main__":
