@@ -16,13 +16,24 @@ Two measurements for a generator configuration (the defaults, or a candidate giv
   correction it applies and in how many of two 45-s eyes-closed blocks the subject holds the
   orbit (>= 80 % of the impacts steady-state, steady flights within 5 % of the tempo);
   ``--aim-gain`` sets the eyes-closed aim gain as well.
+* **Gain against execution noise, with the noise** (``--frontier GAINS:NOISES``, ``--jobs``): for
+  each pair of the population's mean eyes-closed gain ``gain_novision`` and mean eyes-closed
+  execution noise ``motor_noise_novision`` (their spreads and bounds as in the defaults, on top of
+  ``--config``), the eyes-closed blocks of the apparatus sweep that miss its targets
+  (``synthetic.sweep``, every corner, ``--subjects`` subjects, ``--tempi``, the seeds of
+  ``--sweep-seeds``), beside the eyes-closed Fig. 8.5 slopes and r at 400-1000 ms on the default
+  table (as ``--slopes``) and the eyes-closed share of selected true cycles there: which pairs
+  juggle steadily eyes closed, and what the thesis's figure would then show.
 
 Usage: python benchmarks/bench_eyes_closed.py [--subjects 3] [--tempi 400,650,900,1100]
 [--block-s 45] [--seed 1] [--config TOML] [--slopes [--slope-subjects 6] [--slope-block-s 60]]
 [--kappa-scan=-0.6,-1.0,-1.6 [--aim-gain 0.4]]
+[--frontier=-0.7,-1.0,-2.0:0.10,0.20 [--sweep-seeds 1,2] [--jobs 2]]
 """
 
 import argparse
+import concurrent.futures
+import copy
 import dataclasses
 import math
 import time
@@ -43,7 +54,7 @@ from juggle.synthetic.controller import (
 )
 from juggle.synthetic.study import _rng, apparatus_from_config
 from juggle.synthetic.subject import draw_population
-from juggle.synthetic.sweep import impact_timing, simulate_blocks
+from juggle.synthetic.sweep import CORNERS, block_outcomes, impact_timing, missed, simulate_blocks
 from juggle.synthetic.truth import cycles_table
 from scipy import stats as sps
 
@@ -75,6 +86,11 @@ def slope_table(overrides, n_subjects, block_s, seed) -> pd.DataFrame:
         [c for _, _, _, c in simulate_blocks({}, [400, 600, 800, 1000], n_subjects, block_s, seed, overrides)],
         ignore_index=True,
     )
+    return slopes_of(cycles)
+
+
+def slopes_of(cycles: pd.DataFrame) -> pd.DataFrame:
+    """Fig. 8.5's pooled slope and r per tempo x vision of true cycles, and the slope ratio."""
     pts = energy_loop_points(cycles)
     rows = []
     for (tempo, vision), g in pts.groupby(["tempo_ms", "vision"]):
@@ -135,6 +151,46 @@ def kappa_scan(tempi, gains, n_subjects, seed, aim_gain=None, reps=2, block_s=45
     return pd.DataFrame(rows)
 
 
+def frontier_cell(base, gain, noise, tempi, n_subjects, seeds, slope_args) -> dict:
+    """One pair (mean eyes-closed gain, mean eyes-closed execution noise) of ``--frontier``."""
+    pop = load_defaults()["population"]
+    over = copy.deepcopy(base) if base else {}
+    table = over.setdefault("population", {})
+    for key, mean in (("gain_novision", gain), ("motor_noise_novision", noise)):
+        table[key] = {**pop[key], **table.get(key, {}), "mean": mean}
+    n_miss = n_blocks = 0
+    for seed in seeds:
+        for app in CORNERS.values():
+            df = block_outcomes(app, tempi, n_subjects=n_subjects, seed=seed, overrides=over)
+            closed = df["vision"] == "without"
+            n_miss += int(missed(df)[closed].sum())
+            n_blocks += int(closed.sum())
+    n_sub, block_s, seed = slope_args
+    cycles = pd.concat(
+        [c for _, _, _, c in simulate_blocks({}, [400, 600, 800, 1000], n_sub, block_s, seed, over)],
+        ignore_index=True,
+    )
+    sl = slopes_of(cycles)
+    without = cycles["vision"].astype(str) == "without"
+    return {
+        "gain": gain,
+        "noise": noise,
+        "closed_missed": f"{n_miss}/{n_blocks}",
+        "slope_without": f"{sl[('slope', 'without')].min():.2f} … {sl[('slope', 'without')].max():.2f}",
+        "r_without": f"{sl[('r', 'without')].min():.2f} … {sl[('r', 'without')].max():.2f}",
+        "selected_without": round(float(cycles.loc[without, "selected"].astype(bool).mean()), 3),
+    }
+
+
+def frontier(spec, base, tempi, n_subjects, seeds, slope_args, jobs) -> pd.DataFrame:
+    """``--frontier GAINS:NOISES`` (see the module doc), the pairs run on ``jobs`` processes."""
+    g_txt, n_txt = spec.split(":")
+    pairs = [(float(g), float(n)) for g in g_txt.split(",") for n in n_txt.split(",")]
+    with concurrent.futures.ProcessPoolExecutor(max_workers=max(jobs, 1)) as ex:
+        futs = [ex.submit(frontier_cell, base, g, n, tempi, n_subjects, seeds, slope_args) for g, n in pairs]
+        return pd.DataFrame([f.result() for f in futs])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--subjects", type=int, default=3)
@@ -148,7 +204,29 @@ def main():
     ap.add_argument("--slope-seed", type=int, default=5)
     ap.add_argument("--kappa-scan", default=None, help="comma-separated eyes-closed gains G (noiseless blocks)")
     ap.add_argument("--aim-gain", type=float, default=None, help="with --kappa-scan: the eyes-closed aim gain")
+    ap.add_argument("--frontier", default=None, help="GAINS:NOISES, comma-separated eyes-closed means (with noise)")
+    ap.add_argument("--sweep-seeds", default="1,2", help="with --frontier: the sweep's seeds")
+    ap.add_argument("--jobs", type=int, default=1, help="with --frontier: processes")
     args = ap.parse_args()
+    if args.frontier:
+        base = None
+        if args.config:
+            with open(args.config, "rb") as fh:
+                base = tomllib.load(fh)
+        t0 = time.perf_counter()
+        seeds = [int(x) for x in args.sweep_seeds.split(",")]
+        tempi = [float(x) for x in args.tempi.split(",")]
+        slope_args = (args.slope_subjects, args.slope_block_s, args.slope_seed)
+        fr = frontier(args.frontier, base, tempi, args.subjects, seeds, slope_args, args.jobs)
+        print(
+            f"== eyes-closed gain x execution noise: sweep seeds {args.sweep_seeds}, {args.subjects} subjects, "
+            f"tempi {args.tempi} (eyes-closed blocks missed); Fig. 8.5 eyes-closed slopes and r at 400-1000 ms, "
+            f"default table, {args.slope_subjects} subjects, {args.slope_block_s:g}-s blocks, seed {args.slope_seed} "
+            f"({time.perf_counter() - t0:.0f} s); thesis: slopes {THESIS_SLOPES['without']}, r -0.60 ... -0.35"
+        )
+        pd.set_option("display.width", 200)
+        print(fr.to_string(index=False))
+        return
     if args.kappa_scan:
         t0 = time.perf_counter()
         gains = [float(x) for x in args.kappa_scan.split(",")]

@@ -196,6 +196,7 @@ class ControllerParams:
     aperture_flight_gain_novision: float
     tangential_restitution_known: bool
     learn_experienced_restitution: bool
+    orbit_sensitivity_vision: bool
 
     @classmethod
     def from_dict(cls, d: dict) -> ControllerParams:
@@ -668,7 +669,10 @@ class Controller:
           the velocity peak *on the reference table*, |mu''| = omega mu_dot*_ref tan(phase); the
           subject keeps that acceleration's fraction of gamma_stat (eq. 4.20 for its own e, the
           middle of the stable range of eq. 3.19) on every table, within ``accel_factor_max``.
-        * the deadbeat and orbit-timing sensitivities S and S_t of its internal model.
+        * the deadbeat and orbit-timing sensitivities S and S_t of its internal model, and the S
+          that the energy loop's fraction kappa = G / S divides by (``S_kappa``): with vision (when
+          ``orbit_sensitivity_vision``) the deadbeat speed's sensitivity along the family of
+          period-one orbits, else its sensitivity to the puck's speed at the steady impact point.
         """
         subj, prm, e = self.subj, self.prm, ss.e
         self.ss, self.g = ss, ss.g
@@ -696,6 +700,8 @@ class Controller:
         self.delta_star = ss.mu_dot * self.D / MJ_PEAK
         self.ready = {s: ss.arm_angle(s) - PUSH[s] * self.delta_star / 2 for s in ("left", "right")}
         self.S_db = self._deadbeat_sensitivity()
+        self.S_orbit = self._deadbeat_sensitivity(along_orbits=True)
+        self.S_kappa = self.S_orbit if (self.vision and prm.orbit_sensitivity_vision) else self.S_db
         self.S_t = self._orbit_timing_sensitivity()
         self.model_e, self.model_g = e, ss.g
 
@@ -726,17 +732,25 @@ class Controller:
         if abs(self.e_hat / self.model_e - 1) > tol or abs(self.g_hat / self.model_g - 1) > tol:
             self._set_model(steady_state(app, self.ss.r_c, self.T, self.e_hat, self.g_hat))
 
-    def _deadbeat_sensitivity(self, d=0.02):
+    def _deadbeat_sensitivity(self, d=0.02, along_orbits=False):
         """Relative sensitivity (dV/V*)/(dE/E*) of the deadbeat arm speed to
-        the puck energy on the steady orbit (central difference)."""
+        the puck energy on the steady orbit (central difference): the puck leaving the steady
+        impact point with its speed changed, or, ``along_orbits``, the steady orbit scaled to the
+        energy (E* (1 +- d): positions about the arms' mid-point x (1 +- d), velocities x
+        sqrt(1 +- d); the wedge's orbits scale so, thesis §6.3, and an energy error meets the arm
+        further up as it does: a puck with more energy flies higher in the wedge)."""
         ss = self.ss
         p = ss.point("left")
         v = ss.out_velocity("left")
         K = 0.5 * float(v @ v)
         out = []
         for sgn in (1, -1):
-            vv = v * math.sqrt((K + sgn * d * ss.energy) / K)
-            plan = self._aim(p, vv, "right", self.T)
+            if along_orbits:
+                k = 1 + sgn * d
+                pp, vv = p * k, v * math.sqrt(k)
+            else:
+                pp, vv = p, v * math.sqrt((K + sgn * d * ss.energy) / K)
+            plan = self._aim(pp, vv, "right", self.T)
             if plan is None:
                 raise ValueError(f"no deadbeat plan on the steady orbit of tempo {self.T} s (geometry?)")
             out.append(plan[1])
@@ -1136,7 +1150,7 @@ class Controller:
         """
         subj, ss = self.subj, self.ss
         G = subj.gain_vision if self.vision else subj.gain_novision
-        kappa = min(max(G / self.S_db, 0.0), 1.0)
+        kappa = min(max(G / self.S_kappa, 0.0), 1.0)
         if not self.vision:
             kappa = error_dependent_fraction(
                 kappa,

@@ -250,7 +250,7 @@ def test_energy_estimate_error_acts_through_a_bounded_sensitivity():
     floor = dataclasses.replace(ControllerParams.defaults(), energy_linearisation_min_speed_frac=0.5)
     c1, _ = _ctl(vision=True, params=floor, **kw)
     E_low = 0.9 * c0.g * ss.point("right")[1]  # below the steady impact point's potential energy
-    kappa = min(max(c0.subj.gain_vision / c0.S_db, 0.0), 1.0)
+    kappa = min(max(c0.subj.gain_vision / c0.S_kappa, 0.0), 1.0)
     dev0 = c0._energy_loop(E_low, 1.1 * E_low, ss.mu_dot, "right", rhythm=False) - ss.mu_dot
     dev1 = c1._energy_loop(E_low, 1.1 * E_low, ss.mu_dot, "right", rhythm=False) - ss.mu_dot
     assert abs(dev0) > 10 * ss.mu_dot
@@ -340,3 +340,38 @@ def test_lapses_draw_the_configured_kinds_and_ranges():
     assert c._lapse(1.0, 3.0) == ("weak", 1.0, 0.75)
     c, ss = _ctl(lapse_rate_vision=0.0)
     assert c._lapse(1.0, 3.0) == ("", 1.0, 3.0)
+
+
+@pytest.mark.parametrize("tempo_ms", [400.0, 1000.0])
+def test_with_vision_energy_loop_answers_an_orbit_energy_error_with_the_subjects_gain(tempo_ms):
+    """With vision kappa = G / S takes S along the family of period-one orbits: a puck on the steady
+    orbit scaled to 1.02 E* (positions x 1.02, velocities x sqrt(1.02), as an energy error comes: a
+    puck with more energy meets the arm further up) and one at 0.98 E* get arm speeds 0.04 G mu_dot*
+    apart at every tempo. With S of the puck's speed at the steady point
+    (``orbit_sensitivity_vision`` false, as eyes closed) the answer is 0.56-0.68 G on this table,
+    by tempo."""
+    app = Apparatus()
+    subj = SubjectParams(**QUIET)
+    T = tempo_ms / 1000
+    ss = steady_state(app, preferred_distance(subj.r_star_m, T, True, ControllerParams.defaults()), T)
+    speed_s = dataclasses.replace(ControllerParams.defaults(), orbit_sensitivity_vision=False)
+    answers = {}
+    for name, prm in (("orbit", None), ("speed", speed_s)):
+        c = Controller(
+            app, subj, ss, True, 0.0, np.arange(0.1, 30, T), [(0.0, 30.0)], np.random.default_rng(0), params=prm
+        )
+        V = []
+        for k in (1.02, 0.98):
+            p, v = ss.point("left") * k, ss.out_velocity("left") * math.sqrt(k)
+            E = c.g * p[1] + 0.5 * float(v @ v)
+            V.append(c._energy_loop(E, E, c._aim(p, v, "right", T)[1], "right", rhythm=False))
+        answers[name] = (V[0] - V[1]) / ss.mu_dot / 0.04
+        assert c.S_kappa == (c.S_orbit if name == "orbit" else c.S_db)
+    assert answers["orbit"] == pytest.approx(subj.gain_vision, rel=1e-9)
+    assert 0.5 < answers["speed"] / subj.gain_vision < 0.75
+
+
+def test_eyes_closed_energy_loop_keeps_the_speed_sensitivity():
+    """Eyes closed kappa = G / S keeps S of the puck's speed at the steady impact point."""
+    c, _ = _ctl(vision=False)
+    assert c.S_kappa == c.S_db and c.S_orbit != c.S_db
