@@ -34,7 +34,7 @@ class SubjectParams:
     switch_tempo_ms: float = 720.0  # switching tempo with vision (sustained below it)
     switch_shift_novision_ms: float = 250.0
     switch_band_ms: float = 35.0
-    gain_vision: float = -0.875  # energy loop: relative gain (d speed/speed per dE/E of the deadbeat plan, along the orbits)
+    gain_vision: float = -0.875  # energy loop: relative gain (d speed/speed per dE/E along the orbits)
     gain_novision: float = -0.6
     energy_noise_vision: float = 0.10  # SD of the relative energy estimate error
     energy_noise_novision: float = 0.08
