@@ -45,7 +45,11 @@ def _mj_pos(tau):
     return t3 * (10 - 15 * tau + 6 * t2)
 
 
-PHASE_RAMP = 0.2  # oscillator blend: share of the blend over which its rate rises (and falls)
+# oscillator blend: share of the blend over which its rate rises (and falls). 0.35 keeps the
+# blend's acceleration within the band a 15-Hz analysis of the markers resolves (an impact near a
+# re-plan has a measurable acceleration; tests/test_synth_oscillator.py); 0.5 (a smooth-step over
+# the whole blend) adds near stops of the eyes-closed arm at 400 ms (docs/model.md section 4)
+PHASE_RAMP = 0.35
 
 
 def _phase_ramp(s, r=PHASE_RAMP):

@@ -185,3 +185,36 @@ def test_angle_paths_are_the_eval_angle_bit_for_bit(tempo_ms, vision):
     chains = [arm.sine for arm in sim.arms.values()]
     assert any(len(c.T) > 3 for c in chains)
     assert any("oscillator" in c.K for c in chains) or any("position" in c.K[1:] for c in chains)
+
+
+def test_oscillator_blend_acceleration_stays_within_the_analysis_band():
+    """A 400-ms re-plan blended over 240 ms (the window between the re-plan delay and the same
+    margin before the next impact) with a 35° phase change, a 10 % larger amplitude and a 0.02-rad
+    centre shift: its acceleration, low-passed as the analysis low-passes the arm angle (4th-order
+    Butterworth forward-backward at 15 Hz, `FilterConfig.arm_impact_cutoff_hz`), differs from the
+    true one by at most a fifth of the blend's largest acceleration change (0.13 measured: 64
+    °/s²), so that an impact near the blend has an acceleration a marker-based analysis can
+    measure. With the rate ramps over the first and last 20 % of the blend instead of 35 % the
+    difference is 0.36 of it (272 °/s²)."""
+    from juggle.synthetic import trajectories
+    from scipy.signal import butter, sosfiltfilt
+
+    def low_pass_loss(r):
+        saved = trajectories._phase_ramp.__defaults__
+        trajectories._phase_ramp.__defaults__ = (r,)
+        try:
+            sc = SineChain(0.3)
+            sc.add_plan(0.0, 0.01, 0.3, 0.08, W, 0.2, 0.2, blend="position")
+            sc.add_plan(1.0, 0.24, 0.32, 0.088, W, 0.2 - math.radians(35.0) / W, 0.2, blend="oscillator")
+            t = np.arange(0.0, 2.5, 1 / 200.0)
+            mu, _, acc = sc.eval_array(t)
+        finally:
+            trajectories._phase_ramp.__defaults__ = saved
+        acc_f = np.gradient(np.gradient(sosfiltfilt(butter(4, 15.0, fs=200.0, output="sos"), mu), t), t)
+        steady = -0.08 * W * W * np.sin(W * (t - 0.2) + 0.2)  # the plan the blend leaves
+        blend = (t > 0.9) & (t < 1.4)
+        return float(np.max(np.abs(acc_f - acc)[blend]) / np.max(np.abs(acc - steady)[blend]))
+
+    assert trajectories.PHASE_RAMP == 0.35
+    assert low_pass_loss(trajectories.PHASE_RAMP) < 0.2
+    assert low_pass_loss(0.2) > 0.3
