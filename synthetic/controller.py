@@ -197,6 +197,7 @@ class ControllerParams:
     tangential_restitution_known: bool
     learn_experienced_restitution: bool
     orbit_sensitivity_vision: bool
+    oscillator_ramp_frac: float
 
     @classmethod
     def from_dict(cls, d: dict) -> ControllerParams:
@@ -220,6 +221,8 @@ class ControllerParams:
                 raise ValueError(f"config [controller]: {key} must be >= 0")
         if not kw["r_star_novision_factor"] > 0:
             raise ValueError("config [controller]: r_star_novision_factor must be > 0")
+        if not 0.0 < kw["oscillator_ramp_frac"] <= 0.5:
+            raise ValueError("config [controller]: oscillator_ramp_frac must be in (0, 0.5]")
         if kw["energy_gain_error_power"] <= 0:
             raise ValueError("config [controller]: energy_gain_error_power must be > 0")
         return cls(**kw)
@@ -639,7 +642,7 @@ class Controller:
         self.seen_flight = False  # were the eyes open during the flight from the last event?
         self._set_model(ss)
         self.chain = {s: StrokeChain(self.ready[s]) for s in ("left", "right")}
-        self.sine = {s: SineChain(self.ready[s]) for s in ("left", "right")}
+        self.sine = {s: SineChain(self.ready[s], self.prm.oscillator_ramp_frac) for s in ("left", "right")}
         self.arms = {s: MixedArm(self.chain[s], self.sine[s], weight) for s in ("left", "right")}
         self.timing_bias = 0.0  # rad/s, integral of the flight-time errors
         self.aim_bias = 0.0  # rad (+ = wider aperture), the same errors' integral on the aim

@@ -45,14 +45,7 @@ def _mj_pos(tau):
     return t3 * (10 - 15 * tau + 6 * t2)
 
 
-# oscillator blend: share of the blend over which its rate rises (and falls). 0.35 keeps the
-# blend's acceleration within the band a 15-Hz analysis of the markers resolves (an impact near a
-# re-plan has a measurable acceleration; tests/test_synth_oscillator.py); 0.5 (a smooth-step over
-# the whole blend) adds near stops of the eyes-closed arm at 400 ms (docs/model.md section 4)
-PHASE_RAMP = 0.35
-
-
-def _phase_ramp(s, r=PHASE_RAMP):
+def _phase_ramp(s, r):
     """Path of the oscillator blend: u(s) from 0 to 1 whose rate rises
     smoothly (quintic smooth-step) over the first r of the blend, stays
     constant, and falls over the last r -- peak rate 1 / (1 - r) instead of
@@ -96,7 +89,7 @@ def _phase_ramp(s, r=PHASE_RAMP):
     return u, g, dg
 
 
-def _phase_ramp_u(s, r=PHASE_RAMP):
+def _phase_ramp_u(s, r):
     """u(s) of :func:`_phase_ramp` alone for an array s (the same arithmetic)."""
     P = 1.0 / (1.0 - r)
     s_ = np.asarray(s, float)
@@ -257,7 +250,10 @@ class SineChain:
 
     Both are C2 and reach the new plan exactly at T_i + W_i."""
 
-    def __init__(self, c0: float):
+    def __init__(self, c0: float, ramp: float):
+        if not 0.0 < ramp <= 0.5:
+            raise ValueError(f"oscillator ramp share must be in (0, 0.5], got {ramp}")
+        self.ramp = float(ramp)  # share of an oscillator blend over which its rate rises (and falls)
         self.T = [-math.inf]
         self.W = [0.0]
         self.P = [(float(c0), 0.0, 1.0, 0.0, 0.0)]
@@ -340,7 +336,7 @@ class SineChain:
             sd /= W
             sdd /= W * W
             if self.K[i] == "oscillator":
-                u, ud, udd = _phase_ramp((t - self.T[i]) / W)
+                u, ud, udd = _phase_ramp((t - self.T[i]) / W, self.ramp)
                 return self._osc_blend(self._osc_params(i), t, math.sin, math.cos, (u, ud / W, udd / (W * W)))
             m, v, a = self._f1(self.P[i], t)
             m0, v0, a0 = self._f1(self.P[i - 1], t)
@@ -359,7 +355,7 @@ class SineChain:
         if i > 0 and t < self.T[i] + self.W[i]:
             W = self.W[i]
             if self.K[i] == "oscillator":
-                u = _phase_ramp((t - self.T[i]) / W)[0]
+                u = _phase_ramp((t - self.T[i]) / W, self.ramp)[0]
                 c0, dc, a0, da, w, psi0, dpsi = self._osc_params(i)
                 return c0 + u * dc + (a0 + u * da) * math.sin(w * t + psi0 + u * dpsi)
             c0, a0, w0, r0, f0 = self.P[i - 1]
@@ -394,7 +390,7 @@ class SineChain:
                 nb = int(np.searchsorted(ts, self.T[i] + W, "left"))
                 if nb > 0 and self.K[i] == "oscillator":
                     tb = ts[:nb]
-                    u, ud, udd = _phase_ramp((tb - self.T[i]) / W)
+                    u, ud, udd = _phase_ramp((tb - self.T[i]) / W, self.ramp)
                     mi[:nb], vi[:nb], ai[:nb] = self._osc_blend(
                         self._osc_params(i), tb, np.sin, np.cos, (u, ud / W, udd / (W * W))
                     )
@@ -438,7 +434,7 @@ class SineChain:
                 nb = int(np.searchsorted(ts, self.T[i] + W, "left"))
                 if nb > 0 and self.K[i] == "oscillator":
                     tb = ts[:nb]
-                    u = _phase_ramp_u((tb - self.T[i]) / W)
+                    u = _phase_ramp_u((tb - self.T[i]) / W, self.ramp)
                     c0, dc, a0, da, w, psi0, dpsi = self._osc_params(i)
                     mi[:nb] = c0 + u * dc + (a0 + u * da) * np.sin(w * tb + psi0 + u * dpsi)
                 elif nb > 0:

@@ -214,7 +214,7 @@ def test_synth_refuses_an_undrawable_population_before_writing(tmp_path):
 
 
 def test_trajectory_derivatives_are_consistent():
-    sc = SineChain(0.1)
+    sc = SineChain(0.1, ControllerParams.defaults().oscillator_ramp_frac)
     sc.add_plan(1.0, 0.5, 0.2, 0.1, 3.0, 1.2, 0.3)
     sc.add_plan(2.0, 0.3, 0.25, 0.12, 3.1, 2.4, 0.3)
     ch = StrokeChain(0.3)

@@ -6,18 +6,19 @@ import math
 
 import numpy as np
 import pytest
-from juggle.synthetic.controller import Controller, steady_state
+from juggle.synthetic.controller import Controller, ControllerParams, steady_state
 from juggle.synthetic.physics import Apparatus
 from juggle.synthetic.subject import SubjectParams
 from juggle.synthetic.trajectories import SineChain
 
 W = math.pi / 0.4  # 400-ms tempo: omega = pi / dt*
+RAMP = ControllerParams.defaults().oscillator_ramp_frac
 T_BLEND, WIDTH = 1.0, 0.3
 
 
 def _chain(blend, dphase_deg, a1=0.12, dc=0.0):
     """Two sinusoid plans, the second phase-shifted by dphase (deg), blended over [1.0, 1.3] s."""
-    sc = SineChain(0.3)
+    sc = SineChain(0.3, RAMP)
     sc.add_plan(0.0, 0.01, 0.3, 0.08, W, 0.2, 0.2, blend="position")
     r1 = 0.2 - math.radians(dphase_deg) / W  # psi_1 - psi_0 = dphase
     sc.add_plan(T_BLEND, WIDTH, 0.3 + dc, a1, W, r1, 0.2, blend=blend)
@@ -57,7 +58,7 @@ def test_oscillator_phase_takes_the_shorter_way_round():
 
 
 def test_plans_fall_back_to_position_blend_when_the_oscillator_is_undefined():
-    sc = SineChain(0.0)
+    sc = SineChain(0.0, RAMP)
     sc.add_plan(0.0, 0.01, 0.0, 0.1, W, 0.0, 0.0)
     sc.add_plan(1.0, 0.3, 0.0, 0.1, 1.1 * W, 0.0, 0.0, blend="oscillator")  # another frequency
     sc.add_plan(2.0, 0.3, 0.0, -0.1, 1.1 * W, 0.0, 0.0, blend="oscillator")  # amplitude changes sign
@@ -192,29 +193,29 @@ def test_oscillator_blend_acceleration_stays_within_the_analysis_band():
     margin before the next impact) with a 35° phase change, a 10 % larger amplitude and a 0.02-rad
     centre shift: its acceleration, low-passed as the analysis low-passes the arm angle (4th-order
     Butterworth forward-backward at 15 Hz, `FilterConfig.arm_impact_cutoff_hz`), differs from the
-    true one by at most a fifth of the blend's largest acceleration change (0.13 measured: 64
-    °/s²), so that an impact near the blend has an acceleration a marker-based analysis can
-    measure. With the rate ramps over the first and last 20 % of the blend instead of 35 % the
-    difference is 0.36 of it (272 °/s²)."""
-    from juggle.synthetic import trajectories
+    true one by at most a fifth of the blend's largest acceleration change at the default ramp
+    share (0.13 measured: 64 °/s²), so that an impact near the blend has an acceleration a
+    marker-based analysis can measure. With the rate ramps over the first and last 20 % of the
+    blend instead of 35 % the difference is 0.36 of it (272 °/s²)."""
     from scipy.signal import butter, sosfiltfilt
 
     def low_pass_loss(r):
-        saved = trajectories._phase_ramp.__defaults__
-        trajectories._phase_ramp.__defaults__ = (r,)
-        try:
-            sc = SineChain(0.3)
-            sc.add_plan(0.0, 0.01, 0.3, 0.08, W, 0.2, 0.2, blend="position")
-            sc.add_plan(1.0, 0.24, 0.32, 0.088, W, 0.2 - math.radians(35.0) / W, 0.2, blend="oscillator")
-            t = np.arange(0.0, 2.5, 1 / 200.0)
-            mu, _, acc = sc.eval_array(t)
-        finally:
-            trajectories._phase_ramp.__defaults__ = saved
+        sc = SineChain(0.3, r)
+        sc.add_plan(0.0, 0.01, 0.3, 0.08, W, 0.2, 0.2, blend="position")
+        sc.add_plan(1.0, 0.24, 0.32, 0.088, W, 0.2 - math.radians(35.0) / W, 0.2, blend="oscillator")
+        t = np.arange(0.0, 2.5, 1 / 200.0)
+        mu, _, acc = sc.eval_array(t)
         acc_f = np.gradient(np.gradient(sosfiltfilt(butter(4, 15.0, fs=200.0, output="sos"), mu), t), t)
         steady = -0.08 * W * W * np.sin(W * (t - 0.2) + 0.2)  # the plan the blend leaves
         blend = (t > 0.9) & (t < 1.4)
         return float(np.max(np.abs(acc_f - acc)[blend]) / np.max(np.abs(acc - steady)[blend]))
 
-    assert trajectories.PHASE_RAMP == 0.35
-    assert low_pass_loss(trajectories.PHASE_RAMP) < 0.2
+    assert RAMP == 0.35
+    assert low_pass_loss(RAMP) < 0.2
     assert low_pass_loss(0.2) > 0.3
+
+
+def test_sine_chain_rejects_a_ramp_share_outside_its_range():
+    for bad in (0.0, 0.6):
+        with pytest.raises(ValueError, match="ramp share"):
+            SineChain(0.0, bad)
