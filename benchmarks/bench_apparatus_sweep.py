@@ -12,7 +12,7 @@ The run ends with the missed blocks per corner, vision and tempo, summed over th
 a block (its deterministic stability on each table); ``--misses`` lists the blocks that miss.
 ``--seeds 1,2,3,4,5`` runs the sweep for each seed (population and simulation) in turn and ends with
 the misses per seed and their sum: the blocks are chaotic, so a comparison of two configurations
-needs several seeds (docs/model.md section 6).
+needs several seeds (docs/model-measurements.md section 6).
 
 Usage: python benchmarks/bench_apparatus_sweep.py [--subjects 3] [--tempi 400,650,900,1100]
 [--seed 1 | --seeds 1,2,...] [--config TOML] [--misses]

@@ -5,8 +5,8 @@ For each seed a study with the thesis design (9 subjects, 400/600/800/800/1000/1
 Chapter 8 tables are computed on its ground truth (``truth/*_cycles.tsv``, selected cycles, with
 ``juggle.synthetic.summary``): Table 8.1, Table 8.2, Table 8.3 (mid-flight energy mean, SD and
 the F-ratio of the variances without / with vision) and the Fig. 8.5 energy-loop slopes and r,
-with the slope's split into the lever arm and the arm's speed at the contact (docs/model.md section
-12) and the energy's return map beside what the thesis's slope and r imply on it (section 13).
+with the slope's split into the lever arm and the arm's speed at the contact (docs/model-measurements.md
+section 12) and the energy's return map beside what the thesis's slope and r imply on it (section 13).
 Each seed's report ends with the share of the possible impacts kept as selected cycles and the
 numbers outside the tolerances of docs/model.md section 7; before the seeds, the energy of the
 orbit that Table 8.1's flight time and angle imply on the configured table, beside Table 8.3.
@@ -158,7 +158,7 @@ def thesis_map(m: pd.Series, vision: str) -> dict:
     (a row of ``energy_return_map``): ``lam`` = a + b g + c rho with the model's radius slope rho;
     ``lam_max``, the largest lam that r allows for a loop whose arm-speed scatter off the line,
     SD(ΔV%) sqrt(1 - r²), all reaches the next energy through b: var(ΔE)(1 - lam²) >= b² g²
-    var(ΔE) (1 - r²) / r²; ``rho_max``, the radius slope at which lam = lam_max (docs/model.md
+    var(ΔE) (1 - r²) / r²; ``rho_max``, the radius slope at which lam = lam_max (docs/model-measurements.md
     section 13)."""
     g, r = THESIS["slope_mid"][vision], THESIS["r_mid"][vision]
     a, b, c = m["a"], m["b"], m["c"]
@@ -177,14 +177,15 @@ def report(seed: int, res: dict) -> None:
             f"  F {res['f_ratio'][t]:.2f} [{THESIS['f_ratio'][t]}]"
             f"  slope {_pair(res['el'], t, 'slope')}  r {_pair(res['el'], t, 'r')}"
         )
-    print("  Fig. 8.5's slope = local - radius slope (docs/model.md section 12), with/without:")
+    print("  Fig. 8.5's slope = local - radius slope (docs/model-measurements.md section 12), with/without:")
     for t in TEMPI:
         print(
             f"  {t:4d} ms  radius {_pair(res['kin'], t, 'radius_slope')} (r {_pair(res['kin'], t, 'r_radius')})"
             f"  local {_pair(res['kin'], t, 'local_slope')}  energy lag-1 r {_pair(res['kin'], t, 'energy_lag1_r')}"
         )
     print(
-        "  energy return map dE(k+1) = a dE(k) + b dV(k) + c dR(k) (docs/model.md section 13), with/without:"
+        "  energy return map dE(k+1) = a dE(k) + b dV(k) + c dR(k)"
+        " (docs/model-measurements.md section 13), with/without:"
         " lam = a + b slope + c radius slope; at the thesis's mid slope (-1.075/-0.54) lam would be"
         " a + b g + c rho, its r allows at most lam_max, which the radius slope meets at rho_max"
     )

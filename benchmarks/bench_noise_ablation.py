@@ -17,7 +17,7 @@ one variant at a time, on several seeds, and the blocks that miss the targets (5
 
 The with-vision values are read from the configuration in use (the packaged defaults, or
 ``--config`` merged over them), so the variants follow it. The blocks are chaotic: compare the
-sums over seeds, not one seed's counts (docs/model.md section 6).
+sums over seeds, not one seed's counts (docs/model-measurements.md section 6).
 
 Usage: python benchmarks/bench_noise_ablation.py [--mode off|as-vision|all-but-one]
 [--seeds 1,2,3] [--subjects 3] [--block-s 45] [--jobs 2] [--config TOML]

@@ -489,7 +489,7 @@ def preferred_distance(r_star: float, tempo_s: float, vision: bool, params: Cont
     ``r_star_tempo_exponent`` with vision (impacts further up the arms at fast tempi), and eyes
     closed c r_star (T / 1 s)^(-alpha_nv), alpha_nv ``r_star_tempo_exponent_novision`` and c
     ``r_star_novision_factor``; by default 0.12, 0.07 and 1.05 (0, 0 and 1: one distance): Table
-    8.1's flight times and angles imply distances that fall with the period (docs/model.md
+    8.1's flight times and angles imply distances that fall with the period (docs/model-measurements.md
     section 7, "The impact distance by tempo").
 
     Parameters
@@ -1028,7 +1028,7 @@ class Controller:
         # (+ = wider aperture)
         bias = 0.0 if vis else (self.aim_bias if mu_s >= 0 else -self.aim_bias)
         if not vis:
-            # the proportional terms of the aperture (off by default; docs/model.md section 13)
+            # the proportional terms of the aperture (off by default; docs/model-measurements.md section 13)
             d_ap = self.k_aperture * math.radians(
                 prm.aperture_flight_gain_novision * self.heard_flight_err
                 + prm.aperture_energy_gain_novision * self.energy_err
@@ -1146,10 +1146,10 @@ class Controller:
         the eyes-closed steady speed is scaled by (s* / s_plan)^λ, s_plan the contact distance
         along the arm of the planned impact: λ = 1 keeps the arm's steady speed *at the contact*
         when the puck comes further up or down the arm; with ``lever_arm_deadzone_novision`` = d
-        only the part of |ln(s_plan / s*)| beyond d counts (off by default; docs/model.md
+        only the part of |ln(s_plan / s*)| beyond d counts (off by default; docs/model-measurements.md
         section 12). The estimate's error acts through dV/dE at the incoming speed u that a puck
         of energy E has at the steady impact point, at least ``energy_linearisation_min_speed_frac``
-        × |v*| (0 by default: u itself, bounded at 1 mm/s; docs/model.md section 9).
+        × |v*| (0 by default: u itself, bounded at 1 mm/s; docs/model-measurements.md section 9).
         """
         subj, ss = self.subj, self.ss
         G = subj.gain_vision if self.vision else subj.gain_novision

@@ -162,7 +162,7 @@ def energy_return_map(cyc: pd.DataFrame) -> pd.DataFrame:
     flight leaves ``lam`` = a + b·g + c·ρ of itself in the next (exactly the OLS slope of
     ΔE%(k+1) on ΔE%(k)): the loop damps it when |lam| < 1, and ``slope_at_unit_lam`` =
     (1 - a - c·ρ) / b is the Fig. 8.5 slope at which it stops doing so (for b > 0 a loop with a
-    shallower slope does not hold the energy). docs/model.md section 13 measures these.
+    shallower slope does not hold the energy). docs/model-measurements.md section 13 measures these.
 
     Returns
     -------

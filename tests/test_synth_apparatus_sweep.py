@@ -37,7 +37,7 @@ def test_sweep_harness_measures_each_block(outcomes):
     strict=True,
     reason="the eyes-closed loop (partial re-aim, speed-through plan) lets the puck drift along the "
     "arms at slow tempi: eyes-closed blocks keep < 25 % steady impacts or miss the tempo by > 5 %, on "
-    "the default table too (docs/model.md, limits)",
+    "the default table too (docs/model-measurements.md section 6)",
 )
 def test_tempo_keeping_and_steady_share(outcomes):
     name, df = outcomes

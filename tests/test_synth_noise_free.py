@@ -3,7 +3,7 @@
 motor and aiming noises, lapses), each block still starts from a perturbed throw, and a subject
 that juggles the orbit must come back to it -- on every corner of the apparatus range. A planner
 that is unstable without noise cannot be made steady by any choice of the noise levels
-(docs/model.md, "The planner without noise")."""
+(docs/model-measurements.md, "The planner without noise")."""
 
 import tomllib
 from pathlib import Path
@@ -23,7 +23,7 @@ def noise_free():
     with open(ROOT / "benchmarks" / "candidates" / "noise_free.toml", "rb") as fh:
         over = tomllib.load(fh)
     # the planner and protocol of the defaults: the candidate also switches the near-pivot guard
-    # and the familiarisation before a session off, as docs/model.md section 10 was measured
+    # and the familiarisation before a session off, as docs/model-measurements.md section 10 was measured
     over["controller"].pop("deadbeat_min_contact_frac")
     over["controller"].pop("familiarisation_s")  # and sessions that start from the prior
     return over
@@ -74,7 +74,7 @@ def test_eyes_closed_at_a_fast_tempo_the_noise_free_subject_returns_to_the_orbit
     strict=True,
     reason="without noise the eyes-closed loop does not hold the orbit at slow tempi: above an aperture of about "
     "45 deg it needs half the deadbeat correction or more, and the eyes-closed gain applies about a third "
-    "(docs/model.md, 'The planner without noise')",
+    "(docs/model-measurements.md, 'The planner without noise')",
 )
 def test_eyes_closed_at_a_slow_tempo_the_noise_free_subject_returns_to_the_orbit(outcomes):
     name, df = outcomes

@@ -322,7 +322,7 @@ def test_period_one_orbits_scale_with_the_impact_radius():
     the mid-flight energy x lam (exact with the pivots at the origin and a point puck). On the
     default table (pivots +-5 cm, puck radius 3.6 cm) the energy still grows as fast as the radius
     near the thesis's orbits (d ln E / d ln r 0.9-1.1): a flight with more energy ends higher up the
-    arm (docs/model.md section 12)."""
+    arm (docs/model-measurements.md section 12)."""
     from juggle.synthetic.controller import steady_state, steady_state_at_angle
 
     ideal = Apparatus(pivot_x_m=(0.0, 0.0), puck_diameter_m=1e-9)
@@ -345,7 +345,7 @@ def test_at_one_tempo_too_the_orbits_energy_follows_the_impact_radius(tempo_s):
     """Along the other family, the period-one orbits of one flight time (the aperture varying), the
     radius also grows about as fast as the mid-flight energy on the default table (d ln r / d ln E
     0.95-1.1 at 0.5-0.62 m): whichever way a flight's energy varies, its impact moves up the arm in
-    proportion (docs/model.md section 12)."""
+    proportion (docs/model-measurements.md section 12)."""
     from juggle.synthetic.controller import steady_state
 
     app = Apparatus()
