@@ -109,7 +109,8 @@ Model (SPEC §9; thesis Chapter 8, §9.3 Fig. 9.2):
   in the transition band the arm follows w*sustained + (1-w)*intermittent.
 * **Lapses** (rate per impact): mistimed stroke (large timing error), weak or
   missed stroke, frozen arm; drops (the puck falls out, leaves past the tips,
-  or stalls) are followed by a pause and a relaunch throw from the left arm.
+  or stalls) and a puck rattling low in the wedge (picked up) are followed by a pause
+  and a relaunch throw from the left arm.
 """
 
 from __future__ import annotations
@@ -1304,6 +1305,8 @@ class RecordingParams:
     relaunch_pause_factor: tuple[float, float]
     stall_impacts: int
     stall_interval_s: float
+    dead_impacts: int
+    dead_flight_frac: float
     restitution_range: tuple[float, float]
     event_horizon_periods: float
     event_horizon_extra_s: float
@@ -1394,6 +1397,7 @@ def simulate_recording(
     pending_launch = True
     t_plan = None  # the planned time of the coming contact (s)
     n_fast = 0
+    n_short = 0  # consecutive impacts each within dead_flight_frac x dt* of the previous event
     while t < duration_s:
         if pending_launch:
             p = ctl.ss.point("left") + rng.normal(0, rp.launch_position_sd_m, 2)
@@ -1406,6 +1410,7 @@ def simulate_recording(
             t_plan = ctl.plan(t, p, v, "right", None)["t_pred"]
             pending_launch = False
             last_side = "left"
+            n_short = 0
         t_max = min(t + rp.event_horizon_periods * T + rp.event_horizon_extra_s, duration_s)
         # the contact search looks first up to a tenth of a period past the planned contact
         ahead = t_plan - t + 0.1 * T if t_plan is not None and t_plan > t else None
@@ -1416,6 +1421,7 @@ def simulate_recording(
             break
         if ev.kind == "impact":
             n_fast = n_fast + 1 if ev.t - t < rp.stall_interval_s else 0
+            n_short = n_short + 1 if ev.t - t < rp.dead_flight_frac * T else 0
             rec = {
                 "t": ev.t,
                 "kind": "impact",
@@ -1436,6 +1442,9 @@ def simulate_recording(
             t, p, v, omega = ev.t, ev.p, ev.v_plus, ev.omega_plus
             if n_fast >= rp.stall_impacts:
                 ev.kind, ev.reason = "lost", "stall"
+            elif 0 < rp.dead_impacts <= n_short:
+                # a puck rattling low in the wedge, far below the orbit: the subject picks it up
+                ev.kind, ev.reason = "lost", "dead"
             else:
                 nxt = "left" if v[0] < 0 else "right"
                 u_a, n_a = arm_frame(ev.mu, ev.side)

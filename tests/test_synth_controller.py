@@ -284,3 +284,37 @@ def test_recording_parameters_come_from_the_recording_table():
         assert beep_lo <= sim.beeps[0] <= beep_lo + 0.6
     with pytest.raises(ValueError, match=r"\[recording\].*first_launch_s"):
         RecordingParams.from_dict({k: v for k, v in cfg.items() if k != "first_launch_s"})
+
+
+def _short_flight_runs(sim, frac):
+    """Lengths of the runs of consecutive impacts each within ``frac`` x dt* of the previous one."""
+    t = np.array([i["t"] for i in sim.impacts])
+    runs, cur = [], 0
+    for short in np.diff(t) < frac * sim.tempo_ms / 1000.0:
+        cur = cur + 1 if short else 0
+        if cur:
+            runs.append(cur)
+    return runs
+
+
+def test_a_puck_rattling_low_in_the_wedge_is_picked_up():
+    # narrow pivots (the puck cannot fall between them) and a subject with lapses: the puck sinks
+    # to the apex and rattles between the arms
+    app = Apparatus(pivot_x_m=(-0.03, 0.03))
+    subj = SubjectParams(lapse_rate_vision=0.1)
+    rp = RecordingParams.defaults()
+    off = dataclasses.replace(rp, dead_impacts=0)
+    sim_off = simulate_recording(app, subj, 400, True, 20.0, np.random.default_rng(3), recording=off)
+    assert max(_short_flight_runs(sim_off, rp.dead_flight_frac)) > rp.dead_impacts
+    assert not any(e.get("reason") == "dead" for e in sim_off.events)
+    sim, c = _cycles(app, subj, 400, True, 20.0, 3)
+    assert max(_short_flight_runs(sim, rp.dead_flight_frac)) == rp.dead_impacts
+    kinds = [(e["kind"], e.get("reason")) for e in sim.events]
+    dead = [k for k, e in enumerate(kinds) if e == ("lost", "dead")]
+    assert dead
+    for k in dead:
+        # the rattle ends the run: the puck is held, then relaunched
+        assert kinds[k - 1][0] == "impact" and (k + 1 == len(kinds) or kinds[k + 1][0] == "launch")
+    # the truth calls the last rattling impact a drop
+    t_last = [sim.events[k - 1]["t"] for k in dead]
+    assert (c.set_index("impact_time_s").loc[t_last, "exclusion_reason"] == "drop").all()
