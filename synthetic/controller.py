@@ -577,6 +577,17 @@ def _complement(intervals, duration):
     return out
 
 
+def _union(intervals):
+    """Sorted, non-overlapping union of (t0, t1) intervals."""
+    out = []
+    for a, b in sorted(intervals):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
 def _open_fraction(intervals, a, b):
     tot = 0.0
     for x, y in intervals:
@@ -641,6 +652,9 @@ class Controller:
         self.e_hat, self.g_hat = ss.e, ss.g
         self.t_last_event = None  # time of the last impact, launch or frame contact (learning clock)
         self.seen_flight = False  # were the eyes open during the flight from the last event?
+        # eyes-closed block: the eyes are open while the subject (re)establishes the juggling
+        # (``recording.eyes_open_until_steady_impacts``); it then juggles as with vision
+        self.looking = False
         self._set_model(ss)
         self.chain = {s: StrokeChain(self.ready[s]) for s in ("left", "right")}
         self.sine = {s: SineChain(self.ready[s], self.prm.oscillator_ramp_frac) for s in ("left", "right")}
@@ -706,6 +720,7 @@ class Controller:
         self.S_db = self._deadbeat_sensitivity()
         self.S_orbit = self._deadbeat_sensitivity(along_orbits=True)
         self.S_kappa = self.S_orbit if (self.vision and prm.orbit_sensitivity_vision) else self.S_db
+        self.S_kappa_seen = self.S_orbit if prm.orbit_sensitivity_vision else self.S_db
         self.S_t = self._orbit_timing_sensitivity()
         self.model_e, self.model_g = e, ss.g
 
@@ -1153,9 +1168,10 @@ class Controller:
         × |v*| (0 by default: u itself, bounded at 1 mm/s; docs/model-measurements.md section 9).
         """
         subj, ss = self.subj, self.ss
-        G = subj.gain_vision if self.vision else subj.gain_novision
-        kappa = min(max(G / self.S_kappa, 0.0), 1.0)
-        if not self.vision:
+        seen = self.vision or self.looking
+        G = subj.gain_vision if seen else subj.gain_novision
+        kappa = min(max(G / (self.S_kappa if self.vision or not seen else self.S_kappa_seen), 0.0), 1.0)
+        if not seen:
             kappa = error_dependent_fraction(
                 kappa,
                 E_hat / ss.energy - 1.0,
@@ -1166,7 +1182,7 @@ class Controller:
         u_in = math.sqrt(max(2 * (E - self.g * ss.point(side)[1]), 1e-6))
         u_in = max(u_in, self.prm.energy_linearisation_min_speed_frac * ss.speed)
         V_d += -ss.e / ((1 + ss.e) * ss.s_contact * u_in) * (E_hat - E)
-        if not self.vision and self.prm.lever_arm_novision > 0.0:
+        if not seen and self.prm.lever_arm_novision > 0.0:
             x = math.log(max(self.s_plan, 0.05) / ss.s_contact)
             x = math.copysign(max(abs(x) - self.prm.lever_arm_deadzone_novision, 0.0), x)
             base *= math.exp(-self.prm.lever_arm_novision * x)
@@ -1174,10 +1190,10 @@ class Controller:
         if rhythm:
             V_lin = base * (1 + G * (E_hat / ss.energy - 1))
             V += self.w * (V_lin - V)
-        if not self.vision:
+        if not seen:
             lim_v = max(subj.speed_correction_limit_novision, 0.0) * base
             V = min(max(V, base - lim_v), base + lim_v)
-        return V * (1 + (subj.motor_noise if self.vision else subj.motor_noise_novision) * self.rng.standard_normal())
+        return V * (1 + (subj.motor_noise if seen else subj.motor_noise_novision) * self.rng.standard_normal())
 
     def _lapse(self, t_u, V):
         """Lapses (rate per impact ``lapse_rate_vision`` / ``lapse_rate_novision``): a mistimed
@@ -1186,7 +1202,7 @@ class Controller:
         shares ``lapse_probabilities``. Returns (kind or '', t_u, V)."""
         subj, prm, rng = self.subj, self.prm, self.rng
         lapse = ""
-        rate = subj.lapse_rate_vision if self.vision else subj.lapse_rate_novision
+        rate = subj.lapse_rate_vision if self.vision or self.looking else subj.lapse_rate_novision
         if rng.uniform() < rate:
             lapse = str(rng.choice(list(prm.lapse_kinds), p=list(prm.lapse_probabilities)))
             if lapse == "mistimed":
@@ -1307,6 +1323,8 @@ class RecordingParams:
     stall_interval_s: float
     dead_impacts: int
     dead_flight_frac: float
+    eyes_open_until_steady_impacts: int
+    eyes_open_steady_frac: float
     restitution_range: tuple[float, float]
     event_horizon_periods: float
     event_horizon_extra_s: float
@@ -1322,6 +1340,39 @@ class RecordingParams:
     def defaults(cls) -> RecordingParams:
         """The values of ``synthetic/defaults.toml``."""
         return cls.from_dict(load_defaults()["recording"])
+
+
+class _LookingUntilSteady:
+    """Eyes-closed block with ``recording.eyes_open_until_steady_impacts`` = K > 0: the eyes are
+    open from the start and from each loss of the puck until K successive flights from the other
+    arm end within ``eyes_open_steady_frac`` × dt* of it, and close at the K-th impact (the
+    thesis's subjects closed their eyes during steady-state cycles, §8.2.2). The open phases are
+    appended to the controller's ``eyes_open``, and the controller plans the seen flights as with
+    vision (``Controller.looking``). Does nothing with K = 0 or with vision."""
+
+    def __init__(self, ctl, rp, vision, duration_s):
+        self.ctl, self.duration_s, self.T = ctl, duration_s, ctl.T
+        self.K = 0 if vision else rp.eyes_open_until_steady_impacts
+        self.tol = rp.eyes_open_steady_frac
+        self.i_open, self.n_ok = None, 0
+        self.lost(0.0)
+
+    def lost(self, t):
+        """The puck is lost at ``t`` (or the recording starts): the eyes open."""
+        self.n_ok = 0
+        if self.K > 0 and self.i_open is None:
+            self.ctl.eyes_open.append((t, self.duration_s))
+            self.i_open, self.ctl.looking = len(self.ctl.eyes_open) - 1, True
+
+    def impact(self, t, flight, other_arm):
+        """An impact at ``t`` ends a flight of ``flight`` seconds (from the other arm or not)."""
+        if self.i_open is None:
+            return
+        ok = other_arm and abs(flight - self.T) < self.tol * self.T
+        self.n_ok = self.n_ok + 1 if ok else 0
+        if self.n_ok >= self.K:  # steady again: the eyes close at this impact
+            self.ctl.eyes_open[self.i_open] = (self.ctl.eyes_open[self.i_open][0], t)
+            self.i_open, self.ctl.looking = None, False
 
 
 def simulate_recording(
@@ -1398,6 +1449,7 @@ def simulate_recording(
     t_plan = None  # the planned time of the coming contact (s)
     n_fast = 0
     n_short = 0  # consecutive impacts each within dead_flight_frac x dt* of the previous event
+    looking = _LookingUntilSteady(ctl, rp, vision, duration_s)
     while t < duration_s:
         if pending_launch:
             p = ctl.ss.point("left") + rng.normal(0, rp.launch_position_sd_m, 2)
@@ -1422,6 +1474,7 @@ def simulate_recording(
         if ev.kind == "impact":
             n_fast = n_fast + 1 if ev.t - t < rp.stall_interval_s else 0
             n_short = n_short + 1 if ev.t - t < rp.dead_flight_frac * T else 0
+            looking.impact(ev.t, ev.t - t, ev.side != last_side)
             rec = {
                 "t": ev.t,
                 "kind": "impact",
@@ -1465,6 +1518,7 @@ def simulate_recording(
         # lost: the puck slides on for a moment, then is picked up (hidden)
         events.append({"t": ev.t, "kind": "lost", "reason": ev.reason})
         t_l = ev.t
+        looking.lost(t_l)
         segments.append(Segment(t_l, min(t_l + rp.lost_slide_s, duration_s), ev.p, ev.v_minus))
         ctl.rest(t_l)
         t = t_l + subj.relaunch_pause_s * rng.uniform(*rp.relaunch_pause_factor)
@@ -1482,7 +1536,7 @@ def simulate_recording(
         events,
         ctl.arms,
         beeps,
-        eyes_open,
+        _union(ctl.eyes_open),
         ss,
         app,
         extra={"base_scale": ctl.base_scale, "timing_bias": ctl.timing_bias, "table": (ctl.e_hat, ctl.g_hat)},

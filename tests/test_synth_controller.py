@@ -318,3 +318,34 @@ def test_a_puck_rattling_low_in_the_wedge_is_picked_up():
     # the truth calls the last rattling impact a drop
     t_last = [sim.events[k - 1]["t"] for k in dead]
     assert (c.set_index("impact_time_s").loc[t_last, "exclusion_reason"] == "drop").all()
+
+
+def test_eyes_closed_block_with_the_eyes_open_until_the_juggling_is_steady():
+    # the thesis's protocol read literally: the eyes close during steady-state cycles, and open
+    # again to pick up and relaunch a lost puck (recording.eyes_open_until_steady_impacts)
+    app, subj = Apparatus(), SubjectParams(peek_rate_hz=0.0, lapse_rate_novision=0.1)
+    rp = dataclasses.replace(RecordingParams.defaults(), eyes_open_until_steady_impacts=4)
+    sim = simulate_recording(app, subj, 800, False, 60.0, np.random.default_rng(2), recording=rp)
+    T = 0.8
+    ev = sim.events
+    lost = [e["t"] for e in sim.events if e["kind"] == "lost"]
+    assert lost and sim.eyes_open[0][0] == 0.0
+    for a, b in sim.eyes_open:
+        # each open phase starts at the recording start or at a loss ...
+        assert a == 0.0 or a in lost
+        if b < sim.duration_s:
+            # ... and ends at the impact that completes 4 successive seen flights from the other
+            # arm within 20 % of dt*
+            k = next(i for i, e in enumerate(ev) if e["kind"] == "impact" and e["t"] == b)
+            for j in range(k - 3, k + 1):
+                assert ev[j]["kind"] == "impact" and ev[j - 1]["kind"] in ("impact", "launch")
+                assert ev[j]["side"] != ev[j - 1]["side"]
+                assert abs(ev[j]["t"] - ev[j - 1]["t"] - T) < 0.2 * T
+    assert sim.duration_s - sum(b - a for a, b in sim.eyes_open) > 10.0  # it does juggle blind
+    c = cycles_table(sim, dict(META, tempo_ms=800, vision=False))
+    # the flights seen in the open phases are never selected; the blind steady ones are
+    assert c.loc[c.eyes_closed_frac <= 0.8, "selected"].sum() == 0
+    assert c.loc[c.eyes_closed_frac > 0.8, "selected"].sum() > 0
+    # off (the default): the eyes are closed throughout but for the peeks (none here)
+    off = simulate_recording(app, subj, 800, False, 60.0, np.random.default_rng(2))
+    assert off.eyes_open == []
