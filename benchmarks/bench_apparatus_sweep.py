@@ -3,8 +3,11 @@
 For each corner of the apparatus range (tilt 8-16 deg, e 0.35-0.65, pivots +-3-7 cm, arms
 0.8-1.2 m, Optotrak 100-500 Hz) and tempi 400-1100 ms, each subject juggles a with-vision then an
 eyes-closed 45-s block; the table gives per tempo x vision the worst block's |mean steady flight
-time / tempo - 1| and the smallest share of steady-state impacts (truth cycles), and counts the
-blocks that miss the targets (5 %; 50 % with vision, 25 % eyes closed).
+time / tempo - 1| and the smallest and mean share of steady-state impacts (truth cycles), and
+counts the blocks that miss the targets (5 %; 50 % with vision, 25 % eyes closed). Eyes closed it
+also gives the mean steady share of the blind flights (those with the eyes closed over 80 % of the
+flight, the thesis's criterion) and the mean share of the block with the eyes open, and counts the
+eyes-closed blocks whose blind flights are under a quarter steady ("blind" in the seeds' table).
 
 The run ends with the missed blocks per corner, vision and tempo, summed over the seeds.
 
@@ -49,9 +52,12 @@ def main():
             print(f"### seed {seed}")
         per_seed.append(sweep(tempi, args.subjects, args.block_s, seed, overrides, args.misses))
     if len(seeds) > 1:
-        cols = ["seed", "missed", "with vision", "eyes closed"]
-        rows = [[s, m["with"] + m["without"], m["with"], m["without"]] for s, m in zip(seeds, per_seed, strict=True)]
-        rows.append(["sum", *(sum(r[i] for r in rows) for i in (1, 2, 3))])
+        cols = ["seed", "missed", "with vision", "eyes closed", "blind"]
+        rows = [
+            [s, m["with"] + m["without"], m["with"], m["without"], m["blind"]]
+            for s, m in zip(seeds, per_seed, strict=True)
+        ]
+        rows.append(["sum", *(sum(r[i] for r in rows) for i in (1, 2, 3, 4))])
         n = per_seed[0]["n"]
         n_all = n["with"] + n["without"]
         print(f"SEEDS (blocks missed of {n_all} per seed; with vision / eyes closed of {n['with']} each)")
@@ -69,6 +75,7 @@ def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
     under ``cells``, by corner x tempo x vision."""
     total = {"with": [0, 0], "without": [0, 0]}
     cells = {}
+    blind = 0
     for name, app in CORNERS.items():
         t0 = time.perf_counter()
         df = block_outcomes(app, tempi, n_subjects=n_subjects, block_s=block_s, seed=seed, overrides=overrides)
@@ -78,6 +85,8 @@ def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
             worst_flight_err=("abs_err", "max"),
             min_steady=("steady_share", "min"),
             mean_steady=("steady_share", "mean"),
+            mean_blind_steady=("blind_steady_share", "mean"),
+            mean_eyes_open=("eyes_open_frac", "mean"),
         )
         print(f"== {name} {app}  ({time.perf_counter() - t0:.0f} s): {int(miss.sum())}/{len(df)} blocks miss")
         print(g.round(3).to_string())
@@ -86,6 +95,7 @@ def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
             print("  missed blocks:\n" + df.loc[miss, cols].round(3).to_string(index=False))
         for (tempo, vis), m in miss.groupby([df["tempo_ms"], df["vision"]]):
             cells[(name, tempo, vis)] = int(m.sum())
+        blind += int((df.loc[df["vision"] == "without", "blind_steady_share"].fillna(0.0) < 0.25).sum())
         for v in total:
             total[v][0] += int(miss[df["vision"] == v].sum())
             total[v][1] += int((df["vision"] == v).sum())
@@ -93,11 +103,14 @@ def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
     n_all = sum(n for _, n in total.values())
     print(
         f"TOTAL {n_miss} of {n_all} blocks miss "
-        f"(with vision {total['with'][0]}/{total['with'][1]}, eyes closed {total['without'][0]}/{total['without'][1]})"
+        f"(with vision {total['with'][0]}/{total['with'][1]}, "
+        f"eyes closed {total['without'][0]}/{total['without'][1]}); "
+        f"eyes closed, blind flights under a quarter steady: {blind}"
     )
     return {
         "with": total["with"][0],
         "without": total["without"][0],
+        "blind": blind,
         "n": {v: total[v][1] for v in total},
         "cells": cells,
     }

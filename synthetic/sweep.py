@@ -38,6 +38,16 @@ def missed(outcomes: pd.DataFrame) -> pd.Series:
     return off_tempo | (outcomes["steady_share"] < outcomes["vision"].map(MIN_STEADY))
 
 
+def _config(apparatus: dict, overrides: dict | None) -> dict:
+    """The generator configuration of a sweep: the defaults, ``apparatus`` over the
+    ``[apparatus]`` table, then ``overrides``; validated."""
+    cfg = merge(load_defaults(), {"apparatus": dict(apparatus)})
+    if overrides:
+        cfg = merge(cfg, overrides)
+    validate(cfg)
+    return cfg
+
+
 def simulate_blocks(
     apparatus: dict, tempi_ms, n_subjects: int = 3, block_s: float = 45.0, seed: int = 1, overrides: dict | None = None
 ):
@@ -55,10 +65,7 @@ def simulate_blocks(
         ``meta`` (subject, session, run, tempo_ms, vision), the subject's parameters,
         the recording's simulation and its true cycles (``truth.cycles_table``).
     """
-    cfg = merge(load_defaults(), {"apparatus": dict(apparatus)})
-    if overrides:
-        cfg = merge(cfg, overrides)
-    validate(cfg)
+    cfg = _config(apparatus, overrides)
     app = apparatus_from_config(cfg)
     params = ControllerParams.from_dict(cfg["controller"])
     recording = RecordingParams.from_dict(cfg["recording"])
@@ -107,13 +114,20 @@ def block_outcomes(
     pandas.DataFrame
         One row per recording: subject, tempo_ms, vision, ``flight_err`` (mean
         steady flight time / tempo - 1), ``steady_share`` (steady-state
-        impacts / impacts), ``n_impacts``.
+        impacts / impacts), ``n_impacts``; eyes closed, ``blind_steady_share`` (steady-state
+        impacts among those whose flight had the eyes closed over the truth's
+        ``eyes_closed_min_frac``; NaN with vision or without such flights) and
+        ``eyes_open_frac`` (the share of the block with the eyes open).
     """
     rows = []
-    for meta, _, _, cyc in simulate_blocks(apparatus, tempi_ms, n_subjects, block_s, seed, overrides):
+    closed_min = float(_config(apparatus, overrides)["truth"]["eyes_closed_min_frac"])
+    for meta, _, sim, cyc in simulate_blocks(apparatus, tempi_ms, n_subjects, block_s, seed, overrides):
         tempo = meta["tempo_ms"]
         st = cyc[cyc["steady_state"].astype(bool)]
         ft = float(st["flight_time_s"].mean()) if len(st) else float("nan")
+        blind = cyc["eyes_closed_frac"].to_numpy(float) > closed_min
+        n_blind = int(blind.sum()) if not meta["vision"] else 0
+        open_s = sum(b - a for a, b in sim.eyes_open)
         rows.append(
             {
                 "subject": meta["subject"],
@@ -122,6 +136,10 @@ def block_outcomes(
                 "flight_err": ft / (tempo / 1000.0) - 1.0,
                 "steady_share": len(st) / max(len(cyc), 1),
                 "n_impacts": len(cyc),
+                "blind_steady_share": (
+                    float((cyc["steady_state"].to_numpy(bool) & blind).sum() / n_blind) if n_blind else float("nan")
+                ),
+                "eyes_open_frac": open_s / sim.duration_s,
             }
         )
     return pd.DataFrame(rows)

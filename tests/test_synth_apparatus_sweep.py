@@ -31,6 +31,12 @@ def test_sweep_harness_measures_each_block(outcomes):
     withv = df[df["vision"] == "with"]
     assert np.isfinite(withv["flight_err"]).all()
     assert (withv["n_impacts"] > 0.5 * 45.0 / (withv["tempo_ms"] / 1000.0)).all()  # it juggles at all
+    # the eyes: open but for blinks with vision, closed but for peeks eyes closed; the steady share
+    # of the blind flights is an eyes-closed measure
+    closed = df[df["vision"] == "without"]
+    assert (withv["eyes_open_frac"] > 0.9).all() and (closed["eyes_open_frac"] < 0.2).all()
+    assert withv["blind_steady_share"].isna().all()
+    assert closed["blind_steady_share"].between(0, 1).all()
 
 
 @pytest.mark.xfail(
