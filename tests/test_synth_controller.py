@@ -349,3 +349,18 @@ def test_eyes_closed_block_with_the_eyes_open_until_the_juggling_is_steady():
     # off (the default): the eyes are closed throughout but for the peeks (none here)
     off = simulate_recording(app, subj, 800, False, 60.0, np.random.default_rng(2))
     assert off.eyes_open == []
+
+
+def test_eyes_open_phases_and_peeks_form_one_sorted_set_of_intervals():
+    # with peeks as well, the recording's eyes-open intervals are sorted, disjoint and cover every
+    # open phase and every peek (what the truth's eyes_closed_frac and the eye tracker read)
+    subj = SubjectParams(peek_rate_hz=0.5, lapse_rate_novision=0.1)
+    rp = dataclasses.replace(RecordingParams.defaults(), eyes_open_until_steady_impacts=4)
+    sim = simulate_recording(Apparatus(), subj, 600, False, 60.0, np.random.default_rng(5), recording=rp)
+    iv = np.array(sim.eyes_open)
+    assert len(iv) > 2
+    assert (iv[:, 1] > iv[:, 0]).all() and (iv[1:, 0] > iv[:-1, 1]).all()
+    peeks = simulate_recording(Apparatus(), subj, 600, False, 60.0, np.random.default_rng(5)).eyes_open
+    assert peeks  # drawn before the juggling starts: the same peeks in both recordings
+    for a, b in peeks:
+        assert any(x <= a and b <= y for x, y in sim.eyes_open)
