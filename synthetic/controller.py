@@ -199,6 +199,8 @@ class ControllerParams:
     learn_experienced_restitution: bool
     orbit_sensitivity_vision: bool
     oscillator_ramp_frac: float
+    preferred_period_s: float
+    tempo_bias_exponent: float
 
     @classmethod
     def from_dict(cls, d: dict) -> ControllerParams:
@@ -217,9 +219,12 @@ class ControllerParams:
             "r_star_tempo_exponent",
             "r_star_tempo_exponent_novision",
             "familiarisation_s",
+            "tempo_bias_exponent",
         ):
             if kw[key] < 0:
                 raise ValueError(f"config [controller]: {key} must be >= 0")
+        if not kw["preferred_period_s"] > 0:
+            raise ValueError("config [controller]: preferred_period_s must be > 0")
         if not kw["r_star_novision_factor"] > 0:
             raise ValueError("config [controller]: r_star_novision_factor must be > 0")
         if not 0.0 < kw["oscillator_ramp_frac"] <= 0.5:
@@ -631,6 +636,10 @@ class Controller:
         self.rng = rng
         self.T = ss.tempo_s
         self.omega = math.pi / self.T
+        # the period the subject aims its flights at: at tempi faster than a preferred period
+        # T_pref, the tempo drawn towards it, dt* (T_pref / dt*)^b (b = ``tempo_bias_exponent``;
+        # 0 = the tempo itself); at slower tempi the tempo
+        self.T_int = self.T * max(self.prm.preferred_period_s / self.T, 1.0) ** self.prm.tempo_bias_exponent
         # the table the population's parameters are stated for, and the subject's steady state
         # there at this tempo: the task-relative parameters are scaled by this table's steady state
         # against that one (:meth:`_set_model`), 1 on the reference table itself
@@ -1007,7 +1016,7 @@ class Controller:
         aims it at a beep (phase error of the following impact, gain ``metronome_gain``)."""
         tau0 = self._contact_fixed(p, v, self.ss.arm_angle(side), side) or self.T
         ph = self._phase_error(t_now + tau0 + self.T)
-        return self.T * (1 - self.subj.metronome_gain * ph / self.T)
+        return self.T_int - self.subj.metronome_gain * ph
 
     def _plan_aim(self, p, v, side, vis, t_des):
         """Where: the deadbeat aim at the opposite steady impact point from the tracked puck,

@@ -364,3 +364,43 @@ def test_eyes_open_phases_and_peeks_form_one_sorted_set_of_intervals():
     assert peeks  # drawn before the juggling starts: the same peeks in both recordings
     for a, b in peeks:
         assert any(x <= a and b <= y for x, y in sim.eyes_open)
+
+
+@pytest.mark.parametrize("tempo", [400.0, 500.0, 600.0, 1000.0])
+def test_the_flights_are_aimed_at_the_tempo_drawn_towards_the_preferred_period(tempo):
+    # the metronome loop's desired flight is T_aim - k_m phi: T_aim = dt* (T_pref / dt*)^b at tempi
+    # faster than the preferred period, the tempo itself at slower ones and with b = 0
+    from juggle.synthetic.controller import Controller
+
+    app, subj = Apparatus(), SubjectParams()
+    T = tempo / 1000.0
+    ss = steady_state(app, subj.r_star_m, T)
+    for b in (0.0, 0.12):
+        prm = dataclasses.replace(ControllerParams.defaults(), tempo_bias_exponent=b)
+        ctl = Controller(app, subj, ss, True, 1.0, np.arange(0.0, 10.0, T), [], np.random.default_rng(1), params=prm)
+        expected = T * (prm.preferred_period_s / T) ** b if T < prm.preferred_period_s else T
+        assert ctl.T_int == pytest.approx(expected, rel=1e-12)
+        for phi in (0.0, 0.03, -0.05):
+            ctl._phase_error = lambda t, phi=phi: phi
+            t_des = ctl._metronome_target(1.0, ss.point("right"), ss.out_velocity("right"), "left")
+            assert t_des == pytest.approx(expected - subj.metronome_gain * phi, rel=1e-12)
+    if T < ControllerParams.defaults().preferred_period_s:
+        assert ctl.T_int > T
+    else:
+        assert ctl.T_int == T
+
+
+def test_a_pull_towards_the_preferred_period_lengthens_the_fast_tempos_flights():
+    # with vision at 400 ms the subject is only loosely phase-locked to the beeps; aiming the
+    # flights longer than the tempo makes the runs of fast flights that gain a beat rarer, and the
+    # mean selected flight longer
+    means = {}
+    for b in (0.0, 0.3):
+        prm = dataclasses.replace(ControllerParams.defaults(), tempo_bias_exponent=b)
+        for seed in (1, 2):
+            _, cyc = _cycles(Apparatus(), SubjectParams(), 400.0, True, 40.0, seed, params=prm)
+            sel = cyc[cyc["exclusion_reason"] == ""]
+            assert len(sel) > 50
+            means[b, seed] = sel["flight_time_s"].mean()
+    for seed in (1, 2):
+        assert means[0.3, seed] > means[0.0, seed] + 0.005, means
