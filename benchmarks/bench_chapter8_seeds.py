@@ -8,8 +8,10 @@ the F-ratio of the variances without / with vision) and the Fig. 8.5 energy-loop
 with the slope's split into the lever arm and the arm's speed at the contact (docs/model-measurements.md
 section 12) and the energy's return map beside what the thesis's slope and r imply on it (section 13).
 Each seed's report ends with the share of the possible impacts kept as selected cycles and the
-numbers outside the tolerances of docs/model.md section 7; before the seeds, the energy of the
-orbit that Table 8.1's flight time and angle imply on the configured table, beside Table 8.3.
+numbers outside the tolerances of docs/model.md section 7, and with several seeds a last table
+gives each number outside on any seed across the seeds (mean, SD, range, seeds outside); before
+the seeds, the energy of the orbit that Table 8.1's flight time and angle imply on the configured
+table, beside Table 8.3.
 The truth's tables are the pipeline's to about 0.01 (docs/design.md); this script does not run
 the analysis pipeline. Long: several minutes per seed on two cores.
 
@@ -87,40 +89,77 @@ RANGES = {
 }
 
 
-def misses(res: dict) -> list[str]:
-    """The Chapter 8 numbers of ``res`` outside the tolerances ``TOL`` / ``RANGES``."""
+def checked(res: dict) -> list[tuple[str, float, float, float]]:
+    """Every Chapter 8 number of ``res`` the tolerances check: (name, value, low, high), the
+    value inside [low, high] when it is within ``TOL`` / ``RANGES`` of the thesis."""
     out = []
     t1, bc, el = res["t81"], res["bc"], res["el"]
     for t in TEMPI:
         for i, vis in enumerate(("with", "without")):
-            dt, th = t1.loc[(t, vis), "flight_time_ms"], t1.loc[(t, vis), "theta_impact_deg"]
-            if abs(dt / THESIS["flight_time_ms"][t][i] - 1) > TOL["dt_frac"]:
-                out.append(f"dt {t} {vis}")
-            if abs(th - THESIS["theta_impact_deg"][t][i]) > TOL["theta_deg"]:
-                out.append(f"theta {t} {vis}")
-            if abs(bc.loc[(t, vis), "energy_midflight_m2s2"] / THESIS["energy_mean"][t][i] - 1) > TOL["mean_frac"]:
-                out.append(f"E mean {t} {vis}")
-            if abs(bc.loc[(t, vis), "energy_sd"] / THESIS["energy_sd"][t][i] - 1) > TOL["sd_frac"]:
-                out.append(f"E SD {t} {vis}")
-            lo, hi = RANGES[f"slope_{vis}"]
-            if not lo <= el.loc[(t, vis), "slope"] <= hi:
-                out.append(f"slope {t} {vis}")
-            lo, hi = RANGES[f"r_{vis}"]
-            if not lo <= el.loc[(t, vis), "r"] <= hi:
-                out.append(f"r {t} {vis}")
-        lo, hi = RANGES["f_ratio"]
-        if not lo <= res["f_ratio"][t] <= hi:
-            out.append(f"F {t}")
+            dt0, th0 = THESIS["flight_time_ms"][t][i], THESIS["theta_impact_deg"][t][i]
+            e0, sd0 = THESIS["energy_mean"][t][i], THESIS["energy_sd"][t][i]
+            out.append((f"dt {t} {vis}", t1.loc[(t, vis), "flight_time_ms"], *_rel(dt0, TOL["dt_frac"])))
+            out.append(
+                (
+                    f"theta {t} {vis}",
+                    t1.loc[(t, vis), "theta_impact_deg"],
+                    th0 - TOL["theta_deg"],
+                    th0 + TOL["theta_deg"],
+                )
+            )
+            out.append((f"E mean {t} {vis}", bc.loc[(t, vis), "energy_midflight_m2s2"], *_rel(e0, TOL["mean_frac"])))
+            out.append((f"E SD {t} {vis}", bc.loc[(t, vis), "energy_sd"], *_rel(sd0, TOL["sd_frac"])))
+            out.append((f"slope {t} {vis}", el.loc[(t, vis), "slope"], *RANGES[f"slope_{vis}"]))
+            out.append((f"r {t} {vis}", el.loc[(t, vis), "r"], *RANGES[f"r_{vis}"]))
+        out.append((f"F {t}", res["f_ratio"][t], *RANGES["f_ratio"]))
         ratio = el.loc[(t, "with"), "slope"] / el.loc[(t, "without"), "slope"]
-        lo, hi = RANGES["slope_ratio"]
-        if not lo <= ratio <= hi:
-            out.append(f"slope ratio {t}")
+        out.append((f"slope ratio {t}", ratio, *RANGES["slope_ratio"]))
     t82 = res["t82"].reindex(index=list(THESIS["table_8_2"]), columns=TEMPI, fill_value=0)
     for beh, row in t82.iterrows():
         for t, v, th in zip(TEMPI, row, THESIS["table_8_2"][beh], strict=True):
-            if abs(int(v) - th) > TOL["t82_subjects"]:
-                out.append(f"Table 8.2 {beh} {t}")
+            out.append((f"Table 8.2 {beh} {t}", float(v), th - TOL["t82_subjects"], th + TOL["t82_subjects"]))
     return out
+
+
+def _rel(x0: float, frac: float) -> tuple[float, float]:
+    return x0 * (1 - frac), x0 * (1 + frac)
+
+
+def misses(res: dict) -> list[str]:
+    """The Chapter 8 numbers of ``res`` outside the tolerances ``TOL`` / ``RANGES``."""
+    return [name for name, v, lo, hi in checked(res) if not lo <= v <= hi]
+
+
+def report_across(rows: dict[int, list]) -> None:
+    """Each checked number across the seeds: its mean, SD and range, the tolerance, and on how many
+    seeds it is outside -- a number outside on most seeds is the model's, one outside on a few the
+    seeds' spread at a tolerance's edge. Only the numbers outside on at least one seed."""
+    seeds = sorted(rows)
+    names = [r[0] for r in rows[seeds[0]]]
+    table = []
+    for k, name in enumerate(names):
+        vals = pd.Series([rows[s][k][1] for s in seeds], dtype=float)
+        lo, hi = rows[seeds[0]][k][2], rows[seeds[0]][k][3]
+        out = int(((vals < lo) | (vals > hi)).sum())
+        if out:
+            table.append(
+                (
+                    name,
+                    out,
+                    vals.mean(),
+                    vals.std(ddof=1) if len(vals) > 1 else float("nan"),
+                    vals.min(),
+                    vals.max(),
+                    lo,
+                    hi,
+                )
+            )
+    print(f"== across the {len(seeds)} seeds: the numbers outside the tolerances on any seed")
+    print(f"  {'number':34s} {'seeds out':>9s} {'mean':>8s} {'SD':>7s} {'min':>8s} {'max':>8s}  tolerance")
+    for name, out, m, sd, mn, mx, lo, hi in sorted(table, key=lambda x: (-x[1], x[0])):
+        print(f"  {name:34s} {out:9d} {m:8.3f} {sd:7.3f} {mn:8.3f} {mx:8.3f}  [{lo:.3f}, {hi:.3f}]")
+    total = sum(x[1] for x in table)
+    print(f"  {total} of {len(names) * len(seeds)} outside ({len(names)} numbers x {len(seeds)} seeds)")
 
 
 def implied_energy(app, flight_ms: float, theta_deg: float) -> float:
@@ -233,6 +272,7 @@ def main():
             config = merge(tomllib.load(fh), config)
     cfg = merge(load_defaults(), config)
     report_implied(apparatus_from_config(cfg))
+    across = {}
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.out or tmp)
         for seed in (int(s) for s in args.seeds.split(",")):
@@ -244,6 +284,9 @@ def main():
             res["kept"] = kept_share(cyc, {**cfg["design"], **design})
             report(seed, res)
             print(f"  ({time.perf_counter() - t0:.0f} s)")
+            across[seed] = checked(res)
+    if len(across) > 1:
+        report_across(across)
 
 
 if __name__ == "__main__":
