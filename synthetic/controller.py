@@ -639,7 +639,7 @@ class Controller:
         # the period the subject aims its flights at: at tempi faster than a preferred period
         # T_pref, the tempo drawn towards it, dt* (T_pref / dt*)^b (b = ``tempo_bias_exponent``;
         # 0 = the tempo itself); at slower tempi the tempo
-        self.T_int = self.T * max(self.prm.preferred_period_s / self.T, 1.0) ** self.prm.tempo_bias_exponent
+        self.T_aim = self.T * max(self.prm.preferred_period_s / self.T, 1.0) ** self.prm.tempo_bias_exponent
         # the table the population's parameters are stated for, and the subject's steady state
         # there at this tempo: the task-relative parameters are scaled by this table's steady state
         # against that one (:meth:`_set_model`), 1 on the reference table itself
@@ -1012,11 +1012,12 @@ class Controller:
         return _open_fraction(self.eyes_open, t_now, t_now + prm.vision_window_frac * self.T) > prm.vision_open_frac
 
     def _metronome_target(self, t_now, p, v, side):
-        """Metronome loop: the desired duration (s) of the flight after the coming impact, which
-        aims it at a beep (phase error of the following impact, gain ``metronome_gain``)."""
+        """Metronome loop: the desired duration (s) of the flight after the coming impact,
+        T_aim - k_m phi, which aims it at a beep (phi the phase error of the following impact, k_m
+        ``metronome_gain``; T_aim the period the flights are aimed at, ``self.T_aim``)."""
         tau0 = self._contact_fixed(p, v, self.ss.arm_angle(side), side) or self.T
         ph = self._phase_error(t_now + tau0 + self.T)
-        return self.T_int - self.subj.metronome_gain * ph
+        return self.T_aim - self.subj.metronome_gain * ph
 
     def _plan_aim(self, p, v, side, vis, t_des):
         """Where: the deadbeat aim at the opposite steady impact point from the tracked puck,

@@ -379,15 +379,15 @@ def test_the_flights_are_aimed_at_the_tempo_drawn_towards_the_preferred_period(t
         prm = dataclasses.replace(ControllerParams.defaults(), tempo_bias_exponent=b)
         ctl = Controller(app, subj, ss, True, 1.0, np.arange(0.0, 10.0, T), [], np.random.default_rng(1), params=prm)
         expected = T * (prm.preferred_period_s / T) ** b if T < prm.preferred_period_s else T
-        assert ctl.T_int == pytest.approx(expected, rel=1e-12)
+        assert ctl.T_aim == pytest.approx(expected, rel=1e-12)
         for phi in (0.0, 0.03, -0.05):
             ctl._phase_error = lambda t, phi=phi: phi
             t_des = ctl._metronome_target(1.0, ss.point("right"), ss.out_velocity("right"), "left")
             assert t_des == pytest.approx(expected - subj.metronome_gain * phi, rel=1e-12)
     if T < ControllerParams.defaults().preferred_period_s:
-        assert ctl.T_int > T
+        assert ctl.T_aim > T
     else:
-        assert ctl.T_int == T
+        assert ctl.T_aim == T
 
 
 def test_a_pull_towards_the_preferred_period_lengthens_the_fast_tempos_flights():
