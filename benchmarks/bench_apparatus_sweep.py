@@ -9,7 +9,11 @@ also gives the mean steady share of the blind flights (those with the eyes close
 flight, the thesis's criterion) and the mean share of the block with the eyes open, and counts the
 eyes-closed blocks whose blind flights are under a quarter steady ("blind" in the seeds' table).
 
-The run ends with the missed blocks per corner, vision and tempo, summed over the seeds.
+The run ends with the missed blocks per corner, vision and tempo, summed over the seeds, and the
+losses of the puck per block by vision and tempo over every corner and seed, by reason (a contact
+below the pivot or a fall out of the wedge, a contact past the arm's end, a stall, the pickup of a
+puck rattling low in the wedge), with the share of the losses that follow a flight shorter than
+0.6 dt* (the energy run down).
 
 ``--config benchmarks/candidates/noise_free.toml`` measures the planner without any noise inside
 a block (its deterministic stability on each table); ``--misses`` lists the blocks that miss.
@@ -26,7 +30,7 @@ import time
 import tomllib
 
 import pandas as pd
-from juggle.synthetic.sweep import CORNERS, block_outcomes, missed
+from juggle.synthetic.sweep import CORNERS, LOSS_REASONS, SHORT_FLIGHT_FRAC, block_outcomes, missed
 
 
 def main():
@@ -68,17 +72,31 @@ def main():
     table = cells.unstack(["vision", "tempo_ms"]).sort_index(axis=1).reindex(list(CORNERS))
     print(f"MISSED BLOCKS by corner, vision and tempo (of {args.subjects * len(seeds)} each, summed over the seeds)")
     print(table.to_string())
+    print_losses(pd.concat([m["blocks"] for m in per_seed], ignore_index=True))
+
+
+def print_losses(blocks):
+    """The losses of the puck per block by vision and tempo, every corner and seed together."""
+    cols = [f"losses_{r}" for r in LOSS_REASONS]
+    g = blocks.groupby(["vision", "tempo_ms"])
+    table = g[["losses", *cols]].mean().rename(columns=lambda c: c.removeprefix("losses_"))
+    short = g["losses_after_short_flight"].sum() / g["losses"].sum().where(lambda n: n > 0)
+    table[f"after flight < {SHORT_FLIGHT_FRAC:g} dt*"] = short
+    print(f"LOSSES of the puck per block by vision and tempo ({len(blocks)} blocks; all corners and seeds)")
+    print(table.round(2).to_string())
 
 
 def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
-    """One seed's sweep over the corners; prints the tables and returns the misses by vision and,
-    under ``cells``, by corner x tempo x vision."""
+    """One seed's sweep over the corners; prints the tables and returns the misses by vision,
+    under ``cells`` by corner x tempo x vision, and under ``blocks`` every block's outcomes."""
     total = {"with": [0, 0], "without": [0, 0]}
     cells = {}
     blind = 0
+    blocks = []
     for name, app in CORNERS.items():
         t0 = time.perf_counter()
         df = block_outcomes(app, tempi, n_subjects=n_subjects, block_s=block_s, seed=seed, overrides=overrides)
+        blocks.append(df.assign(corner=name))
         df["abs_err"] = df["flight_err"].abs()
         miss = missed(df)
         g = df.groupby(["tempo_ms", "vision"]).agg(
@@ -113,6 +131,7 @@ def sweep(tempi, n_subjects, block_s, seed, overrides, misses):
         "blind": blind,
         "n": {v: total[v][1] for v in total},
         "cells": cells,
+        "blocks": pd.concat(blocks, ignore_index=True),
     }
 
 

@@ -28,6 +28,41 @@ CORNERS = {
 FLIGHT_TOL = 0.05
 #: ... and at least this share of its impacts steady-state, with vision and eyes closed.
 MIN_STEADY = {"with": 0.5, "without": 0.25}
+#: Why a block loses the puck: the ``reason`` of its ``lost`` events (the table's physics: a
+#: contact below the pivot or a fall out of the wedge, a contact beyond the arm's end; the
+#: simulation: a puck stalled on an arm, a puck rattling low in the wedge picked up).
+LOSS_REASONS = ("fell_out", "past_tip", "stall", "dead")
+#: A loss "after a short flight" follows a flight shorter than this fraction of dt* (the puck's
+#: energy run down).
+SHORT_FLIGHT_FRAC = 0.6
+
+
+def losses(sim) -> dict:
+    """The losses of the puck in one recording, by reason.
+
+    Returns
+    -------
+    dict
+        ``losses`` (every ``lost`` event), ``losses_<reason>`` for each of :data:`LOSS_REASONS`, and
+        ``losses_after_short_flight``: those whose last flight (from the event before the last
+        impact to that impact) was shorter than :data:`SHORT_FLIGHT_FRAC` × dt*.
+    """
+    T = sim.tempo_ms / 1000.0
+    out = {"losses": 0, **{f"losses_{r}": 0 for r in LOSS_REASONS}, "losses_after_short_flight": 0}
+    prev_t, last_flight = None, None
+    for ev in sim.events:
+        kind = ev["kind"]
+        if kind == "lost":
+            out["losses"] += 1
+            out[f"losses_{ev['reason']}"] += 1
+            if last_flight is not None and last_flight < SHORT_FLIGHT_FRAC * T:
+                out["losses_after_short_flight"] += 1
+            prev_t, last_flight = None, None
+            continue
+        if kind == "impact" and prev_t is not None:
+            last_flight = ev["t"] - prev_t
+        prev_t = ev["t"]
+    return out
 
 
 def missed(outcomes: pd.DataFrame) -> pd.Series:
@@ -117,7 +152,8 @@ def block_outcomes(
         impacts / impacts), ``n_impacts``; eyes closed, ``blind_steady_share`` (steady-state
         impacts among those whose flight had the eyes closed over the truth's
         ``eyes_closed_min_frac``; NaN with vision or without such flights) and
-        ``eyes_open_frac`` (the share of the block with the eyes open).
+        ``eyes_open_frac`` (the share of the block with the eyes open); the block's losses of the
+        puck (:func:`losses`).
     """
     rows = []
     closed_min = float(_config(apparatus, overrides)["truth"]["eyes_closed_min_frac"])
@@ -140,6 +176,7 @@ def block_outcomes(
                     float((cyc["steady_state"].to_numpy(bool) & blind).sum() / n_blind) if n_blind else float("nan")
                 ),
                 "eyes_open_frac": open_s / sim.duration_s,
+                **losses(sim),
             }
         )
     return pd.DataFrame(rows)

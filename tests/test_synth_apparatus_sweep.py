@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from juggle.synthetic.sweep import CORNERS as ALL_CORNERS
-from juggle.synthetic.sweep import block_outcomes, impact_timing, missed
+from juggle.synthetic.sweep import LOSS_REASONS, block_outcomes, impact_timing, losses, missed
 
 # three corners of the apparatus range, at tempi between the thesis's
 CORNERS = {k: ALL_CORNERS[k] for k in ("steep_lively", "flat_wide_dead", "short_arms_250hz")}
@@ -37,6 +37,33 @@ def test_sweep_harness_measures_each_block(outcomes):
     assert (withv["eyes_open_frac"] > 0.9).all() and (closed["eyes_open_frac"] < 0.2).all()
     assert withv["blind_steady_share"].isna().all()
     assert closed["blind_steady_share"].between(0, 1).all()
+    # every loss of the puck has one of the known reasons; the eyes-closed blocks lose it more often
+    by_reason = df[[f"losses_{r}" for r in LOSS_REASONS]].sum(axis=1)
+    assert (df["losses"] == by_reason).all()
+    assert (df["losses_after_short_flight"] <= df["losses"]).all()
+    assert closed["losses"].mean() > withv["losses"].mean()
+
+
+def test_losses_count_each_drop_by_reason_and_the_flight_before_it():
+    ev = [
+        {"t": 0.0, "kind": "launch"},
+        {"t": 0.9, "kind": "impact"},
+        {"t": 1.3, "kind": "impact"},  # a flight of 0.4 dt*
+        {"t": 1.5, "kind": "lost", "reason": "fell_out"},  # after a short flight
+        {"t": 4.0, "kind": "launch"},
+        {"t": 5.0, "kind": "impact"},
+        {"t": 5.2, "kind": "frame"},
+        {"t": 6.1, "kind": "impact"},  # 0.9 dt* after the frame contact
+        {"t": 6.5, "kind": "lost", "reason": "past_tip"},
+        {"t": 9.0, "kind": "launch"},
+        {"t": 9.1, "kind": "lost", "reason": "dead"},  # no impact since the launch: no flight to judge
+    ]
+    out = losses(SimpleNamespace(tempo_ms=1000.0, events=ev))
+    assert out["losses"] == 3
+    assert (out["losses_fell_out"], out["losses_past_tip"], out["losses_dead"], out["losses_stall"]) == (1, 1, 1, 0)
+    assert out["losses_after_short_flight"] == 1
+    with pytest.raises(KeyError):
+        losses(SimpleNamespace(tempo_ms=1000.0, events=[{"t": 1.0, "kind": "lost", "reason": "teleported"}]))
 
 
 @pytest.mark.xfail(
