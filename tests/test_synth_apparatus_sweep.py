@@ -68,9 +68,10 @@ def test_losses_count_each_drop_by_reason_and_the_flight_before_it():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the eyes-closed loop (partial re-aim, speed-through plan) lets the puck drift along the "
-    "arms at slow tempi: eyes-closed blocks keep < 25 % steady impacts or miss the tempo by > 5 %, on "
-    "the default table too (docs/model-measurements.md section 6)",
+    reason="the eyes-closed loop at Fig. 8.5's halved gain loses the puck three to four times per 45-s "
+    "block (the energy running down at slow tempi, the puck passing the arm's end at fast ones): "
+    "eyes-closed blocks keep < 25 % steady impacts or miss the tempo by > 5 %, on the default table "
+    "too (docs/model-measurements.md sections 6 and 8)",
 )
 def test_tempo_keeping_and_steady_share(outcomes):
     name, df = outcomes
