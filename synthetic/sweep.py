@@ -46,6 +46,11 @@ def losses(sim) -> dict:
         ``losses`` (every ``lost`` event), ``losses_<reason>`` for each of :data:`LOSS_REASONS`, and
         ``losses_after_short_flight``: those whose last flight (from the event before the last
         impact to that impact) was shorter than :data:`SHORT_FLIGHT_FRAC` × dt*.
+
+    Raises
+    ------
+    ValueError
+        A ``lost`` event whose reason is not one of :data:`LOSS_REASONS`.
     """
     T = sim.tempo_ms / 1000.0
     out = {"losses": 0, **{f"losses_{r}": 0 for r in LOSS_REASONS}, "losses_after_short_flight": 0}
@@ -53,6 +58,10 @@ def losses(sim) -> dict:
     for ev in sim.events:
         kind = ev["kind"]
         if kind == "lost":
+            if ev["reason"] not in LOSS_REASONS:
+                raise ValueError(
+                    f"lost event at t = {ev['t']} s: unknown reason {ev['reason']!r} (known: {LOSS_REASONS})"
+                )
             out["losses"] += 1
             out[f"losses_{ev['reason']}"] += 1
             if last_flight is not None and last_flight < SHORT_FLIGHT_FRAC * T:

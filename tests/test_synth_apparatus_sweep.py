@@ -62,7 +62,7 @@ def test_losses_count_each_drop_by_reason_and_the_flight_before_it():
     assert out["losses"] == 3
     assert (out["losses_fell_out"], out["losses_past_tip"], out["losses_dead"], out["losses_stall"]) == (1, 1, 1, 0)
     assert out["losses_after_short_flight"] == 1
-    with pytest.raises(KeyError):
+    with pytest.raises(ValueError, match="unknown reason 'teleported'"):
         losses(SimpleNamespace(tempo_ms=1000.0, events=[{"t": 1.0, "kind": "lost", "reason": "teleported"}]))
 
 
